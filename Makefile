@@ -1,0 +1,36 @@
+# DPA-ROS: `make run` (the main job) and `make test` (all tests) set everything up themselves.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed
+# colcon needs setuptools<80 for --symlink-install (setuptools develop mode); the venv pins it.
+COLCON_BUILD := colcon build --symlink-install --base-paths src --event-handlers console_stderr- summary-
+IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
+
+.PHONY: setup build run test bench clean
+
+setup: $(STAMP)
+
+# The venv is (re)made whenever it is missing or older than the pinned requirements.
+$(STAMP): requirements.txt
+	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "DPA-ROS needs Python 3.11 or newer")'
+	rm -rf $(VENV)
+	$(PYTHON) -m venv $(VENV)
+	touch $(VENV)/COLCON_IGNORE
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r requirements.txt
+	touch $(STAMP)
+
+build: setup
+	. $(VENV)/bin/activate && $(COLCON_BUILD)
+
+run: build
+	$(IN_WORKSPACE) && dpa run
+
+test: build
+	$(IN_WORKSPACE) && python -m pytest
+
+bench: build
+	$(IN_WORKSPACE) && dpa bench
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,19 @@
+# sim_node parameters (ROS parameter file). Use with
+#   ros2 run dpa_sim sim_node --ros-args --params-file config/sim.yaml
+# Every parameter is described by `ros2 param describe /dpa_sim <name>`; floats need a dot.
+dpa_sim:
+  ros__parameters:
+    num_envs: 16
+    tasks: [vanilla, bigleg]
+    initial_task: vanilla
+    morphology_file: ""          # e.g. config/morphologies.yaml for more bodies
+    seed: 0
+    switch_every: 0              # env-steps; the paper switches every 1000000
+    max_episode_steps: 1000
+    autostep_hz: 0.0             # 0: lockstep with the learner
+    idle_action: zero
+    diagnostics_period_s: 1.0
+    flip:
+      head_contact_penalty: 0.0
+      terminate_on_flip: false
+      head_height_bonus: 0.0

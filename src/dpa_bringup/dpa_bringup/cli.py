@@ -1,0 +1,99 @@
+"""The `dpa` command: DPA-ROS for machines with or without the ros2 command-line tools.
+
+    dpa run                  the main job on its embedded default
+    dpa sim [--ros-args ..]  sim_node (same as `ros2 run dpa_sim sim_node`)
+    dpa task NAME            switch the sim's task (calls /dpa_sim/set_task/NAME)
+    dpa bench [NAME ...]     benchmarks; one JSON line each
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from dpa_bringup.demo import DemoConfig, run_demo
+
+    return run_demo(DemoConfig(seed=args.seed))
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from dpa_sim.sim_node import main as sim_main
+
+    return sim_main(["sim_node", *args.ros_args])
+
+
+def _domain_from_env() -> int | None:
+    value = os.environ.get("ROS_DOMAIN_ID")
+    return int(value) if value else None
+
+
+def _cmd_task(args: argparse.Namespace) -> int:
+    from dpa_bringup.graph_client import GraphClient
+    from dpa_msgs_py.contract import check_task_name, set_task_service
+
+    try:
+        service = set_task_service(check_task_name(args.name))
+    except ValueError as err:
+        print(f"dpa task: {err}", file=sys.stderr)
+        return 2
+    with GraphClient("dpa_task", domain_id=_domain_from_env()) as client:
+        try:
+            reply = client.call_trigger(service, timeout=args.timeout)
+        except TimeoutError as err:
+            print(f"dpa task: {err}", file=sys.stderr)
+            return 1
+    print(reply.message)
+    return 0 if reply.success else 1
+
+
+BENCHES = ("sim",)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    unknown = [n for n in args.names if n not in BENCHES]
+    if unknown:
+        print(f"dpa bench: unknown benchmark {unknown}; known: {list(BENCHES)}", file=sys.stderr)
+        return 2
+    for name in args.names or BENCHES:
+        if name == "sim":
+            from dpa_bringup.bench_sim import run
+
+            print(json.dumps(run(seconds=args.seconds)), flush=True)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dpa", description="DPA-ROS: continual RL with Dynamic Policy Anchoring on ROS 2.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("run", help="the main job on its embedded default (sim demo with one task switch)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("sim", help="run sim_node (arguments after it go to ROS, e.g. --ros-args -p num_envs:=4)")
+    p.add_argument("ros_args", nargs=argparse.REMAINDER)
+    p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser("task", help="switch the sim's task via /dpa_sim/set_task/NAME (uses ROS_DOMAIN_ID)")
+    p.add_argument("name")
+    p.add_argument("--timeout", type=float, default=10.0)
+    p.set_defaults(func=_cmd_task)
+
+    p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}); one JSON line each")
+    p.add_argument("names", nargs="*", metavar="NAME")
+    p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,92 @@
+"""Start DPA nodes as processes on an isolated ROS domain, and stop them cleanly.
+
+Isolation: each run picks its own ROS_DOMAIN_ID and keeps discovery on localhost, so
+parallel runs (tests, sweeps, a colleague's demo) never see each other's topics.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+DOMAIN_ID_RANGE = range(1, 102)  # 1..101: valid for every RMW, and clear of the default 0
+
+
+def pick_domain_id(salt: int = 0) -> int:
+    """A domain id in 1..101 that differs between concurrent processes."""
+    return DOMAIN_ID_RANGE[(os.getpid() * 7 + salt + int(time.time())) % len(DOMAIN_ID_RANGE)]
+
+
+def isolated_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ if base is None else base)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def ros_args(params: Mapping[str, Any] | None = None, params_file: str | Path | None = None) -> list[str]:
+    """`--ros-args` for a parameter file and single overrides (`-p name:=value`)."""
+    args = ["--ros-args"]
+    if params_file:
+        args += ["--params-file", str(params_file)]
+    for name, value in (params or {}).items():
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, (list, tuple)):
+            text = "[" + ",".join(f"'{v}'" if isinstance(v, str) else str(v) for v in value) + "]"
+        else:
+            text = str(value)
+        args += ["-p", f"{name}:={text}"]
+    return args
+
+
+class NodeProcess:
+    """One node as a child process (`python -m module --ros-args ...`), its log in a file."""
+
+    def __init__(self, module: str, domain_id: int, args: list[str], log_dir: str | Path | None = None, name: str = "") -> None:
+        self.name = name or module.rsplit(".", 1)[-1]
+        log_dir = Path(log_dir or tempfile.mkdtemp(prefix="dpa-logs-"))
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = log_dir / f"{self.name}.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            env=isolated_env(domain_id),
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+        )
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log_tail(self, lines: int = 20) -> str:
+        self._log.flush()
+        text = self.log_path.read_text(errors="replace").splitlines()
+        return "\n".join(text[-lines:])
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT (the node's clean shutdown), then SIGKILL if it does not exit in time."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

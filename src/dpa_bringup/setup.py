@@ -1,0 +1,25 @@
+from setuptools import find_packages, setup
+
+PACKAGE = "dpa_bringup"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        # `dpa` on the PATH after sourcing install/setup.bash (colcon adds <prefix>/bin).
+        ("bin", ["scripts/dpa"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    description="DPA-ROS bring-up: the dpa command, demo, benchmarks, launcher and analysis.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "dpa = dpa_bringup.cli:main",
+            "lockstep_driver = dpa_bringup.lockstep_driver:main",
+        ],
+    },
+)

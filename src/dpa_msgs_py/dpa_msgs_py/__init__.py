@@ -1,0 +1,6 @@
+"""DPA-ROS interface contract.
+
+records   typed records (ROS-free)          params       typed config <-> ROS parameters
+contract  topic/service names, types, QoS   batch_codec  StepBatch/ActionBatch <-> messages
+event_codec  events/summaries <-> diagnostic_msgs/DiagnosticArray
+"""

@@ -1,0 +1,97 @@
+"""Events and summaries <-> diagnostic_msgs/DiagnosticArray (one status per event).
+
+`name` is the method or kind of event, `message` a one-line human summary, `values` the
+machine-readable key/values. Typed records (EpisodeSummary, and the detectors' events) map
+their dataclass fields to values with `record_values` / `record_from_values`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any, TypeVar, get_type_hints
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from dpa_msgs_py.records import EpisodeSummary, Event, MalformedRecord
+
+R = TypeVar("R")
+
+
+def encode_events(events: list[Event], hardware_id: str, stamp: Time | None = None) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    if stamp is not None:
+        msg.header.stamp = stamp
+    msg.status = [
+        DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name=e.name,
+            message=e.message,
+            hardware_id=hardware_id,
+            values=[KeyValue(key=k, value=v) for k, v in e.values.items()],
+        )
+        for e in events
+    ]
+    return msg
+
+
+def decode_events(msg: DiagnosticArray) -> list[Event]:
+    return [
+        Event(name=s.name, message=s.message, values={kv.key: kv.value for kv in s.values})
+        for s in msg.status
+    ]
+
+
+def _format(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)  # round-trips exactly
+    return str(value)
+
+
+def _parse(text: str, kind: type, key: str) -> Any:
+    try:
+        if kind is bool:
+            if text not in ("true", "false"):
+                raise ValueError(text)
+            return text == "true"
+        if kind is float:
+            value = float(text)
+            if not math.isfinite(value):
+                raise ValueError(text)
+            return value
+        return kind(text)
+    except ValueError:
+        raise MalformedRecord(f"value of '{key}' is not a valid {kind.__name__}: {text!r}") from None
+
+
+def record_values(record: Any) -> dict[str, str]:
+    return {f.name: _format(getattr(record, f.name)) for f in dataclasses.fields(record)}
+
+
+def record_from_values(cls: type[R], values: dict[str, str]) -> R:
+    hints = get_type_hints(cls)
+    missing = [f.name for f in dataclasses.fields(cls) if f.name not in values]
+    if missing:
+        raise MalformedRecord(f"{cls.__name__} is missing values {missing}")
+    return cls(**{f.name: _parse(values[f.name], hints[f.name], f.name) for f in dataclasses.fields(cls)})
+
+
+EPISODE_EVENT = "episode"
+
+
+def episode_event(summary: EpisodeSummary) -> Event:
+    flipped = f", flipped {summary.flip_steps} steps" if summary.flipped else ""
+    message = (
+        f"env {summary.env} on {summary.task}: return {summary.episode_return:.1f} "
+        f"over {summary.length} steps{flipped}"
+    )
+    return Event(name=EPISODE_EVENT, message=message, values=record_values(summary))
+
+
+def episode_from_event(event: Event) -> EpisodeSummary:
+    if event.name != EPISODE_EVENT:
+        raise MalformedRecord(f"status '{event.name}' is not an episode summary")
+    return record_from_values(EpisodeSummary, event.values)

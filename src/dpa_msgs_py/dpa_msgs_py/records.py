@@ -1,0 +1,118 @@
+"""The typed records that travel between DPA nodes (plain Python and NumPy, no ROS).
+
+A record is what the code works with; `batch_codec` and `event_codec` turn records into
+standard ROS messages and back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# The parts of the sim's per-step reward. `run` + `ctrl` is Gymnasium's HalfCheetah reward;
+# the other two are the optional flip counter-measures (zero when they are switched off).
+REWARD_PARTS = ("run", "ctrl", "head_contact", "head_height")
+UNSHAPED_REWARD_PARTS = ("run", "ctrl")
+
+
+class MalformedRecord(ValueError):
+    """A record (or the message it came from) has the wrong shape or non-finite values."""
+
+
+def _require_finite(name: str, values: np.ndarray) -> None:
+    if not np.all(np.isfinite(values)):
+        rows = sorted(set(np.argwhere(~np.isfinite(values))[:, 0].tolist()))
+        raise MalformedRecord(f"{name} has NaN or Inf values (env rows {rows[:8]})")
+
+
+def _require_shape(name: str, values: np.ndarray, shape: tuple[int, ...]) -> None:
+    if values.shape != shape:
+        raise MalformedRecord(f"{name} has shape {values.shape}, expected {shape}")
+
+
+@dataclass
+class StepBatch:
+    """What the sim reports after stepping all N envs once (or after resetting them).
+
+    Envs reset themselves when an episode ends (Gymnasium's same-step autoreset): `obs` is
+    then the first observation of the new episode and `final_obs` the last of the old one.
+    """
+
+    step_id: int                # increases by one with every batch the sim publishes
+    obs: np.ndarray             # (N, obs_dim) observation to act on
+    final_obs: np.ndarray       # (N, obs_dim) observation the transition ended in
+    reward: np.ndarray          # (N,) reward of the transition: the sum of reward_parts
+    reward_parts: np.ndarray    # (N, len(REWARD_PARTS))
+    terminated: np.ndarray      # (N,) bool
+    truncated: np.ndarray       # (N,) bool: time limit, task switch or reset
+    flipped: np.ndarray         # (N,) bool: head or torso touches the floor
+    pitch: np.ndarray           # (N,) torso pitch (rad), 0 upright
+    # True when no transition happened: every env starts a fresh episode at `obs`.
+    is_reset: bool = False
+    task: str = ""              # the task `obs` belong to (the next action acts there)
+    obs_names: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def num_envs(self) -> int:
+        return int(self.obs.shape[0])
+
+    @property
+    def done(self) -> np.ndarray:
+        return self.terminated | self.truncated
+
+    @property
+    def unshaped_reward(self) -> np.ndarray:
+        idx = [REWARD_PARTS.index(p) for p in UNSHAPED_REWARD_PARTS]
+        return self.reward_parts[:, idx].sum(axis=1)
+
+    def validate(self) -> None:
+        n, d = self.obs.shape
+        _require_shape("final_obs", self.final_obs, (n, d))
+        for name in ("reward", "terminated", "truncated", "flipped", "pitch"):
+            _require_shape(name, getattr(self, name), (n,))
+        _require_shape("reward_parts", self.reward_parts, (n, len(REWARD_PARTS)))
+        for name in ("obs", "final_obs", "reward", "reward_parts", "pitch"):
+            _require_finite(name, getattr(self, name))
+        if self.obs_names and len(self.obs_names) != d:
+            raise MalformedRecord(f"{len(self.obs_names)} obs names for {d} obs columns")
+
+
+@dataclass
+class ActionBatch:
+    """The learner's answer to StepBatch `step_id`: one action row per env."""
+
+    step_id: int
+    actions: np.ndarray         # (N, act_dim)
+    action_names: tuple[str, ...] = field(default_factory=tuple)
+
+    def validate(self, num_envs: int, act_dim: int) -> None:
+        _require_shape("actions", self.actions, (num_envs, act_dim))
+        _require_finite("actions", self.actions)
+
+
+@dataclass
+class EpisodeSummary:
+    """One finished episode of one env, as the sim reports it on /dpa/episode."""
+
+    env: int
+    task: str
+    episode_return: float       # sum of the (possibly shaped) reward the learner sees
+    unshaped_return: float      # Gymnasium's HalfCheetah return: run + ctrl only
+    length: int
+    flip_steps: int             # steps with head or torso on the floor
+    terminated: bool            # ended by termination (flip), not by truncation
+    env_steps: int              # sim-wide env-step count when the episode ended
+
+    @property
+    def flipped(self) -> bool:
+        return self.flip_steps > 0
+
+
+@dataclass
+class Event:
+    """A named event with a one-line summary and machine-readable values (one status)."""
+
+    name: str                   # e.g. the detector method, or "episode"
+    message: str
+    values: dict[str, str] = field(default_factory=dict)

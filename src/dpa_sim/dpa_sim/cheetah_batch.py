@@ -1,0 +1,238 @@
+"""N MuJoCo HalfCheetahs stepped together: the sim's ROS-free core.
+
+Each env is exactly Gymnasium's HalfCheetah-v5 (same model, frame skip, reward, reset noise
+and random stream for the same seed), plus flip ground truth and the optional flip
+counter-measures. One `step` advances all N envs once and returns a `StepBatch`; an env whose
+episode ends is reset in the same call (its last observation is kept in `final_obs`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from gymnasium.utils import seeding
+
+from dpa_msgs_py.records import REWARD_PARTS, EpisodeSummary, MalformedRecord, StepBatch
+from dpa_sim.config import FlipOptions
+from dpa_sim.morphology import Morphology, build_model
+
+# HalfCheetah-v5's constants (gymnasium/envs/mujoco/half_cheetah_v5.py).
+FRAME_SKIP = 5
+FORWARD_REWARD_WEIGHT = 1.0
+CTRL_COST_WEIGHT = 0.1
+RESET_NOISE_SCALE = 0.1
+
+_RUN, _CTRL, _HEAD_CONTACT, _HEAD_HEIGHT = (REWARD_PARTS.index(p) for p in REWARD_PARTS)
+
+
+def _joint_names(model: mujoco.MjModel) -> list[str]:
+    return [model.joint(j).name for j in range(model.njnt)]
+
+
+def observation_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """qpos[1:] then qvel, named after their joints (HalfCheetah-v5's observation)."""
+    joints = _joint_names(model)
+    return tuple(joints[1:]) + tuple(f"v_{j}" for j in joints)
+
+
+def action_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    return tuple(model.actuator(a).name for a in range(model.nu))
+
+
+class CheetahBatch:
+    def __init__(
+        self,
+        morphology: Morphology,
+        num_envs: int = 1,
+        seed: int | None = 0,
+        flip: FlipOptions | None = None,
+        max_episode_steps: int = 1000,
+        autoreset: bool = True,
+    ) -> None:
+        self.num_envs = num_envs
+        self.flip = flip or FlipOptions()
+        self.max_episode_steps = max_episode_steps  # 0: no time limit (a TimeLimit wrapper adds it)
+        self.autoreset = autoreset
+        self.env_steps = 0
+        self.step_id = -1
+        self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(num_envs)]
+        self._load(morphology)
+
+    # --- model ----------------------------------------------------------------------------
+
+    def _load(self, morphology: Morphology) -> None:
+        self.morphology = morphology
+        self.model = build_model(morphology)
+        m = self.model
+        self.dt = m.opt.timestep * FRAME_SKIP
+        self.obs_names = observation_names(m)
+        self.action_names = action_names(m)
+        self.obs_dim, self.act_dim = m.nq - 1 + m.nv, m.nu
+        self._datas = [mujoco.MjData(m) for _ in range(self.num_envs)]
+        # Views into each MjData stay valid for its lifetime; taking them once keeps the
+        # per-step loop free of attribute look-ups.
+        self._envs = [(d, d.ctrl, d.qpos, d.qvel) for d in self._datas]
+        self._head = m.geom("head").id
+        self._torso = m.geom("torso").id
+        self._init_qpos = m.qpos0.copy()
+        self._init_qvel = np.zeros(m.nv)
+        n = self.num_envs
+        self._qpos_all = np.zeros((n, m.nq))          # every env's state after its last step
+        self._qvel_all = np.zeros((n, m.nv))
+        self._episode_return = np.zeros(n)
+        self._unshaped_return = np.zeros(n)
+        self._length = np.zeros(n, dtype=np.int64)
+        self._flip_steps = np.zeros(n, dtype=np.int64)
+
+    def set_morphology(self, morphology: Morphology) -> tuple[StepBatch, list[EpisodeSummary]]:
+        """Swap the body; every episode is cut (reported truncated) and all envs reset."""
+        cut = self._cut_episodes()
+        self._load(morphology)
+        return self._reset_all(), cut
+
+    # --- reset ----------------------------------------------------------------------------
+
+    def _reset_env(self, i: int) -> None:
+        m, d, rng = self.model, self._datas[i], self._rngs[i]
+        mujoco.mj_resetData(m, d)
+        # The same draws, in the same order, as HalfCheetahEnv.reset_model.
+        d.qpos[:] = self._init_qpos + rng.uniform(low=-RESET_NOISE_SCALE, high=RESET_NOISE_SCALE, size=m.nq)
+        d.qvel[:] = self._init_qvel + RESET_NOISE_SCALE * rng.standard_normal(m.nv)
+        mujoco.mj_forward(m, d)
+        self._qpos_all[i] = d.qpos
+        self._qvel_all[i] = d.qvel
+        self._episode_return[i] = self._unshaped_return[i] = 0.0
+        self._length[i] = self._flip_steps[i] = 0
+
+    def reset(self, seed: int | None = None) -> tuple[StepBatch, list[EpisodeSummary]]:
+        """Reset all envs (reseeding env i with seed + i when a seed is given)."""
+        cut = self._cut_episodes()
+        if seed is not None:
+            self._rngs = [seeding.np_random(seed + i)[0] for i in range(self.num_envs)]
+        return self._reset_all(), cut
+
+    def reset_one(self, i: int, rng: np.random.Generator | None = None) -> np.ndarray:
+        """Reset env i only (a Gymnasium env's reset); `rng` replaces its random stream."""
+        if rng is not None:
+            self._rngs[i] = rng
+        self._reset_env(i)
+        return self._observe()[i]
+
+    def _reset_all(self) -> StepBatch:
+        for i in range(self.num_envs):
+            self._reset_env(i)
+        self.step_id += 1
+        n = self.num_envs
+        zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
+        obs = self._observe()
+        return StepBatch(
+            step_id=self.step_id, obs=obs, final_obs=obs.copy(), reward=zeros,
+            reward_parts=np.zeros((n, len(REWARD_PARTS))), terminated=false, truncated=false.copy(),
+            flipped=false.copy(), pitch=self._pitch(), is_reset=True, task=self.morphology.name,
+            obs_names=self.obs_names,
+        )
+
+    def _cut_episodes(self) -> list[EpisodeSummary]:
+        ongoing = np.flatnonzero(self._length > 0)
+        return [self._summary(int(i), terminated=False) for i in ongoing]
+
+    # --- step -----------------------------------------------------------------------------
+
+    def step(
+        self, actions: np.ndarray, switch_to: Morphology | None = None
+    ) -> tuple[StepBatch, list[EpisodeSummary]]:
+        """Apply one action row per env; returns the batch and the episodes that ended.
+
+        With `switch_to`, the body is swapped right after this step: every episode ends
+        (truncated unless it terminated) and `obs` are the new body's first observations.
+        """
+        actions = np.asarray(actions)
+        if not np.issubdtype(actions.dtype, np.floating):
+            actions = actions.astype(np.float64)
+        # The control cost is taken in the actions' own precision, as Gymnasium does
+        # (float32 actions from a Box space give a float32 cost).
+        n, m = self.num_envs, self.model
+        if actions.shape != (n, self.act_dim):
+            raise MalformedRecord(f"actions have shape {actions.shape}, expected {(n, self.act_dim)}")
+        if not np.all(np.isfinite(actions)):
+            raise MalformedRecord("actions contain NaN or Inf")
+
+        head_contact = np.zeros(n, dtype=bool)
+        flipped = np.zeros(n, dtype=bool)
+        head, torso = self._head, self._torso
+        qpos_all, qvel_all = self._qpos_all, self._qvel_all
+        x_before = qpos_all[:, 0].copy()
+        # The hot loop: one mj_step per env; everything else is done for all envs at once.
+        for i, (d, ctrl, qpos, qvel) in enumerate(self._envs):
+            ctrl[:] = actions[i]
+            mujoco.mj_step(m, d, nstep=FRAME_SKIP)
+            qpos_all[i] = qpos
+            qvel_all[i] = qvel
+            if d.ncon:  # every contact is with the floor: the only geom others collide with
+                geoms = d.contact.geom.ravel().tolist()
+                head_contact[i] = head in geoms
+                flipped[i] = head_contact[i] or torso in geoms
+        obs = self._observe()
+        head_z = self._head_height() if self.flip.head_height_bonus else np.zeros(n)
+
+        parts = np.zeros((n, len(REWARD_PARTS)))
+        parts[:, _RUN] = FORWARD_REWARD_WEIGHT * (qpos_all[:, 0] - x_before) / self.dt
+        parts[:, _CTRL] = -CTRL_COST_WEIGHT * np.sum(np.square(actions), axis=1)
+        parts[:, _HEAD_CONTACT] = -self.flip.head_contact_penalty * head_contact
+        parts[:, _HEAD_HEIGHT] = self.flip.head_height_bonus * head_z
+        reward = parts.sum(axis=1)  # the counter-measures' parts are exact zeros when off
+
+        self.env_steps += n
+        self._episode_return += reward
+        self._unshaped_return += parts[:, _RUN] + parts[:, _CTRL]
+        self._length += 1
+        self._flip_steps += flipped
+        terminated = flipped & self.flip.terminate_on_flip
+        truncated = ~terminated & (self._length >= self.max_episode_steps)
+        if not self.max_episode_steps:
+            truncated[:] = False
+        pitch = self._pitch()
+        ended: list[EpisodeSummary] = []
+        final_obs = obs
+        if self.autoreset and (terminated | truncated).any():
+            for i in np.flatnonzero(terminated | truncated):
+                ended.append(self._summary(int(i), terminated=bool(terminated[i])))
+                self._reset_env(int(i))
+            obs = self._observe()
+        if switch_to is not None:
+            ended += self._cut_episodes()
+            truncated = ~terminated
+            self._load(switch_to)
+            for i in range(n):
+                self._reset_env(i)
+            obs = self._observe()
+        self.step_id += 1
+        batch = StepBatch(
+            step_id=self.step_id, obs=obs, final_obs=final_obs, reward=reward,
+            reward_parts=parts, terminated=terminated, truncated=truncated, flipped=flipped,
+            pitch=pitch, task=self.morphology.name, obs_names=self.obs_names,
+        )
+        return batch, ended
+
+    def _observe(self) -> np.ndarray:
+        """HalfCheetah-v5's observation of every env: qpos[1:] then qvel."""
+        return np.hstack([self._qpos_all[:, 1:], self._qvel_all])
+
+    def _pitch(self) -> np.ndarray:
+        """Torso pitch wrapped to [-pi, pi] (0 upright, +-pi on its back)."""
+        rooty = self._qpos_all[:, 2]
+        return np.arctan2(np.sin(rooty), np.cos(rooty))
+
+    def _head_height(self) -> np.ndarray:
+        return np.array([d.geom_xpos[self._head, 2] for d in self._datas])
+
+    def data(self, i: int) -> mujoco.MjData:
+        return self._datas[i]
+
+    def _summary(self, i: int, terminated: bool) -> EpisodeSummary:
+        return EpisodeSummary(
+            env=i, task=self.morphology.name, episode_return=float(self._episode_return[i]),
+            unshaped_return=float(self._unshaped_return[i]), length=int(self._length[i]),
+            flip_steps=int(self._flip_steps[i]), terminated=terminated, env_steps=self.env_steps,
+        )
+

@@ -1,0 +1,47 @@
+"""The sim's typed configuration (the `dpa_sim` section of `config/sim.yaml`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dpa_msgs_py.params import option
+
+
+@dataclass
+class FlipOptions:
+    """The seed paper's flip counter-measures, all off by default.
+
+    Each adds its own reward part (see records.REWARD_PARTS), so Gymnasium's unshaped reward
+    (run + ctrl) is always recoverable.
+    """
+
+    head_contact_penalty: float = option(0.0, "reward subtracted on every step the head touches the floor")
+    terminate_on_flip: bool = option(False, "end the episode (terminated) when head or torso touches the floor")
+    head_height_bonus: float = option(0.0, "reward added per step: this factor x head height (m)")
+
+
+@dataclass
+class SimConfig:
+    num_envs: int = option(16, "number of cheetahs stepped together in one batch")
+    tasks: list[str] = option(["vanilla", "bigleg"], "task (= morphology) names; one set_task service each")
+    initial_task: str = option("vanilla", "task the sim starts on")
+    morphology_file: str = option("", "YAML file with more morphologies (presets: vanilla, bigleg)")
+    seed: int = option(0, "env i is seeded with seed + i, as Gymnasium's vector envs do")
+    switch_every: int = option(0, "switch to the next task every K env-steps (0: only on a service call)")
+    max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
+    autostep_hz: float = option(0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s")
+    idle_action: str = option("zero", "action when free-running: 'zero' or 'random' (seeded)")
+    diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
+    flip: FlipOptions = option(FlipOptions(), "flip counter-measures")
+
+    def validate(self) -> None:
+        if self.num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
+        if not self.tasks:
+            raise ValueError("tasks must name at least one task")
+        if self.initial_task not in self.tasks:
+            raise ValueError(f"initial_task {self.initial_task!r} is not one of tasks {self.tasks}")
+        if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
+            raise ValueError("switch_every, max_episode_steps and autostep_hz must be >= 0")
+        if self.idle_action not in ("zero", "random"):
+            raise ValueError(f"idle_action must be 'zero' or 'random', got {self.idle_action!r}")

@@ -1,0 +1,79 @@
+"""The DPA cheetahs as Gymnasium environments, for SB3 / CleanRL users.
+
+`DPA/HalfCheetahVanilla-v0` is Gymnasium's HalfCheetah-v5 step for step; the BigLeg task is
+the same env on the BigLeg body. Both are one env of the batch core (`CheetahBatch`), so the
+Gymnasium envs and the sim node run the very same code.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from dpa_msgs_py.records import REWARD_PARTS
+from dpa_sim.cheetah_batch import CheetahBatch
+from dpa_sim.config import FlipOptions
+from dpa_sim.morphology import Morphology, resolve_morphologies
+
+ENV_IDS = {"vanilla": "DPA/HalfCheetahVanilla-v0", "bigleg": "DPA/HalfCheetahBigLeg-v0"}
+
+
+class CheetahEnv(gymnasium.Env):
+    metadata = {"render_modes": [], "render_fps": 20}
+
+    def __init__(
+        self,
+        morphology: str | Morphology = "vanilla",
+        morphology_file: str = "",
+        flip: FlipOptions | dict | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if render_mode is not None:
+            raise ValueError("DPA cheetahs do not render; use Gymnasium's HalfCheetah-v5 to watch one")
+        if isinstance(morphology, str):
+            morphology = resolve_morphologies([morphology], morphology_file)[morphology]
+        if isinstance(flip, dict):
+            flip = FlipOptions(**flip)
+        # The time limit is Gymnasium's TimeLimit wrapper (max_episode_steps at registration).
+        self._core = CheetahBatch(morphology, num_envs=1, seed=None, flip=flip, max_episode_steps=0, autoreset=False)
+        self.model = self._core.model
+        self.data = self._core.data(0)
+        self.frame_skip = 5
+        self.dt = self._core.dt
+        low, high = self.model.actuator_ctrlrange.copy().astype(np.float32).T
+        self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float64)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        obs = self._core.reset_one(0, rng=self.np_random)
+        return obs, {"x_position": float(self.data.qpos[0])}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        action = np.asarray(action)
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"Action dimension mismatch. Expected {self.action_space.shape}, found {action.shape}")
+        batch, _ = self._core.step(action[None, :])
+        info = {f"reward_{p}": float(batch.reward_parts[0, k]) for k, p in enumerate(REWARD_PARTS)}
+        info.update(
+            x_position=float(self.data.qpos[0]),
+            x_velocity=float(batch.reward_parts[0, 0]),
+            flipped=bool(batch.flipped[0]),
+            pitch=float(batch.pitch[0]),
+            unshaped_reward=float(batch.unshaped_reward[0]),
+        )
+        return batch.obs[0], float(batch.reward[0]), bool(batch.terminated[0]), False, info
+
+
+def register_envs() -> None:
+    for task, env_id in ENV_IDS.items():
+        if env_id not in gymnasium.registry:
+            gymnasium.register(
+                id=env_id,
+                entry_point="dpa_sim.gym_env:CheetahEnv",
+                kwargs={"morphology": task},
+                max_episode_steps=1000,
+            )

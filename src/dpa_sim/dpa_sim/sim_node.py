@@ -1,0 +1,151 @@
+"""sim_node: N MuJoCo cheetahs behind the DPA topics and services.
+
+    ros2 run dpa_sim sim_node --ros-args --params-file config/sim.yaml
+    ros2 service call /dpa_sim/set_task/bigleg std_srvs/srv/Trigger
+    ros2 topic echo /dpa/task
+
+In lockstep (autostep_hz = 0) every action batch on /dpa/action that answers the current
+step id steps all envs once, and the next batch goes out on /dpa/step. With autostep_hz > 0
+the sim free-runs on a timer with its idle action and ignores /dpa/action.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from std_msgs.msg import String
+
+from dpa_msgs_py import contract
+from dpa_msgs_py.batch_codec import decode_action, encode_step
+from dpa_msgs_py.event_codec import encode_events, episode_event
+from dpa_msgs_py.params import ConfigError, declare_parameters
+from dpa_msgs_py.records import Event, MalformedRecord
+from dpa_sim.config import SimConfig
+from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
+
+
+class SimNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(contract.SIM_NODE_NAME, **node_kwargs)
+        self.session = SimSession(declare_parameters(self, SimConfig))
+        cfg = self.session.config
+        self._pub_step = self._publisher(contract.STEP)
+        self._pub_task = self._publisher(contract.TASK)
+        self._pub_episode = self._publisher(contract.EPISODE)
+        self._pub_diag = self._publisher(contract.DIAGNOSTICS)
+        if cfg.autostep_hz > 0:
+            self.create_timer(1.0 / cfg.autostep_hz, self._on_autostep)
+        else:
+            self.create_subscription(contract.ACTION.msg_type, contract.ACTION.name, self._on_action, contract.ACTION.qos)
+        for task in cfg.tasks:
+            self.create_service(contract.SERVICE_TYPE, contract.set_task_service(task), self._set_task_handler(task))
+        self.create_service(contract.SERVICE_TYPE, contract.SIM_RESET_SERVICE, self._on_reset)
+        self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self._rate_mark = (time.monotonic(), self.session.env_steps)
+        self._publish(self.session.current, task_changed=True)
+        mode = f"free-running at {cfg.autostep_hz:g} Hz ({cfg.idle_action} actions)" if cfg.autostep_hz > 0 else "lockstep"
+        self.get_logger().info(
+            f"{cfg.num_envs} envs on {self.session.task}, tasks {cfg.tasks}, {mode}, seed {cfg.seed}"
+            + (f", switching every {cfg.switch_every} env-steps" if cfg.switch_every else "")
+        )
+
+    def _publisher(self, topic: contract.Topic):
+        return self.create_publisher(topic.msg_type, topic.name, topic.qos)
+
+    # --- publishing -----------------------------------------------------------------------
+
+    def _publish(self, out: SimOutput, task_changed: bool = False) -> None:
+        if out.episodes:
+            events = [episode_event(e) for e in out.episodes]
+            self._pub_episode.publish(encode_events(events, contract.SIM_NODE_NAME, self.get_clock().now().to_msg()))
+        if task_changed or out.task_changed:
+            self._pub_task.publish(String(data=self.session.task))
+        self._pub_step.publish(encode_step(out.batch))
+
+    def _publish_diagnostics(self) -> None:
+        now, steps = time.monotonic(), self.session.env_steps
+        rate = (steps - self._rate_mark[1]) / max(now - self._rate_mark[0], 1e-9)
+        self._rate_mark = (now, steps)
+        c = self.session.counters
+        values = {
+            "task": self.session.task,
+            "step_id": str(self.session.current.batch.step_id),
+            "env_steps": str(steps),
+            "env_steps_per_s": f"{rate:.1f}",
+            "episodes": str(c.episodes),
+            "task_switches": str(c.task_switches),
+            "rejected_actions": str(c.rejected_actions),
+            "stale_actions": str(c.stale_actions),
+            "last_rejection": c.last_rejection,
+        }
+        message = f"{self.session.task}, {steps} env-steps, {c.rejected_actions} actions rejected"
+        event = Event(name=contract.SIM_NODE_NAME, message=message, values=values)
+        self._pub_diag.publish(encode_events([event], contract.SIM_NODE_NAME, self.get_clock().now().to_msg()))
+
+    # --- callbacks ------------------------------------------------------------------------
+
+    def _on_action(self, msg) -> None:
+        session = self.session
+        try:
+            action = decode_action(msg, session.config.num_envs, session.core.act_dim)
+        except MalformedRecord as err:
+            session.reject(str(err))
+            self.get_logger().warning(
+                f"rejected action batch: {err} ({session.counters.rejected_actions} rejected so far); "
+                "physics not stepped", throttle_duration_sec=1.0,
+            )
+            return
+        try:
+            out = session.act(action)
+        except StaleAction as err:  # normal right after a task switch or reset
+            self.get_logger().debug(str(err))
+            return
+        self._publish(out)
+
+    def _on_autostep(self) -> None:
+        self._publish(self.session.step(self.session.idle_actions()))
+
+    def _set_task_handler(self, task: str):
+        def handle(request, response):
+            out, response.message = self.session.set_task(task)
+            response.success = True
+            if out is not None:
+                self._publish(out)
+            self.get_logger().info(response.message)
+            return response
+
+        return handle
+
+    def _on_reset(self, request, response):
+        out, response.message = self.session.reset()
+        response.success = True
+        self._publish(out)
+        self.get_logger().info(response.message)
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, ValueError) as err:
+        # A bad parameter file or value: say why and exit non-zero, no traceback.
+        print(f"sim_node: configuration error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

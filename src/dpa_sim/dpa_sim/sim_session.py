@@ -1,0 +1,128 @@
+"""What the sim node does, without ROS: lockstep bookkeeping, task switches, idle stepping.
+
+The node turns messages into calls on a SimSession and publishes what comes back, so all
+the behaviour (and every check on bad input) is testable without a ROS graph.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dpa_msgs_py.records import ActionBatch, EpisodeSummary, MalformedRecord, StepBatch
+from dpa_sim.cheetah_batch import CheetahBatch
+from dpa_sim.config import SimConfig
+from dpa_sim.morphology import resolve_morphologies
+
+
+class StaleAction(ValueError):
+    """An action batch answers a step the sim has already left (e.g. after a task switch)."""
+
+
+@dataclass
+class SimOutput:
+    """What to publish after one call: the new batch and the episodes that ended."""
+
+    batch: StepBatch
+    episodes: list[EpisodeSummary]
+    task_changed: bool = False
+
+
+@dataclass
+class SimCounters:
+    rejected_actions: int = 0      # malformed: wrong size, NaN/Inf, bad layout
+    stale_actions: int = 0         # well-formed but answering an old step id
+    last_rejection: str = ""
+    task_switches: int = 0
+    episodes: int = 0
+
+
+class SimSession:
+    def __init__(self, config: SimConfig) -> None:
+        config.validate()
+        self.config = config
+        self.morphologies = resolve_morphologies(config.tasks, config.morphology_file)
+        self.core = CheetahBatch(
+            self.morphologies[config.initial_task],
+            num_envs=config.num_envs,
+            seed=config.seed,
+            flip=config.flip,
+            max_episode_steps=config.max_episode_steps,
+        )
+        self.counters = SimCounters()
+        self._idle_rng = np.random.default_rng(config.seed)
+        self._next_switch = config.switch_every or None
+        self.current = self._record(*self.core.reset())
+
+    @property
+    def task(self) -> str:
+        return self.core.morphology.name
+
+    @property
+    def env_steps(self) -> int:
+        return self.core.env_steps
+
+    def _record(self, batch: StepBatch, episodes: list[EpisodeSummary], task_changed: bool = False) -> SimOutput:
+        self.current = SimOutput(batch, episodes, task_changed)
+        self.counters.episodes += len(episodes)
+        self.counters.task_switches += int(task_changed)
+        return self.current
+
+    # --- stepping -------------------------------------------------------------------------
+
+    def step(self, actions: np.ndarray) -> SimOutput:
+        """Step all envs once (then switch task if the schedule says so)."""
+        switch_to = None
+        if self._next_switch is not None and self.env_steps + self.config.num_envs >= self._next_switch:
+            self._next_switch += self.config.switch_every
+            switch_to = self.morphologies[self._following_task()]
+        batch, episodes = self.core.step(actions, switch_to=switch_to)
+        return self._record(batch, episodes, task_changed=switch_to is not None)
+
+    def act(self, action: ActionBatch) -> SimOutput:
+        """Apply the learner's answer to the current batch. Raises MalformedRecord or StaleAction."""
+        try:
+            action.validate(self.config.num_envs, self.core.act_dim)
+        except MalformedRecord as err:
+            self.reject(str(err))
+            raise
+        if action.step_id != self.current.batch.step_id:
+            self.counters.stale_actions += 1
+            raise StaleAction(f"action answers step {action.step_id}, sim is at step {self.current.batch.step_id}")
+        return self.step(action.actions)
+
+    def reject(self, reason: str) -> None:
+        self.counters.rejected_actions += 1
+        self.counters.last_rejection = reason
+
+    def idle_actions(self) -> np.ndarray:
+        shape = (self.config.num_envs, self.core.act_dim)
+        if self.config.idle_action == "random":
+            return self._idle_rng.uniform(-1.0, 1.0, size=shape)
+        return np.zeros(shape)
+
+    # --- services -------------------------------------------------------------------------
+
+    def _following_task(self) -> str:
+        tasks = self.config.tasks
+        return tasks[(tasks.index(self.task) + 1) % len(tasks)]
+
+    def set_task(self, task: str) -> tuple[SimOutput | None, str]:
+        """Swap to `task` (all envs reset). Returns (output or None if nothing changed, summary)."""
+        if task not in self.morphologies:
+            raise ValueError(f"unknown task {task!r}; configured: {self.config.tasks}")
+        if task == self.task:
+            return None, f"already on {task}; nothing changed"
+        old = self.task
+        batch, cut = self.core.set_morphology(self.morphologies[task])
+        out = self._record(batch, cut, task_changed=True)
+        return out, (
+            f"switched {old} -> {task} at env-step {self.env_steps}: "
+            f"{len(cut)} episodes cut, {self.config.num_envs} envs reset"
+        )
+
+    def reset(self) -> tuple[SimOutput, str]:
+        batch, cut = self.core.reset()
+        out = self._record(batch, cut)
+        return out, f"reset {self.config.num_envs} envs on {self.task} at env-step {self.env_steps}: {len(cut)} episodes cut"
