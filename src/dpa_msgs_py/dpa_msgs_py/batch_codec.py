@@ -63,7 +63,9 @@ def encode_table(columns: tuple[str, ...], table: np.ndarray, task: str = "") ->
         msg.layout.dim.append(MultiArrayDimension(label=TASK_LABEL_PREFIX + task, size=1, stride=1))
     msg.layout.data_offset = 0
     # array.array is rclpy's fast path for float64[] fields (no per-element conversion).
-    msg.data = array.array("d", np.ascontiguousarray(table, dtype=np.float64).tobytes())
+    data = array.array("d")
+    data.frombytes(np.ascontiguousarray(table, dtype=np.float64).tobytes())
+    msg.data = data
     return msg
 
 
@@ -105,68 +107,76 @@ def _block(columns: tuple[str, ...], prefix: str) -> tuple[slice, tuple[str, ...
     return slice(idx[0], idx[-1] + 1), tuple(columns[i][len(prefix) + 1:] for i in idx)
 
 
-def _step_id(columns: tuple[str, ...], table: np.ndarray) -> int:
-    if "step" not in columns:
-        raise MalformedMessage("no 'step' column")
-    steps = table[:, columns.index("step")]
+def _step_id(steps: np.ndarray) -> int:
     if len(steps) == 0:
         raise MalformedMessage("batch has no env rows")
-    if not np.all(steps == steps[0]) or not np.isfinite(steps[0]) or steps[0] < 0:
+    if not np.isfinite(steps[0]) or steps[0] < 0 or not np.all(steps == steps[0]):
         raise MalformedMessage(f"'step' column is not one non-negative id: {steps[:4]}")
     return int(steps[0])
 
 
+def _uniform_flag(values: np.ndarray, name: str) -> bool:
+    if not np.all(values == values[0]):
+        raise MalformedMessage(f"'{name}' column differs between envs")
+    return bool(values[0])
+
+
 # --- StepBatch ------------------------------------------------------------------------------
 
-def encode_step(batch: StepBatch) -> Float64MultiArray:
-    n = batch.num_envs
-    scalars = np.column_stack(
-        [
-            np.full(n, batch.step_id, dtype=np.float64),
-            np.full(n, float(batch.is_reset)),
-            batch.reward,
-            batch.reward_parts,
-            batch.terminated,
-            batch.truncated,
-            batch.flipped,
-            batch.pitch,
-        ]
-    )
-    table = np.hstack([scalars, batch.obs, batch.final_obs])
-    return encode_table(step_columns(batch.obs_names), table, batch.task)
-
-
-def decode_step(msg: Float64MultiArray) -> StepBatch:
-    """Parse and validate a step message; raises MalformedRecord with the reason."""
-    columns, table, task = decode_table(msg)
+@lru_cache(maxsize=64)
+def _step_layout(columns: tuple[str, ...]) -> tuple[slice, slice, tuple[str, ...]]:
+    """Where obs and final_obs sit in a step table; checked once per distinct layout."""
     ns = len(STEP_SCALAR_COLUMNS)
     if columns[:ns] != STEP_SCALAR_COLUMNS:
         raise MalformedMessage(f"step columns start {columns[:ns]}, expected {STEP_SCALAR_COLUMNS}")
     obs_cols, obs_names = _block(columns, "obs")
     final_cols, final_names = _block(columns, "final_obs")
-    if final_names != obs_names:
-        raise MalformedMessage("obs and final_obs columns differ")
-    col = {name: table[:, i] for i, name in enumerate(STEP_SCALAR_COLUMNS)}
-    parts = table[:, 3:3 + len(REWARD_PARTS)]
-    reset = col["reset"]
-    batch = StepBatch(
-        step_id=_step_id(columns, table),
-        obs=table[:, obs_cols].copy(),
-        final_obs=table[:, final_cols].copy(),
-        reward=col["reward"].copy(),
-        reward_parts=parts.copy(),
-        terminated=col["terminated"] != 0,
-        truncated=col["truncated"] != 0,
-        flipped=col["flipped"] != 0,
-        pitch=col["pitch"].copy(),
-        is_reset=bool(reset[0]),
+    if final_names != obs_names or final_cols.stop != len(columns) or obs_cols.start != ns:
+        raise MalformedMessage("step columns must be the scalars, then obs.*, then final_obs.* (same names)")
+    return obs_cols, final_cols, obs_names
+
+
+_COL = {name: i for i, name in enumerate(STEP_SCALAR_COLUMNS)}
+_PARTS = slice(_COL["reward"] + 1, _COL["reward"] + 1 + len(REWARD_PARTS))
+
+
+def encode_step(batch: StepBatch) -> Float64MultiArray:
+    n, d = batch.obs.shape
+    ns = len(STEP_SCALAR_COLUMNS)
+    table = np.empty((n, ns + 2 * d))
+    table[:, _COL["step"]] = batch.step_id
+    table[:, _COL["reset"]] = float(batch.is_reset)
+    table[:, _COL["reward"]] = batch.reward
+    table[:, _PARTS] = batch.reward_parts
+    for name in ("terminated", "truncated", "flipped", "pitch"):
+        table[:, _COL[name]] = getattr(batch, name)
+    table[:, ns:ns + d] = batch.obs
+    table[:, ns + d:] = batch.final_obs
+    return encode_table(step_columns(batch.obs_names), table, batch.task)
+
+
+def decode_step(msg: Float64MultiArray) -> StepBatch:
+    """Parse and validate a step message; raises MalformedRecord with the reason."""
+    columns, view, task = decode_table(msg)
+    obs_cols, final_cols, obs_names = _step_layout(columns)
+    table = view.copy()  # one copy; every field below is a view into it
+    if not np.all(np.isfinite(table)):
+        rows = sorted(set(np.argwhere(~np.isfinite(table))[:, 0].tolist()))
+        raise MalformedMessage(f"step batch has NaN or Inf values (env rows {rows[:8]})")
+    return StepBatch(
+        step_id=_step_id(table[:, _COL["step"]]),
+        obs=table[:, obs_cols],
+        final_obs=table[:, final_cols],
+        reward=table[:, _COL["reward"]],
+        reward_parts=table[:, _PARTS],
+        terminated=table[:, _COL["terminated"]] != 0,
+        truncated=table[:, _COL["truncated"]] != 0,
+        flipped=table[:, _COL["flipped"]] != 0,
+        pitch=table[:, _COL["pitch"]],
+        is_reset=_uniform_flag(table[:, _COL["reset"]], "reset"),
         task=task,
         obs_names=obs_names,
     )
-    if not np.all(reset == reset[0]):
-        raise MalformedMessage("'reset' column differs between envs")
-    batch.validate()
-    return batch
 
 
 # --- ActionBatch ----------------------------------------------------------------------------
@@ -183,9 +193,19 @@ def decode_action(msg: Float64MultiArray, num_envs: int, act_dim: int) -> Action
 
     Raises MalformedRecord (MalformedMessage for layout errors) with the reason."""
     columns, table, _ = decode_table(msg)
-    act_cols, names = _block(columns, "action")
+    act_cols, names = _action_layout(columns)
     batch = ActionBatch(
-        step_id=_step_id(columns, table), actions=table[:, act_cols].copy(), action_names=names
+        step_id=_step_id(table[:, 0]), actions=table[:, act_cols].copy(), action_names=names
     )
     batch.validate(num_envs, act_dim)
     return batch
+
+
+@lru_cache(maxsize=64)
+def _action_layout(columns: tuple[str, ...]) -> tuple[slice, tuple[str, ...]]:
+    if columns[0] != "step":
+        raise MalformedMessage(f"action columns must start with 'step', got {columns[0]!r}")
+    act_cols, names = _block(columns, "action")
+    if act_cols != slice(1, len(columns)):
+        raise MalformedMessage("action columns must be 'step' then action.*")
+    return act_cols, names

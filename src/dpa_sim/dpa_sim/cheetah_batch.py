@@ -226,6 +226,15 @@ class CheetahBatch:
     def _head_height(self) -> np.ndarray:
         return np.array([d.geom_xpos[self._head, 2] for d in self._datas])
 
+    def set_state(self, i: int, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put env i into a given physical state (tests, scripted starts); its episode goes on."""
+        d = self._datas[i]
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        mujoco.mj_forward(self.model, d)
+        self._qpos_all[i] = d.qpos
+        self._qvel_all[i] = d.qvel
+
     def data(self, i: int) -> mujoco.MjData:
         return self._datas[i]
 

@@ -1,0 +1,51 @@
+import pytest
+
+from dpa_msgs_py.event_codec import (
+    decode_events, encode_events, episode_event, episode_from_event, record_from_values,
+)
+from dpa_msgs_py.records import EpisodeSummary, Event, MalformedRecord
+
+
+def summary(**kw) -> EpisodeSummary:
+    base = dict(env=3, task="bigleg", episode_return=1234.5678901234, unshaped_return=-0.1,
+                length=1000, flip_steps=12, terminated=False, env_steps=160000)
+    base.update(kw)
+    return EpisodeSummary(**base)
+
+
+def test_episode_summary_round_trips_through_diagnostic_array():
+    original = summary()
+    msg = encode_events([episode_event(original)], hardware_id="dpa_sim")
+    (status,) = msg.status
+    assert status.name == "episode" and status.hardware_id == "dpa_sim"
+    assert "env 3 on bigleg" in status.message and "flipped 12 steps" in status.message
+    (event,) = decode_events(msg)
+    assert episode_from_event(event) == original
+
+
+def test_events_keep_order_and_values():
+    events = [Event("dynamics", "change vanilla -> bigleg", {"step": "10", "score": "3.5"}),
+              Event("reward", "change", {})]
+    assert decode_events(encode_events(events, "dpa_detector")) == events
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("length", "ten", "not a valid int"),
+    ("episode_return", "nan", "not a valid float"),
+    ("terminated", "yes", "not a valid bool"),
+])
+def test_malformed_values_name_the_key(key, value, match):
+    event = episode_event(summary())
+    event.values[key] = value
+    with pytest.raises(MalformedRecord, match=match):
+        episode_from_event(event)
+
+
+def test_missing_values_are_listed():
+    with pytest.raises(MalformedRecord, match="missing values"):
+        record_from_values(EpisodeSummary, {"env": "1"})
+
+
+def test_other_status_is_not_an_episode():
+    with pytest.raises(MalformedRecord, match="not an episode"):
+        episode_from_event(Event("flip", "", {}))

@@ -1,0 +1,121 @@
+import numpy as np
+import pytest
+
+from dpa_msgs_py.records import REWARD_PARTS, MalformedRecord
+from dpa_sim.cheetah_batch import CheetahBatch
+from dpa_sim.config import FlipOptions
+from dpa_sim.morphology import PRESETS
+
+HEAD_CONTACT, HEAD_HEIGHT = REWARD_PARTS.index("head_contact"), REWARD_PARTS.index("head_height")
+
+
+def upside_down(batch: CheetahBatch, i: int) -> None:
+    qpos = batch.data(i).qpos.copy()
+    qpos[1], qpos[2] = -0.6, np.pi  # rootz low, rooty half a turn: on its back
+    batch.set_state(i, qpos, np.zeros(batch.model.nv))
+
+
+def run(batch: CheetahBatch, steps: int, actions=None):
+    zeros = np.zeros((batch.num_envs, batch.act_dim))
+    out = ended = None
+    all_ended = []
+    for _ in range(steps):
+        out, ended = batch.step(zeros if actions is None else actions)
+        all_ended += ended
+    return out, all_ended
+
+
+def test_same_seed_same_numbers_different_seed_different_numbers():
+    actions = np.random.default_rng(3).uniform(-1, 1, size=(50, 4, 6))
+
+    def rollout(seed):
+        b = CheetahBatch(PRESETS["bigleg"], num_envs=4, seed=seed)
+        b.reset()
+        return np.stack([b.step(a)[0].obs for a in actions])
+
+    np.testing.assert_array_equal(rollout(5), rollout(5))
+    assert not np.allclose(rollout(5), rollout(6))
+
+
+def test_flip_ground_truth_on_its_back_not_when_standing():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
+    b.reset()
+    upside_down(b, 1)
+    out, _ = run(b, 30)
+    assert out.flipped.tolist() == [False, True]
+    assert abs(out.pitch[1]) > 2.5 and abs(out.pitch[0]) < 0.5
+
+
+def test_time_limit_truncates_and_autoresets_with_final_obs():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0, max_episode_steps=5)
+    b.reset()
+    for t in range(4):
+        out, ended = b.step(np.full((3, 6), 0.3))
+        assert not out.truncated.any() and not ended
+    out, ended = b.step(np.full((3, 6), 0.3))
+    assert out.truncated.all() and not out.terminated.any()
+    assert [e.length for e in ended] == [5, 5, 5] and [e.env for e in ended] == [0, 1, 2]
+    assert not np.allclose(out.obs, out.final_obs)  # fresh episodes start at a reset state
+    assert np.all(np.abs(out.obs[:, :8]) <= 0.1 + 1e-12)  # qpos[1:] of a reset: init + U(-0.1, 0.1)
+    assert b.env_steps == 15
+
+
+def test_terminate_on_flip_ends_the_episode_and_counts_flip_steps():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0, flip=FlipOptions(terminate_on_flip=True))
+    b.reset()
+    upside_down(b, 0)
+    out, ended = run(b, 30)
+    flipped_episodes = [e for e in ended if e.env == 0]
+    assert flipped_episodes and flipped_episodes[0].terminated and flipped_episodes[0].flip_steps == 1
+    assert not any(e.env == 1 for e in ended)
+
+
+def test_counter_measures_are_separate_reward_parts_and_unshaped_is_recoverable():
+    plain = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
+    shaped = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0,
+                          flip=FlipOptions(head_contact_penalty=100.0, head_height_bonus=2.0))
+    for b in (plain, shaped):
+        b.reset()
+        upside_down(b, 1)
+    (p, p_ended), (s, s_ended) = run(plain, 40), run(shaped, 40)
+    np.testing.assert_array_equal(s.obs, p.obs)  # shaping changes rewards, never physics
+    np.testing.assert_array_equal(s.unshaped_reward, p.reward)
+    head_z = np.array([shaped.data(i).geom_xpos[shaped.model.geom("head").id, 2] for i in range(2)])
+    np.testing.assert_allclose(s.reward_parts[:, HEAD_HEIGHT], 2.0 * head_z)
+    assert s.reward_parts[1, HEAD_CONTACT] in (0.0, -100.0)
+    np.testing.assert_allclose(s.reward, s.reward_parts.sum(axis=1))
+    assert not p.reward_parts[:, [HEAD_CONTACT, HEAD_HEIGHT]].any()
+
+
+def test_head_contact_penalty_applies_when_the_head_is_down():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=1, seed=0, flip=FlipOptions(head_contact_penalty=50.0))
+    b.reset()
+    upside_down(b, 0)  # it rolls, and its head hits the floor on some steps
+    penalties = [b.step(np.zeros((1, 6)))[0].reward_parts[0, HEAD_CONTACT] for _ in range(30)]
+    assert -50.0 in penalties and set(penalties) <= {0.0, -50.0}
+
+
+@pytest.mark.parametrize("actions,match", [
+    (np.zeros((2, 6)), "shape"),
+    (np.zeros((3, 5)), "shape"),
+    (np.full((3, 6), np.nan), "NaN or Inf"),
+    (np.full((3, 6), np.inf), "NaN or Inf"),
+])
+def test_bad_actions_are_refused_before_any_physics(actions, match):
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0)
+    first, _ = b.reset()
+    with pytest.raises(MalformedRecord, match=match):
+        b.step(actions)
+    assert b.env_steps == 0
+    out, _ = b.step(np.zeros((3, 6)))  # still steps normally afterwards
+    assert out.step_id == first.step_id + 1
+
+
+def test_switch_after_step_cuts_every_episode_and_starts_the_new_body():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
+    b.reset()
+    run(b, 3)
+    out, ended = b.step(np.zeros((2, 6)), switch_to=PRESETS["bigleg"])
+    assert out.task == "bigleg" and out.truncated.all()
+    assert [(e.task, e.length, e.terminated) for e in ended] == [("vanilla", 4, False)] * 2
+    assert b.model.geom("bshin").size[1] == pytest.approx(0.1875)

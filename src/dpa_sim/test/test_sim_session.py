@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from dpa_msgs_py.params import load_params
+from dpa_msgs_py.records import ActionBatch, MalformedRecord
+from dpa_sim.config import SimConfig
+from dpa_sim.sim_session import SimSession, StaleAction
+
+
+def session(**kw) -> SimSession:
+    return SimSession(SimConfig(num_envs=2, **kw))
+
+
+def answer(s: SimSession, actions=None) -> ActionBatch:
+    return ActionBatch(s.current.batch.step_id, np.zeros((2, 6)) if actions is None else actions)
+
+
+def test_lockstep_steps_once_per_answer_and_refuses_stale_ones():
+    s = session()
+    first = s.current.batch
+    assert first.is_reset and first.task == "vanilla"
+    out = s.act(answer(s))
+    assert out.batch.step_id == first.step_id + 1 and not out.batch.is_reset
+    with pytest.raises(StaleAction):
+        s.act(ActionBatch(first.step_id, np.zeros((2, 6))))
+    assert s.counters.stale_actions == 1 and s.env_steps == 2
+
+
+@pytest.mark.parametrize("actions", [np.zeros((3, 6)), np.full((2, 6), np.nan)])
+def test_bad_actions_are_counted_with_a_reason_and_nothing_moves(actions):
+    s = session()
+    before = s.current.batch.obs.copy()
+    with pytest.raises(MalformedRecord):
+        s.act(answer(s, actions))
+    assert s.counters.rejected_actions == 1 and s.counters.last_rejection
+    assert s.env_steps == 0
+    np.testing.assert_array_equal(s.current.batch.obs, before)
+
+
+def test_schedule_switches_every_k_env_steps_and_back():
+    s = session(switch_every=6)
+    tasks = []
+    for _ in range(9):
+        out = s.step(np.zeros((2, 6)))
+        tasks.append(out.batch.task)
+        if out.task_changed:
+            assert out.batch.truncated.all()
+    # 2 envs: every 3rd batch crosses a multiple of 6 env-steps
+    assert tasks == ["vanilla", "vanilla", "bigleg", "bigleg", "bigleg", "vanilla", "vanilla", "vanilla", "bigleg"]
+    assert s.counters.task_switches == 3
+
+
+def test_set_task_resets_and_reports_what_changed():
+    s = session()
+    s.step(np.zeros((2, 6)))
+    out, message = s.set_task("bigleg")
+    assert out.batch.is_reset and out.batch.task == "bigleg" and len(out.episodes) == 2
+    assert "vanilla -> bigleg" in message and "2 episodes cut" in message
+    again, message = s.set_task("bigleg")
+    assert again is None and "already on bigleg" in message
+    with pytest.raises(ValueError, match="unknown task 'nope'"):
+        s.set_task("nope")
+
+
+def test_idle_actions_are_seeded():
+    a = session(idle_action="random", seed=3).idle_actions()
+    b = session(idle_action="random", seed=3).idle_actions()
+    np.testing.assert_array_equal(a, b)
+    assert not session().idle_actions().any()
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"initial_task": "bigleg", "tasks": ["vanilla"]}, "initial_task"),
+    ({"tasks": ["vanilla", "nope"]}, "unknown task"),
+    ({"num_envs": 0}, "num_envs"),
+    ({"idle_action": "wild"}, "idle_action"),
+])
+def test_bad_config_is_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        SimSession(SimConfig(**kw))
+
+
+def test_shipped_sim_yaml_is_valid(repo_root):
+    cfg = load_params(SimConfig, repo_root / "config" / "sim.yaml", "dpa_sim")
+    cfg.validate()
+    assert cfg.tasks == ["vanilla", "bigleg"] and cfg.flip.terminate_on_flip is False

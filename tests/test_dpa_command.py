@@ -1,0 +1,43 @@
+"""The `dpa` command as a user runs it."""
+
+import os
+import subprocess
+
+from dpa_bringup.node_process import isolated_env
+from dpa_msgs_py import contract
+from dpa_msgs_py.batch_codec import decode_step
+
+
+def dpa(*args, env=None, timeout=120):
+    return subprocess.run(["dpa", *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_help_lists_the_subcommands():
+    out = dpa("--help")
+    assert out.returncode == 0
+    for command in ("run", "sim", "task", "bench"):
+        assert command in out.stdout
+
+
+def test_dpa_task_switches_a_running_sim(start_node, client, domain_id):
+    start_node("dpa_sim.sim_node", {"num_envs": 2})
+    steps = client.collect(contract.STEP, decode_step)
+    client.wait_for(lambda: steps, 20, "the sim")
+    out = dpa("task", "bigleg", env=isolated_env(domain_id))
+    assert out.returncode == 0 and "vanilla -> bigleg" in out.stdout
+    client.wait_for(lambda: steps[-1].task == "bigleg", 20, "bigleg batches")
+
+
+def test_dpa_task_without_a_sim_says_so(domain_id):
+    out = dpa("task", "bigleg", "--timeout", "1", env=isolated_env(domain_id))
+    assert out.returncode == 1 and "not available" in out.stderr
+    bad = dpa("task", "Big Leg", env=isolated_env(domain_id))
+    assert bad.returncode == 2 and "not valid" in bad.stderr
+
+
+def test_dpa_run_switches_once_and_reports(tmp_path):
+    out = dpa("run", timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "switched vanilla -> bigleg" in out.stdout
+    assert "task sequence seen on /dpa/task: ['vanilla', 'bigleg']" in out.stdout
+    assert "sim_node stopped (exit code 0)" in out.stdout
