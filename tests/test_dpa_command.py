@@ -41,3 +41,17 @@ def test_dpa_run_switches_once_and_reports(tmp_path):
     assert "switched vanilla -> bigleg" in out.stdout
     assert "task sequence seen on /dpa/task: ['vanilla', 'bigleg']" in out.stdout
     assert "sim_node stopped (exit code 0)" in out.stdout
+
+
+def test_dpa_sim_passes_ros_args_to_the_node(client, domain_id):
+    import signal
+
+    steps = client.collect(contract.STEP, decode_step)
+    proc = subprocess.Popen(["dpa", "sim", "--ros-args", "-p", "num_envs:=3"], env=isolated_env(domain_id),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        client.wait_for(lambda: steps, 30, "a batch from `dpa sim`")
+        assert steps[-1].num_envs == 3
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10) == 0

@@ -20,10 +20,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return run_demo(DemoConfig(seed=args.seed))
 
 
-def _cmd_sim(args: argparse.Namespace) -> int:
+def _run_sim_node(ros_args: list[str]) -> int:
     from dpa_sim.sim_node import main as sim_main
 
-    return sim_main(["sim_node", *args.ros_args])
+    return sim_main(["sim_node", *ros_args])
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    return _run_sim_node(args.ros_args)
 
 
 def _domain_from_env() -> int | None:
@@ -91,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["sim"] and argv[1:2] != ["-h"] and argv[1:2] != ["--help"]:
+        # argparse cannot pass on `--ros-args -p ...` untouched; they all belong to the node
+        return _run_sim_node(argv[1:])
     args = build_parser().parse_args(argv)
     return int(args.func(args) or 0)
 

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
+from dpa_msgs_py.lockstep import LockstepEndpoint, spin
 from dpa_msgs_py.params import declare_parameters, option
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
 
@@ -40,8 +41,8 @@ class LockstepDriver(Node):
         super().__init__("lockstep_driver", **node_kwargs)
         self.config = declare_parameters(self, DriverConfig)
         self._rng = np.random.default_rng(self.config.seed)
-        self._pub = self.create_publisher(contract.ACTION.msg_type, contract.ACTION.name, contract.ACTION.qos)
-        self.create_subscription(contract.STEP.msg_type, contract.STEP.name, self._on_step, contract.STEP.qos)
+        self.lockstep = LockstepEndpoint("lockstep_driver_io", contract.STEP, contract.ACTION, self._on_step, self.context)
+        self._pub = self.lockstep.publisher
         self.answered = 0
         self.env_steps = 0
         self._t0: float | None = None
@@ -77,16 +78,14 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = LockstepDriver()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
+        spin(node, node.lockstep, until=lambda: node.done)
         if node.result:
             print(json.dumps(node.result), flush=True)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
+            node.lockstep.destroy()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -12,6 +12,7 @@ the sim free-runs on a timer with its idle action and ignores /dpa/action.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 
 import rclpy
@@ -22,6 +23,7 @@ from std_msgs.msg import String
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_action, encode_step
 from dpa_msgs_py.event_codec import encode_events, episode_event
+from dpa_msgs_py.lockstep import LockstepEndpoint, spin
 from dpa_msgs_py.params import ConfigError, declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_sim.config import SimConfig
@@ -29,18 +31,24 @@ from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
 
 
 class SimNode(Node):
+    """Services, parameters, task/episode/diagnostics topics. The step/action traffic runs on
+    `self.lockstep`, a lean node of its own (see dpa_msgs_py.lockstep); `_lock` guards the
+    session between the two threads that spin them."""
+
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.SIM_NODE_NAME, **node_kwargs)
         self.session = SimSession(declare_parameters(self, SimConfig))
         cfg = self.session.config
-        self._pub_step = self._publisher(contract.STEP)
+        self._lock = threading.Lock()
+        self.lockstep = LockstepEndpoint(
+            f"{contract.SIM_NODE_NAME}_lockstep", contract.ACTION, contract.STEP, self._on_action, self.context
+        )
+        self._pub_step = self.lockstep.publisher
         self._pub_task = self._publisher(contract.TASK)
         self._pub_episode = self._publisher(contract.EPISODE)
         self._pub_diag = self._publisher(contract.DIAGNOSTICS)
         if cfg.autostep_hz > 0:
             self.create_timer(1.0 / cfg.autostep_hz, self._on_autostep)
-        else:
-            self.create_subscription(contract.ACTION.msg_type, contract.ACTION.name, self._on_action, contract.ACTION.qos)
         for task in cfg.tasks:
             self.create_service(contract.SERVICE_TYPE, contract.set_task_service(task), self._set_task_handler(task))
         self.create_service(contract.SERVICE_TYPE, contract.SIM_RESET_SERVICE, self._on_reset)
@@ -67,6 +75,10 @@ class SimNode(Node):
         self._pub_step.publish(encode_step(out.batch))
 
     def _publish_diagnostics(self) -> None:
+        with self._lock:
+            self._publish_diagnostics_locked()
+
+    def _publish_diagnostics_locked(self) -> None:
         now, steps = time.monotonic(), self.session.env_steps
         rate = (steps - self._rate_mark[1]) / max(now - self._rate_mark[0], 1e-9)
         self._rate_mark = (now, steps)
@@ -90,6 +102,13 @@ class SimNode(Node):
 
     def _on_action(self, msg) -> None:
         session = self.session
+        if session.config.autostep_hz > 0:
+            return  # free-running: the timer steps with the idle action
+        with self._lock:
+            self._apply_action(msg)
+
+    def _apply_action(self, msg) -> None:
+        session = self.session
         try:
             action = decode_action(msg, session.config.num_envs, session.core.act_dim)
         except MalformedRecord as err:
@@ -107,25 +126,32 @@ class SimNode(Node):
         self._publish(out)
 
     def _on_autostep(self) -> None:
-        self._publish(self.session.step(self.session.idle_actions()))
+        with self._lock:
+            self._publish(self.session.step(self.session.idle_actions()))
 
     def _set_task_handler(self, task: str):
         def handle(request, response):
-            out, response.message = self.session.set_task(task)
+            with self._lock:
+                out, response.message = self.session.set_task(task)
+                if out is not None:
+                    self._publish(out)
             response.success = True
-            if out is not None:
-                self._publish(out)
             self.get_logger().info(response.message)
             return response
 
         return handle
 
     def _on_reset(self, request, response):
-        out, response.message = self.session.reset()
+        with self._lock:
+            out, response.message = self.session.reset()
+            self._publish(out)
         response.success = True
-        self._publish(out)
         self.get_logger().info(response.message)
         return response
+
+    def destroy_node(self) -> None:
+        self.lockstep.destroy()
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
@@ -133,7 +159,7 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = SimNode()
-        rclpy.spin(node)
+        spin(node, node.lockstep)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ConfigError, ValueError) as err:

@@ -1,0 +1,44 @@
+import subprocess
+import sys
+
+import pytest
+
+from dpa_bringup.cli import build_parser, main
+from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, isolated_env, pick_domain_id, ros_args
+
+
+def test_ros_args_format_every_kind_of_value():
+    args = ros_args({"n": 4, "hz": 2.5, "on": True, "tasks": ["a", "b"], "name": "x"}, params_file="p.yaml")
+    assert args == ["--ros-args", "--params-file", "p.yaml", "-p", "n:=4", "-p", "hz:=2.5", "-p", "on:=true",
+                    "-p", "tasks:=['a','b']", "-p", "name:=x"]
+
+
+def test_domains_are_valid_and_isolated():
+    assert all(pick_domain_id(salt) in DOMAIN_ID_RANGE for salt in range(300))
+    env = isolated_env(17, base={"PATH": "/bin", "ROS_DOMAIN_ID": "0"})
+    assert env["ROS_DOMAIN_ID"] == "17" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["PATH"] == "/bin"
+
+
+def test_node_process_logs_and_reports_its_exit(tmp_path):
+    proc = NodeProcess("dpa_sim.sim_node", 33, ["--ros-args", "-p", "num_envs:=0"], tmp_path, "bad_sim")
+    assert proc.proc.wait(60) == 1
+    assert proc.stop() == 1
+    assert "num_envs must be >= 1" in proc.log_tail()
+
+
+def test_cli_parses_its_subcommands():
+    parser = build_parser()
+    assert parser.parse_args(["task", "bigleg"]).name == "bigleg"
+    assert parser.parse_args(["sim"]).ros_args == []
+    with pytest.raises(SystemExit):
+        parser.parse_args(["fly"])
+    assert main(["bench", "nope"]) == 2
+
+
+def test_ros2_run_entry_point_of_dpa(repo_root):
+    """`ros2 run dpa_bringup dpa` runs install/dpa_bringup/lib/dpa_bringup/dpa."""
+    script = repo_root / "install" / "dpa_bringup" / "lib" / "dpa_bringup" / "dpa"
+    assert script.exists(), "build the workspace first (make build)"
+    out = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "task" in out.stdout

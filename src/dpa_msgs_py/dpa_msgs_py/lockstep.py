@@ -1,0 +1,65 @@
+"""The lockstep hot path: one subscription and one publisher on a lean node of their own.
+
+rclpy's executor rebuilds its wait set from every entity of its nodes on each wake-up, and
+an ordinary node brings six parameter services, its own services and timers. Measured here,
+that bookkeeping cost more than the physics of a 16-env batch. So the sim and the learner
+each put the step/action traffic on a LockstepEndpoint, spun alone in the main thread, and
+everything else (services, parameters, timers) on their main node, spun in a side thread.
+Callbacks of the two threads that touch shared state must hold the owner's lock.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from dpa_msgs_py.contract import Topic
+
+
+class LockstepEndpoint:
+    def __init__(
+        self,
+        name: str,
+        inbound: Topic,
+        outbound: Topic,
+        on_message: Callable[[Any], None],
+        context: Context | None = None,
+    ) -> None:
+        self.node = Node(name, context=context, start_parameter_services=False)
+        self.publisher = self.node.create_publisher(outbound.msg_type, outbound.name, outbound.qos)
+        self.node.create_subscription(inbound.msg_type, inbound.name, on_message, inbound.qos)
+        self.executor = SingleThreadedExecutor(context=self.node.context)
+        self.executor.add_node(self.node)
+
+    def destroy(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | None = None) -> None:
+    """Spin `main` in a side thread and the endpoint in this one, until shutdown (or `until()`)."""
+    side = SingleThreadedExecutor(context=main.context)
+    side.add_node(main)
+
+    def spin_side() -> None:
+        try:
+            side.spin()
+        except ExternalShutdownException:
+            pass
+
+    thread = threading.Thread(target=spin_side, name=f"{main.get_name()}-side", daemon=True)
+    thread.start()
+    try:
+        if until is None:
+            endpoint.executor.spin()
+        else:
+            while main.context.ok() and not until():
+                endpoint.executor.spin_once(timeout_sec=0.1)
+    finally:
+        side.shutdown(timeout_sec=1.0)
+        thread.join(timeout=2.0)
