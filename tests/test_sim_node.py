@@ -100,11 +100,12 @@ def test_task_service_switches_body_and_latched_task_topic(start_node, client):
 
 def test_free_running_publishes_episodes_and_follows_the_schedule(start_node, client):
     start_node(SIM, {"num_envs": 2, "autostep_hz": 200.0, "idle_action": "random",
-                     "max_episode_steps": 5, "switch_every": 30})
+                     "max_episode_steps": 5, "switch_every": 100})
     tasks = client.collect(contract.TASK, lambda m: m.data)
     episodes = client.collect(contract.EPISODE, lambda m: [episode_from_event(e) for e in decode_events(m)])
     client.wait_for(lambda: len(tasks) >= 3, WAIT, "two scheduled switches")
-    assert tasks[:3] == ["vanilla", "bigleg", "vanilla"]
+    seen = list(tasks)  # the first is the latched current task, then every switch
+    assert set(seen) == {"vanilla", "bigleg"} and all(a != b for a, b in zip(seen, seen[1:]))
     finished = [e for group in list(episodes) for e in group]
     assert any(e.length == 5 and not e.terminated for e in finished)
     assert {e.task for e in finished} >= {"vanilla", "bigleg"}
