@@ -13,6 +13,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
   <exec_depend>dpa_sim</exec_depend>
+  <exec_depend>dpa_learner</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -3,6 +3,7 @@
     dpa run                  the main job on its embedded default
     dpa sim [--ros-args ..]  sim_node (same as `ros2 run dpa_sim sim_node`)
     dpa task NAME            switch the sim's task (calls /dpa_sim/set_task/NAME)
+    dpa train [flags]        a continual-learning run (in-process for now)
     dpa bench [NAME ...]     benchmarks; one JSON line each
 """
 
@@ -54,6 +55,25 @@ def _cmd_task(args: argparse.Namespace) -> int:
     return 0 if reply.success else 1
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process
+    from dpa_msgs_py.params import ConfigError
+
+    if args.ros:
+        print("dpa train: --ros is not there yet; run without it (in-process)", file=sys.stderr)
+        return 2
+    try:
+        sim_cfg, learner_cfg = load_run_config(args.config, TrainOverrides(
+            seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every,
+            anchor_lambda=args.anchor_lambda, anchor_tau=args.anchor_tau))
+    except (ConfigError, ValueError) as err:
+        print(f"dpa train: {err}", file=sys.stderr)
+        return 2
+    return train_in_process(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
+
+
 BENCHES = ("sim",)
 
 
@@ -86,6 +106,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("name")
     p.add_argument("--timeout", type=float, default=10.0)
     p.set_defaults(func=_cmd_task)
+
+    p = sub.add_parser("train", help="a continual-learning run from a config; writes DIR/metrics.jsonl")
+    p.add_argument("--config", default=None, help="ROS parameter file with dpa_learner (and dpa_sim) sections")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--total-steps", type=int, default=None)
+    p.add_argument("--switch-every", type=int, default=None, help="env-steps between task switches (0: never)")
+    p.add_argument("--anchor-lambda", type=float, default=None)
+    p.add_argument("--anchor-tau", type=float, default=None, help="good-policy threshold for every task")
+    p.add_argument("--out", default="runs/train", help="output folder")
+    p.add_argument("--ros", action="store_true", help="through sim_node + learner_node (not there yet)")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}); one JSON line each")
     p.add_argument("names", nargs="*", metavar="NAME")

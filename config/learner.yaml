@@ -1,0 +1,42 @@
+# Continual-learning run: the learner's parameters, and the sim's for `dpa train`.
+# Used by `dpa train --config config/learner.yaml` and as a ROS parameter file.
+dpa_learner:
+  ros__parameters:
+    total_env_steps: 20000000
+    ppo:
+      seed: 0
+      num_steps: 128          # x 16 envs = 2048 per update, as in Kaplanis et al.
+      gamma: 0.99
+      gae_lambda: 0.95
+      learning_rate: 0.0003
+      anneal_lr: false
+      update_epochs: 10
+      num_minibatches: 32     # minibatches of 64
+      norm_adv: true
+      clip_coef: 0.2
+      clip_value_loss: true
+      ent_coef: 0.0
+      vf_coef: 0.5
+      max_grad_norm: 0.5
+      hidden_size: 64
+      hidden_layers: 2
+      init_log_std: 0.0
+      obs_clip: 10.0
+    anchor:
+      lam: 1.0
+      schedule: constant
+      horizon: 1000000
+      half_life: 250000.0
+      combine: last
+      tasks: [vanilla, bigleg]
+      tau: [1000.0, 1000.0]
+      good_window: 10
+      store_dir: anchors
+      max_per_task: 5
+dpa_sim:
+  ros__parameters:
+    num_envs: 16
+    tasks: [vanilla, bigleg]
+    initial_task: vanilla
+    seed: 0
+    switch_every: 1000000

@@ -1,0 +1,100 @@
+"""`dpa train`: a continual-learning run from a config, in-process (or through ROS, later).
+
+The sim (SimSession) and the learner (ContinualLearner) are the very cores the nodes run;
+in-process they are simply called in turn. One JSON object per PPO update goes to
+DIR/metrics.jsonl; a progress line goes to stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from dpa_learner.config import LearnerConfig
+from dpa_learner.continual_learner import ContinualLearner
+from dpa_msgs_py.params import from_flat, load_params, to_flat
+from dpa_sim.config import SimConfig
+from dpa_sim.sim_session import SimSession
+
+
+@dataclass
+class TrainOverrides:
+    """The command line's overrides of the config file (None: keep the file's value)."""
+
+    seed: int | None = None
+    total_steps: int | None = None
+    switch_every: int | None = None
+    anchor_lambda: float | None = None
+    anchor_tau: float | None = None
+
+
+def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConfig, LearnerConfig]:
+    sim = load_params(SimConfig, path, "dpa_sim")
+    learner = load_params(LearnerConfig, path, "dpa_learner")
+    sim_over: dict = {}
+    learner_over: dict = {}
+    if o.seed is not None:
+        sim_over["seed"] = o.seed
+        learner_over["ppo.seed"] = o.seed
+    if o.total_steps is not None:
+        learner_over["total_env_steps"] = o.total_steps
+    if o.switch_every is not None:
+        sim_over["switch_every"] = o.switch_every
+    if o.anchor_lambda is not None:
+        learner_over["anchor.lam"] = o.anchor_lambda
+    if o.anchor_tau is not None:
+        learner_over["anchor.tau"] = [o.anchor_tau] * len(learner.anchor.tasks)
+    sim = from_flat(SimConfig, sim_over, base=sim)
+    learner = from_flat(LearnerConfig, learner_over, base=learner)
+    sim.validate()
+    learner.validate()
+    return sim, learner
+
+
+class MetricsWriter:
+    """metrics.jsonl, one line per update, flushed at once (a killed run keeps every line)."""
+
+    def __init__(self, path: Path, total_steps: int, progress: bool = True) -> None:
+        self._file = open(path, "a", encoding="utf-8")
+        self.total_steps = total_steps
+        self.progress = progress
+        self.rows = 0
+
+    def __call__(self, row: dict) -> None:
+        self._file.write(json.dumps(row) + "\n")
+        self._file.flush()
+        self.rows += 1
+        if self.progress:
+            frac = row["env_steps"] / self.total_steps
+            bar = "#" * int(30 * frac)
+            ret = row["episode_return_mean"]
+            ret_text = f"{ret:8.1f}" if ret is not None else "     n/a"
+            print(f"\r[{bar:<30}] {row['env_steps']:>9}/{self.total_steps} {row['task']:>8} "
+                  f"return {ret_text} lambda {row['lambda']:.2f} kl {row['kl_anchor']:.4f} "
+                  f"{row['env_steps_per_s']:7.0f} steps/s", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        self._file.close()
+        if self.progress:
+            print(file=sys.stderr)
+
+
+def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True) -> int:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps({"dpa_sim": to_flat(sim_cfg), "dpa_learner": to_flat(learner_cfg)}, indent=2))
+    writer = MetricsWriter(out / "metrics.jsonl", learner_cfg.total_env_steps, progress)
+    session = SimSession(sim_cfg)
+    learner = ContinualLearner(learner_cfg, sim_cfg.num_envs, out / learner_cfg.anchor.store_dir, on_metrics=writer)
+    batch = session.current.batch
+    t0 = time.monotonic()
+    try:
+        while not learner.done:
+            batch = session.step(learner.on_batch(batch)).batch
+    finally:
+        writer.close()
+    print(f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates in {time.monotonic() - t0:.0f} s; "
+          f"metrics in {out / 'metrics.jsonl'}, anchors in {learner.store.folder}")
+    return 0

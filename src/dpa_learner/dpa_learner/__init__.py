@@ -1,0 +1,14 @@
+"""DPA learner: PPO whose loss adds lambda(t) * KL(pi_anchor || pi_theta), ROS-free core.
+
+Modules, in the order a newcomer might read them:
+
+* config           the learner's typed configuration (PPOConfig, AnchorConfig, LearnerConfig)
+* obs_normalizer   running mean / variance of observations
+* policy           the actor-critic (Gaussian actor, value critic) on raw observations
+* rollout_buffer   T steps x N envs of transitions, and GAE
+* snapshot         a frozen policy (weights + normaliser) and the anchor KL
+* anchor_schedule  lambda(t) after a task switch
+* ppo              the PPO update with the anchor penalty
+* good_policy      when a policy is good enough on a task to become an anchor
+* anchor_store     anchors kept on disk across restarts
+"""

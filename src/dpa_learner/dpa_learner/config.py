@@ -1,0 +1,95 @@
+"""The learner's typed configuration (the `dpa_learner` section of a ROS parameter file).
+
+Nested dataclasses become dotted parameter names: `ppo.learning_rate`, `anchor.tau`, ...
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dpa_msgs_py.params import option
+
+ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step")
+ANCHOR_COMBINES = ("last", "sum")
+
+
+@dataclass
+class PPOConfig:
+    """PPO's hyperparameters; the defaults follow CleanRL's ppo_continuous_action.py."""
+
+    seed: int = option(0, "seeds the network's initial weights and the minibatch shuffles")
+    num_steps: int = option(128, "rollout length per env before each update (16 envs x 128 = 2048)")
+    gamma: float = option(0.99, "discount factor")
+    gae_lambda: float = option(0.95, "GAE's lambda (bias / variance trade-off of the advantages)")
+    learning_rate: float = option(3e-4, "Adam's learning rate")
+    anneal_lr: bool = option(False, "decay the learning rate linearly to 0 over the run")
+    update_epochs: int = option(10, "passes over the rollout per update")
+    num_minibatches: int = option(32, "minibatches per pass over the rollout")
+    norm_adv: bool = option(True, "normalise the advantages within each minibatch")
+    clip_coef: float = option(0.2, "PPO's ratio clipping range")
+    clip_value_loss: bool = option(True, "clip the value change per update like the ratio")
+    ent_coef: float = option(0.0, "entropy bonus coefficient c_e")
+    vf_coef: float = option(0.5, "value loss coefficient c_v")
+    max_grad_norm: float = option(0.5, "global gradient-norm clipping")
+    hidden_size: int = option(64, "units per hidden layer of the actor and of the critic")
+    hidden_layers: int = option(2, "hidden layers of the actor and of the critic (tanh)")
+    init_log_std: float = option(0.0, "initial log standard deviation of the actions")
+    obs_clip: float = option(10.0, "normalised observations are clipped to +- this")
+
+    def validate(self) -> None:
+        if self.num_steps < 1 or self.update_epochs < 1 or self.num_minibatches < 1:
+            raise ValueError("num_steps, update_epochs and num_minibatches must be >= 1")
+        if self.hidden_size < 1 or self.hidden_layers < 1:
+            raise ValueError("hidden_size and hidden_layers must be >= 1")
+        if not 0.0 <= self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
+            raise ValueError("gamma and gae_lambda must be in [0, 1]")
+        if self.learning_rate <= 0 or self.clip_coef <= 0 or self.max_grad_norm <= 0 or self.obs_clip <= 0:
+            raise ValueError("learning_rate, clip_coef, max_grad_norm and obs_clip must be > 0")
+
+
+@dataclass
+class AnchorConfig:
+    """The DPA penalty lambda(t) * KL(pi_anchor || pi_theta) and where anchors come from."""
+
+    lam: float = option(1.0, "lambda0: the penalty's weight right after a task switch")
+    schedule: str = option("constant", f"lambda(t) after a switch: one of {', '.join(ANCHOR_SCHEDULES)}")
+    horizon: int = option(1_000_000, "env-steps: 'linear' reaches 0 here, 'step' drops to 0 here")
+    half_life: float = option(250_000.0, "env-steps for 'exponential' to halve lambda")
+    combine: str = option("last", "'last': penalise the newest anchor only; 'sum': all anchors summed")
+    tasks: list[str] = option(["vanilla", "bigleg"], "tasks with a good-policy threshold (parallel to tau)")
+    tau: list[float] = option([1000.0, 1000.0], "threshold tau_i on the mean episode return, one per task")
+    good_window: int = option(10, "K: the mean return is taken over the last K episodes of a task")
+    store_dir: str = option("anchors", "folder of the persistent anchor store")
+    max_per_task: int = option(5, "anchors kept per task (the worst score is dropped)")
+
+    def validate(self) -> None:
+        if self.lam < 0:
+            raise ValueError(f"lam must be >= 0, got {self.lam}")
+        if self.schedule not in ANCHOR_SCHEDULES:
+            raise ValueError(f"schedule must be one of {ANCHOR_SCHEDULES}, got {self.schedule!r}")
+        if self.combine not in ANCHOR_COMBINES:
+            raise ValueError(f"combine must be one of {ANCHOR_COMBINES}, got {self.combine!r}")
+        if len(self.tasks) != len(self.tau):
+            raise ValueError(f"tasks ({len(self.tasks)}) and tau ({len(self.tau)}) must have the same length")
+        if len(set(self.tasks)) != len(self.tasks):
+            raise ValueError(f"tasks must not repeat, got {self.tasks}")
+        if self.horizon < 1 or self.half_life <= 0:
+            raise ValueError("horizon must be >= 1 and half_life > 0")
+        if self.good_window < 1 or self.max_per_task < 1:
+            raise ValueError("good_window and max_per_task must be >= 1")
+
+    def thresholds(self) -> dict[str, float]:
+        return dict(zip(self.tasks, self.tau))
+
+
+@dataclass
+class LearnerConfig:
+    total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
+    ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
+    anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
+
+    def validate(self) -> None:
+        if self.total_env_steps < 1:
+            raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
+        self.ppo.validate()
+        self.anchor.validate()

@@ -1,0 +1,183 @@
+"""The continual learner without ROS: step batches in, action batches out.
+
+`on_batch` is all a driver calls, in-process (`dpa train`) or from learner_node over DDS,
+so both see the same sequence of batches and, with the same seed, give the same numbers.
+
+One PPO update per `ppo.num_steps` batches. On the way it
+* keeps per-env episode returns and feeds finished episodes to IsGoodPolicy;
+* after each update, saves the policy as an anchor candidate of the current task when it
+  is good (the store keeps the best few per task);
+* on a task change (the batch's ground-truth task: the oracle setting), takes the best
+  candidate of the task it leaves as the anchor (or all tasks' best with combine = 'sum'),
+  and restarts lambda(t)'s clock.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dpa_learner.anchor_schedule import AnchorSchedule
+from dpa_learner.anchor_store import AnchorStore
+from dpa_learner.config import LearnerConfig
+from dpa_learner.good_policy import IsGoodPolicy
+from dpa_learner.ppo import PPO
+from dpa_learner.rollout_buffer import RolloutBuffer
+from dpa_learner.snapshot import PolicySnapshot
+from dpa_msgs_py.records import StepBatch
+
+OBS_DIM, ACT_DIM = 17, 6
+# Fields of a metrics row that measure the machine, not the learning (left out when comparing runs).
+TIMING_FIELDS = ("env_steps_per_s", "wall_s")
+
+
+@dataclass
+class _Pending:
+    """What the learner did at the last batch, waiting for the batch that answers it."""
+
+    obs: np.ndarray
+    actions: np.ndarray
+    log_probs: np.ndarray
+    values: np.ndarray
+
+
+class ContinualLearner:
+    def __init__(
+        self,
+        config: LearnerConfig,
+        num_envs: int,
+        store_dir: str | Path,
+        on_metrics: Callable[[dict], None] | None = None,
+    ) -> None:
+        config.validate()
+        self.config = config
+        self.num_envs = num_envs
+        torch.manual_seed(config.ppo.seed)
+        self.ppo = PPO(OBS_DIM, ACT_DIM, config.ppo)
+        self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, OBS_DIM, ACT_DIM)
+        self.generator = torch.Generator().manual_seed(config.ppo.seed)
+        self.store = AnchorStore(store_dir, max_per_task=config.anchor.max_per_task)
+        self.good = IsGoodPolicy.from_config(config.anchor)
+        self.schedule = AnchorSchedule.from_config(config.anchor)
+        self.on_metrics = on_metrics or (lambda row: None)
+
+        self.task = ""
+        self.anchors: list[PolicySnapshot] = []
+        self.anchor_ids: list[str] = []
+        self.env_steps = 0
+        self.steps_since_switch = 0
+        self.updates = 0
+        self._pending: _Pending | None = None
+        self._returns = np.zeros(num_envs)
+        self._finished: list[float] = []          # returns of episodes finished in this rollout
+        self._last_obs: np.ndarray | None = None
+        self._t_start = self._t_update = time.monotonic()
+        self._steps_at_update = 0
+
+    @property
+    def done(self) -> bool:
+        return self.env_steps >= self.config.total_env_steps
+
+    # --- the one entry point ---------------------------------------------------------------
+
+    def on_batch(self, batch: StepBatch) -> np.ndarray:
+        """Digest one batch from the sim; return the actions (N, 6) to answer it with."""
+        if batch.num_envs != self.num_envs:
+            raise ValueError(f"batch has {batch.num_envs} envs, the learner was built for {self.num_envs}")
+        if batch.is_reset:
+            self._cut_last_row()
+        elif self._pending is not None:
+            self._record(batch)
+        if self.buffer.full:  # before any switch: this rollout was gathered on the old task
+            self._update(batch.obs)
+        if batch.task != self.task:
+            self._switch_task(batch.task)
+        actions, log_probs, values = self.ppo.policy.act(batch.obs, self.generator)
+        self._pending = _Pending(batch.obs.copy(), actions, log_probs, values)
+        self._last_obs = batch.obs
+        return np.clip(actions, -1.0, 1.0)
+
+    # --- transitions ------------------------------------------------------------------------
+
+    def _value(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return self.ppo.policy.value(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+
+    def _record(self, batch: StepBatch) -> None:
+        p = self._pending
+        final_values = self._value(batch.final_obs) if batch.truncated.any() else np.zeros(self.num_envs)
+        self.buffer.add(p.obs, p.actions, p.log_probs, p.values, batch.reward, batch.terminated,
+                        batch.truncated, final_values)
+        self.env_steps += self.num_envs
+        self.steps_since_switch += self.num_envs
+        self._returns += batch.reward
+        switched = batch.task != self.task  # these episodes were cut by the switch: not whole
+        for i in np.flatnonzero(batch.done):
+            if not switched:
+                self.good.update(self.task, float(self._returns[i]))
+                self._finished.append(float(self._returns[i]))
+            self._returns[i] = 0.0
+        self._pending = None
+
+    def _cut_last_row(self) -> None:
+        """The sim reset every env (service call): the last stored step's episodes were cut."""
+        self._pending = None  # its action was never applied
+        self._returns[:] = 0.0
+        if self.buffer.step > 0 and self._last_obs is not None:
+            t = self.buffer.step - 1
+            ended = self.buffer.terminated[t] | self.buffer.truncated[t]
+            values = torch.as_tensor(self._value(self._last_obs))
+            self.buffer.final_values[t] = torch.where(ended, self.buffer.final_values[t], values)
+            self.buffer.truncated[t] |= ~self.buffer.terminated[t]
+
+    # --- tasks and anchors ------------------------------------------------------------------
+
+    def _switch_task(self, new_task: str) -> None:
+        previous, self.task = self.task, new_task
+        self.steps_since_switch = 0
+        if not previous:
+            return
+        if self.config.anchor.combine == "sum":
+            entries = [self.store.best(t) for t in {e.task for e in self.store.list()} if t != new_task]
+        else:
+            entries = [self.store.best(previous)]
+        pinned = self.store.pinned
+        if pinned is not None:
+            entries = [pinned]
+        entries = [e for e in entries if e is not None]
+        self.anchors = [self.store.get(e.id) for e in entries]
+        self.anchor_ids = [e.id for e in entries]
+
+    def _update(self, next_obs: np.ndarray) -> None:
+        self.buffer.compute_advantages(self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda)
+        self.ppo.set_progress(self.env_steps / self.config.total_env_steps)
+        lam = self.schedule(self.steps_since_switch) if self.anchors else 0.0
+        stats = self.ppo.update(self.buffer, self.anchors, lam)
+        self.buffer.clear()
+        self.updates += 1
+        saved = ""
+        if self.good.is_good(self.task):
+            entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, self.good.mean_return(self.task))
+            saved = entry.id if entry is not None else ""
+        now = time.monotonic()
+        row = {
+            "update": self.updates,
+            "env_steps": self.env_steps,
+            "task": self.task,
+            "episode_return_mean": float(np.mean(self._finished)) if self._finished else None,
+            "episodes": len(self._finished),
+            "good_return_mean": self.good.mean_return(self.task),
+            "anchors": ",".join(self.anchor_ids),
+            "saved_anchor": saved,
+            **stats,
+            "env_steps_per_s": (self.env_steps - self._steps_at_update) / max(now - self._t_update, 1e-9),
+            "wall_s": now - self._t_start,
+        }
+        self._finished = []
+        self._t_update, self._steps_at_update = now, self.env_steps
+        self.on_metrics(row)

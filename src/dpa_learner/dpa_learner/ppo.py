@@ -1,0 +1,140 @@
+"""PPO (clipped surrogate) with the DPA anchor penalty.
+
+The loss of each minibatch is
+
+    -L_CLIP + c_v * L_V - c_e * H + lam * sum over anchors of KL(pi_anchor(.|s) || pi_theta(.|s))
+
+The anchors the caller passes are all penalised: with `anchor.combine = "last"` the caller
+passes only the newest anchor, with "sum" all of them. With lam = 0 this is plain PPO.
+
+The observation normaliser is fixed during a rollout and its update and takes in the
+rollout's observations at the end of `update`, so the log-probs and values stored at acting
+time are exactly what the update recomputes before its first gradient step.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from dpa_learner.config import PPOConfig
+from dpa_learner.policy import ActorCritic
+from dpa_learner.rollout_buffer import RolloutBuffer
+from dpa_learner.snapshot import PolicySnapshot, kl_anchor_to_policy
+
+
+class PPO:
+    def __init__(self, obs_dim: int, act_dim: int, config: PPOConfig) -> None:
+        config.validate()
+        self.config = config
+        self.policy = ActorCritic(
+            obs_dim, act_dim, [config.hidden_size] * config.hidden_layers,
+            init_log_std=config.init_log_std, obs_clip=config.obs_clip, seed=config.seed,
+        )
+        # eps 1e-5 as in CleanRL (PyTorch's default is 1e-8).
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5)
+        # Its own generator: the shuffles depend on the seed only.
+        self.shuffle_generator = torch.Generator().manual_seed(config.seed)
+
+    def set_progress(self, fraction: float) -> None:
+        """With `anneal_lr`, lr = (1 - fraction) * learning_rate; fraction = share of the run done."""
+        if self.config.anneal_lr:
+            fraction = min(max(fraction, 0.0), 1.0)
+            self.optimizer.param_groups[0]["lr"] = (1.0 - fraction) * self.config.learning_rate
+
+    def snapshot(self) -> PolicySnapshot:
+        return PolicySnapshot(self.policy)
+
+    def update(self, buffer: RolloutBuffer, anchors: list[PolicySnapshot], lam: float) -> dict[str, float]:
+        """`update_epochs` passes of minibatch gradient steps over a full rollout with advantages."""
+        if lam < 0:
+            raise ValueError(f"lam must be >= 0, got {lam}")
+        cfg = self.config
+        data = buffer.transitions()
+        n = len(data)
+        if n < 2 * cfg.num_minibatches:  # a minibatch of one has no advantage std
+            raise ValueError(f"{n} transitions are too few for {cfg.num_minibatches} minibatches")
+
+        # The anchors are frozen: their distributions over the rollout are computed once.
+        anchor_dists = [anchor.distribution(data.obs) for anchor in anchors]
+        anchor_means = [d.mean for d in anchor_dists]
+        anchor_stds = [d.stddev for d in anchor_dists]
+        kl_anchor_before = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+
+        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl_anchor": 0.0,
+                "approx_kl": 0.0, "clip_fraction": 0.0}
+        num_minibatches = 0
+        for _epoch in range(cfg.update_epochs):
+            order = torch.randperm(n, generator=self.shuffle_generator)
+            # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
+            for idx in order.tensor_split(cfg.num_minibatches):
+                log_prob, entropy, value, mean, std = self.policy.evaluate(data.obs[idx], data.actions[idx])
+                log_ratio = log_prob - data.log_probs[idx]
+                ratio = log_ratio.exp()
+                with torch.no_grad():
+                    # The low-variance estimator of KL(old || new) (Schulman's "k3").
+                    approx_kl = ((ratio - 1) - log_ratio).mean()
+                    clip_fraction = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean()
+
+                advantages = data.advantages[idx]
+                if cfg.norm_adv:
+                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+
+                # Clipped surrogate: the pessimistic one of the two objectives.
+                policy_loss = torch.max(
+                    -advantages * ratio,
+                    -advantages * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
+                ).mean()
+
+                returns, old_values = data.returns[idx], data.values[idx]
+                if cfg.clip_value_loss:
+                    value_clipped = old_values + (value - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
+                    value_loss = 0.5 * torch.max((value - returns).square(), (value_clipped - returns).square()).mean()
+                else:
+                    value_loss = 0.5 * (value - returns).square().mean()
+
+                entropy_mean = entropy.mean()
+                kl_anchor = sum(
+                    (kl_anchor_to_policy(m[idx], s[idx], mean, std) for m, s in zip(anchor_means, anchor_stds)),
+                    start=torch.zeros(()),
+                )
+
+                loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy_mean + lam * kl_anchor
+
+                self.optimizer.zero_grad()
+                loss.backward()
+                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                self.optimizer.step()
+
+                for name, term in (("policy_loss", policy_loss), ("value_loss", value_loss),
+                                   ("entropy", entropy_mean), ("kl_anchor", kl_anchor),
+                                   ("approx_kl", approx_kl), ("clip_fraction", clip_fraction)):
+                    sums[name] += term.item()
+                num_minibatches += 1
+
+        kl_anchor_after = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+        # Only now does the normaliser see this rollout (see the module docstring).
+        self.policy.obs_normalizer.update(data.obs)
+
+        # Every loss term is the mean over all minibatches of all epochs; in particular
+        # kl_anchor is the (anchor-summed) penalty the optimiser saw, averaged over minibatches.
+        stats = {name: total / num_minibatches for name, total in sums.items()}
+        return stats | {
+            "kl_anchor_before": kl_anchor_before,  # on the whole rollout, before the first step
+            "kl_anchor_after": kl_anchor_after,    # on the whole rollout, after the last step
+            "lambda": float(lam),
+            "num_anchors": float(len(anchors)),
+            "learning_rate": float(self.optimizer.param_groups[0]["lr"]),
+            "explained_variance": _explained_variance(data.values, data.returns),
+        }
+
+    @torch.no_grad()
+    def _kl_to_anchors(self, obs: torch.Tensor, anchor_means: list[torch.Tensor], anchor_stds: list[torch.Tensor]) -> float:
+        dist = self.policy.distribution(obs)
+        return float(sum(kl_anchor_to_policy(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds)))
+
+
+def _explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
+    """1 - Var(returns - values) / Var(returns): 1 is a perfect critic, <= 0 a useless one."""
+    var_returns = returns.var()
+    return float("nan") if var_returns == 0 else float(1 - (returns - values).var() / var_returns)

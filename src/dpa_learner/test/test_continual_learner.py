@@ -1,0 +1,70 @@
+"""The continual learner on the real sim core, in lockstep as the nodes run it."""
+
+import numpy as np
+import pytest
+
+from dpa_learner.config import AnchorConfig, LearnerConfig, PPOConfig
+from dpa_learner.continual_learner import TIMING_FIELDS, ContinualLearner
+from dpa_sim.config import SimConfig
+from dpa_sim.sim_session import SimSession
+
+
+def config(total=1536, lam=1.0, tau=-1e9) -> LearnerConfig:
+    return LearnerConfig(
+        total_env_steps=total,
+        ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
+        anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2),
+    )
+
+
+def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None):
+    rows = []
+    sim = SimSession(SimConfig(num_envs=4, seed=seed, max_episode_steps=50, switch_every=768))
+    learner = ContinualLearner(config(lam=lam, tau=tau), 4, tmp_path / name, on_metrics=rows.append)
+    batch, k = sim.current.batch, 0
+    while not learner.done:
+        actions = learner.on_batch(batch)
+        k += 1
+        batch = sim.reset()[0].batch if k == reset_at else sim.step(actions).batch
+    return rows, learner
+
+
+def strip(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
+
+
+def test_same_seed_same_metrics_other_seed_other_metrics(tmp_path):
+    a, _ = run(tmp_path, "a")
+    b, _ = run(tmp_path, "b")
+    c, _ = run(tmp_path, "c", seed=1)
+    assert strip(a) == strip(b)
+    assert strip(a) != strip(c)
+
+
+def test_anchor_of_the_previous_task_penalises_after_the_switch(tmp_path):
+    rows, learner = run(tmp_path, "dpa")
+    assert [r["task"] for r in rows] == ["vanilla"] * 3 + ["bigleg"] * 3
+    before, after = rows[:3], rows[3:]
+    assert all(r["lambda"] == 0.0 and r["anchors"] == "" for r in before)  # nothing to anchor to yet
+    assert any(r["saved_anchor"] for r in before)                          # good (tau very low): saved
+    assert all(r["lambda"] == 1.0 and r["anchors"].startswith("vanilla") for r in after)
+    assert all(r["kl_anchor"] > 0 for r in after)
+    assert learner.store.best("vanilla") is not None
+
+
+def test_lambda_zero_is_plain_ppo_and_a_high_tau_saves_nothing(tmp_path):
+    rows, learner = run(tmp_path, "ppo", lam=0.0, tau=1e9)
+    assert all(r["lambda"] == 0.0 and r["saved_anchor"] == "" for r in rows)
+    assert learner.store.list() == []
+
+
+def test_a_reset_batch_is_not_taken_for_a_transition(tmp_path):
+    rows, learner = run(tmp_path, "reset", reset_at=10)
+    assert learner.env_steps == 1536 and len(rows) == 6
+    assert all(np.isfinite(r["value_loss"]) for r in rows)
+
+
+def test_wrong_batch_size_is_refused(tmp_path):
+    learner = ContinualLearner(config(), 3, tmp_path / "x")
+    with pytest.raises(ValueError, match="4 envs"):
+        learner.on_batch(SimSession(SimConfig(num_envs=4)).current.batch)

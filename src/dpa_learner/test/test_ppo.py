@@ -1,0 +1,135 @@
+import numpy as np
+import pytest
+import torch
+
+from dpa_learner.config import PPOConfig
+from dpa_learner.ppo import PPO
+from dpa_learner.rollout_buffer import RolloutBuffer
+from dpa_learner.snapshot import PolicySnapshot
+
+OBS_DIM, ACT_DIM, NUM_STEPS, NUM_ENVS = 5, 2, 32, 4
+
+
+def small_config(**overrides) -> PPOConfig:
+    small = dict(num_steps=NUM_STEPS, update_epochs=2, num_minibatches=4, hidden_size=16)
+    return PPOConfig(**{**small, **overrides})
+
+
+def rollout(ppo: PPO, seed: int = 0) -> RolloutBuffer:
+    """A synthetic rollout: the reward is for copying the first obs coordinates into the action."""
+    rng, generator = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
+    buffer = RolloutBuffer(NUM_STEPS, NUM_ENVS, OBS_DIM, ACT_DIM)
+    obs = rng.normal(size=(NUM_ENVS, OBS_DIM))
+    for t in range(NUM_STEPS):
+        actions, log_probs, values = ppo.policy.act(obs, generator)
+        rewards = -np.square(actions - obs[:, :ACT_DIM]).sum(axis=1)
+        truncated = np.full(NUM_ENVS, t % 10 == 9)
+        terminated = np.arange(NUM_ENVS) == t % NUM_ENVS
+        buffer.add(obs, actions, log_probs, values, rewards, terminated & ~truncated, truncated, values)
+        obs = rng.normal(1.0, 2.0, size=(NUM_ENVS, OBS_DIM))
+    last_values = ppo.policy.value(torch.as_tensor(obs, dtype=torch.float32)).detach().numpy()
+    buffer.compute_advantages(last_values, ppo.config.gamma, ppo.config.gae_lambda)
+    return buffer
+
+
+def an_anchor(seed: int = 7) -> PolicySnapshot:
+    other = PPO(OBS_DIM, ACT_DIM, small_config(seed=seed)).policy
+    with torch.no_grad():
+        other.actor_mean[-1].bias += torch.tensor([0.8, -0.6])
+        other.actor_log_std -= 0.5
+    return PolicySnapshot(other)
+
+
+def parameters(ppo: PPO) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in ppo.policy.state_dict().items()}
+
+
+def test_update_returns_the_promised_stats():
+    ppo = PPO(OBS_DIM, ACT_DIM, small_config())
+    stats = ppo.update(rollout(ppo), [an_anchor()], lam=0.5)
+    for name in ("policy_loss", "value_loss", "entropy", "kl_anchor", "kl_anchor_before", "kl_anchor_after",
+                 "approx_kl", "clip_fraction", "lambda", "learning_rate", "explained_variance"):
+        assert np.isfinite(stats[name]), name
+    assert stats["lambda"] == 0.5 and stats["kl_anchor"] > 0 and stats["num_anchors"] == 1
+
+
+def test_uneven_minibatches_use_every_sample_and_too_few_samples_are_refused():
+    ppo = PPO(OBS_DIM, ACT_DIM, small_config(num_minibatches=3))  # 128 samples: 43 + 43 + 42
+    stats = ppo.update(rollout(ppo), [], lam=0.0)
+    assert np.isfinite(stats["policy_loss"])
+    greedy = PPO(OBS_DIM, ACT_DIM, small_config(num_minibatches=100))
+    with pytest.raises(ValueError, match="too few"):
+        greedy.update(rollout(greedy), [], lam=0.0)
+
+
+def test_same_seed_gives_identical_update_stats_and_parameters():
+    def run(seed):
+        ppo = PPO(OBS_DIM, ACT_DIM, small_config(seed=seed))
+        stats = ppo.update(rollout(ppo, seed), [an_anchor()], lam=0.5)
+        return stats, parameters(ppo)
+
+    (stats_a, params_a), (stats_b, params_b), (stats_c, _) = run(0), run(0), run(1)
+    assert stats_a == stats_b
+    assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
+    assert stats_a["policy_loss"] != stats_c["policy_loss"]  # the seed does matter
+
+
+def test_lambda_zero_is_plain_ppo_whether_or_not_anchors_are_passed():
+    plain, with_anchor, penalised = (PPO(OBS_DIM, ACT_DIM, small_config()) for _ in range(3))
+    buffer = rollout(plain)  # all three start from the same weights, so one rollout fits all
+    stats_plain = plain.update(buffer, [], lam=0.0)
+    stats_anchor = with_anchor.update(buffer, [an_anchor()], lam=0.0)
+    penalised.update(buffer, [an_anchor()], lam=1.0)
+
+    p_plain, p_anchor, p_penalised = parameters(plain), parameters(with_anchor), parameters(penalised)
+    assert all(torch.equal(p_plain[k], p_anchor[k]) for k in p_plain)
+    for name in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
+        assert stats_plain[name] == stats_anchor[name], name
+    assert stats_anchor["kl_anchor"] > 0 and stats_plain["kl_anchor"] == 0  # measured, not applied
+    assert not torch.equal(p_plain["actor_mean.4.bias"], p_penalised["actor_mean.4.bias"])  # lam > 0 acts
+
+
+def test_a_large_lambda_pulls_the_policy_to_the_anchor():
+    anchor = an_anchor()
+    # A larger step and more epochs than the defaults, so that 40 steps can travel far.
+    config = small_config(learning_rate=1e-2, update_epochs=10)
+    plain, anchored = PPO(OBS_DIM, ACT_DIM, config), PPO(OBS_DIM, ACT_DIM, config)
+    buffer = rollout(plain)
+    stats_plain = plain.update(buffer, [anchor], lam=0.0)
+    stats_anchored = anchored.update(buffer, [anchor], lam=20.0)
+    assert stats_anchored["kl_anchor_before"] == stats_plain["kl_anchor_before"]
+    assert stats_anchored["kl_anchor_after"] < 0.5 * stats_anchored["kl_anchor_before"]
+    assert stats_anchored["kl_anchor_after"] < stats_plain["kl_anchor_after"]
+
+
+def test_anchor_penalties_are_summed():
+    ppo = PPO(OBS_DIM, ACT_DIM, small_config())
+    buffer = rollout(ppo)
+    anchor = an_anchor()
+    one = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor], lam=0.0)["kl_anchor_before"]
+    two = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor, anchor], lam=0.0)["kl_anchor_before"]
+    assert two == pytest.approx(2 * one, rel=1e-6) and one > 0
+
+
+def test_normaliser_is_fixed_during_the_update_and_takes_in_the_rollout_after():
+    ppo = PPO(OBS_DIM, ACT_DIM, small_config())
+    buffer = rollout(ppo)
+    data = buffer.transitions()
+    # Before the first step, the update recomputes exactly the stored log-probs (ratio 1).
+    log_prob, _, value, _, _ = ppo.policy.evaluate(data.obs, data.actions)
+    torch.testing.assert_close(log_prob, data.log_probs)
+    torch.testing.assert_close(value, data.values)
+    ppo.update(buffer, [], lam=0.0)
+    assert ppo.policy.obs_normalizer.count.item() == NUM_STEPS * NUM_ENVS
+    torch.testing.assert_close(ppo.policy.obs_normalizer.mean, data.obs.double().mean(0))
+
+
+def test_learning_rate_anneals_only_when_asked():
+    annealed = PPO(OBS_DIM, ACT_DIM, small_config(anneal_lr=True))
+    fixed = PPO(OBS_DIM, ACT_DIM, small_config())
+    for ppo in (annealed, fixed):
+        ppo.set_progress(0.25)
+    assert annealed.optimizer.param_groups[0]["lr"] == pytest.approx(0.75 * 3e-4)
+    assert fixed.optimizer.param_groups[0]["lr"] == 3e-4
+    with pytest.raises(ValueError):
+        fixed.update(rollout(fixed), [], lam=-1.0)
