@@ -3,6 +3,7 @@
 dpa_learner:
   ros__parameters:
     total_env_steps: 20000000
+    torch_threads: 1
     ppo:
       seed: 0
       num_steps: 128          # x 16 envs = 2048 per update, as in Kaplanis et al.

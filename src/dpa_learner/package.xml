@@ -7,6 +7,10 @@
   <maintainer email="dpa-ros@example.com">DPA-ROS developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
   <exec_depend>dpa_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -14,5 +14,5 @@ setup(
     zip_safe=True,
     description="PPO with the DPA anchor penalty for DPA: policy, observation normaliser, rollout buffer, anchor schedules and a persistent anchor store.",
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["learner_node = dpa_learner.learner_node:main"]},
 )

@@ -3,7 +3,7 @@
     dpa run                  the main job on its embedded default
     dpa sim [--ros-args ..]  sim_node (same as `ros2 run dpa_sim sim_node`)
     dpa task NAME            switch the sim's task (calls /dpa_sim/set_task/NAME)
-    dpa train [flags]        a continual-learning run (in-process for now)
+    dpa train [flags]        a continual-learning run (in-process, or --ros through the nodes)
     dpa bench [NAME ...]     benchmarks; one JSON line each
 """
 
@@ -58,12 +58,9 @@ def _cmd_task(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process
+    from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
     from dpa_msgs_py.params import ConfigError
 
-    if args.ros:
-        print("dpa train: --ros is not there yet; run without it (in-process)", file=sys.stderr)
-        return 2
     try:
         sim_cfg, learner_cfg = load_run_config(args.config, TrainOverrides(
             seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every,
@@ -71,7 +68,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     except (ConfigError, ValueError) as err:
         print(f"dpa train: {err}", file=sys.stderr)
         return 2
-    return train_in_process(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
+    run = train_with_ros if args.ros else train_in_process
+    return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
 
 
 BENCHES = ("sim",)
@@ -115,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--anchor-lambda", type=float, default=None)
     p.add_argument("--anchor-tau", type=float, default=None, help="good-policy threshold for every task")
     p.add_argument("--out", default="runs/train", help="output folder")
-    p.add_argument("--ros", action="store_true", help="through sim_node + learner_node (not there yet)")
+    p.add_argument("--ros", action="store_true", help="through sim_node + learner_node processes on their own domain")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)
 

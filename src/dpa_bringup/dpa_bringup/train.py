@@ -13,6 +13,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
+from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_msgs_py.params import from_flat, load_params, to_flat
@@ -54,6 +57,15 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
     return sim, learner
 
 
+def print_progress(row: dict, total_steps: int) -> None:
+    bar = "#" * int(30 * row["env_steps"] / total_steps)
+    ret = row["episode_return_mean"]
+    ret_text = f"{ret:8.1f}" if ret is not None else "     n/a"
+    print(f"\r[{bar:<30}] {row['env_steps']:>9}/{total_steps} {row['task']:>8} "
+          f"return {ret_text} lambda {row['lambda']:.2f} kl {row['kl_anchor']:.4f} "
+          f"{row['env_steps_per_s']:7.0f} steps/s", end="", file=sys.stderr, flush=True)
+
+
 class MetricsWriter:
     """metrics.jsonl, one line per update, flushed at once (a killed run keeps every line)."""
 
@@ -61,25 +73,73 @@ class MetricsWriter:
         self._file = open(path, "a", encoding="utf-8")
         self.total_steps = total_steps
         self.progress = progress
-        self.rows = 0
 
     def __call__(self, row: dict) -> None:
         self._file.write(json.dumps(row) + "\n")
         self._file.flush()
-        self.rows += 1
         if self.progress:
-            frac = row["env_steps"] / self.total_steps
-            bar = "#" * int(30 * frac)
-            ret = row["episode_return_mean"]
-            ret_text = f"{ret:8.1f}" if ret is not None else "     n/a"
-            print(f"\r[{bar:<30}] {row['env_steps']:>9}/{self.total_steps} {row['task']:>8} "
-                  f"return {ret_text} lambda {row['lambda']:.2f} kl {row['kl_anchor']:.4f} "
-                  f"{row['env_steps_per_s']:7.0f} steps/s", end="", file=sys.stderr, flush=True)
+            print_progress(row, self.total_steps)
 
     def close(self) -> None:
         self._file.close()
         if self.progress:
             print(file=sys.stderr)
+
+
+def _nested(flat: dict) -> dict:
+    tree: dict = {}
+    for name, value in flat.items():
+        *parents, leaf = name.split(".")
+        node = tree
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[leaf] = value
+    return tree
+
+
+def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path) -> None:
+    """One ROS parameter file for both nodes of a `--ros` run."""
+    learner = _nested(to_flat(learner_cfg)) | {"out_dir": str(out)}
+    doc = {"dpa_sim": {"ros__parameters": _nested(to_flat(sim_cfg))},
+           "dpa_learner": {"ros__parameters": learner}}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
+                   timeout_s: float | None = None) -> int:
+    """The same run through sim_node and learner_node, each a process, on a domain of their own."""
+    out.mkdir(parents=True, exist_ok=True)
+    params = out / "params.yaml"
+    write_params_file(params, sim_cfg, learner_cfg, out)
+    metrics = out / "metrics.jsonl"
+    metrics.unlink(missing_ok=True)
+    domain = pick_domain_id()
+    args = ros_args(params_file=params)
+    t0 = time.monotonic()
+    with NodeProcess("dpa_sim.sim_node", domain, args, out, "sim_node") as sim, \
+            NodeProcess("dpa_learner.learner_node", domain, args, out, "learner_node") as learner:
+        shown = 0
+        while learner.alive():
+            if not sim.alive():
+                print(f"\ndpa train: sim_node died:\n{sim.log_tail()}", file=sys.stderr)
+                return 1
+            if timeout_s is not None and time.monotonic() - t0 > timeout_s:
+                print(f"\ndpa train: no end after {timeout_s:.0f} s; stopping", file=sys.stderr)
+                return 1
+            rows = metrics.read_text().splitlines() if metrics.exists() else []
+            if progress:
+                for line in rows[shown:]:
+                    print_progress(json.loads(line), learner_cfg.total_env_steps)
+            shown = len(rows)
+            time.sleep(0.2)
+        if learner.proc.returncode != 0:
+            print(f"\ndpa train: learner_node exited {learner.proc.returncode}:\n{learner.log_tail()}", file=sys.stderr)
+            return 1
+    if progress:
+        print(file=sys.stderr)
+    print(f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {domain}; metrics in {metrics}, "
+          f"node logs in {out}")
+    return 0
 
 
 def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True) -> int:

@@ -85,6 +85,7 @@ class AnchorConfig:
 @dataclass
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
+    torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
 

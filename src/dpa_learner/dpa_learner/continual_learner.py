@@ -57,6 +57,7 @@ class ContinualLearner:
         config.validate()
         self.config = config
         self.num_envs = num_envs
+        torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
         self.ppo = PPO(OBS_DIM, ACT_DIM, config.ppo)
         self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, OBS_DIM, ACT_DIM)
@@ -85,6 +86,17 @@ class ContinualLearner:
 
     # --- the one entry point ---------------------------------------------------------------
 
+    def save_candidate(self) -> str:
+        """Save the current policy as an anchor candidate of the current task; says what happened."""
+        score = self.good.mean_return(self.task)
+        if score is None:
+            raise ValueError(f"no return estimate on {self.task or 'any task'} yet (fewer than "
+                             f"{self.config.anchor.good_window} episodes); nothing saved")
+        entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, score)
+        if entry is None:
+            return f"not saved: {self.task} keeps {self.config.anchor.max_per_task} better anchors"
+        return f"saved {entry.id} (task {entry.task}, score {entry.score:.1f}, env-step {entry.env_steps})"
+
     def on_batch(self, batch: StepBatch) -> np.ndarray:
         """Digest one batch from the sim; return the actions (N, 6) to answer it with."""
         if batch.num_envs != self.num_envs:
@@ -100,7 +112,9 @@ class ContinualLearner:
         actions, log_probs, values = self.ppo.policy.act(batch.obs, self.generator)
         self._pending = _Pending(batch.obs.copy(), actions, log_probs, values)
         self._last_obs = batch.obs
-        return np.clip(actions, -1.0, 1.0)
+        # float64, as they travel in an action message: the sim's control cost is taken in
+        # the actions' own precision, so in-process and ROS runs must hand over the same type.
+        return np.clip(actions, -1.0, 1.0).astype(np.float64)
 
     # --- transitions ------------------------------------------------------------------------
 

@@ -12,8 +12,12 @@ Foxglove understand everything without a custom message package.
 | /dpa/task_change            | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /dpa/flip                   | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /diagnostics                | diagnostic_msgs/DiagnosticArray| reliable, depth 10        |
+| /dpa/learner/stats          | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /dpa_sim/set_task/<task>    | std_srvs/Trigger (service)     |                           |
 | /dpa_sim/reset              | std_srvs/Trigger (service)     |                           |
+| /dpa_learner/anchors/list   | std_srvs/Trigger (service)     | reply: JSON list          |
+| /dpa_learner/anchors/save   | std_srvs/Trigger (service)     | save policy as candidate  |
+| /dpa_learner/anchors/unpin  | std_srvs/Trigger (service)     | pin: param anchor_pin     |
 
 /dpa/step and /dpa/action are tables (see `batch_codec`): one row per env, column names in
 the layout. The sim publishes a StepBatch, the learner answers with the ActionBatch for the
@@ -63,9 +67,17 @@ TASK_CHANGE = Topic("/dpa/task_change", DiagnosticArray, _qos(100),
 FLIP = Topic("/dpa/flip", DiagnosticArray, _qos(100), "flip and recovery events")
 DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, _qos(10),
                     "node health: counters, rates, current task")
+LEARNER_STATS = Topic("/dpa/learner/stats", DiagnosticArray, _qos(100),
+                      "one status per PPO update: returns, losses, KL to the anchor, lambda, env-steps/s")
 
 SIM_NODE_NAME = "dpa_sim"
 SIM_RESET_SERVICE = f"/{SIM_NODE_NAME}/reset"
+LEARNER_NODE_NAME = "dpa_learner"
+# The anchor store (std_srvs/Trigger; the reply's message is one line of JSON or a summary).
+ANCHORS_LIST_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/list"
+ANCHORS_SAVE_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/save"
+ANCHORS_UNPIN_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/unpin"
+ANCHOR_PIN_PARAMETER = "anchor_pin"  # `ros2 param set /dpa_learner anchor_pin <id>` pins an anchor
 SERVICE_TYPE = Trigger
 
 _TASK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")

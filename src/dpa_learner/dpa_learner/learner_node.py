@@ -1,0 +1,153 @@
+"""learner_node: PPO with the DPA anchor penalty, in lockstep with sim_node.
+
+    ros2 run dpa_learner learner_node --ros-args --params-file config/learner.yaml -p out_dir:=runs/a
+    ros2 service call /dpa_learner/anchors/list std_srvs/srv/Trigger
+    ros2 param set /dpa_learner anchor_pin vanilla-0003
+
+Every step batch on /dpa/step is answered on /dpa/action; each PPO update goes to
+OUT_DIR/metrics.jsonl and to /dpa/learner/stats. The node exits when the run is complete.
+Task changes come from the sim's ground truth in each batch (the oracle setting).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from dpa_learner.anchor_store import AnchorStoreError
+from dpa_learner.config import LearnerConfig
+from dpa_learner.continual_learner import ContinualLearner
+from dpa_msgs_py import contract
+from dpa_msgs_py.batch_codec import decode_step, encode_action
+from dpa_msgs_py.event_codec import encode_events
+from dpa_msgs_py.lockstep import LockstepEndpoint, spin
+from dpa_msgs_py.params import ConfigError, declare_parameters
+from dpa_msgs_py.records import ActionBatch, Event, MalformedRecord
+
+
+class LearnerNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(contract.LEARNER_NODE_NAME, **node_kwargs)
+        self.config = declare_parameters(self, LearnerConfig)
+        self.out_dir = Path(self.declare_parameter(
+            "out_dir", "runs/learner", ParameterDescriptor(description="metrics.jsonl and the anchor store go here", read_only=True),
+        ).value)
+        self.declare_parameter(contract.ANCHOR_PIN_PARAMETER, "", ParameterDescriptor(
+            description="id of the anchor to use after every task switch ('' = the best of the previous task)"))
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._metrics = open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8")
+        self._lock = threading.Lock()
+        self.learner: ContinualLearner | None = None  # built on the first batch: it fixes N
+        self._last_step_id: int | None = None
+        self.finished = False
+        self._pub_stats = self.create_publisher(contract.LEARNER_STATS.msg_type, contract.LEARNER_STATS.name, contract.LEARNER_STATS.qos)
+        self.lockstep = LockstepEndpoint(f"{contract.LEARNER_NODE_NAME}_lockstep", contract.STEP, contract.ACTION, self._on_step, self.context)
+        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_LIST_SERVICE, self._on_list)
+        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_SAVE_SERVICE, self._on_save)
+        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_UNPIN_SERVICE, self._on_unpin)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(f"waiting for {contract.STEP.name}; writing to {self.out_dir}")
+
+    # --- lockstep -------------------------------------------------------------------------
+
+    def _on_step(self, msg) -> None:
+        try:
+            batch = decode_step(msg)
+        except MalformedRecord as err:
+            self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            if self.finished or batch.step_id == self._last_step_id:
+                return  # done, or the same latched batch seen twice
+            self._last_step_id = batch.step_id
+            if self.learner is None:
+                self.learner = ContinualLearner(self.config, batch.num_envs, self.out_dir / self.config.anchor.store_dir,
+                                                on_metrics=self._on_metrics)
+            if self.learner.done:
+                self.finished = True
+                return
+            actions = self.learner.on_batch(batch)
+        self.lockstep.publisher.publish(encode_action(ActionBatch(batch.step_id, actions)))
+
+    def _on_metrics(self, row: dict) -> None:
+        self._metrics.write(json.dumps(row) + "\n")
+        self._metrics.flush()
+        values = {k: "" if v is None else str(v) for k, v in row.items()}
+        message = f"update {row['update']} at {row['env_steps']} env-steps on {row['task']}"
+        self._pub_stats.publish(encode_events([Event("ppo_update", message, values)], contract.LEARNER_NODE_NAME,
+                                              self.get_clock().now().to_msg()))
+
+    # --- the anchor store -------------------------------------------------------------------
+
+    def _store_reply(self, response, action):
+        with self._lock:
+            if self.learner is None:
+                response.success, response.message = False, "no batch received yet: the learner has not started"
+                return response
+            try:
+                response.message = action(self.learner)
+                response.success = True
+            except (ValueError, KeyError, AnchorStoreError) as err:
+                response.success, response.message = False, str(err)
+        return response
+
+    def _on_list(self, request, response):
+        def listing(learner: ContinualLearner) -> str:
+            pinned = learner.store.pinned
+            return json.dumps([{**e.__dict__, "pinned": pinned is not None and e.id == pinned.id} for e in learner.store.list()])
+        return self._store_reply(response, listing)
+
+    def _on_save(self, request, response):
+        return self._store_reply(response, lambda learner: learner.save_candidate())
+
+    def _on_unpin(self, request, response):
+        def unpin(learner: ContinualLearner) -> str:
+            learner.store.unpin()
+            return "no anchor pinned: the best of the previous task is used"
+        return self._store_reply(response, unpin)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == contract.ANCHOR_PIN_PARAMETER and p.value:
+                with self._lock:
+                    if self.learner is None:
+                        return SetParametersResult(successful=False, reason="the learner has not started yet")
+                    try:
+                        self.learner.store.pin(p.value)
+                    except (KeyError, ValueError, AnchorStoreError) as err:
+                        return SetParametersResult(successful=False, reason=f"cannot pin {p.value!r}: {err}")
+        return SetParametersResult(successful=True)
+
+    def destroy_node(self) -> None:
+        self._metrics.close()
+        self.lockstep.destroy()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = LearnerNode()
+        spin(node, node.lockstep, until=lambda: node.finished)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, ValueError) as err:
+        print(f"learner_node: configuration error: {err}", file=sys.stderr)
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

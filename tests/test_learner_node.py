@@ -1,0 +1,72 @@
+"""learner_node with sim_node, for real: identical numbers to the in-process run, and the
+anchor-store services over DDS."""
+
+from __future__ import annotations
+
+import json
+
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+from dpa_learner.continual_learner import TIMING_FIELDS
+from dpa_msgs_py import contract
+from dpa_msgs_py.event_codec import decode_events
+from dpa_msgs_py.params import from_flat
+
+SHORT_RUN = {"total_env_steps": 1024, "ppo.num_steps": 32, "ppo.num_minibatches": 4, "ppo.update_epochs": 2,
+             "anchor.tau": [-1e9, -1e9], "anchor.good_window": 2}
+
+
+def short_configs(repo_root):
+    sim, learner = load_run_config(repo_root / "config" / "learner.yaml", TrainOverrides(seed=3, switch_every=512))
+    sim = from_flat(type(sim), {"num_envs": 4, "max_episode_steps": 40}, base=sim)
+    return sim, from_flat(type(learner), SHORT_RUN, base=learner)
+
+
+def rows(path):
+    return [{k: v for k, v in json.loads(line).items() if k not in TIMING_FIELDS} for line in path.read_text().splitlines()]
+
+
+def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path):
+    sim, learner = short_configs(repo_root)
+    assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
+    assert train_with_ros(sim, learner, tmp_path / "ros", progress=False, timeout_s=240) == 0
+    a, b = rows(tmp_path / "inproc" / "metrics.jsonl"), rows(tmp_path / "ros" / "metrics.jsonl")
+    assert len(a) == 8 and a == b
+    assert {r["task"] for r in a} == {"vanilla", "bigleg"}
+    assert any(r["kl_anchor"] > 0 and r["lambda"] == 1.0 for r in a)  # the anchor path ran too
+
+
+def test_anchor_store_services(start_node, client, tmp_path):
+    start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
+    start_node("dpa_learner.learner_node", {
+        "out_dir": str(tmp_path / "run"), "total_env_steps": 10_000_000, "ppo.num_steps": 16,
+        "ppo.num_minibatches": 2, "ppo.update_epochs": 1, "anchor.tau": [-1e9, -1e9], "anchor.good_window": 1,
+    })
+    stats = client.collect(contract.LEARNER_STATS, lambda m: decode_events(m)[0].values)
+    client.wait_for(lambda: any(s["saved_anchor"] for s in list(stats)), 60, "a saved anchor candidate")
+
+    listing = client.call_trigger(contract.ANCHORS_LIST_SERVICE)
+    anchors = json.loads(listing.message)
+    assert listing.success and anchors and anchors[0]["task"] == "vanilla" and not anchors[0]["pinned"]
+
+    saved = client.call_trigger(contract.ANCHORS_SAVE_SERVICE)
+    assert saved.success and "saved" in saved.message
+
+    params = AsyncParameterClient(client.node, contract.LEARNER_NODE_NAME)
+    assert params.wait_for_services(timeout_sec=10)
+
+    def set_pin(value: str):
+        future = params.set_parameters([Parameter(contract.ANCHOR_PIN_PARAMETER, value=value)])
+        client.wait_for(future.done, 10, "set_parameters")
+        return future.result().results[0]
+
+    assert set_pin(anchors[0]["id"]).successful
+    pinned = [a for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message) if a["pinned"]]
+    assert [a["id"] for a in pinned] == [anchors[0]["id"]]
+    refused = set_pin("no-such-anchor")
+    assert not refused.successful and "no-such-anchor" in refused.reason
+    unpin = client.call_trigger(contract.ANCHORS_UNPIN_SERVICE)
+    assert unpin.success
+    assert not any(a["pinned"] for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message))
