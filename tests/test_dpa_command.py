@@ -1,6 +1,5 @@
 """The `dpa` command as a user runs it."""
 
-import os
 import subprocess
 
 from dpa_bringup.node_process import isolated_env

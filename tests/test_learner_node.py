@@ -70,3 +70,33 @@ def test_anchor_store_services(start_node, client, tmp_path):
     unpin = client.call_trigger(contract.ANCHORS_UNPIN_SERVICE)
     assert unpin.success
     assert not any(a["pinned"] for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message))
+
+
+def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path):
+    out = tmp_path / "run"
+    params = {"out_dir": str(out), "total_env_steps": 10_000_000, "ppo.num_steps": 16, "ppo.num_minibatches": 2,
+              "ppo.update_epochs": 1, "anchor.tau": [-1e9, -1e9], "anchor.good_window": 1}
+    start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
+    learner = start_node("dpa_learner.learner_node", params)
+    metrics = out / "metrics.jsonl"
+
+    def updates():
+        return [json.loads(line) for line in metrics.read_text().splitlines()] if metrics.exists() else []
+
+    client.wait_for(lambda: len(updates()) >= 3 and any(r["saved_anchor"] for r in updates()), 60, "3 updates")
+    learner.proc.kill()  # SIGKILL: no clean shutdown
+    learner.proc.wait()
+    done = updates()
+    anchors_before = json.loads((out / "anchors" / "index.json").read_text())
+
+    again = start_node("dpa_learner.learner_node", params, name="learner_again")
+    client.wait_for(lambda: len(updates()) >= len(done) + 2, 60, "updates after the restart")
+    assert "resumed from" in again.log_tail(50)
+    # the run goes on from the last checkpoint (taken right after the last update logged, or the
+    # one before it if the kill fell between the two writes)
+    resumed, last = updates()[len(done)], done[-1]
+    assert resumed["update"] in (last["update"], last["update"] + 1)
+    assert resumed["env_steps"] >= last["env_steps"]
+    # the anchor store is intact: its best anchor is still there
+    best_before = max(anchors_before["anchors"], key=lambda e: e["score"])["id"]
+    assert best_before in {e["id"] for e in json.loads((out / "anchors" / "index.json").read_text())["anchors"]}

@@ -72,7 +72,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
 
 
-BENCHES = ("sim",)
+BENCHES = ("sim", "train")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -85,6 +85,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             from dpa_bringup.bench_sim import run
 
             print(json.dumps(run(seconds=args.seconds)), flush=True)
+        elif name == "train":
+            from dpa_bringup.bench_train import run as run_train
+
+            print(json.dumps(run_train(args.config, args.train_steps)), flush=True)
     return 0
 
 
@@ -119,7 +123,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}); one JSON line each")
     p.add_argument("names", nargs="*", metavar="NAME")
-    p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement")
+    p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement (sim)")
+    p.add_argument("--config", default="config/learner.yaml", help="run config of the train benchmark")
+    p.add_argument("--train-steps", type=int, default=32_768, help="env-steps of each train benchmark run")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -18,20 +18,17 @@ other anchors are still served. An unreadable index is moved aside to
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import math
 import os
-import tempfile
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import BinaryIO
 
 import torch
 
+from dpa_learner.atomic_file import write_atomic
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.contract import check_task_name
 
@@ -137,7 +134,7 @@ class AnchorStore:
         anchor_id = self._new_id(task)
         entry = AnchorEntry(anchor_id, task, int(env_steps), float(score), time.time(), f"{anchor_id}.pt")
         state = snapshot.state_dict()
-        _write_atomic(self.folder / entry.file, lambda f: torch.save(state, f))
+        write_atomic(self.folder / entry.file, lambda f: torch.save(state, f))
         self._entries[anchor_id] = entry
 
         dropped = []
@@ -207,7 +204,7 @@ class AnchorStore:
             "anchors": [asdict(e) for e in self._entries.values()],
         }
         text = json.dumps(doc, indent=2).encode("utf-8")
-        _write_atomic(self.folder / INDEX_FILE, lambda f: f.write(text))
+        write_atomic(self.folder / INDEX_FILE, lambda f: f.write(text))
 
 
 def _parse_index(raw: bytes) -> tuple[dict[str, AnchorEntry], str | None, int]:
@@ -255,24 +252,3 @@ def _unused_path(path: Path) -> Path:
     while candidate.exists():
         candidate, n = path.with_name(f"{path.name}-{n}"), n + 1
     return candidate
-
-
-def _write_atomic(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Write `path` through a temporary file in its folder: readers see old or new, never half."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    # The rename itself lives in the folder's entry: sync the folder too.
-    folder = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(folder)
-    finally:
-        os.close(folder)

@@ -24,6 +24,7 @@ import torch
 
 from dpa_learner.anchor_schedule import AnchorSchedule
 from dpa_learner.anchor_store import AnchorStore
+from dpa_learner.atomic_file import write_atomic
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
 from dpa_learner.ppo import PPO
@@ -53,6 +54,7 @@ class ContinualLearner:
         num_envs: int,
         store_dir: str | Path,
         on_metrics: Callable[[dict], None] | None = None,
+        checkpoint_path: str | Path | None = None,
     ) -> None:
         config.validate()
         self.config = config
@@ -66,6 +68,7 @@ class ContinualLearner:
         self.good = IsGoodPolicy.from_config(config.anchor)
         self.schedule = AnchorSchedule.from_config(config.anchor)
         self.on_metrics = on_metrics or (lambda row: None)
+        self.checkpoint_path = checkpoint_path  # written after every update (when given)
 
         self.task = ""
         self.anchors: list[PolicySnapshot] = []
@@ -79,6 +82,8 @@ class ContinualLearner:
         self._last_obs: np.ndarray | None = None
         self._t_start = self._t_update = time.monotonic()
         self._steps_at_update = 0
+        # Envs whose running episode began before a resume: its return is partial, not counted.
+        self._partial = np.zeros(num_envs, dtype=bool)
 
     @property
     def done(self) -> bool:
@@ -132,10 +137,11 @@ class ContinualLearner:
         self._returns += batch.reward
         switched = batch.task != self.task  # these episodes were cut by the switch: not whole
         for i in np.flatnonzero(batch.done):
-            if not switched:
+            if not switched and not self._partial[i]:
                 self.good.update(self.task, float(self._returns[i]))
                 self._finished.append(float(self._returns[i]))
             self._returns[i] = 0.0
+            self._partial[i] = False
         self._pending = None
 
     def _cut_last_row(self) -> None:
@@ -195,3 +201,43 @@ class ContinualLearner:
         self._finished = []
         self._t_update, self._steps_at_update = now, self.env_steps
         self.on_metrics(row)
+        if self.checkpoint_path is not None:
+            self.checkpoint(self.checkpoint_path)
+
+    # --- checkpoints ------------------------------------------------------------------------
+
+    def checkpoint(self, path: str | Path) -> None:
+        """Everything needed to go on after a crash, taken between rollouts (the buffer is empty)."""
+        state = {
+            "num_envs": self.num_envs,
+            "policy": self.ppo.policy.state_dict(),
+            "optimizer": self.ppo.optimizer.state_dict(),
+            "shuffle_rng": self.ppo.shuffle_generator.get_state(),
+            "act_rng": self.generator.get_state(),
+            "task": self.task,
+            "anchor_ids": list(self.anchor_ids),
+            "counters": torch.tensor([self.env_steps, self.steps_since_switch, self.updates]),
+            "good_returns": {task: list(r) for task, r in self.good._returns.items()},
+        }
+        write_atomic(Path(path), lambda f: torch.save(state, f))
+
+    def resume(self, path: str | Path) -> None:
+        """Go on from a checkpoint (loaded as tensors and plain data only, never code)."""
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if state["num_envs"] != self.num_envs:
+            raise ValueError(f"checkpoint {path} is for {state['num_envs']} envs, the sim has {self.num_envs}")
+        self.ppo.policy.load_state_dict(state["policy"])
+        self.ppo.optimizer.load_state_dict(state["optimizer"])
+        self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
+        self.generator.set_state(state["act_rng"])
+        self.task = state["task"]
+        self.anchor_ids = list(state["anchor_ids"])
+        self.anchors = [self.store.get(i) for i in self.anchor_ids]
+        self.env_steps, self.steps_since_switch, self.updates = (int(v) for v in state["counters"])
+        for task, returns in state["good_returns"].items():
+            for r in returns:
+                self.good.update(task, r)
+        self.buffer.clear()
+        self._pending = None
+        self._partial[:] = True
+        self._steps_at_update = self.env_steps

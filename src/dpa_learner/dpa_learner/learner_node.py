@@ -7,6 +7,8 @@
 Every step batch on /dpa/step is answered on /dpa/action; each PPO update goes to
 OUT_DIR/metrics.jsonl and to /dpa/learner/stats. The node exits when the run is complete.
 Task changes come from the sim's ground truth in each batch (the oracle setting).
+After every update it checkpoints to OUT_DIR/checkpoint.pt; started again on the same
+OUT_DIR (after a crash or a SIGKILL) it goes on from there, with its anchor store.
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ from dpa_msgs_py.event_codec import encode_events
 from dpa_msgs_py.lockstep import LockstepEndpoint, spin
 from dpa_msgs_py.params import ConfigError, declare_parameters
 from dpa_msgs_py.records import ActionBatch, Event, MalformedRecord
+
+
+CHECKPOINT_FILE = "checkpoint.pt"
 
 
 class LearnerNode(Node):
@@ -68,13 +73,23 @@ class LearnerNode(Node):
                 return  # done, or the same latched batch seen twice
             self._last_step_id = batch.step_id
             if self.learner is None:
-                self.learner = ContinualLearner(self.config, batch.num_envs, self.out_dir / self.config.anchor.store_dir,
-                                                on_metrics=self._on_metrics)
+                self.learner = self._start_learner(batch.num_envs)
             if self.learner.done:
                 self.finished = True
                 return
             actions = self.learner.on_batch(batch)
         self.lockstep.publisher.publish(encode_action(ActionBatch(batch.step_id, actions)))
+
+    def _start_learner(self, num_envs: int) -> ContinualLearner:
+        """A new learner, or the one of the last checkpoint in out_dir (after a crash or a kill)."""
+        checkpoint = self.out_dir / CHECKPOINT_FILE
+        learner = ContinualLearner(self.config, num_envs, self.out_dir / self.config.anchor.store_dir,
+                                   on_metrics=self._on_metrics, checkpoint_path=checkpoint)
+        if checkpoint.exists():
+            learner.resume(checkpoint)
+            self.get_logger().info(f"resumed from {checkpoint}: update {learner.updates}, "
+                                   f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}")
+        return learner
 
     def _on_metrics(self, row: dict) -> None:
         self._metrics.write(json.dumps(row) + "\n")

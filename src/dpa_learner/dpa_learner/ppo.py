@@ -32,7 +32,9 @@ class PPO:
             init_log_std=config.init_log_std, obs_clip=config.obs_clip, seed=config.seed,
         )
         # eps 1e-5 as in CleanRL (PyTorch's default is 1e-8).
-        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5)
+        # foreach: one batched kernel per step for all tensors (the default per-tensor loop is
+        # a third of the update time for these small nets on a CPU).
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5, foreach=True)
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
 

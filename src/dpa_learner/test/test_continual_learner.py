@@ -1,5 +1,7 @@
 """The continual learner on the real sim core, in lockstep as the nodes run it."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -68,3 +70,37 @@ def test_wrong_batch_size_is_refused(tmp_path):
     learner = ContinualLearner(config(), 3, tmp_path / "x")
     with pytest.raises(ValueError, match="4 envs"):
         learner.on_batch(SimSession(SimConfig(num_envs=4)).current.batch)
+
+
+def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
+    """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on."""
+    losses = {"orig": [], "resumed": []}
+    original = ContinualLearner(config(), 4, tmp_path / "store", checkpoint_path=tmp_path / "ckpt.pt",
+                                on_metrics=lambda r: losses["orig"].append((r["update"], r["policy_loss"])))
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
+    batch = sim.current.batch
+    while original.updates < 3:
+        actions = original.on_batch(batch)  # update 3 (and its checkpoint) happens in here
+        if original.updates < 3:
+            batch = sim.step(actions).batch
+    # The checkpoint was written right before `original` acted on `batch`; the copy starts there,
+    # with the anchor store as it was on disk then (as a node restarted after a kill finds it).
+    shutil.copytree(tmp_path / "store", tmp_path / "store_at_kill")
+    resumed = ContinualLearner(config(), 4, tmp_path / "store_at_kill",
+                               on_metrics=lambda r: losses["resumed"].append((r["update"], r["policy_loss"])))
+    resumed.resume(tmp_path / "ckpt.pt")
+    assert (resumed.updates, resumed.env_steps, resumed.task) == (3, 768, "vanilla")
+    np.testing.assert_array_equal(resumed.on_batch(batch), actions)
+    for _ in range(2 * 64):  # two more updates, both fed the same stream
+        batch = sim.step(actions).batch
+        actions = original.on_batch(batch)
+        np.testing.assert_array_equal(resumed.on_batch(batch), actions)
+    assert losses["resumed"] == losses["orig"][3:] and len(losses["resumed"]) == 2
+
+
+def test_a_checkpoint_for_other_envs_is_refused(tmp_path):
+    learner = ContinualLearner(config(), 4, tmp_path / "a", checkpoint_path=tmp_path / "ckpt.pt")
+    learner.checkpoint(tmp_path / "ckpt.pt")
+    other = ContinualLearner(config(), 2, tmp_path / "b")
+    with pytest.raises(ValueError, match="for 4 envs"):
+        other.resume(tmp_path / "ckpt.pt")

@@ -77,7 +77,7 @@ def test_counter_measures_are_separate_reward_parts_and_unshaped_is_recoverable(
     for b in (plain, shaped):
         b.reset()
         upside_down(b, 1)
-    (p, p_ended), (s, s_ended) = run(plain, 40), run(shaped, 40)
+    (p, _), (s, _) = run(plain, 40), run(shaped, 40)
     np.testing.assert_array_equal(s.obs, p.obs)  # shaping changes rewards, never physics
     np.testing.assert_array_equal(s.unshaped_reward, p.reward)
     head_z = np.array([shaped.data(i).geom_xpos[shaped.model.geom("head").id, 2] for i in range(2)])
