@@ -23,6 +23,8 @@ dpa_learner:
       hidden_layers: 2
       init_log_std: 0.0
       obs_clip: 10.0
+      reward_scaling: true
+      reward_clip: 10.0
     anchor:
       lam: 1.0
       schedule: constant

@@ -35,6 +35,8 @@ class PPOConfig:
     hidden_layers: int = option(2, "hidden layers of the actor and of the critic (tanh)")
     init_log_std: float = option(0.0, "initial log standard deviation of the actions")
     obs_clip: float = option(10.0, "normalised observations are clipped to +- this")
+    reward_scaling: bool = option(True, "divide rewards by the running std of the discounted return")
+    reward_clip: float = option(10.0, "scaled rewards are clipped to +- this")
 
     def validate(self) -> None:
         if self.num_steps < 1 or self.update_epochs < 1 or self.num_minibatches < 1:

@@ -28,6 +28,7 @@ from dpa_learner.atomic_file import write_atomic
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
 from dpa_learner.ppo import PPO
+from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.records import StepBatch
@@ -64,6 +65,7 @@ class ContinualLearner:
         self.ppo = PPO(OBS_DIM, ACT_DIM, config.ppo)
         self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, OBS_DIM, ACT_DIM)
         self.generator = torch.Generator().manual_seed(config.ppo.seed)
+        self.reward_scaler = RewardScaler(num_envs, config.ppo.gamma, config.ppo.reward_clip)
         self.store = AnchorStore(store_dir, max_per_task=config.anchor.max_per_task)
         self.good = IsGoodPolicy.from_config(config.anchor)
         self.schedule = AnchorSchedule.from_config(config.anchor)
@@ -130,7 +132,10 @@ class ContinualLearner:
     def _record(self, batch: StepBatch) -> None:
         p = self._pending
         final_values = self._value(batch.final_obs) if batch.truncated.any() else np.zeros(self.num_envs)
-        self.buffer.add(p.obs, p.actions, p.log_probs, p.values, batch.reward, batch.terminated,
+        rewards = batch.reward
+        if self.config.ppo.reward_scaling:
+            rewards = self.reward_scaler.scale(batch.reward, batch.done)
+        self.buffer.add(p.obs, p.actions, p.log_probs, p.values, rewards, batch.terminated,
                         batch.truncated, final_values)
         self.env_steps += self.num_envs
         self.steps_since_switch += self.num_envs
@@ -214,6 +219,7 @@ class ContinualLearner:
             "optimizer": self.ppo.optimizer.state_dict(),
             "shuffle_rng": self.ppo.shuffle_generator.get_state(),
             "act_rng": self.generator.get_state(),
+            "reward_scaler": self.reward_scaler.state_dict(),
             "task": self.task,
             "anchor_ids": list(self.anchor_ids),
             "counters": torch.tensor([self.env_steps, self.steps_since_switch, self.updates]),
@@ -230,6 +236,7 @@ class ContinualLearner:
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
         self.generator.set_state(state["act_rng"])
+        self.reward_scaler.load_state_dict(state["reward_scaler"])
         self.task = state["task"]
         self.anchor_ids = list(state["anchor_ids"])
         self.anchors = [self.store.get(i) for i in self.anchor_ids]
