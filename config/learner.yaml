@@ -36,6 +36,9 @@ dpa_learner:
       good_window: 10
       store_dir: anchors
       max_per_task: 5
+    warm_start:
+      enabled: false
+      rate_limit: 0.5
 dpa_sim:
   ros__parameters:
     num_envs: 16

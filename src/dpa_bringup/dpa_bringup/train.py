@@ -59,11 +59,13 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
 
 def print_progress(row: dict, total_steps: int) -> None:
     bar = "#" * int(30 * row["env_steps"] / total_steps)
-    ret = row["episode_return_mean"]
-    ret_text = f"{ret:8.1f}" if ret is not None else "     n/a"
+
+    def fmt(key: str, spec: str) -> str:
+        return "n/a" if row.get(key) is None else format(row[key], spec)
+
     print(f"\r[{bar:<30}] {row['env_steps']:>9}/{total_steps} {row['task']:>8} "
-          f"return {ret_text} lambda {row['lambda']:.2f} kl {row['kl_anchor']:.4f} "
-          f"{row['env_steps_per_s']:7.0f} steps/s", end="", file=sys.stderr, flush=True)
+          f"return {fmt('episode_return_mean', '8.1f')} lambda {fmt('lambda', '.2f')} "
+          f"kl {fmt('kl_anchor', '.4f')} {fmt('env_steps_per_s', '7.0f')} steps/s", end="", file=sys.stderr, flush=True)
 
 
 class MetricsWriter:

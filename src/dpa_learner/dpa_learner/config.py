@@ -85,14 +85,28 @@ class AnchorConfig:
 
 
 @dataclass
+class FlipWarmStart:
+    """The seed paper's fourth flip counter-measure: go back to the last policy before a flip."""
+
+    enabled: bool = option(False, "on a rollout that flips too often, restore the last pre-flip policy")
+    rate_limit: float = option(0.5, "share of env-steps with head or torso on the floor that counts as flipping")
+
+    def validate(self) -> None:
+        if not 0.0 < self.rate_limit <= 1.0:
+            raise ValueError(f"warm_start.rate_limit must be in (0, 1], got {self.rate_limit}")
+
+
+@dataclass
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
+    warm_start: FlipWarmStart = option(FlipWarmStart(), "warm start from before a flip")
 
     def validate(self) -> None:
         if self.total_env_steps < 1:
             raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
         self.ppo.validate()
         self.anchor.validate()
+        self.warm_start.validate()

@@ -14,6 +14,8 @@ One PPO update per `ppo.num_steps` batches. On the way it
 
 from __future__ import annotations
 
+import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -86,6 +88,8 @@ class ContinualLearner:
         self._steps_at_update = 0
         # Envs whose running episode began before a resume: its return is partial, not counted.
         self._partial = np.zeros(num_envs, dtype=bool)
+        self._flip_steps = 0                      # env-steps flipped in this rollout
+        self._pre_flip: dict | None = None        # policy and optimiser after the last flip-free rollout
 
     @property
     def done(self) -> bool:
@@ -139,6 +143,7 @@ class ContinualLearner:
                         batch.truncated, final_values)
         self.env_steps += self.num_envs
         self.steps_since_switch += self.num_envs
+        self._flip_steps += int(batch.flipped.sum())
         self._returns += batch.reward
         switched = batch.task != self.task  # these episodes were cut by the switch: not whole
         for i in np.flatnonzero(batch.done):
@@ -182,7 +187,18 @@ class ContinualLearner:
         self.buffer.compute_advantages(self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda)
         self.ppo.set_progress(self.env_steps / self.config.total_env_steps)
         lam = self.schedule(self.steps_since_switch) if self.anchors else 0.0
-        stats = self.ppo.update(self.buffer, self.anchors, lam)
+        flip_rate = self._flip_steps / (self.buffer.num_steps * self.num_envs)
+        warm_started = False
+        if self.config.warm_start.enabled and flip_rate > self.config.warm_start.rate_limit and self._pre_flip:
+            # This rollout flipped: forget it and go on from the last policy that did not.
+            self.ppo.policy.load_state_dict(self._pre_flip["policy"])
+            self.ppo.optimizer.load_state_dict(self._pre_flip["optimizer"])
+            warm_started = True
+        stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else self._skipped_stats(lam)
+        if self.config.warm_start.enabled and flip_rate <= self.config.warm_start.rate_limit:
+            self._pre_flip = {"policy": copy.deepcopy(self.ppo.policy.state_dict()),
+                              "optimizer": copy.deepcopy(self.ppo.optimizer.state_dict())}
+        self._flip_steps = 0
         self.buffer.clear()
         self.updates += 1
         saved = ""
@@ -199,15 +215,27 @@ class ContinualLearner:
             "good_return_mean": self.good.mean_return(self.task),
             "anchors": ",".join(self.anchor_ids),
             "saved_anchor": saved,
+            "flip_rate": flip_rate,
+            "warm_started": warm_started,
             **stats,
             "env_steps_per_s": (self.env_steps - self._steps_at_update) / max(now - self._t_update, 1e-9),
             "wall_s": now - self._t_start,
         }
+        # Strict JSON has no NaN: what could not be measured is null.
+        row = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()}
         self._finished = []
         self._t_update, self._steps_at_update = now, self.env_steps
         self.on_metrics(row)
         if self.checkpoint_path is not None:
             self.checkpoint(self.checkpoint_path)
+
+    @staticmethod
+    def _skipped_stats(lam: float) -> dict[str, float]:
+        """The stats row of an update that was not made (NaN losses: nothing was optimised)."""
+        nan = float("nan")
+        return {"policy_loss": nan, "value_loss": nan, "entropy": nan, "kl_anchor": nan, "approx_kl": nan,
+                "clip_fraction": nan, "kl_anchor_before": nan, "kl_anchor_after": nan, "lambda": lam,
+                "num_anchors": nan, "learning_rate": nan, "explained_variance": nan}
 
     # --- checkpoints ------------------------------------------------------------------------
 

@@ -3,6 +3,7 @@
 import shutil
 
 import numpy as np
+import torch
 import pytest
 
 from dpa_learner.config import AnchorConfig, LearnerConfig, PPOConfig
@@ -104,3 +105,29 @@ def test_a_checkpoint_for_other_envs_is_refused(tmp_path):
     other = ContinualLearner(config(), 2, tmp_path / "b")
     with pytest.raises(ValueError, match="for 4 envs"):
         other.resume(tmp_path / "ckpt.pt")
+
+
+def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
+    cfg = config(total=256 * 4)
+    cfg.warm_start.enabled, cfg.warm_start.rate_limit = True, 0.2
+    rows = []
+    learner = ContinualLearner(cfg, 4, tmp_path / "w", on_metrics=rows.append)
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=1000))
+    batch, k = sim.current.batch, 0
+    while not learner.done:
+        actions = learner.on_batch(batch)
+        k += 1
+        if learner.updates == 2 and k == 2 * 64 + 1:  # after the 2nd update: flip every env over
+            kept = {n: v.clone() for n, v in learner.ppo.policy.state_dict().items()}
+            for i in range(4):
+                q = sim.core.data(i).qpos.copy()
+                q[1], q[2] = -0.6, np.pi
+                sim.core.set_state(i, q, np.zeros(9))
+        batch = sim.step(actions).batch
+    assert [r["warm_started"] for r in rows[:2]] == [False, False] and rows[1]["flip_rate"] <= 0.2
+    assert rows[2]["flip_rate"] > 0.2 and rows[2]["warm_started"] and rows[2]["policy_loss"] is None
+    assert rows[3]["flip_rate"] > 0.2 and rows[3]["warm_started"]  # still on its back: still flipping
+    restored = learner.ppo.policy.state_dict()
+    for name, value in kept.items():
+        if name.startswith(("actor", "critic")):
+            assert torch.equal(restored[name], value), name
