@@ -54,3 +54,28 @@ def test_dpa_sim_passes_ros_args_to_the_node(client, domain_id):
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
+
+
+def test_dpa_train_writes_one_metrics_row_per_update(repo_root, tmp_path):
+    out = tmp_path / "run"
+    result = dpa("train", "--config", str(repo_root / "config" / "learner.yaml"), "--seed", "2",
+                 "--total-steps", "4096", "--switch-every", "2048", "--anchor-lambda", "0.5",
+                 "--anchor-tau=-1e9", "--out", str(out), timeout=300)
+    assert result.returncode == 0, result.stderr
+    import json
+
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [2048, 4096] and [r["task"] for r in rows] == ["vanilla", "bigleg"]
+    for key in ("episode_return_mean", "kl_anchor", "lambda", "env_steps_per_s"):
+        assert all(key in r for r in rows)
+    assert "4096/4096" in result.stderr  # the progress bar
+    config = json.loads((out / "config.json").read_text())
+    assert config["dpa_learner"]["anchor.lam"] == 0.5 and config["dpa_learner"]["anchor.tau"] == [-1e9, -1e9]
+    assert config["dpa_sim"]["seed"] == 2 and config["dpa_learner"]["ppo.seed"] == 2
+
+
+def test_dpa_train_refuses_bad_settings_clearly(tmp_path):
+    bad = dpa("train", "--anchor-lambda=-1", "--out", str(tmp_path / "x"))
+    assert bad.returncode == 2 and "lam must be >= 0" in bad.stderr
+    missing = dpa("train", "--config", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "y"))
+    assert missing.returncode == 2 and "cannot read parameter file" in missing.stderr
