@@ -15,13 +15,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
-from dpa_msgs_py.lockstep import LockstepEndpoint, spin
+from dpa_msgs_py.lockstep import LockstepEndpoint, run_node
 from dpa_msgs_py.params import declare_parameters, option
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
 
@@ -72,23 +70,19 @@ class LockstepDriver(Node):
                            "env_steps_per_s": self.env_steps / elapsed}
             self.done = True
 
+    def destroy_node(self) -> None:
+        self.lockstep.destroy()
+        super().destroy_node()
+
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LockstepDriver()
-        spin(node, node.lockstep, until=lambda: node.done)
-        if node.result:
+    def print_result(node: LockstepDriver) -> bool:
+        if node.done and node.result:
             print(json.dumps(node.result), flush=True)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.lockstep.destroy()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+            node.result = None
+        return node.done
+
+    return run_node("lockstep_driver", LockstepDriver, args, until=print_result)
 
 
 if __name__ == "__main__":

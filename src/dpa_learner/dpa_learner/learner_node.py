@@ -18,9 +18,7 @@ import sys
 import threading
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from dpa_learner.anchor_store import AnchorStoreError
@@ -29,8 +27,8 @@ from dpa_learner.continual_learner import ContinualLearner
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
 from dpa_msgs_py.event_codec import encode_events
-from dpa_msgs_py.lockstep import LockstepEndpoint, spin
-from dpa_msgs_py.params import ConfigError, declare_parameters
+from dpa_msgs_py.lockstep import LockstepEndpoint, run_node
+from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import ActionBatch, Event, MalformedRecord
 
 
@@ -147,21 +145,7 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = LearnerNode()
-        spin(node, node.lockstep, until=lambda: node.finished)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, ValueError) as err:
-        print(f"learner_node: configuration error: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("learner_node", LearnerNode, args, until=lambda node: node.finished)
 
 
 if __name__ == "__main__":

@@ -6,7 +6,7 @@ from dpa_learner.reward_scaler import RewardScaler
 def test_scaled_discounted_returns_have_about_unit_std():
     rng = np.random.default_rng(0)
     scaler = RewardScaler(num_envs=8, gamma=0.99)
-    returns, scaled_returns = np.zeros(8), np.zeros(8)
+    scaled_returns = np.zeros(8)
     seen = []
     for t in range(3000):
         rewards = 5.0 + 3.0 * rng.normal(size=8)  # a runner earning ~5 per step

@@ -15,16 +15,14 @@ import sys
 import threading
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_action, encode_step
 from dpa_msgs_py.event_codec import encode_events, episode_event
-from dpa_msgs_py.lockstep import LockstepEndpoint, spin
-from dpa_msgs_py.params import ConfigError, declare_parameters
+from dpa_msgs_py.lockstep import LockstepEndpoint, run_node
+from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
@@ -155,22 +153,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimNode()
-        spin(node, node.lockstep)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ConfigError, ValueError) as err:
-        # A bad parameter file or value: say why and exit non-zero, no traceback.
-        print(f"sim_node: configuration error: {err}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("sim_node", SimNode, args)
 
 
 if __name__ == "__main__":
