@@ -72,11 +72,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
 
 
-BENCHES = ("sim", "train")
+BENCHES = ("sim", "train")  # `make bench`; `quality` (~30 min) only when named
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    unknown = [n for n in args.names if n not in BENCHES]
+    unknown = [n for n in args.names if n not in (*BENCHES, "quality")]
     if unknown:
         print(f"dpa bench: unknown benchmark {unknown}; known: {list(BENCHES)}", file=sys.stderr)
         return 2
@@ -89,6 +89,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             from dpa_bringup.bench_train import run as run_train
 
             print(json.dumps(run_train(args.config, args.train_steps)), flush=True)
+        elif name == "quality":
+            from dpa_bringup.bench_quality import run as run_quality
+
+            print(json.dumps(run_quality(args.config, args.seeds)), flush=True)
     return 0
 
 
@@ -121,11 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}); one JSON line each")
+    p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}; quality when named); one JSON line each")
     p.add_argument("names", nargs="*", metavar="NAME")
     p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement (sim)")
     p.add_argument("--config", default="config/learner.yaml", help="run config of the train benchmark")
     p.add_argument("--train-steps", type=int, default=32_768, help="env-steps of each train benchmark run")
+    p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="seeds of the quality benchmark")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -41,3 +41,18 @@ def test_ros2_run_entry_point_of_dpa(repo_root):
     assert script.exists(), "build the workspace first (make build)"
     out = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "task" in out.stdout
+
+
+def test_quality_score_is_the_last_k_episode_mean(tmp_path):
+    import json
+
+    from dpa_bringup.bench_quality import summarise
+
+    for seed, last in ((1, 1800.0), (2, 1600.0)):
+        run = tmp_path / f"s{seed}"
+        run.mkdir()
+        rows = [{"good_return_mean": None}, {"good_return_mean": 900.0}, {"good_return_mean": last}, {}]
+        (run / "metrics.jsonl").write_text("\n".join(json.dumps(r) for r in rows))
+    result = summarise({1: tmp_path / "s1", 2: tmp_path / "s2"})
+    assert result["per_seed"] == {1: 1800.0, 2: 1600.0} and result["mean"] == 1700.0
+    assert abs(result["std"] - 141.42) < 0.01
