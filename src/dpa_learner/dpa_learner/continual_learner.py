@@ -15,6 +15,7 @@ One PPO update per `ppo.num_steps` batches. On the way it
 from __future__ import annotations
 
 import copy
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -25,7 +26,7 @@ import numpy as np
 import torch
 
 from dpa_learner.anchor_schedule import AnchorSchedule
-from dpa_learner.anchor_store import AnchorStore
+from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.atomic_file import write_atomic
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
@@ -35,6 +36,7 @@ from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.records import StepBatch
 
+log = logging.getLogger(__name__)
 OBS_DIM, ACT_DIM = 17, 6
 # Fields of a metrics row that measure the machine, not the learning (left out when comparing runs).
 TIMING_FIELDS = ("env_steps_per_s", "wall_s")
@@ -179,9 +181,17 @@ class ContinualLearner:
         pinned = self.store.pinned
         if pinned is not None:
             entries = [pinned]
-        entries = [e for e in entries if e is not None]
-        self.anchors = [self.store.get(e.id) for e in entries]
-        self.anchor_ids = [e.id for e in entries]
+        self._load_anchors([e.id for e in entries if e is not None])
+
+    def _load_anchors(self, ids: list[str]) -> None:
+        """Load the anchors to penalise against; a broken weight file is skipped, with a warning."""
+        self.anchors, self.anchor_ids = [], []
+        for anchor_id in ids:
+            try:
+                self.anchors.append(self.store.get(anchor_id))
+                self.anchor_ids.append(anchor_id)
+            except (AnchorStoreError, KeyError) as err:
+                log.warning("anchor %s cannot be used, going on without it: %s", anchor_id, err)
 
     def _update(self, next_obs: np.ndarray) -> None:
         self.buffer.compute_advantages(self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda)
@@ -266,8 +276,7 @@ class ContinualLearner:
         self.generator.set_state(state["act_rng"])
         self.reward_scaler.load_state_dict(state["reward_scaler"])
         self.task = state["task"]
-        self.anchor_ids = list(state["anchor_ids"])
-        self.anchors = [self.store.get(i) for i in self.anchor_ids]
+        self._load_anchors(list(state["anchor_ids"]))
         self.env_steps, self.steps_since_switch, self.updates = (int(v) for v in state["counters"])
         for task, returns in state["good_returns"].items():
             for r in returns:

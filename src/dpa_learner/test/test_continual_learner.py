@@ -131,3 +131,22 @@ def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
     for name, value in kept.items():
         if name.startswith(("actor", "critic")):
             assert torch.equal(restored[name], value), name
+
+
+def test_a_corrupt_anchor_file_is_skipped_and_learning_goes_on(tmp_path, caplog):
+    store = tmp_path / "store"
+    rows = []
+    learner = ContinualLearner(config(), 4, store, on_metrics=rows.append)
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
+    batch = sim.current.batch
+    while learner.env_steps < 768 - 4:  # the next batch the learner sees is the switch
+        batch = sim.step(learner.on_batch(batch)).batch
+    assert batch.task == "bigleg" and learner.store.list()
+    for entry in learner.store.list():  # break every weight file right before the switch
+        (store / entry.file).write_bytes(b"not a torch file")
+    with caplog.at_level("WARNING"):
+        while not learner.done:
+            batch = sim.step(learner.on_batch(batch)).batch
+    assert "cannot be used" in caplog.text
+    after = [r for r in rows if r["task"] == "bigleg"]
+    assert after and all(r["anchors"] == "" and r["lambda"] == 0.0 for r in after)
