@@ -140,7 +140,7 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
     if progress:
         print(file=sys.stderr)
     print(f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {domain}; metrics in {metrics}, "
-          f"node logs in {out}")
+          f"node logs in {out}", file=sys.stdout if progress else sys.stderr)
     return 0
 
 
@@ -158,5 +158,6 @@ def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, 
     finally:
         writer.close()
     print(f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates in {time.monotonic() - t0:.0f} s; "
-          f"metrics in {out / 'metrics.jsonl'}, anchors in {learner.store.folder}")
+          f"metrics in {out / 'metrics.jsonl'}, anchors in {learner.store.folder}",
+          file=sys.stdout if progress else sys.stderr)  # quiet runs (benchmarks) keep stdout for JSON
     return 0
