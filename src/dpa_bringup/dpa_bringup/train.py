@@ -18,7 +18,8 @@ import yaml
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
-from dpa_msgs_py.params import from_flat, load_params, to_flat
+from dpa_learner.metrics_log import METRICS_FILE, MetricsFollower, MetricsLog
+from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
@@ -68,41 +69,29 @@ def print_progress(row: dict, total_steps: int) -> None:
           f"kl {fmt('kl_anchor', '.4f')} {fmt('env_steps_per_s', '7.0f')} steps/s", end="", file=sys.stderr, flush=True)
 
 
-class MetricsWriter:
-    """metrics.jsonl, one line per update, flushed at once (a killed run keeps every line)."""
+class MetricsWriter(MetricsLog):
+    """metrics.jsonl, plus the progress line."""
 
     def __init__(self, path: Path, total_steps: int, progress: bool = True) -> None:
-        self._file = open(path, "a", encoding="utf-8")
+        super().__init__(path)
         self.total_steps = total_steps
         self.progress = progress
 
     def __call__(self, row: dict) -> None:
-        self._file.write(json.dumps(row) + "\n")
-        self._file.flush()
+        self.write(row)
         if self.progress:
             print_progress(row, self.total_steps)
 
     def close(self) -> None:
-        self._file.close()
+        super().close()
         if self.progress:
             print(file=sys.stderr)
 
 
-def _nested(flat: dict) -> dict:
-    tree: dict = {}
-    for name, value in flat.items():
-        *parents, leaf = name.split(".")
-        node = tree
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[leaf] = value
-    return tree
-
-
 def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path) -> None:
     """One ROS parameter file for both nodes of a `--ros` run."""
-    learner = _nested(to_flat(learner_cfg)) | {"out_dir": str(out)}
-    doc = {"dpa_sim": {"ros__parameters": _nested(to_flat(sim_cfg))},
+    learner = nest(to_flat(learner_cfg)) | {"out_dir": str(out)}
+    doc = {"dpa_sim": {"ros__parameters": nest(to_flat(sim_cfg))},
            "dpa_learner": {"ros__parameters": learner}}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
@@ -113,14 +102,14 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
     out.mkdir(parents=True, exist_ok=True)
     params = out / "params.yaml"
     write_params_file(params, sim_cfg, learner_cfg, out)
-    metrics = out / "metrics.jsonl"
+    metrics = out / METRICS_FILE
     metrics.unlink(missing_ok=True)
+    follower = MetricsFollower(metrics)
     domain = pick_domain_id()
     args = ros_args(params_file=params)
     t0 = time.monotonic()
     with NodeProcess("dpa_sim.sim_node", domain, args, out, "sim_node") as sim, \
             NodeProcess("dpa_learner.learner_node", domain, args, out, "learner_node") as learner:
-        shown = 0
         while learner.alive():
             if not sim.alive():
                 print(f"\ndpa train: sim_node died:\n{sim.log_tail()}", file=sys.stderr)
@@ -128,11 +117,9 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
             if timeout_s is not None and time.monotonic() - t0 > timeout_s:
                 print(f"\ndpa train: no end after {timeout_s:.0f} s; stopping", file=sys.stderr)
                 return 1
-            rows = metrics.read_text().splitlines() if metrics.exists() else []
-            if progress:
-                for line in rows[shown:]:
-                    print_progress(json.loads(line), learner_cfg.total_env_steps)
-            shown = len(rows)
+            for row in follower.new_rows():
+                if progress:
+                    print_progress(row, learner_cfg.total_env_steps)
             time.sleep(0.2)
         if learner.proc.returncode != 0:
             print(f"\ndpa train: learner_node exited {learner.proc.returncode}:\n{learner.log_tail()}", file=sys.stderr)
@@ -147,7 +134,7 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
 def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True) -> int:
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({"dpa_sim": to_flat(sim_cfg), "dpa_learner": to_flat(learner_cfg)}, indent=2))
-    writer = MetricsWriter(out / "metrics.jsonl", learner_cfg.total_env_steps, progress)
+    writer = MetricsWriter(out / METRICS_FILE, learner_cfg.total_env_steps, progress)
     session = SimSession(sim_cfg)
     learner = ContinualLearner(learner_cfg, sim_cfg.num_envs, out / learner_cfg.anchor.store_dir, on_metrics=writer)
     batch = session.current.batch
@@ -158,6 +145,6 @@ def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, 
     finally:
         writer.close()
     print(f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates in {time.monotonic() - t0:.0f} s; "
-          f"metrics in {out / 'metrics.jsonl'}, anchors in {learner.store.folder}",
+          f"metrics in {out / METRICS_FILE}, anchors in {learner.store.folder}",
           file=sys.stdout if progress else sys.stderr)  # quiet runs (benchmarks) keep stdout for JSON
     return 0

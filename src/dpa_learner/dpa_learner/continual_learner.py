@@ -85,7 +85,6 @@ class ContinualLearner:
         self._pending: _Pending | None = None
         self._returns = np.zeros(num_envs)
         self._finished: list[float] = []          # returns of episodes finished in this rollout
-        self._last_obs: np.ndarray | None = None
         self._t_start = self._t_update = time.monotonic()
         self._steps_at_update = 0
         # Envs whose running episode began before a resume: its return is partial, not counted.
@@ -98,17 +97,6 @@ class ContinualLearner:
         return self.env_steps >= self.config.total_env_steps
 
     # --- the one entry point ---------------------------------------------------------------
-
-    def save_candidate(self) -> str:
-        """Save the current policy as an anchor candidate of the current task; says what happened."""
-        score = self.good.mean_return(self.task)
-        if score is None:
-            raise ValueError(f"no return estimate on {self.task or 'any task'} yet (fewer than "
-                             f"{self.config.anchor.good_window} episodes); nothing saved")
-        entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, score)
-        if entry is None:
-            return f"not saved: {self.task} keeps {self.config.anchor.max_per_task} better anchors"
-        return f"saved {entry.id} (task {entry.task}, score {entry.score:.1f}, env-step {entry.env_steps})"
 
     def on_batch(self, batch: StepBatch) -> np.ndarray:
         """Digest one batch from the sim; return the actions (N, 6) to answer it with."""
@@ -124,7 +112,6 @@ class ContinualLearner:
             self._switch_task(batch.task)
         actions, log_probs, values = self.ppo.policy.act(batch.obs, self.generator)
         self._pending = _Pending(batch.obs.copy(), actions, log_probs, values)
-        self._last_obs = batch.obs
         # float64, as they travel in an action message: the sim's control cost is taken in
         # the actions' own precision, so in-process and ROS runs must hand over the same type.
         return np.clip(actions, -1.0, 1.0).astype(np.float64)
@@ -157,13 +144,15 @@ class ContinualLearner:
         self._pending = None
 
     def _cut_last_row(self) -> None:
-        """The sim reset every env (service call): the last stored step's episodes were cut."""
-        self._pending = None  # its action was never applied
+        """The sim reset every env (service call): the last stored step's episodes were cut.
+
+        The pending action was never applied; its observation is where those episodes stopped."""
+        pending, self._pending = self._pending, None
         self._returns[:] = 0.0
-        if self.buffer.step > 0 and self._last_obs is not None:
+        if self.buffer.step > 0 and pending is not None:
             t = self.buffer.step - 1
             ended = self.buffer.terminated[t] | self.buffer.truncated[t]
-            values = torch.as_tensor(self._value(self._last_obs))
+            values = torch.as_tensor(self._value(pending.obs))
             self.buffer.final_values[t] = torch.where(ended, self.buffer.final_values[t], values)
             self.buffer.truncated[t] |= ~self.buffer.terminated[t]
 
@@ -192,6 +181,17 @@ class ContinualLearner:
                 self.anchor_ids.append(anchor_id)
             except (AnchorStoreError, KeyError) as err:
                 log.warning("anchor %s cannot be used, going on without it: %s", anchor_id, err)
+
+    def save_candidate(self) -> str:
+        """Save the current policy as an anchor candidate of the current task; says what happened."""
+        score = self.good.mean_return(self.task)
+        if score is None:
+            raise ValueError(f"no return estimate on {self.task or 'any task'} yet (fewer than "
+                             f"{self.config.anchor.good_window} episodes); nothing saved")
+        entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, score)
+        if entry is None:
+            return f"not saved: {self.task} keeps {self.config.anchor.max_per_task} better anchors"
+        return f"saved {entry.id} (task {entry.task}, score {entry.score:.1f}, env-step {entry.env_steps})"
 
     def _update(self, next_obs: np.ndarray) -> None:
         self.buffer.compute_advantages(self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda)

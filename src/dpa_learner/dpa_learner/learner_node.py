@@ -24,6 +24,7 @@ from rclpy.node import Node
 from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
+from dpa_learner.metrics_log import METRICS_FILE, MetricsLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
 from dpa_msgs_py.event_codec import encode_events
@@ -45,7 +46,7 @@ class LearnerNode(Node):
         self.declare_parameter(contract.ANCHOR_PIN_PARAMETER, "", ParameterDescriptor(
             description="id of the anchor to use after every task switch ('' = the best of the previous task)"))
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._metrics = open(self.out_dir / "metrics.jsonl", "a", encoding="utf-8")
+        self._metrics = MetricsLog(self.out_dir / METRICS_FILE)
         self._lock = threading.Lock()
         self.learner: ContinualLearner | None = None  # built on the first batch: it fixes N
         self._last_step_id: int | None = None
@@ -90,8 +91,7 @@ class LearnerNode(Node):
         return learner
 
     def _on_metrics(self, row: dict) -> None:
-        self._metrics.write(json.dumps(row) + "\n")
-        self._metrics.flush()
+        self._metrics.write(row)
         values = {k: "" if v is None else str(v) for k, v in row.items()}
         message = f"update {row['update']} at {row['env_steps']} env-steps on {row['task']}"
         self._pub_stats.publish(encode_events([Event("ppo_update", message, values)], contract.LEARNER_NODE_NAME,

@@ -84,3 +84,14 @@ def test_declare_parameters_on_a_real_node_reads_overrides():
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_nest_writes_what_read_params_file_reads_back(tmp_path):
+    import yaml
+
+    from dpa_msgs_py.params import nest, read_params_file
+
+    flat = to_flat(Outer())
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump({"node": {"ros__parameters": nest(flat)}}))
+    assert read_params_file(path, "node") == flat

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
-from dpa_msgs_py.records import REWARD_PARTS, EpisodeSummary, MalformedRecord, StepBatch
+from dpa_msgs_py.records import REWARD_PARTS, UNSHAPED_REWARD_PARTS, EpisodeSummary, MalformedRecord, StepBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import Morphology, build_model
 
@@ -23,6 +23,7 @@ CTRL_COST_WEIGHT = 0.1
 RESET_NOISE_SCALE = 0.1
 
 _RUN, _CTRL, _HEAD_CONTACT, _HEAD_HEIGHT = (REWARD_PARTS.index(p) for p in REWARD_PARTS)
+_UNSHAPED = [REWARD_PARTS.index(p) for p in UNSHAPED_REWARD_PARTS]
 
 
 def _joint_names(model: mujoco.MjModel) -> list[str]:
@@ -118,9 +119,12 @@ class CheetahBatch:
         self._reset_env(i)
         return self._observe()[i]
 
-    def _reset_all(self) -> StepBatch:
+    def _reset_every_env(self) -> None:
         for i in range(self.num_envs):
             self._reset_env(i)
+
+    def _reset_all(self) -> StepBatch:
+        self._reset_every_env()
         self.step_id += 1
         n = self.num_envs
         zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
@@ -184,7 +188,7 @@ class CheetahBatch:
 
         self.env_steps += n
         self._episode_return += reward
-        self._unshaped_return += parts[:, _RUN] + parts[:, _CTRL]
+        self._unshaped_return += parts[:, _UNSHAPED].sum(axis=1)
         self._length += 1
         self._flip_steps += flipped
         terminated = flipped & self.flip.terminate_on_flip
@@ -203,8 +207,7 @@ class CheetahBatch:
             ended += self._cut_episodes()
             truncated = ~terminated
             self._load(switch_to)
-            for i in range(n):
-                self._reset_env(i)
+            self._reset_every_env()
             obs = self._observe()
         self.step_id += 1
         batch = StepBatch(
