@@ -4,6 +4,8 @@ dpa_learner:
   ros__parameters:
     total_env_steps: 20000000
     torch_threads: 1
+    task_source: oracle       # or detector: follow /dpa/task_change of detector_method
+    detector_method: dynamics
     ppo:
       seed: 0
       num_steps: 128          # x 16 envs = 2048 per update, as in Kaplanis et al.
@@ -33,6 +35,7 @@ dpa_learner:
       combine: last
       tasks: [vanilla, bigleg]
       tau: [1000.0, 1000.0]
+      default_tau: 1000.0     # for tasks not listed, e.g. the detector's task_0, task_1
       good_window: 10
       store_dir: anchors
       max_per_task: 5

@@ -11,6 +11,7 @@ from dpa_msgs_py.params import option
 
 ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step")
 ANCHOR_COMBINES = ("last", "sum")
+TASK_SOURCES = ("oracle", "detector")
 
 
 @dataclass
@@ -60,6 +61,7 @@ class AnchorConfig:
     combine: str = option("last", "'last': penalise the newest anchor only; 'sum': all anchors summed")
     tasks: list[str] = option(["vanilla", "bigleg"], "tasks with a good-policy threshold (parallel to tau)")
     tau: list[float] = option([1000.0, 1000.0], "threshold tau_i on the mean episode return, one per task")
+    default_tau: float = option(1000.0, "threshold of tasks not in `tasks`, e.g. a detector's labels task_0, task_1, ...")
     good_window: int = option(10, "K: the mean return is taken over the last K episodes of a task")
     store_dir: str = option("anchors", "folder of the persistent anchor store")
     max_per_task: int = option(5, "anchors kept per task (the worst score is dropped)")
@@ -83,6 +85,9 @@ class AnchorConfig:
     def thresholds(self) -> dict[str, float]:
         return dict(zip(self.tasks, self.tau))
 
+    def threshold(self, task: str) -> float:
+        return self.thresholds().get(task, self.default_tau)
+
 
 @dataclass
 class FlipWarmStart:
@@ -100,6 +105,9 @@ class FlipWarmStart:
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
+    task_source: str = option("oracle", "'oracle': the sim's ground-truth task in each batch; "
+                              "'detector': the labels of the detector's /dpa/task_change events (unsupervised)")
+    detector_method: str = option("dynamics", "with task_source 'detector': whose events to follow")
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
     warm_start: FlipWarmStart = option(FlipWarmStart(), "warm start from before a flip")
@@ -107,6 +115,8 @@ class LearnerConfig:
     def validate(self) -> None:
         if self.total_env_steps < 1:
             raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
+        if self.task_source not in TASK_SOURCES:
+            raise ValueError(f"task_source must be one of {TASK_SOURCES}, got {self.task_source!r}")
         self.ppo.validate()
         self.anchor.validate()
         self.warm_start.validate()

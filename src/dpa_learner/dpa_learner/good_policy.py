@@ -1,8 +1,9 @@
 """When is the current policy good enough on a task to be kept as an anchor?
 
 E[R] on task i is estimated as the mean of the last K finished episode returns on that
-task; the policy is good when that mean reaches the task's threshold tau_i. Until K
-episodes have been seen on a task (or for a task without a threshold) it is not good.
+task; the policy is good when that mean reaches the task's threshold tau_i (`default` for
+a task without one of its own, such as a detector's label). Until K episodes have been
+seen on a task it is not good.
 """
 
 from __future__ import annotations
@@ -13,16 +14,17 @@ from dpa_learner.config import AnchorConfig
 
 
 class IsGoodPolicy:
-    def __init__(self, thresholds: dict[str, float], window: int) -> None:
+    def __init__(self, thresholds: dict[str, float], window: int, default: float = float("inf")) -> None:
         if window < 1:
             raise ValueError(f"window must be >= 1, got {window}")
         self.thresholds = dict(thresholds)
+        self.default = default
         self.window = window
         self._returns: dict[str, deque[float]] = {}
 
     @classmethod
     def from_config(cls, anchor: AnchorConfig) -> IsGoodPolicy:
-        return cls(anchor.thresholds(), anchor.good_window)
+        return cls(anchor.thresholds(), anchor.good_window, anchor.default_tau)
 
     def update(self, task: str, episode_return: float) -> None:
         self._returns.setdefault(task, deque(maxlen=self.window)).append(float(episode_return))
@@ -34,4 +36,4 @@ class IsGoodPolicy:
 
     def is_good(self, task: str) -> bool:
         mean = self.mean_return(task)
-        return mean is not None and task in self.thresholds and mean >= self.thresholds[task]
+        return mean is not None and mean >= self.thresholds.get(task, self.default)

@@ -6,7 +6,9 @@
 
 Every step batch on /dpa/step is answered on /dpa/action; each PPO update goes to
 OUT_DIR/metrics.jsonl and to /dpa/learner/stats. The node exits when the run is complete.
-Task changes come from the sim's ground truth in each batch (the oracle setting).
+Task changes come from the sim's ground truth in each batch (task_source:=oracle, the
+paper's setting) or from the detector's /dpa/task_change events of `detector_method`
+(task_source:=detector, unsupervised: the learner is never told the task).
 After every update it checkpoints to OUT_DIR/checkpoint.pt; started again on the same
 OUT_DIR (after a crash or a SIGKILL) it goes on from there, with its anchor store.
 """
@@ -24,11 +26,13 @@ from rclpy.node import Node
 from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
+from dpa_learner.detected_task import DetectedTask
 from dpa_learner.metrics_log import METRICS_FILE, MetricsLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
-from dpa_msgs_py.event_codec import encode_events
-from dpa_msgs_py.lockstep import LockstepEndpoint, run_node
+from dpa_msgs_py.event_codec import decode_events, encode_events, task_change_from_event
+from dpa_msgs_py.lockstep import LockstepEndpoint
+from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import ActionBatch, Event, MalformedRecord
 
@@ -57,7 +61,14 @@ class LearnerNode(Node):
         self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_SAVE_SERVICE, self._on_save)
         self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_UNPIN_SERVICE, self._on_unpin)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.get_logger().info(f"waiting for {contract.STEP.name}; writing to {self.out_dir}")
+        self.detected: DetectedTask | None = None
+        if self.config.task_source == "detector":
+            self.detected = DetectedTask(self.config.detector_method)
+            self.create_subscription(contract.TASK_CHANGE.msg_type, contract.TASK_CHANGE.name,
+                                     self._on_task_change, contract.TASK_CHANGE.qos)
+        source = (f"{contract.TASK_CHANGE.name} ({self.config.detector_method})" if self.detected
+                  else "the sim's ground truth")
+        self.get_logger().info(f"waiting for {contract.STEP.name}; tasks from {source}; writing to {self.out_dir}")
 
     # --- lockstep -------------------------------------------------------------------------
 
@@ -76,6 +87,8 @@ class LearnerNode(Node):
             if self.learner.done:
                 self.finished = True
                 return
+            if self.detected is not None:
+                batch = self.detected.relabel(batch)
             actions = self.learner.on_batch(batch)
         self.lockstep.publisher.publish(encode_action(ActionBatch(batch.step_id, actions)))
 
@@ -88,7 +101,21 @@ class LearnerNode(Node):
             learner.resume(checkpoint)
             self.get_logger().info(f"resumed from {checkpoint}: update {learner.updates}, "
                                    f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}")
+            if self.detected is not None and learner.task and not self.detected.changes:
+                self.detected.task = learner.task  # no newer event yet: go on where it stopped
         return learner
+
+    def _on_task_change(self, msg) -> None:
+        for event in decode_events(msg):
+            try:
+                change = task_change_from_event(event)
+            except MalformedRecord as err:
+                self.get_logger().warning(f"ignored a malformed task-change event: {err}")
+                continue
+            with self._lock:
+                if self.detected.on_change(change):
+                    self.get_logger().info(f"task change from {change.method}: {change.from_task} -> "
+                                           f"{change.to_task} at env-step {change.env_steps}")
 
     def _on_metrics(self, row: dict) -> None:
         self._metrics.write(row)

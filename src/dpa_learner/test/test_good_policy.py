@@ -22,7 +22,15 @@ def test_only_the_last_k_returns_count_and_thresholds_differ_per_task():
 
 
 def test_task_without_threshold_is_never_good_and_config_gives_thresholds():
-    judge = IsGoodPolicy.from_config(AnchorConfig(tasks=["vanilla"], tau=[10.0], good_window=1))
+    judge = IsGoodPolicy({"vanilla": 10.0}, window=1)
     judge.update("other", 1e9)
     judge.update("vanilla", 10.0)
     assert not judge.is_good("other") and judge.is_good("vanilla")
+
+
+def test_tasks_without_a_threshold_of_their_own_use_the_default_tau():
+    judge = IsGoodPolicy.from_config(AnchorConfig(tasks=["vanilla"], tau=[10.0], default_tau=500.0, good_window=1))
+    judge.update("task_1", 499.0)
+    assert not judge.is_good("task_1")
+    judge.update("task_1", 500.0)
+    assert judge.is_good("task_1")

@@ -3,7 +3,7 @@
 A batch is a table, one row per env. The message layout says what each column is:
 
     layout.dim[0]: label "env",                      size N, stride N*C
-    layout.dim[1]: label "step,reset,reward,...",    size C, stride C
+    layout.dim[1]: label "step,env_steps,reset,...", size C, stride C
     layout.dim[2]: label "task=bigleg",              size 1, stride 1   (step batches only)
 
 so `ros2 topic echo /dpa/step` shows the column names next to the numbers, and any tool that
@@ -14,6 +14,7 @@ reads MultiArrayLayout can cut the table apart. Every row repeats the batch's st
 from __future__ import annotations
 
 import array
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -23,7 +24,7 @@ from dpa_msgs_py.records import REWARD_PARTS, ActionBatch, MalformedRecord, Step
 
 ENV_DIM_LABEL = "env"
 STEP_SCALAR_COLUMNS = (
-    ("step", "reset", "reward")
+    ("step", "env_steps", "reset", "reward")
     + tuple(f"reward.{p}" for p in REWARD_PARTS)
     + ("terminated", "truncated", "flipped", "pitch")
 )
@@ -33,11 +34,12 @@ class MalformedMessage(MalformedRecord):
     """A message does not follow the contract's layout (sizes, labels, values)."""
 
 
-def step_columns(obs_names: tuple[str, ...]) -> tuple[str, ...]:
+def step_columns(obs_names: tuple[str, ...], action_names: tuple[str, ...]) -> tuple[str, ...]:
     return (
         STEP_SCALAR_COLUMNS
         + tuple(f"obs.{n}" for n in obs_names)
         + tuple(f"final_obs.{n}" for n in obs_names)
+        + tuple(f"action.{n}" for n in action_names)
     )
 
 
@@ -107,12 +109,18 @@ def _block(columns: tuple[str, ...], prefix: str) -> tuple[slice, tuple[str, ...
     return slice(idx[0], idx[-1] + 1), tuple(columns[i][len(prefix) + 1:] for i in idx)
 
 
-def _step_id(steps: np.ndarray) -> int:
-    if len(steps) == 0:
+def _count(values: np.ndarray, name: str) -> int:
+    """A column that repeats one non-negative whole number in every row."""
+    if len(values) == 0:
         raise MalformedMessage("batch has no env rows")
-    if not np.isfinite(steps[0]) or steps[0] < 0 or not np.all(steps == steps[0]):
-        raise MalformedMessage(f"'step' column is not one non-negative id: {steps[:4]}")
-    return int(steps[0])
+    v = values[0]
+    if not np.isfinite(v) or v < 0 or v != np.floor(v) or not np.all(values == v):
+        raise MalformedMessage(f"'{name}' column is not one non-negative whole number: {values[:4]}")
+    return int(v)
+
+
+def _step_id(steps: np.ndarray) -> int:
+    return _count(steps, "step")
 
 
 def _uniform_flag(values: np.ndarray, name: str) -> bool:
@@ -123,17 +131,29 @@ def _uniform_flag(values: np.ndarray, name: str) -> bool:
 
 # --- StepBatch ------------------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class _StepLayout:
+    obs: slice
+    final_obs: slice
+    action: slice
+    obs_names: tuple[str, ...]
+    action_names: tuple[str, ...]
+
+
 @lru_cache(maxsize=64)
-def _step_layout(columns: tuple[str, ...]) -> tuple[slice, slice, tuple[str, ...]]:
-    """Where obs and final_obs sit in a step table; checked once per distinct layout."""
+def _step_layout(columns: tuple[str, ...]) -> _StepLayout:
+    """Where obs, final_obs and action sit in a step table; checked once per distinct layout."""
     ns = len(STEP_SCALAR_COLUMNS)
     if columns[:ns] != STEP_SCALAR_COLUMNS:
         raise MalformedMessage(f"step columns start {columns[:ns]}, expected {STEP_SCALAR_COLUMNS}")
     obs_cols, obs_names = _block(columns, "obs")
     final_cols, final_names = _block(columns, "final_obs")
-    if final_names != obs_names or final_cols.stop != len(columns) or obs_cols.start != ns:
-        raise MalformedMessage("step columns must be the scalars, then obs.*, then final_obs.* (same names)")
-    return obs_cols, final_cols, obs_names
+    act_cols, action_names = _block(columns, "action")
+    if (final_names != obs_names or obs_cols.start != ns or final_cols.start != obs_cols.stop
+            or act_cols.start != final_cols.stop or act_cols.stop != len(columns)):
+        raise MalformedMessage(
+            "step columns must be the scalars, then obs.*, final_obs.* (same names), then action.*")
+    return _StepLayout(obs_cols, final_cols, act_cols, obs_names, action_names)
 
 
 _COL = {name: i for i, name in enumerate(STEP_SCALAR_COLUMNS)}
@@ -142,31 +162,36 @@ _PARTS = slice(_COL["reward"] + 1, _COL["reward"] + 1 + len(REWARD_PARTS))
 
 def encode_step(batch: StepBatch) -> Float64MultiArray:
     n, d = batch.obs.shape
+    a = batch.action.shape[1]
     ns = len(STEP_SCALAR_COLUMNS)
-    table = np.empty((n, ns + 2 * d))
+    table = np.empty((n, ns + 2 * d + a))
     table[:, _COL["step"]] = batch.step_id
+    table[:, _COL["env_steps"]] = batch.env_steps
     table[:, _COL["reset"]] = float(batch.is_reset)
     table[:, _COL["reward"]] = batch.reward
     table[:, _PARTS] = batch.reward_parts
     for name in ("terminated", "truncated", "flipped", "pitch"):
         table[:, _COL[name]] = getattr(batch, name)
     table[:, ns:ns + d] = batch.obs
-    table[:, ns + d:] = batch.final_obs
-    return encode_table(step_columns(batch.obs_names), table, batch.task)
+    table[:, ns + d:ns + 2 * d] = batch.final_obs
+    table[:, ns + 2 * d:] = batch.action
+    action_names = batch.action_names or tuple(str(i) for i in range(a))
+    return encode_table(step_columns(batch.obs_names, action_names), table, batch.task)
 
 
 def decode_step(msg: Float64MultiArray) -> StepBatch:
     """Parse and validate a step message; raises MalformedRecord with the reason."""
     columns, view, task = decode_table(msg)
-    obs_cols, final_cols, obs_names = _step_layout(columns)
+    layout = _step_layout(columns)
     table = view.copy()  # one copy; every field below is a view into it
     if not np.all(np.isfinite(table)):
         rows = sorted(set(np.argwhere(~np.isfinite(table))[:, 0].tolist()))
         raise MalformedMessage(f"step batch has NaN or Inf values (env rows {rows[:8]})")
     return StepBatch(
         step_id=_step_id(table[:, _COL["step"]]),
-        obs=table[:, obs_cols],
-        final_obs=table[:, final_cols],
+        obs=table[:, layout.obs],
+        final_obs=table[:, layout.final_obs],
+        action=table[:, layout.action],
         reward=table[:, _COL["reward"]],
         reward_parts=table[:, _PARTS],
         terminated=table[:, _COL["terminated"]] != 0,
@@ -175,7 +200,9 @@ def decode_step(msg: Float64MultiArray) -> StepBatch:
         pitch=table[:, _COL["pitch"]],
         is_reset=_uniform_flag(table[:, _COL["reset"]], "reset"),
         task=task,
-        obs_names=obs_names,
+        env_steps=_count(table[:, _COL["env_steps"]], "env_steps"),
+        obs_names=layout.obs_names,
+        action_names=layout.action_names,
     )
 
 

@@ -14,7 +14,7 @@ from typing import Any, TypeVar, get_type_hints
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from dpa_msgs_py.records import EpisodeSummary, Event, MalformedRecord
+from dpa_msgs_py.records import FLIP, RECOVERY, EpisodeSummary, Event, FlipEvent, MalformedRecord, TaskChange
 
 R = TypeVar("R")
 
@@ -95,3 +95,32 @@ def episode_from_event(event: Event) -> EpisodeSummary:
     if event.name != EPISODE_EVENT:
         raise MalformedRecord(f"status '{event.name}' is not an episode summary")
     return record_from_values(EpisodeSummary, event.values)
+
+
+def task_change_event(change: TaskChange) -> Event:
+    message = (
+        f"{change.method}: {change.from_task} -> {change.to_task} at env-step {change.env_steps} "
+        f"(score {change.score:.1f} > {change.threshold:g})"
+    )
+    return Event(name=change.method, message=message, values=record_values(change))
+
+
+def task_change_from_event(event: Event) -> TaskChange:
+    change = record_from_values(TaskChange, event.values)
+    if change.method != event.name:
+        raise MalformedRecord(f"status '{event.name}' carries method {change.method!r}")
+    return change
+
+
+def flip_event(flip: FlipEvent) -> Event:
+    if flip.kind == FLIP:
+        message = f"env {flip.env} flipped at env-step {flip.env_steps} on {flip.task} (pitch {flip.pitch:+.2f} rad)"
+    else:
+        message = f"env {flip.env} recovered at env-step {flip.env_steps} after {flip.steps} steps flipped"
+    return Event(name=flip.kind, message=message, values=record_values(flip))
+
+
+def flip_from_event(event: Event) -> FlipEvent:
+    if event.name not in (FLIP, RECOVERY):
+        raise MalformedRecord(f"status '{event.name}' is not a flip or recovery event")
+    return record_from_values(FlipEvent, event.values)

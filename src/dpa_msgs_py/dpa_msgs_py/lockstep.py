@@ -10,18 +10,15 @@ Callbacks of the two threads that touch shared state must hold the owner's lock.
 
 from __future__ import annotations
 
-import sys
 import threading
 from collections.abc import Callable
 from typing import Any
 
-import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from dpa_msgs_py.contract import Topic
-from dpa_msgs_py.params import ConfigError
 
 
 class LockstepEndpoint:
@@ -66,25 +63,3 @@ def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | Non
     finally:
         side.shutdown(timeout_sec=1.0)
         thread.join(timeout=2.0)
-
-
-def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None,
-             until: Callable[[Any], bool] | None = None) -> int:
-    """A lockstep node's `main`: init, build (a bad configuration exits 1 with the reason, no
-    traceback), spin until Ctrl-C, shutdown or `until(node)`, then clean up."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = make_node()
-        except (ConfigError, ValueError) as err:
-            print(f"{program}: configuration error: {err}", file=sys.stderr)
-            return 1
-        spin(node, node.lockstep, until=None if until is None else lambda: until(node))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()  # the node destroys its lockstep endpoint too
-        rclpy.try_shutdown()
-    return 0

@@ -42,6 +42,7 @@ class StepBatch:
     step_id: int                # increases by one with every batch the sim publishes
     obs: np.ndarray             # (N, obs_dim) observation to act on
     final_obs: np.ndarray       # (N, obs_dim) observation the transition ended in
+    action: np.ndarray          # (N, act_dim) the action that made the transition (0 in a reset)
     reward: np.ndarray          # (N,) reward of the transition: the sum of reward_parts
     reward_parts: np.ndarray    # (N, len(REWARD_PARTS))
     terminated: np.ndarray      # (N,) bool
@@ -51,7 +52,9 @@ class StepBatch:
     # True when no transition happened: every env starts a fresh episode at `obs`.
     is_reset: bool = False
     task: str = ""              # the task `obs` belong to (the next action acts there)
+    env_steps: int = 0          # the sim's env-step count after this batch (N per stepped batch)
     obs_names: tuple[str, ...] = field(default_factory=tuple)
+    action_names: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def num_envs(self) -> int:
@@ -72,10 +75,14 @@ class StepBatch:
         for name in ("reward", "terminated", "truncated", "flipped", "pitch"):
             _require_shape(name, getattr(self, name), (n,))
         _require_shape("reward_parts", self.reward_parts, (n, len(REWARD_PARTS)))
-        for name in ("obs", "final_obs", "reward", "reward_parts", "pitch"):
+        if self.action.ndim != 2 or self.action.shape[0] != n:
+            raise MalformedRecord(f"action has shape {self.action.shape}, expected ({n}, act_dim)")
+        for name in ("obs", "final_obs", "action", "reward", "reward_parts", "pitch"):
             _require_finite(name, getattr(self, name))
         if self.obs_names and len(self.obs_names) != d:
             raise MalformedRecord(f"{len(self.obs_names)} obs names for {d} obs columns")
+        if self.action_names and len(self.action_names) != self.action.shape[1]:
+            raise MalformedRecord(f"{len(self.action_names)} action names for {self.action.shape[1]} action columns")
 
 
 @dataclass
@@ -116,3 +123,38 @@ class Event:
     name: str                   # e.g. the detector method, or "episode"
     message: str
     values: dict[str, str] = field(default_factory=dict)
+
+
+def task_label(index: int) -> str:
+    """Detectors name the tasks they find in order of appearance: task_0, task_1, ..."""
+    return f"task_{index}"
+
+
+@dataclass
+class TaskChange:
+    """A detected task change: one status on /dpa/task_change, named after its method."""
+
+    method: str                 # the detector that fired: "dynamics", "reward", "state_gmm", ...
+    env_steps: int              # the sim's env-step count of the batch that made it fire
+    step_id: int                # that batch's step id
+    from_task: str              # the detector's label of the task it left ("task_0", ...)
+    to_task: str                # its label of the new task: a new one, or one it recognises
+    score: float                # the test statistic when it fired
+    threshold: float            # what the statistic had to exceed
+
+
+FLIP = "flip"
+RECOVERY = "recovery"
+
+
+@dataclass
+class FlipEvent:
+    """One env fell onto its head or back (kind "flip") or got up again ("recovery")."""
+
+    kind: str                   # FLIP or RECOVERY
+    env: int
+    env_steps: int              # the sim's env-step count of the batch that confirmed it
+    step_id: int
+    pitch: float                # torso pitch (rad) at that batch
+    steps: int                  # flip: steps the criterion held; recovery: steps spent flipped
+    task: str                   # the sim's task in that batch

@@ -15,6 +15,7 @@ def make_step(n=4, seed=0, task="bigleg", is_reset=False) -> StepBatch:
     rng = np.random.default_rng(seed)
     return StepBatch(
         step_id=41, obs=rng.normal(size=(n, 3)), final_obs=rng.normal(size=(n, 3)),
+        action=rng.uniform(-1, 1, size=(n, 2)), env_steps=4096, action_names=("x", "y"),
         reward=rng.normal(size=n), reward_parts=rng.normal(size=(n, len(REWARD_PARTS))),
         terminated=rng.random(n) < 0.5, truncated=rng.random(n) < 0.5, flipped=rng.random(n) < 0.5,
         pitch=rng.uniform(-3, 3, size=n), is_reset=is_reset, task=task, obs_names=OBS_NAMES,
@@ -26,8 +27,8 @@ def test_step_round_trip_is_exact(is_reset):
     batch = make_step(is_reset=is_reset)
     back = decode_step(encode_step(batch))
     assert back.step_id == 41 and back.task == "bigleg" and back.is_reset is is_reset
-    assert back.obs_names == OBS_NAMES
-    for name in ("obs", "final_obs", "reward", "reward_parts", "terminated", "truncated", "flipped", "pitch"):
+    assert back.obs_names == OBS_NAMES and back.action_names == ("x", "y") and back.env_steps == 4096
+    for name in ("obs", "final_obs", "action", "reward", "reward_parts", "terminated", "truncated", "flipped", "pitch"):
         np.testing.assert_array_equal(getattr(back, name), getattr(batch, name), err_msg=name)
 
 
@@ -36,7 +37,8 @@ def test_step_message_is_self_describing():
     labels = [d.label for d in msg.layout.dim]
     assert labels[0] == "env" and labels[2] == "task=bigleg"
     columns = labels[1].split(",")
-    assert columns[:3] == ["step", "reset", "reward"] and "flipped" in columns and "obs.a" in columns
+    assert columns[:4] == ["step", "env_steps", "reset", "reward"] and "flipped" in columns
+    assert "obs.a" in columns and columns[-2:] == ["action.x", "action.y"]
     assert len(msg.data) == 2 * len(columns) == msg.layout.dim[0].stride
 
 

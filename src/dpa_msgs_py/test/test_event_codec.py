@@ -1,9 +1,10 @@
 import pytest
 
 from dpa_msgs_py.event_codec import (
-    decode_events, encode_events, episode_event, episode_from_event, record_from_values,
+    decode_events, encode_events, episode_event, episode_from_event, flip_event, flip_from_event,
+    record_from_values, task_change_event, task_change_from_event,
 )
-from dpa_msgs_py.records import EpisodeSummary, Event, MalformedRecord
+from dpa_msgs_py.records import FLIP, EpisodeSummary, Event, FlipEvent, MalformedRecord, TaskChange
 
 
 def summary(**kw) -> EpisodeSummary:
@@ -49,3 +50,24 @@ def test_missing_values_are_listed():
 def test_other_status_is_not_an_episode():
     with pytest.raises(MalformedRecord, match="not an episode"):
         episode_from_event(Event("flip", "", {}))
+
+
+def test_task_change_and_flip_events_round_trip():
+    change = TaskChange("dynamics", env_steps=1_002_016, step_id=62_626, from_task="task_0",
+                        to_task="task_1", score=23.25, threshold=20.0)
+    (event,) = decode_events(encode_events([task_change_event(change)], "dpa_detector"))
+    assert event.name == "dynamics" and "task_0 -> task_1" in event.message
+    assert task_change_from_event(event) == change
+    flip = FlipEvent(FLIP, env=3, env_steps=4_000, step_id=250, pitch=-2.5, steps=10, task="bigleg")
+    (event,) = decode_events(encode_events([flip_event(flip)], "dpa_detector"))
+    assert event.name == "flip" and flip_from_event(event) == flip
+
+
+def test_a_task_change_whose_method_disagrees_with_its_name_is_refused():
+    change = TaskChange("reward", 1, 1, "task_0", "task_1", 1.0, 0.5)
+    event = task_change_event(change)
+    event.name = "dynamics"
+    with pytest.raises(MalformedRecord, match="carries method"):
+        task_change_from_event(event)
+    with pytest.raises(MalformedRecord, match="not a flip"):
+        flip_from_event(event)

@@ -130,10 +130,11 @@ class CheetahBatch:
         zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
         obs = self._observe()
         return StepBatch(
-            step_id=self.step_id, obs=obs, final_obs=obs.copy(), reward=zeros,
-            reward_parts=np.zeros((n, len(REWARD_PARTS))), terminated=false, truncated=false.copy(),
-            flipped=false.copy(), pitch=self._pitch(), is_reset=True, task=self.morphology.name,
-            obs_names=self.obs_names,
+            step_id=self.step_id, obs=obs, final_obs=obs.copy(), action=np.zeros((n, self.act_dim)),
+            reward=zeros, reward_parts=np.zeros((n, len(REWARD_PARTS))), terminated=false,
+            truncated=false.copy(), flipped=false.copy(), pitch=self._pitch(), is_reset=True,
+            task=self.morphology.name, env_steps=self.env_steps, obs_names=self.obs_names,
+            action_names=self.action_names,
         )
 
     def _cut_episodes(self) -> list[EpisodeSummary]:
@@ -211,9 +212,10 @@ class CheetahBatch:
             obs = self._observe()
         self.step_id += 1
         batch = StepBatch(
-            step_id=self.step_id, obs=obs, final_obs=final_obs, reward=reward,
+            step_id=self.step_id, obs=obs, final_obs=final_obs, action=actions.astype(np.float64), reward=reward,
             reward_parts=parts, terminated=terminated, truncated=truncated, flipped=flipped,
-            pitch=pitch, task=self.morphology.name, obs_names=self.obs_names,
+            pitch=pitch, task=self.morphology.name, env_steps=self.env_steps,
+            obs_names=self.obs_names, action_names=self.action_names,
         )
         return batch, ended
 

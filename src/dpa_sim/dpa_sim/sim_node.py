@@ -21,7 +21,8 @@ from std_msgs.msg import String
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_action, encode_step
 from dpa_msgs_py.event_codec import encode_events, episode_event
-from dpa_msgs_py.lockstep import LockstepEndpoint, run_node
+from dpa_msgs_py.lockstep import LockstepEndpoint
+from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_sim.config import SimConfig

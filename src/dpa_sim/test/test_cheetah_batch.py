@@ -119,3 +119,15 @@ def test_switch_after_step_cuts_every_episode_and_starts_the_new_body():
     assert out.task == "bigleg" and out.truncated.all()
     assert [(e.task, e.length, e.terminated) for e in ended] == [("vanilla", 4, False)] * 2
     assert b.model.geom("bshin").size[1] == pytest.approx(0.1875)
+
+
+def test_a_batch_carries_its_transition_action_and_the_env_step_count():
+    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0)
+    reset, _ = b.reset()
+    assert reset.env_steps == 0 and not reset.action.any() and reset.action_names == b.action_names
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(3, 6)).astype(np.float32)
+    first, _ = b.step(actions)
+    actions[:] = 0.0  # the batch keeps its own copy
+    second, _ = b.step(actions)
+    assert (first.env_steps, second.env_steps) == (3, 6)
+    assert first.action.dtype == np.float64 and first.action.any() and not second.action.any()

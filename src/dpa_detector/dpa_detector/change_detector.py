@@ -1,0 +1,73 @@
+"""The one interface every task-change detector implements.
+
+A detector is fed every StepBatch of the sim, in order, and returns the task changes it
+detects. It must never read `batch.task` (the sim's ground truth): that is what it is
+scored against. Tasks are labelled by the detector itself, "task_0", "task_1", ...; a
+detector that can recognise a task it has seen before reuses that task's label.
+
+Transitions: for env i, a stepped batch k (not `is_reset`) holds the transition
+(s = obs[i] of batch k-1, a = action[i] of batch k, s' = final_obs[i] of batch k). A batch
+whose step id does not follow the previous one (a lost message, a late start) or a reset
+batch carries no usable transition; `TransitionTracker` sorts that out once for all.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from dpa_msgs_py.records import StepBatch, TaskChange, task_label
+
+
+@dataclass
+class Transitions:
+    """The transitions of one batch, one row per env that made one."""
+
+    obs: np.ndarray             # (M, obs_dim) s
+    action: np.ndarray          # (M, act_dim) a
+    next_obs: np.ndarray        # (M, obs_dim) s'
+    reward: np.ndarray          # (M,)
+    envs: np.ndarray            # (M,) which env each row came from
+
+
+class TransitionTracker:
+    """Turns the batch stream into (s, a, r, s') rows, skipping what cannot be trusted."""
+
+    def __init__(self) -> None:
+        self._last_step_id: int | None = None
+        self._last_obs: np.ndarray | None = None
+
+    def transitions(self, batch: StepBatch) -> Transitions | None:
+        follows = self._last_step_id is not None and batch.step_id == self._last_step_id + 1
+        prev = self._last_obs
+        self._last_step_id, self._last_obs = batch.step_id, batch.obs
+        if batch.is_reset or not follows or prev is None or prev.shape != batch.obs.shape:
+            return None
+        envs = np.arange(batch.num_envs)
+        return Transitions(prev, batch.action, batch.final_obs, batch.reward, envs)
+
+
+class ChangeDetector(ABC):
+    """Feed batches with `observe`; it returns the task changes that batch made it detect."""
+
+    method: str = ""
+
+    def __init__(self) -> None:
+        self._tasks_seen = 1
+        self.task = task_label(0)   # the detector's label of the current task
+
+    @abstractmethod
+    def observe(self, batch: StepBatch) -> list[TaskChange]:
+        ...
+
+    def _change(self, batch: StepBatch, score: float, threshold: float, to_task: str | None = None) -> TaskChange:
+        """Record a change to `to_task` (a new label when None) and return its event."""
+        if to_task is None:
+            to_task = task_label(self._tasks_seen)
+        if to_task == task_label(self._tasks_seen):
+            self._tasks_seen += 1
+        change = TaskChange(self.method, batch.env_steps, batch.step_id, self.task, to_task, float(score), float(threshold))
+        self.task = to_task
+        return change
