@@ -14,7 +14,7 @@ def dpa(*args, env=None, timeout=120):
 def test_help_lists_the_subcommands():
     out = dpa("--help")
     assert out.returncode == 0
-    for command in ("run", "sim", "task", "bench"):
+    for command in ("run", "up", "demo", "sim", "task", "events", "train", "bench"):
         assert command in out.stdout
 
 
@@ -34,8 +34,8 @@ def test_dpa_task_without_a_sim_says_so(domain_id):
     assert bad.returncode == 2 and "not valid" in bad.stderr
 
 
-def test_dpa_run_switches_once_and_reports(tmp_path):
-    out = dpa("run", timeout=180)
+def test_dpa_demo_switches_once_and_reports(tmp_path):
+    out = dpa("demo", timeout=180)
     assert out.returncode == 0, out.stdout + out.stderr
     assert "switched vanilla -> bigleg" in out.stdout
     assert "task sequence seen on /dpa/task: ['vanilla', 'bigleg']" in out.stdout

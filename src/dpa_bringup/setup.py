@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "dpa_bringup"
@@ -11,6 +13,10 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         # `dpa` on the PATH after sourcing install/setup.bash (colcon adds <prefix>/bin).
         ("bin", ["scripts/dpa"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        # The workspace's parameter files, so `ros2 launch` finds them by package.
+        (f"share/{PACKAGE}/config", glob("../../config/*.yaml")),
+        (f"share/{PACKAGE}/config/experiments", glob("../../config/experiments/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -20,6 +26,7 @@ setup(
         "console_scripts": [
             "dpa = dpa_bringup.cli:main",
             "lockstep_driver = dpa_bringup.lockstep_driver:main",
+            "recorder_node = dpa_bringup.recorder_node:main",
         ],
     },
 )

@@ -1,4 +1,4 @@
-"""`dpa run` (for now): the sim free-running with random actions, one task switch by service.
+"""`dpa demo`: the sim free-running with random actions, one task switch by service.
 
 It starts sim_node as its own process on an isolated ROS domain, watches its topics from an
 in-process client, calls /dpa_sim/set_task/<task> once, and prints what happened.
@@ -31,7 +31,7 @@ class DemoConfig:
 
 
 def _say(text: str) -> None:
-    print(f"[dpa run] {text}", flush=True)
+    print(f"[dpa demo] {text}", flush=True)
 
 
 def run_demo(cfg: DemoConfig = DemoConfig()) -> int:

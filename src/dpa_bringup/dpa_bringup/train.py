@@ -1,4 +1,4 @@
-"""`dpa train`: a continual-learning run from a config, in-process (or through ROS, later).
+"""`dpa train`: a continual-learning run from a config, in-process or through the ROS nodes.
 
 The sim (SimSession) and the learner (ContinualLearner) are the very cores the nodes run;
 in-process they are simply called in turn. One JSON object per PPO update goes to
@@ -10,16 +10,20 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
+from dpa_bringup.node_group import NodeDied, NodeGroup
+from dpa_bringup.node_process import ros_args
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
+from dpa_learner.detected_task import DetectedTask
 from dpa_learner.metrics_log import METRICS_FILE, MetricsFollower, MetricsLog
 from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
+from dpa_msgs_py.records import StepBatch
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
@@ -51,6 +55,7 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
         learner_over["anchor.lam"] = o.anchor_lambda
     if o.anchor_tau is not None:
         learner_over["anchor.tau"] = [o.anchor_tau] * len(learner.anchor.tasks)
+        learner_over["anchor.default_tau"] = o.anchor_tau
     sim = from_flat(SimConfig, sim_over, base=sim)
     learner = from_flat(LearnerConfig, learner_over, base=learner)
     sim.validate()
@@ -98,37 +103,56 @@ def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig
 
 def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
                    timeout_s: float | None = None) -> int:
-    """The same run through sim_node and learner_node, each a process, on a domain of their own."""
+    """The same run through sim_node and learner_node (and detector_node when the learner
+    follows a detector), each a process, on a domain of their own."""
     out.mkdir(parents=True, exist_ok=True)
     params = out / "params.yaml"
     write_params_file(params, sim_cfg, learner_cfg, out)
     metrics = out / METRICS_FILE
     metrics.unlink(missing_ok=True)
     follower = MetricsFollower(metrics)
-    domain = pick_domain_id()
     args = ros_args(params_file=params)
     t0 = time.monotonic()
-    with NodeProcess("dpa_sim.sim_node", domain, args, out, "sim_node") as sim, \
-            NodeProcess("dpa_learner.learner_node", domain, args, out, "learner_node") as learner:
-        while learner.alive():
-            if not sim.alive():
-                print(f"\ndpa train: sim_node died:\n{sim.log_tail()}", file=sys.stderr)
-                return 1
-            if timeout_s is not None and time.monotonic() - t0 > timeout_s:
-                print(f"\ndpa train: no end after {timeout_s:.0f} s; stopping", file=sys.stderr)
-                return 1
-            for row in follower.new_rows():
-                if progress:
-                    print_progress(row, learner_cfg.total_env_steps)
-            time.sleep(0.2)
-        if learner.proc.returncode != 0:
-            print(f"\ndpa train: learner_node exited {learner.proc.returncode}:\n{learner.log_tail()}", file=sys.stderr)
+
+    def show_progress() -> None:
+        for row in follower.new_rows():
+            if progress:
+                print_progress(row, learner_cfg.total_env_steps)
+
+    with NodeGroup(out) as nodes:
+        if learner_cfg.task_source == "detector":
+            nodes.start("detector_node", "dpa_detector.detector_node", args)
+        nodes.start("sim_node", "dpa_sim.sim_node", args)
+        learner = nodes.start("learner_node", "dpa_learner.learner_node", args)
+        try:
+            nodes.wait(learner, show_progress, timeout_s)
+        except (NodeDied, TimeoutError) as err:
+            print(f"\ndpa train: {err}", file=sys.stderr)
             return 1
     if progress:
         print(file=sys.stderr)
-    print(f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {domain}; metrics in {metrics}, "
+    print(f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {nodes.domain_id}; metrics in {metrics}, "
           f"node logs in {out}", file=sys.stdout if progress else sys.stderr)
     return 0
+
+
+def _task_labeller(learner_cfg: LearnerConfig) -> Callable[[StepBatch], StepBatch]:
+    """Oracle: batches as the sim labels them. Detector: the detector runs on every batch
+    first and the batch gets its label, as detector_node and learner_node do over DDS."""
+    if learner_cfg.task_source == "oracle":
+        return lambda batch: batch
+    from dpa_detector.config import DetectorConfig
+    from dpa_detector.detection_session import make_detector
+
+    detector = make_detector(learner_cfg.detector_method, DetectorConfig(methods=[learner_cfg.detector_method]))
+    detected = DetectedTask(learner_cfg.detector_method)
+
+    def relabel(batch: StepBatch) -> StepBatch:
+        for change in detector.observe(batch):
+            detected.on_change(change)
+        return detected.relabel(batch)
+
+    return relabel
 
 
 def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True) -> int:
@@ -137,11 +161,12 @@ def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, 
     writer = MetricsWriter(out / METRICS_FILE, learner_cfg.total_env_steps, progress)
     session = SimSession(sim_cfg)
     learner = ContinualLearner(learner_cfg, sim_cfg.num_envs, out / learner_cfg.anchor.store_dir, on_metrics=writer)
+    task_of = _task_labeller(learner_cfg)
     batch = session.current.batch
     t0 = time.monotonic()
     try:
         while not learner.done:
-            batch = session.step(learner.on_batch(batch)).batch
+            batch = session.step(learner.on_batch(task_of(batch))).batch
     finally:
         writer.close()
     print(f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates in {time.monotonic() - t0:.0f} s; "

@@ -1,0 +1,187 @@
+"""`dpa up`: the whole system as processes, for machines without `ros2 launch`.
+
+    dpa up --config config/experiments/default.yaml --out runs/demo
+
+One experiment file holds every node's ROS parameters (sections dpa_sim, dpa_learner,
+dpa_detector, dpa_recorder) and this runner's own (dpa_up). The nodes run on a ROS domain
+of their own with localhost-only discovery. The run ends when the learner has done its
+env-steps (or on Ctrl-C); the nodes are stopped, the recorder last, and the bag is analysed
+into a report. The output folder:
+
+    OUT/params.yaml   the parameters every node got     OUT/logs/   one log per node
+    OUT/learner/      metrics.jsonl, anchors/, checkpoint OUT/bag/    the rosbag2 splits
+    OUT/report/       returns.png, flips.png, summary.md, summary.json
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from dpa_bringup.graph_client import GraphClient
+from dpa_bringup.node_group import NodeDied, NodeGroup
+from dpa_bringup.node_process import ros_args
+from dpa_learner.config import LearnerConfig
+from dpa_msgs_py import contract
+from dpa_msgs_py.event_codec import decode_events
+from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
+
+UP_SECTION = "dpa_up"
+
+
+@dataclass
+class UpConfig:
+    detector: bool = option(True, "run detector_node (needed when the learner follows a detector)")
+    record: bool = option(True, "run recorder_node: the bag under OUT/bag")
+    analyse: bool = option(True, "when the run ends, turn the bag into OUT/report")
+    timeout_s: float = option(0.0, "stop the run after this many seconds (0: when the learner is done)")
+
+    def validate(self) -> None:
+        if self.timeout_s < 0:
+            raise ValueError(f"timeout_s must be >= 0, got {self.timeout_s}")
+
+
+@dataclass
+class RunFolders:
+    root: Path
+
+    @property
+    def params(self) -> Path:
+        return self.root / "params.yaml"
+
+    @property
+    def logs(self) -> Path:
+        return self.root / "logs"
+
+    @property
+    def learner(self) -> Path:
+        return self.root / "learner"
+
+    @property
+    def bag(self) -> Path:
+        return self.root / "bag"
+
+    @property
+    def report(self) -> Path:
+        return self.root / "report"
+
+
+class Progress:
+    """The live line: env-steps, the sim's task, the last mean return, events so far."""
+
+    def __init__(self, client: GraphClient, total_steps: int) -> None:
+        self.total = total_steps
+        self.task = client.collect(contract.TASK, lambda m: m.data)
+        self.updates = client.collect(contract.LEARNER_STATS, decode_events)
+        self.changes = client.collect(contract.TASK_CHANGE, decode_events)
+        self.flips = client.collect(contract.FLIP, decode_events)
+        self._shown = ""
+
+    def show(self) -> None:
+        """Rewrite the line in place, only when it changed (so a log file stays short)."""
+        line = self.line()
+        if line != self._shown:
+            print(f"\r[dpa up] {line}", end="", file=sys.stderr, flush=True)
+            self._shown = line
+
+    def line(self) -> str:
+        last = self.updates[-1][-1].values if self.updates else {}
+        per_method = Counter(e.name for group in list(self.changes) for e in group)
+        flips = sum(e.name == "flip" for group in list(self.flips) for e in group)
+        changes = " ".join(f"{m}:{n}" for m, n in sorted(per_method.items())) or "none"
+        ret = last.get("episode_return_mean") or "n/a"
+        if ret != "n/a":
+            ret = f"{float(ret):.1f}"
+        return (f"{last.get('env_steps', '0'):>9}/{self.total} env-steps | task {self.task[-1] if self.task else '?'} "
+                f"| return {ret} | changes {changes} | flips {flips}")
+
+
+def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
+    up = load_params(UpConfig, path, UP_SECTION)
+    up.validate()
+    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE_NAME)
+    learner.validate()
+    if learner.task_source == "detector" and not up.detector:
+        raise ConfigError(f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false")
+    return up, learner
+
+
+def write_node_params(config: Path, folders: RunFolders) -> None:
+    """The experiment file, with the output paths of this run filled in."""
+    doc = yaml.safe_load(config.read_text()) or {}
+    doc.pop(UP_SECTION, None)  # not a node
+    for node, out in ((contract.LEARNER_NODE_NAME, folders.learner), ("dpa_recorder", folders.bag)):
+        doc.setdefault(node, {}).setdefault("ros__parameters", {})["out_dir"] = str(out)
+    folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def _say(text: str) -> None:
+    print(f"[dpa up] {text}", flush=True)
+
+
+def run_up(config: str | Path, out: str | Path) -> int:
+    config, folders = Path(config), RunFolders(Path(out))
+    try:
+        up, learner_cfg = load_up_config(config)
+        read_params_file(config, "dpa_sim")  # a broken file fails here, not in a node
+    except (ConfigError, ValueError) as err:
+        print(f"dpa up: {err}", file=sys.stderr)
+        return 2
+    if folders.learner.exists() or folders.bag.exists():
+        print(f"dpa up: {folders.root} holds an earlier run; choose another --out", file=sys.stderr)
+        return 2
+    folders.root.mkdir(parents=True, exist_ok=True)
+    write_node_params(config, folders)
+    args = ros_args(params_file=folders.params)
+    t0 = time.monotonic()
+    code = 0
+    with NodeGroup(folders.logs) as nodes:
+        _say(f"ROS domain {nodes.domain_id} (localhost only); output in {folders.root}")
+        if up.record:  # first, so it is last to stop and records everything
+            nodes.start("recorder_node", "dpa_bringup.recorder_node", args)
+        if up.detector:
+            nodes.start("detector_node", "dpa_detector.detector_node", args)
+        learner = nodes.start("learner_node", "dpa_learner.learner_node", args)
+        nodes.start("sim_node", "dpa_sim.sim_node", args)
+        _say("started " + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes) + f"; logs in {folders.logs}")
+        with GraphClient("dpa_up", domain_id=nodes.domain_id) as client:
+            progress = Progress(client, learner_cfg.total_env_steps)
+            try:
+                nodes.wait(learner, progress.show, up.timeout_s or None, period_s=0.5)
+                print(file=sys.stderr)
+                _say(f"run complete in {time.monotonic() - t0:.0f} s")
+            except KeyboardInterrupt:
+                print(file=sys.stderr)
+                _say("interrupted: stopping the nodes")
+                code = 130
+            except TimeoutError as err:
+                print(file=sys.stderr)
+                _say(f"{err}: stopping the nodes")
+                code = 1
+            except NodeDied as err:
+                print(file=sys.stderr)
+                _say(f"a node died: {err}")
+                code = 1
+        stopped = nodes.stop()
+        _say("stopped: " + ", ".join(f"{name} ({rc})" for name, rc in stopped.items()))
+    if up.record and up.analyse and folders.bag.exists():
+        code = _analyse(folders) or code
+    _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
+    if (folders.report / "summary.md").exists():
+        _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
+        _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
+    return code
+
+
+def _analyse(folders: RunFolders) -> int:
+    from dpa_bringup.analysis import main as analyse
+
+    if folders.report.exists():
+        shutil.rmtree(folders.report)
+    return analyse([str(folders.bag), "--out", str(folders.report)])

@@ -1,0 +1,288 @@
+"""`dpa analyse` on real rosbag2 MCAP bags with a known synthetic history.
+
+The history (both runs): 2 envs, episodes of 100 steps, so a batch of two episodes ends every
+200 env-steps; 5 task blocks of 2000 env-steps, vanilla / bigleg / vanilla / bigleg / vanilla,
+switch points 2000, 4000, 6000, 8000. In block b, batch j (1..10), env e, the unshaped return
+is BASE[b] + SLOPE[b] * j + e, so with W = 4 (two batches) a block's first-W mean is
+BASE + 1.5 SLOPE + 0.5 and its last-W mean BASE + 9.5 SLOPE + 0.5 -- except block 1, whose last
+batch is cut short by the switch (half length, return -999): its last-W mean is over batches 8
+and 9, BASE + 8.5 SLOPE + 0.5. Run B adds 10 to every return.
+
+Run A is a recording folder written by the recorder's SplitBagWriter (several splits, plus an
+unfinished last split without metadata.yaml, as a SIGKILL leaves it); run B one bag folder
+written with rosbags' Writer, as `ros2 bag record` would leave it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import os
+import shutil
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import String
+
+from dpa_bringup.analysis import main, read_run, score_detection
+from dpa_bringup.bag_writer import SplitBagWriter, bag_qos
+from dpa_msgs_py import contract
+from dpa_msgs_py.event_codec import encode_events, episode_event, flip_event, task_change_event
+from dpa_msgs_py.records import EpisodeSummary, Event, FlipEvent, TaskChange
+
+T0 = 1_700_000_000 * 10**9
+TASKS = ["vanilla", "bigleg", "vanilla", "bigleg", "vanilla"]
+BASE = [0, 0, 600, 300, 700]
+SLOPE = [100, 50, 40, 20, 30]
+NUM_ENVS, LENGTH, BLOCK_STEPS, BATCHES = 2, 100, 2000, 10
+WINDOW = 4
+CUT_BATCH = (1, 10)  # block 1's last batch: half-length episodes cut by the switch, left out of returns
+DIAG, STRING = "diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/String"
+TOPICS = [(contract.TASK, STRING), (contract.EPISODE, DIAG), (contract.TASK_CHANGE, DIAG), (contract.FLIP, DIAG),
+          (contract.LEARNER_STATS, DIAG)]
+
+
+def stamp(env_steps: int, order: int = 0) -> int:
+    """Receive time of a message about env-step `env_steps` (1 us per env-step)."""
+    return T0 + env_steps * 1000 + order
+
+
+def diag(events: list[Event]) -> bytes:
+    return serialize_message(encode_events(events, "test"))
+
+
+def history(offset: float, flipped: set[tuple[int, int, int]], changes: list[tuple[str, int]],
+            flips: list[tuple[str, int, int]], malformed: bool) -> list[tuple[str, int, bytes]]:
+    """[(topic, receive ns, CDR bytes)] of one run, in time order."""
+    msgs = []
+    for b, task in enumerate(TASKS):
+        msgs.append((contract.TASK.name, stamp(b * BLOCK_STEPS, 0), serialize_message(String(data=task))))
+        for j in range(1, BATCHES + 1):
+            env_steps = b * BLOCK_STEPS + j * LENGTH * NUM_ENVS
+            cut = (b, j) == CUT_BATCH
+            events = [episode_event(EpisodeSummary(
+                env=e, task=task, episode_return=0.0,
+                unshaped_return=(-999.0 if cut else BASE[b] + SLOPE[b] * j + e) + offset,
+                length=LENGTH // 2 if cut else LENGTH, flip_steps=5 if (b, j, e) in flipped else 0,
+                terminated=False, env_steps=env_steps))
+                for e in range(NUM_ENVS)]
+            if malformed and (b, j) == (1, 5):  # an episode status without its unshaped return
+                bad = episode_event(EpisodeSummary(0, task, 1.0, 1.0, LENGTH, 0, False, env_steps))
+                del bad.values["unshaped_return"]
+                events.append(bad)
+            msgs.append((contract.EPISODE.name, stamp(env_steps, 1), diag(events)))
+    for k, env_steps in enumerate(range(1000, 10_001, 1000), start=1):
+        values = {"update": str(k), "env_steps": str(env_steps), "task": TASKS[(env_steps - 1) // BLOCK_STEPS],
+                  "episode_return_mean": "1.0", "kl_anchor": repr(env_steps / 1000), "lambda": repr(0.1 * k),
+                  "env_steps_per_s": repr(1000.0 + k), "anchors": "a1,a2", "saved_anchor": ""}
+        msgs.append((contract.LEARNER_STATS.name, stamp(env_steps, 2), diag([Event("ppo_update", "u", values)])))
+    if malformed:
+        msgs.append((contract.LEARNER_STATS.name, stamp(5500, 2),
+                     diag([Event("ppo_update", "u", {"env_steps": "abc", "task": "bigleg"})])))
+        msgs.append((contract.FLIP.name, stamp(5600, 4), diag([Event("wobble", "?", {"env": "0"})])))
+    for method, env_steps in changes:
+        change = TaskChange(method, env_steps, env_steps // NUM_ENVS, "task_0", "task_1", 12.5, 5.0)
+        msgs.append((contract.TASK_CHANGE.name, stamp(env_steps, 3), diag([task_change_event(change)])))
+    for kind, env, env_steps in flips:
+        task = TASKS[(env_steps - 1) // BLOCK_STEPS]
+        event = flip_event(FlipEvent(kind, env, env_steps, env_steps // NUM_ENVS, 1.7, 8, task))
+        msgs.append((contract.FLIP.name, stamp(env_steps, 4), diag([event])))
+    return sorted(msgs, key=lambda m: m[1])
+
+
+RUN_A = dict(
+    offset=0.0, malformed=True,
+    flipped={(1, 2, 0), (1, 3, 1), (3, 1, 1)},
+    # dynamics: a false alarm in block 0, then each switch after 200, 400, 600, 1000 env-steps;
+    # reward: switch 1 after 1800, a second event in that window (false alarm), switch 4 after 200
+    changes=[("dynamics", 1000), ("dynamics", 2200), ("dynamics", 4400), ("dynamics", 6600), ("dynamics", 9000),
+             ("reward", 3800), ("reward", 3900), ("reward", 8200)],
+    flips=[("flip", 0, 2300), ("flip", 1, 2500), ("recovery", 0, 2700), ("flip", 1, 6300)],
+)
+RUN_B = dict(offset=10.0, malformed=False, flipped=set(),
+             changes=[("dynamics", s + 400) for s in (2000, 4000, 6000, 8000)], flips=[])
+
+
+def write_recording(path, msgs) -> None:
+    """Run A as the recorder writes it, then an unfinished split as a SIGKILL leaves it."""
+    writer = SplitBagWriter(path, split_bytes=8000)
+    for topic, msgtype in TOPICS:
+        writer.add_topic(topic.name, msgtype, [bag_qos(topic.qos)])
+    writer.add_topic("/scan_of_something_else", STRING, [bag_qos(contract.TASK.qos)])
+    for topic, ns, data in msgs:
+        writer.write(topic, data, ns)
+    writer.write("/scan_of_something_else", serialize_message(String(data="ignored")), stamp(10_000, 5))
+    writer.close()
+    # Episodes that would change block 4 if they were read; this split is never closed.
+    junk = [episode_event(EpisodeSummary(e, "vanilla", 9e4, 9e4, LENGTH, 0, False, 10_200)) for e in range(NUM_ENVS)]
+    writer.write(contract.EPISODE.name, diag(junk), stamp(10_200, 1))
+    assert writer.current_path is not None and not (writer.current_path / "metadata.yaml").exists()
+
+
+def write_bag(path, msgs) -> None:
+    """Run B as one rosbag2 bag folder (version 9, MCAP)."""
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {t.name: writer.add_connection(t.name, msgtype, typestore=typestore) for t, msgtype in TOPICS}
+        for topic, ns, data in msgs:
+            writer.write(conns[topic], ns, data)
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bags")
+    write_recording(root / "run_a", history(**RUN_A))
+    write_bag(root / "run_b", history(**RUN_B))
+    return root / "run_a", root / "run_b"
+
+
+@pytest.fixture(scope="module")
+def single(bags, tmp_path_factory):
+    """`dpa analyse run_a --window 4` once: its exit status, stdout, stderr and output folder."""
+    out = tmp_path_factory.mktemp("single") / "analysis"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+        rc = main([str(bags[0]), "--window", str(WINDOW), "--out", str(out)])
+    return rc, stdout.getvalue(), stderr.getvalue(), out
+
+
+def test_main_writes_the_four_files_and_prints_the_json_path_last(single):
+    rc, stdout, _, out = single
+    assert rc == 0
+    assert stdout.strip().splitlines()[-1] == str(out / "summary.json")
+    for name in ("returns.png", "flips.png"):
+        image = imread(out / name)
+        assert (out / name).stat().st_size > 20_000 and image.shape[0] > 400 and image.shape[1] > 1000
+        assert np.std(image[..., :3]) > 0.05  # drawn on, not a blank canvas
+    md = (out / "summary.md").read_text()
+    assert "## Definitions" in md and "Forgetting" in md and "| 1 | bigleg | 2000 | 4000 | 20 (2) |" in md
+
+
+def test_blocks_returns_before_and_after_each_switch(single):
+    runs = json.loads((single[3] / "summary.json").read_text())["runs"]
+    (run,) = runs
+    assert run["num_envs"] == 2 and run["episodes"] == 100 and run["switch_points"] == [2000, 4000, 6000, 8000]
+    blocks = run["blocks"]
+    assert [b["task"] for b in blocks] == TASKS
+    assert [(b["start_env_steps"], b["end_env_steps"], b["episodes"]) for b in blocks] == [
+        (0, 2000, 20), (2000, 4000, 20), (4000, 6000, 20), (6000, 8000, 20), (8000, 10000, 20)]
+    assert [b["return_first_mean"] for b in blocks] == [150.5, 75.5, 660.5, 330.5, 745.5]
+    assert [b["return_last_mean"] for b in blocks] == [950.5, 425.5, 980.5, 490.5, 985.5]
+    assert [b["return_mean"] for b in blocks] == pytest.approx([550.5, 250.5, 820.5, 410.5, 865.5])
+    assert [b["cut_episodes"] for b in blocks] == [0, 2, 0, 0, 0]
+    assert all(b["window_first"] == b["window_last"] == WINDOW for b in blocks)
+    # PPO updates at 1000, 2000, ...: two per block; kl_anchor = env_steps / 1000, lambda = 0.1 * update
+    assert [b["kl_anchor_mean"] for b in blocks] == pytest.approx([1.5, 3.5, 5.5, 7.5, 9.5])
+    assert [b["lambda_mean"] for b in blocks] == pytest.approx([0.15, 0.35, 0.55, 0.75, 0.95])
+    assert run["ppo_updates"] == 10 and run["env_steps_per_s_median"] == pytest.approx(1005.5)
+
+
+def test_forgetting_per_return_and_per_task(single):
+    (run,) = json.loads((single[3] / "summary.json").read_text())["runs"]
+    assert [(f["task"], f["block"], f["previous_block"], f["before"], f["after"], f["forgetting"])
+            for f in run["forgetting"]] == [
+        ("vanilla", 2, 0, 950.5, 660.5, 290.0),
+        ("bigleg", 3, 1, 425.5, 330.5, 95.0),
+        ("vanilla", 4, 2, 980.5, 745.5, 235.0),
+    ]
+    assert run["forgetting_per_task"] == {"vanilla": 262.5, "bigleg": 95.0}
+
+
+def test_detection_recall_delays_and_false_alarms(single):
+    (run,) = json.loads((single[3] / "summary.json").read_text())["runs"]
+    dyn, rew = run["detection"]["dynamics"], run["detection"]["reward"]
+    assert (dyn["recall"], dyn["delays"], dyn["median_delay"], dyn["max_delay"], dyn["false_alarms"]) == \
+        (1.0, [200, 400, 600, 1000], 500.0, 1000, 1)
+    assert dyn["false_alarm_env_steps"] == [1000]
+    assert (rew["recall"], rew["delays"], rew["median_delay"], rew["max_delay"], rew["false_alarms"]) == \
+        (0.5, [1800, None, None, 200], 1000.0, 1800, 1)
+    assert rew["false_alarm_env_steps"] == [3900]
+
+
+def test_flip_rate(single):
+    (run,) = json.loads((single[3] / "summary.json").read_text())["runs"]
+    assert run["flips"] == {"episodes": 100, "flipped_episodes": 3, "flipped_share": 0.03, "flip_events": 3,
+                            "recoveries": 1, "env_steps": 10000, "flips_per_million_steps": 300.0}
+    assert [b["flipped_share"] for b in run["blocks"]] == [0.0, 0.1, 0.0, 0.05, 0.0]
+
+
+def test_unfinished_split_is_skipped_with_a_warning_and_the_others_are_read(bags, single):
+    _, _, stderr, out = single
+    (run,) = json.loads((out / "summary.json").read_text())["runs"]
+    splits = sorted(p for p in bags[0].iterdir() if p.name.startswith("split_"))
+    unfinished = [p for p in splits if not (p / "metadata.yaml").exists()]
+    assert len(splits) >= 4 and len(unfinished) == 1 and unfinished[0] == splits[-1]
+    assert len(run["parts_read"]) == len(splits) - 1
+    assert any(unfinished[0].name in w and "metadata.yaml" in w and "skipped" in w for w in run["warnings"])
+    assert "warning" in stderr and unfinished[0].name in stderr
+    assert run["blocks"][-1]["episodes"] == 20 and run["blocks"][-1]["end_env_steps"] == 10000  # no junk
+    # /dpa/task: the recorder repeats it at the start of every split; those repeats are dropped
+    assert run["task_topic"] == TASKS and run["repeats_dropped"] >= len(splits) - 2
+
+
+def test_a_split_without_metadata_is_read_when_its_mcap_is_complete_and_skipped_when_truncated(bags, tmp_path):
+    splits = sorted(p for p in bags[0].iterdir() if (p / "metadata.yaml").exists())[:3]
+    copy = tmp_path / "copy"
+    for split in splits:
+        shutil.copytree(split, copy / split.name)
+    (copy / splits[1].name / "metadata.yaml").unlink()          # killed between footer and metadata
+    (copy / splits[2].name / "metadata.yaml").unlink()          # killed while writing: no footer
+    (mcap,) = (copy / splits[2].name).glob("*.mcap")
+    os.truncate(mcap, mcap.stat().st_size * 2 // 3)
+    run = read_run(copy)
+    assert run.parts_read == [str(copy / splits[0].name), str(next((copy / splits[1].name).glob("*.mcap")))]
+    assert any(splits[1].name in w and "complete: read" in w for w in run.warnings)
+    assert any(splits[2].name in w and "incomplete" in w and "skipped" in w for w in run.warnings)
+    assert run.episodes == read_run(splits[0]).episodes + read_run(splits[1]).episodes and run.episodes
+
+
+def test_malformed_statuses_are_counted_not_fatal(single):
+    (run,) = json.loads((single[3] / "summary.json").read_text())["runs"]
+    assert run["malformed"] == {"/dpa/episode": 1, "/dpa/learner/stats": 1, "/dpa/flip": 1}
+    assert any("unshaped_return" in m for m in run["malformed_examples"])
+    assert "Malformed (skipped)" in (single[3] / "summary.md").read_text()
+
+
+def test_two_runs_give_mean_and_spread_across_runs(bags, tmp_path, capsys):
+    out = tmp_path / "both"
+    assert main([str(bags[0]), str(bags[1]), "--window", str(WINDOW), "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == str(out / "summary.json")
+    summary = json.loads((out / "summary.json").read_text())
+    assert [r["name"] for r in summary["runs"]] == ["run_a", "run_b"]
+    b_run = summary["runs"][1]
+    assert b_run["parts_read"] == [str(bags[1])] and b_run["malformed"] == {} and b_run["warnings"] == []
+    across = summary["across_runs"]
+    first = across["blocks"][0]["metrics"]["return_first_mean"]
+    assert (first["runs"], first["mean"], first["min"], first["max"]) == (2, 155.5, 150.5, 160.5)
+    assert first["std"] == pytest.approx(10 / math.sqrt(2))
+    assert [b["task"] for b in across["blocks"]] == TASKS
+    # forgetting is a difference of returns: the +10 of run B cancels
+    vanilla = across["forgetting_per_task"]["vanilla"]
+    assert (vanilla["runs"], vanilla["mean"], vanilla["std"]) == (2, 262.5, 0.0)
+    assert across["forgetting_per_task"]["bigleg"]["mean"] == 95.0
+    dyn = across["detection"]["dynamics"]
+    assert (dyn["recall"]["mean"], dyn["recall"]["std"]) == (1.0, 0.0)
+    assert dyn["median_delay"]["mean"] == 450.0 and dyn["median_delay"]["std"] == pytest.approx(50 * math.sqrt(2))
+    assert (dyn["false_alarms"]["mean"], dyn["false_alarms"]["min"], dyn["false_alarms"]["max"]) == (0.5, 0, 1)
+    assert across["detection"]["reward"]["recall"] == {"runs": 1, "mean": 0.5, "std": None, "min": 0.5, "max": 0.5}
+    assert across["flips"]["flipped_share"]["mean"] == pytest.approx(0.015)
+    assert across["flips"]["flips_per_million_steps"]["mean"] == pytest.approx(150.0)
+    assert "## Across runs (run_a, run_b)" in (out / "summary.md").read_text()
+    assert (out / "returns.png").stat().st_size > 20_000 and (out / "flips.png").stat().st_size > 20_000
+
+
+def test_an_event_at_the_next_switch_point_still_detects_the_earlier_switch():
+    d = score_detection("m", [4000, 4000, 500], [2000, 4000])
+    assert d.delays == [2000, None] and d.false_alarm_env_steps == [500, 4000] and d.recall == 0.5
+
+
+def test_a_folder_that_is_no_bag_is_refused(tmp_path, capsys):
+    assert main([str(tmp_path)]) == 2
+    assert "neither a rosbag2 bag" in capsys.readouterr().err
+    assert not (tmp_path / "analysis").exists()

@@ -1,0 +1,83 @@
+"""detector_node: task-change and flip events from the sim's step stream, never told the task.
+
+    ros2 run dpa_detector detector_node --ros-args --params-file config/detector.yaml
+    ros2 topic echo /dpa/task_change
+    ros2 topic echo /dpa/flip
+
+Every configured method runs on the same batches; each event's status is named after its
+method (DESIGN.md §3), so all of them can be compared on one recorded run. A malformed
+batch is logged, counted and skipped; the detectors go on with the next one.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+from dpa_detector.config import DetectorConfig
+from dpa_detector.detection_session import DetectionSession
+from dpa_msgs_py import contract
+from dpa_msgs_py.batch_codec import decode_step
+from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
+from dpa_msgs_py.node_main import run_node
+from dpa_msgs_py.params import declare_parameters
+from dpa_msgs_py.records import Event, MalformedRecord
+
+NODE_NAME = "dpa_detector"
+
+
+class DetectorNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.session = DetectionSession(declare_parameters(self, DetectorConfig))
+        cfg = self.session.config
+        # The sim's step topic is latched with depth 1; a deeper queue of our own keeps every
+        # batch while the detectors catch up (a lost batch only costs its transitions).
+        q = contract.STEP.qos
+        step_qos = QoSProfile(history=q.history, depth=cfg.step_queue_depth, reliability=q.reliability, durability=q.durability)
+        self.create_subscription(contract.STEP.msg_type, contract.STEP.name, self._on_step, step_qos)
+        self._pub_change = self.create_publisher(contract.TASK_CHANGE.msg_type, contract.TASK_CHANGE.name, contract.TASK_CHANGE.qos)
+        self._pub_flip = self.create_publisher(contract.FLIP.msg_type, contract.FLIP.name, contract.FLIP.qos)
+        self._pub_diag = self.create_publisher(contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos)
+        self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self.get_logger().info(f"watching {contract.STEP.name} with {cfg.methods} and the flip detector")
+
+    def _on_step(self, msg) -> None:
+        try:
+            batch = decode_step(msg)
+        except MalformedRecord as err:
+            self.session.counters.malformed += 1
+            self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
+            return
+        changes, flips = self.session.observe(batch)
+        stamp = self.get_clock().now().to_msg()
+        if changes:
+            self._pub_change.publish(encode_events([task_change_event(c) for c in changes], NODE_NAME, stamp))
+            for c in changes:
+                self.get_logger().info(task_change_event(c).message)
+        if flips:
+            self._pub_flip.publish(encode_events([flip_event(f) for f in flips], NODE_NAME, stamp))
+
+    def _publish_diagnostics(self) -> None:
+        c = self.session.counters
+        values = {
+            "batches": str(c.batches),
+            "malformed": str(c.malformed),
+            "flips": str(c.flips),
+            "recoveries": str(c.recoveries),
+            "ms_per_batch": f"{1000 * c.busy_s / max(c.batches, 1):.3f}",
+            **{f"changes.{m}": str(c.changes[m]) for m in self.session.config.methods},
+            **{f"task.{m}": t for m, t in self.session.tasks().items()},
+        }
+        message = f"{c.batches} batches, {sum(c.changes.values())} task changes, {c.flips} flips"
+        self._pub_diag.publish(encode_events([Event(NODE_NAME, message, values)], NODE_NAME, self.get_clock().now().to_msg()))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node("detector_node", DetectorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,134 @@
+"""recorder_node for real: a free-running sim_node and the recorder as processes on the test's
+domain; the bags are read back with rosbags' AnyReader and with the independent `mcap` reader."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.serialization import deserialize_message
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import Float64MultiArray, String
+
+from dpa_bringup.bag_writer import completed_splits
+from dpa_bringup.node_process import isolated_env
+from dpa_bringup.recorder_config import DEFAULT_TOPICS
+from dpa_msgs_py import contract
+from dpa_msgs_py.batch_codec import decode_step
+from dpa_msgs_py.event_codec import decode_events, episode_from_event
+
+SIM = "dpa_sim.sim_node"
+RECORDER = "dpa_bringup.recorder_node"
+WAIT = 20.0
+EPISODE_STEPS = 20  # 0.4 s at 50 Hz: several finished episodes in a short recording
+SIM_PARAMS = {"autostep_hz": 50.0, "num_envs": 2, "idle_action": "random",
+              "max_episode_steps": EPISODE_STEPS, "diagnostics_period_s": 0.2}
+PYTHON_TYPES = {"std_msgs/msg/String": String, "std_msgs/msg/Float64MultiArray": Float64MultiArray,
+                "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray}
+
+
+def read_split(split):
+    """Every message of one split as (topic, receive ns, raw CDR), checked three ways: rosbags
+    deserializes it, the mcap reader decodes the same messages, and the counts match metadata.yaml."""
+    with AnyReader([split]) as reader:
+        messages = [(c.topic, ts, raw) for c, ts, raw in reader.messages()]
+        for c, _, raw in reader.messages():
+            reader.deserialize(raw, c.msgtype)
+    (path,) = split.glob("*.mcap")
+    with open(path, "rb") as f:
+        decoded = [(ch.topic, m.log_time) for _, ch, m, _ in
+                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=True)]
+    assert sorted(decoded) == sorted((t, ts) for t, ts, _ in messages)
+    info = yaml.safe_load((split / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["message_count"] == len(messages)
+    for entry in info["topics_with_message_count"]:
+        assert entry["message_count"] == sum(t == entry["topic_metadata"]["name"] for t, _, _ in messages)
+    return messages, {e["topic_metadata"]["name"]: e["topic_metadata"] for e in info["topics_with_message_count"]}
+
+
+def as_ros(topic_meta: dict, raw: bytes):
+    """The bytes in the bag are what the sim published: rclpy reads them back as its message."""
+    return deserialize_message(raw, PYTHON_TYPES[topic_meta["type"]])
+
+
+def logged(proc, *lines: str) -> bool:
+    text = proc.log_path.read_text(errors="replace")
+    return all(line in text for line in lines)
+
+
+def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_node, client, tmp_path):
+    start_node(SIM, SIM_PARAMS)
+    tasks = client.collect(contract.TASK)
+    client.wait_for(lambda: tasks, WAIT, "the sim's /dpa/task")  # published before the recorder exists
+    out = tmp_path / "bag"
+    started_ns = time.time_ns()
+    rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
+    client.wait_for(lambda: logged(rec, "recording /dpa/task (", "recording /dpa/episode (", "recording /diagnostics ("),
+                    WAIT, f"the recorder to subscribe; its log:\n{rec.log_tail()}")
+    time.sleep(2.0)
+    assert rec.stop() == 0, rec.log_tail()  # SIGINT: a clean close
+    stopped_ns = time.time_ns()
+    assert logged(rec, f"closed {out}: 1 split(s)")
+
+    (split,) = completed_splits(out)  # the default limits do not split a short run
+    messages, meta = read_split(split)
+    # The configured topics that have a publisher (the detector and the learner are not running).
+    assert set(meta) == {contract.TASK.name, contract.EPISODE.name, contract.DIAGNOSTICS.name}
+    assert all(started_ns < ts < stopped_ns for _, ts, _ in messages)
+    assert [ts for _, ts, _ in messages] == sorted(ts for _, ts, _ in messages)
+    by_topic = {topic: [as_ros(meta[topic], raw) for t, _, raw in messages if t == topic] for topic in meta}
+
+    assert [m.data for m in by_topic[contract.TASK.name]] == ["vanilla"]  # latched: sent once, before we came
+    assert meta[contract.TASK.name]["offered_qos_profiles"][0]["durability"] == "transient_local"
+    assert meta[contract.EPISODE.name]["offered_qos_profiles"][0]["durability"] == "volatile"
+    episodes = [episode_from_event(e) for m in by_topic[contract.EPISODE.name] for e in decode_events(m)]
+    assert len(episodes) >= 2 and all(e.length == EPISODE_STEPS and e.task == "vanilla" for e in episodes)
+    health = [e.values for m in by_topic[contract.DIAGNOSTICS.name] for e in decode_events(m)]
+    assert len(health) >= 5 and all(v["task"] == "vanilla" for v in health)
+    assert [int(v["env_steps"]) for v in health] == sorted(int(v["env_steps"]) for v in health)
+
+
+def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path):
+    start_node(SIM, SIM_PARAMS)
+    out = tmp_path / "bag"
+    rec = start_node(RECORDER, {"out_dir": str(out), "split_seconds": 1.0, "discovery_period_s": 0.2,
+                                "topics": DEFAULT_TOPICS + [contract.STEP.name]})
+    client.wait_for(lambda: len(completed_splits(out)) >= 3, WAIT, f"three completed splits; log:\n{rec.log_tail()}")
+    rec.proc.kill()
+    assert rec.proc.wait(10) == -9
+
+    done = completed_splits(out)
+    folders = sorted(out.glob("split_*"))
+    assert len(done) >= 3 and folders[:len(done)] == done and len(folders) - len(done) <= 1
+    if len(folders) > len(done):  # killed while writing: that split has data but no metadata
+        assert not (folders[-1] / "metadata.yaml").exists() and list(folders[-1].glob("*.mcap"))
+
+    step_ids, seen, boundaries = [], set(), []
+    for split in done:
+        messages, meta = read_split(split)
+        assert messages[0][0] in (contract.TASK.name, contract.STEP.name)  # starts with the latched state
+        assert "vanilla" in [as_ros(meta[t], raw).data for t, _, raw in messages if t == contract.TASK.name]
+        new = [(t, ts, raw) for t, ts, raw in messages if (t, ts) not in seen]  # drop repeats of latched messages
+        seen |= {(t, ts) for t, ts, _ in messages}
+        boundaries.append(len(step_ids))
+        step_ids += [decode_step(as_ros(meta[t], raw)).step_id for t, _, raw in new if t == contract.STEP.name]
+    # Every step batch the sim published while we recorded is in the completed splits, once,
+    # in order: nothing lost or doubled where one split ends and the next begins.
+    assert len(step_ids) >= 100 and step_ids == list(range(step_ids[0], step_ids[0] + len(step_ids))), boundaries
+
+
+@pytest.mark.parametrize("args,match", [
+    (["-p", "storage:=zip"], "storage must be one of"),
+    (["-p", "topics:=[dpa/task]"], "not an absolute ROS topic name"),
+])
+def test_bad_configuration_exits_with_a_clear_reason(domain_id, tmp_path, args, match):
+    proc = subprocess.run([sys.executable, "-m", RECORDER, "--ros-args", "-p", f"out_dir:={tmp_path / 'bag'}", *args],
+                          env=isolated_env(domain_id), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1
+    assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr
