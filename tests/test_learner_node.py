@@ -100,3 +100,24 @@ def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path
     # the anchor store is intact: its best anchor is still there
     best_before = max(anchors_before["anchors"], key=lambda e: e["score"])["id"]
     assert best_before in {e["id"] for e in json.loads((out / "anchors" / "index.json").read_text())["anchors"]}
+
+
+def test_unsupervised_learner_follows_the_detector_events_of_its_method(start_node, client, tmp_path):
+    from dpa_msgs_py.event_codec import encode_events, task_change_event
+    from dpa_msgs_py.records import TaskChange
+
+    start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
+    start_node("dpa_learner.learner_node", {
+        "out_dir": str(tmp_path / "run"), "total_env_steps": 10_000_000, "ppo.num_steps": 16,
+        "ppo.num_minibatches": 2, "ppo.update_epochs": 1, "task_source": "detector", "detector_method": "dynamics",
+    })
+    stats = client.collect(contract.LEARNER_STATS, lambda m: decode_events(m)[0].values)
+    client.wait_for(lambda: stats, 60, "a first PPO update")
+    assert stats[-1]["task"] == "task_0"  # not the sim's "vanilla": the learner is never told
+    changes = client.publisher(contract.TASK_CHANGE)
+    client.wait_for(lambda: changes.get_subscription_count() > 0, 20, "the learner's subscription")
+    other = TaskChange("reward", 100, 50, "task_0", "task_7", 9.0, 8.0)      # another method's: ignored
+    ours = TaskChange("dynamics", 100, 50, "task_0", "task_1", 20.0, 12.0)
+    changes.publish(encode_events([task_change_event(other), task_change_event(ours)], "test"))
+    client.wait_for(lambda: stats[-1]["task"] == "task_1", 60, "updates on the detected task")
+    assert "task_7" not in {s["task"] for s in list(stats)}

@@ -89,3 +89,23 @@ def test_dpa_events_prints_task_changes_as_they_come(client, domain_id):
     line = json.loads(out.splitlines()[0])
     assert line["topic"] == "/dpa/task_change" and line["name"] == "dynamics"
     assert line["values"]["to_task"] == "task_1" and line["values"]["env_steps"] == "4096"
+
+
+def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
+    doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1, 2], "lambdas": [0.0, 1.0]}}
+    out = tmp_path / "sweep"
+    result = dpa("sweep", "--config", str(write_config(tmp_path, doc)), "--out", str(out), "--lambdas", "1.0",
+                 timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / "sweep.json").read_text())
+    assert list(summary["settings"]) == ["lam-1"]  # the flag overrides the file's lambdas
+    setting = summary["settings"]["lam-1"]
+    assert setting["runs"] == 2 and [r["name"] for r in setting["runs_summary"]] == ["seed-1", "seed-2"]
+    first_block = setting["across_runs"]["blocks"][0]
+    assert first_block["task"] == "vanilla" and first_block["metrics"]["episodes"]["runs"] == 2
+    derived = yaml.safe_load((out / "lam-1" / "seed-2.yaml").read_text())
+    assert derived["dpa_learner"]["ros__parameters"]["ppo"]["seed"] == 2
+    assert derived["dpa_learner"]["ros__parameters"]["anchor"]["lam"] == 1.0
+    assert "lam-1" in (out / "sweep.md").read_text()

@@ -14,6 +14,11 @@
   <exec_depend>dpa_msgs_py</exec_depend>
   <exec_depend>dpa_sim</exec_depend>
   <exec_depend>dpa_learner</exec_depend>
+  <exec_depend>dpa_detector</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags and mcap: pip (requirements.txt); no rosdep keys -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

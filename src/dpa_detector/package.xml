@@ -11,6 +11,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -71,6 +71,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from dpa_bringup.bag_writer import METADATA_FILE, SPLIT_PREFIX
+from dpa_detector.scoring import match_switches
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, episode_from_event, flip_from_event, task_change_from_event
 from dpa_msgs_py.records import FLIP, EpisodeSummary, FlipEvent, MalformedRecord, TaskChange
@@ -469,21 +470,10 @@ def forgetting(blocks: Sequence[Block]) -> tuple[list[Forgetting], dict[str, flo
 
 def score_detection(method: str, event_steps: Sequence[int], switch_points: Sequence[int]) -> Detection:
     """Match a method's events to the switches: the first event after each switch, up to the next."""
-    steps = sorted(event_steps)
-    windows_end = [*switch_points[1:], math.inf]
-    delays: list[int | None] = []
-    matched: set[int] = set()
-    for s, until in zip(switch_points, windows_end):
-        first = next((i for i, e in enumerate(steps) if s < e <= until), None)
-        if first is None:
-            delays.append(None)
-        else:
-            matched.add(first)
-            delays.append(steps[first] - s)
+    delays, alarms = match_switches(event_steps, switch_points)
     found = [d for d in delays if d is not None]
-    alarms = [e for i, e in enumerate(steps) if i not in matched]
     return Detection(
-        method=method, events=len(steps), switches=len(switch_points), detected=len(found),
+        method=method, events=len(event_steps), switches=len(switch_points), detected=len(found),
         recall=len(found) / len(switch_points) if switch_points else None, delays=delays,
         median_delay=float(statistics.median(found)) if found else None, max_delay=max(found) if found else None,
         false_alarms=len(alarms), false_alarm_env_steps=alarms,

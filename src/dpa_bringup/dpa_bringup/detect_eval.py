@@ -6,11 +6,11 @@ Streams (MuJoCo, no ROS; seeded, so the same seed gives the same numbers):
   own switch: every episode is cut and every env reset);
 * `policy` (with `--anchors DIR`): the same, acted by the best anchor of that store (highest
   score), sampling from its Gaussian with its own observation normaliser, as the learner acts;
-* `flip`: random actions on `vanilla`, where at random times (about every `FLIP_EVERY`
-  steps per env) an env is turned onto its back and, `FLIP_HOLD` steps later, set upright
-  again: flips and recoveries at known times. Random actions also flip cheetahs by
-  themselves (they never get up again). Only the flip detector sees this stream: turning a
-  body over by hand is no task change, and the task-change detectors are not judged on it.
+* `flip`: gentle random actions (x `GENTLE_ACTIONS`: no cheetah flips by itself) on
+  `vanilla`, where at seeded random times (about every `FLIP_EVERY` steps per env) an env is
+  turned onto its back and, `FLIP_HOLD` steps later, set upright again: flips and
+  recoveries at known times. Only the flip detector sees it: turning a body over by hand
+  is no task change.
 
 Every task-change detector sees the same batches of the switch streams in one pass; the
 flip detector sees every stream.
@@ -20,16 +20,22 @@ the new body's, so the first new transition ends at T + N). A switch is *detecte
 detector's first event after T comes no later than min(T + max_delay, next switch); the
 delay is that event's env-step minus T. Every other event (before the first switch, a
 second one after a switch, one past the window) is a false alarm. Reported: recall,
-false alarms per 1M env-steps (of the switch streams), median and max delay (env-steps).
+false alarms per 1M env-steps (of the switch streams), median and max delay (env-steps),
+and `labels`: the most task labels a detector used in one stream (2: it told the bodies
+apart and recognised each return; more: false alarms or returns taken for new tasks).
 
-Flips (ground truth from the sim, independent of the detector's settings): a true flip of
-an env is a run of at least `TRUTH_MIN_STEPS` consecutive steps of one episode with the
-torso upside down (|pitch| > pi/2) during which the head or torso touched the floor at least
-once. A FLIP event matches the true flip of its env that spans its step, with `TOLERANCE`
-steps of slack either side; only the first match counts, any other FLIP event is false.
-precision = matching events / events, recall = true flips matched / true flips. A true flip
-that ends with the torso coming back up (not with the episode) expects a RECOVERY event
-within `TOLERANCE` steps of its end (+ the recovery confirmation, `recover_steps`).
+Flips, two ground truths, both fixed whatever the flip detector's settings:
+* scripted (the `flip` stream; the JSON's "flip"): a true flip is a scripted one that lasted
+  at least `TRUTH_MIN_STEPS` steps; shorter ones are too brief to call either way, and an
+  event near one is not judged. A true flip ended by the script expects a recovery.
+* natural (the switch streams; "flip_natural"; random actions flip vanilla cheetahs often):
+  a true flip is a run of at least `TRUTH_MIN_STEPS` steps of one episode with the torso
+  upside down (|pitch| > pi/2) during which head or torso touched the floor; it expects a
+  recovery when it ends with the torso coming up rather than with the episode.
+A FLIP event matches the true flip of its env that spans its step, with `TOLERANCE` steps of
+slack either side (only the first match counts; any other FLIP event is false); a RECOVERY
+matches the end of a true flip within `TOLERANCE` steps (+ `recover_steps`).
+precision = matching events / judged events, recall = true flips matched / true flips.
 """
 
 from __future__ import annotations
@@ -47,39 +53,31 @@ from pathlib import Path
 import numpy as np
 
 from dpa_detector.change_detector import ChangeDetector
+from dpa_detector.config import METHODS, DetectorConfig
+from dpa_detector.detection_session import make_detector
 from dpa_detector.flip_detector import FlipDetector, FlipDetectorConfig
-from dpa_detector.reward_detector import RewardDeclineDetector, RewardDetectorConfig
-from dpa_detector.state_gmm_detector import StateGmmConfig, StateGmmDetector
+from dpa_detector.scoring import match_switches
+from dpa_msgs_py.params import ConfigError, load_params
 from dpa_msgs_py.records import FLIP, RECOVERY, FlipEvent, StepBatch
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
 
 TASKS = ("vanilla", "bigleg")
-METHODS = ("dynamics", "reward", "state_gmm")
 TRUTH_MIN_STEPS = 10      # steps upside down that make a true flip
 TOLERANCE = 20            # steps of slack when matching flip events to true flips
 FLIP_EVERY = 150          # flip stream: mean steps between scripted flips of one env
 FLIP_HOLD = (2, 200)      # flip stream: steps a scripted flip lasts (uniform, inclusive)
+FLIP_REST = 40            # flip stream: steps an env stays upright after a scripted flip before the next
+GENTLE_ACTIONS = 0.5      # flip stream: random actions scaled so that no cheetah flips by itself
 
 Actor = Callable[[np.ndarray], np.ndarray]
 
 
 # --- detectors ------------------------------------------------------------------------------
 
-def detector_factories(methods: list[str], note: Callable[[str], None]) -> dict[str, Callable[[], ChangeDetector]]:
-    """A fresh-detector maker per method; `dynamics` only where its module imports."""
-    makers: dict[str, Callable[[], ChangeDetector]] = {
-        "reward": lambda: RewardDeclineDetector(RewardDetectorConfig()),
-        "state_gmm": lambda: StateGmmDetector(StateGmmConfig()),
-    }
-    if "dynamics" in methods:
-        try:
-            from dpa_detector.dynamics_detector import DynamicsDetectorConfig, DynamicsResidualDetector
-        except ImportError as err:
-            note(f"detect-eval: leaving out 'dynamics' (cannot import it: {err})")
-        else:
-            makers["dynamics"] = lambda: DynamicsResidualDetector(DynamicsDetectorConfig())
-    return {m: makers[m] for m in methods if m in makers}
+def detector_factories(methods: list[str], config: DetectorConfig) -> dict[str, Callable[[], ChangeDetector]]:
+    """A fresh-detector maker per method, configured as detector_node would be."""
+    return {m: (lambda m=m: make_detector(m, config)) for m in methods}
 
 
 # --- streams --------------------------------------------------------------------------------
@@ -130,29 +128,6 @@ def _upright(sim: CheetahBatch, i: int) -> None:
     sim.set_state(i, qpos, np.zeros(sim.model.nv))
 
 
-def flip_stream(seed: int, num_envs: int, steps: int) -> Iterator[StepBatch]:
-    """Random actions on vanilla with scripted flips and rightings at seeded random times."""
-    rng = np.random.default_rng(seed)
-    actor = random_actor(seed + 1)
-    sim = CheetahBatch(PRESETS[TASKS[0]], num_envs=num_envs, seed=seed)
-    batch, _ = sim.reset()
-    yield batch
-    right_at = np.full(num_envs, -1)   # step at which a scripted flip is undone (-1: none)
-    for t in range(steps):
-        for i in range(num_envs):
-            if right_at[i] < 0 and rng.random() < 1.0 / FLIP_EVERY:
-                _upside_down(sim, i)
-                right_at[i] = t + rng.integers(FLIP_HOLD[0], FLIP_HOLD[1] + 1)
-            elif right_at[i] == t:
-                _upright(sim, i)
-                right_at[i] = -1
-        batch, _ = sim.step(actor(batch.obs))
-        right_at[batch.done] = -1      # the episode ended on its own: nothing to undo
-        yield batch
-
-
-# --- flip ground truth ----------------------------------------------------------------------
-
 @dataclass
 class TrueFlip:
     env: int
@@ -160,6 +135,54 @@ class TrueFlip:
     end: int          # step id of its last
     recovered: bool   # it ended with the torso coming up (not with the episode or the stream)
 
+
+class FlipStream:
+    """Gentle random actions on vanilla (no cheetah flips by itself) with flips by script.
+
+    At seeded random times an env is turned onto its back and, a random number of steps
+    later, set upright again; it then stays upright at least `FLIP_REST` steps, so that one
+    scripted flip is not mistaken for the next. `flips` are the scripted flips that lasted at least
+    `TRUTH_MIN_STEPS` steps (the ground truth), `blips` the shorter ones (too brief to call
+    either way: an event on one is not judged).
+    """
+
+    def __init__(self, seed: int, num_envs: int, steps: int) -> None:
+        self.seed, self.num_envs, self.steps = seed, num_envs, steps
+        self.flips: list[TrueFlip] = []
+        self.blips: list[TrueFlip] = []
+
+    def batches(self) -> Iterator[StepBatch]:
+        rng = np.random.default_rng(self.seed)
+        act = random_actor(self.seed + 1)
+        sim = CheetahBatch(PRESETS[TASKS[0]], num_envs=self.num_envs, seed=self.seed)
+        batch, _ = sim.reset()
+        yield batch
+        start = np.full(self.num_envs, -1)      # step id of a scripted flip's first batch (-1: none)
+        right_at = np.zeros(self.num_envs, dtype=np.int64)
+        rest_until = np.zeros(self.num_envs, dtype=np.int64)
+        for t in range(self.steps):
+            next_id = batch.step_id + 1
+            for i in range(self.num_envs):
+                if start[i] < 0 and t >= rest_until[i] and rng.random() < 1.0 / FLIP_EVERY:
+                    _upside_down(sim, i)
+                    start[i], right_at[i] = next_id, t + rng.integers(FLIP_HOLD[0], FLIP_HOLD[1] + 1)
+                elif start[i] >= 0 and right_at[i] == t:
+                    _upright(sim, i)
+                    self._record(TrueFlip(i, int(start[i]), next_id - 1, recovered=True))
+                    start[i], rest_until[i] = -1, t + FLIP_REST
+            batch, _ = sim.step(GENTLE_ACTIONS * act(batch.obs))
+            for i in np.flatnonzero(batch.done & (start >= 0)):   # the episode ended first
+                self._record(TrueFlip(int(i), int(start[i]), batch.step_id, recovered=False))
+                start[i] = -1
+            yield batch
+        for i in np.flatnonzero(start >= 0):
+            self._record(TrueFlip(int(i), int(start[i]), batch.step_id, recovered=False))
+
+    def _record(self, flip: TrueFlip) -> None:
+        (self.flips if flip.end - flip.start + 1 >= TRUTH_MIN_STEPS else self.blips).append(flip)
+
+
+# --- flip ground truth ----------------------------------------------------------------------
 
 class FlipTruth:
     """True flips from the sim's pitch and contact flags (see the module's definition)."""
@@ -229,19 +252,10 @@ class ChangeScore:
 
 
 def score_changes(event_steps: list[int], switches: list[int], env_steps: int, max_delay: int) -> ChangeScore:
-    """Match change events (env-steps) to true switches (env-steps); see the module's rules."""
-    switches = sorted(switches)
-    score = ChangeScore(switches=len(switches), env_steps=env_steps)
-    matched = set()
-    for j, t in enumerate(switches):
-        window_end = min(t + max_delay, switches[j + 1] if j + 1 < len(switches) else math.inf)
-        after = [k for k, e in enumerate(event_steps) if t < e <= window_end]
-        if after:
-            first = min(after, key=lambda k: event_steps[k])
-            matched.add(first)
-            score.delays.append(event_steps[first] - t)
-    score.false_alarms = len(event_steps) - len(matched)
-    return score
+    """Match change events (env-steps) to true switches (env-steps); see dpa_detector.scoring."""
+    delays, alarms = match_switches(event_steps, switches, max_delay)
+    return ChangeScore(switches=len(switches), delays=[d for d in delays if d is not None],
+                       false_alarms=len(alarms), env_steps=env_steps)
 
 
 @dataclass
@@ -275,27 +289,44 @@ class FlipScore:
         }
 
 
-def score_flips(events: list[FlipEvent], truth: list[TrueFlip], recover_steps: int) -> FlipScore:
-    """Match flip and recovery events to true flips, env by env (step ids)."""
+def _near(e: FlipEvent, t: TrueFlip, first: int, last: int) -> bool:
+    return e.env == t.env and first <= e.step_id <= last
+
+
+def score_flips(events: list[FlipEvent], truth: list[TrueFlip], recover_steps: int,
+                ignore: list[TrueFlip] = ()) -> FlipScore:
+    """Match flip and recovery events to true flips, env by env (step ids).
+
+    A FLIP matches a true flip [start, end] of its env when start - TOLERANCE <= step <=
+    end + TOLERANCE (the first such event only); a RECOVERY matches one that ended by
+    coming up when end - TOLERANCE <= step <= end + recover_steps + TOLERANCE. Events that
+    match nothing true but fall that near a flip in `ignore` (too brief to judge) are not
+    counted at all.
+    """
     flips = [e for e in events if e.kind == FLIP]
     recoveries = [e for e in events if e.kind == RECOVERY]
-    score = FlipScore(events=len(flips), truths=len(truth), recovery_events=len(recoveries),
-                      recovered_truths=sum(t.recovered for t in truth))
     used_flips: set[int] = set()
     used_recoveries: set[int] = set()
+    score = FlipScore(truths=len(truth), recovered_truths=sum(t.recovered for t in truth))
     for t in truth:
-        hits = [k for k, e in enumerate(flips) if k not in used_flips and e.env == t.env
-                and t.start - TOLERANCE <= e.step_id <= t.end + TOLERANCE]
+        hits = [k for k, e in enumerate(flips)
+                if k not in used_flips and _near(e, t, t.start - TOLERANCE, t.end + TOLERANCE)]
         if hits:
             first = min(hits, key=lambda k: flips[k].step_id)
             used_flips.add(first)
             score.found += 1
             score.delays.append(flips[first].step_id - t.start)
         if t.recovered:
-            hits = [k for k, e in enumerate(recoveries) if k not in used_recoveries and e.env == t.env
-                    and t.end - TOLERANCE <= e.step_id <= t.end + recover_steps + TOLERANCE]
+            hits = [k for k, e in enumerate(recoveries) if k not in used_recoveries
+                    and _near(e, t, t.end - TOLERANCE, t.end + recover_steps + TOLERANCE)]
             if hits:
                 used_recoveries.add(min(hits, key=lambda k: recoveries[k].step_id))
+    unjudged_flips = {k for k, e in enumerate(flips) if k not in used_flips
+                      and any(_near(e, t, t.start - TOLERANCE, t.end + TOLERANCE) for t in ignore)}
+    unjudged_recoveries = {k for k, e in enumerate(recoveries) if k not in used_recoveries
+                           and any(_near(e, t, t.end - TOLERANCE, t.end + recover_steps + TOLERANCE) for t in ignore)}
+    score.events = len(flips) - len(unjudged_flips)
+    score.recovery_events = len(recoveries) - len(unjudged_recoveries)
     score.matched_events = len(used_flips)
     score.matched_recoveries = len(used_recoveries)
     return score
@@ -312,11 +343,13 @@ class StreamResult:
     labels: dict[str, set[str]]            # method -> task labels it reported
     busy_s: dict[str, float]               # method -> time spent in observe()
     batches: int
-    flip: FlipScore
+    flip_events: list[FlipEvent]
+    natural_flips: list[TrueFlip]          # true flips by the sim's pitch and contact flags
 
 
 def run_stream(name: str, batches: Iterator[StepBatch], switches: list[int],
                detectors: dict[str, ChangeDetector], flip_config: FlipDetectorConfig) -> StreamResult:
+    """Feed every batch to every detector (and the flip detector), in order; collect events."""
     flip_detector, truth = FlipDetector(flip_config), FlipTruth()
     changes: dict[str, list[int]] = {m: [] for m in detectors}
     labels: dict[str, set[str]] = {m: {d.task} for m, d in detectors.items()}
@@ -333,8 +366,7 @@ def run_stream(name: str, batches: Iterator[StepBatch], switches: list[int],
         flip_events += flip_detector.observe(batch)
         truth.observe(batch)
         count, env_steps = count + 1, batch.env_steps
-    flip = score_flips(flip_events, truth.finish(), flip_config.recover_steps)
-    return StreamResult(name, env_steps, switches, changes, labels, busy, count, flip)
+    return StreamResult(name, env_steps, switches, changes, labels, busy, count, flip_events, truth.finish())
 
 
 # --- report ---------------------------------------------------------------------------------
@@ -351,7 +383,8 @@ def method_row(score: ChangeScore, busy_s: float, batches: int, labels: int) -> 
     return {**score.summary(), "ms_per_batch": 1000 * busy_s / max(batches, 1), "labels": labels}
 
 
-def print_table(result: dict, out=sys.stdout) -> None:
+def print_table(result: dict, out=None) -> None:
+    out = out or sys.stdout
     columns = ("recall", "detected", "switches", "false_alarms", "false_alarms_per_1m", "median_delay",
                "max_delay", "labels", "ms_per_batch")
     header = ("stream", "method") + columns
@@ -363,63 +396,69 @@ def print_table(result: dict, out=sys.stdout) -> None:
           f"{result['max_delay']:,} env-steps, before the next switch)", file=out)
     for r in [header, *rows]:
         print("  ".join(c.rjust(w) if k > 1 else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))), file=out)
-    f = result["flip"]
-    print(f"flips: {f['flip_events']} events, {f['true_flips']} true flips; precision {_fmt(f['precision'])}, "
-          f"recall {_fmt(f['recall'])}, median delay {_fmt(f['median_delay_steps'])} steps from the first "
-          f"upside-down step; recoveries: {f['recovery_events']} events, {f['true_recoveries']} true, "
-          f"precision {_fmt(f['recovery_precision'])}, recall {_fmt(f['recovery_recall'])}", file=out)
+    for title, key in (("scripted flips (flip stream)", "flip"), ("natural flips (switch streams)", "flip_natural")):
+        f = result[key]
+        print(f"{title}: {f['flip_events']} flip events for {f['true_flips']} true flips: precision "
+              f"{_fmt(f['precision'])}, recall {_fmt(f['recall'])}, median delay {_fmt(f['median_delay_steps'])} "
+              f"steps; {f['recovery_events']} recovery events for {f['true_recoveries']} true recoveries: "
+              f"precision {_fmt(f['recovery_precision'])}, recall {_fmt(f['recovery_recall'])}", file=out)
 
 
-def evaluate(args: argparse.Namespace, note: Callable[[str], None]) -> dict:
+def evaluate(args: argparse.Namespace, policy: tuple[Actor, str] | None, note: Callable[[str], None]) -> dict:
+    """Run every stream, score every detector; `policy` (an actor and its anchor id) adds that stream."""
     t_start = time.monotonic()
-    makers = detector_factories(args.methods, note)
+    makers = detector_factories(args.methods, args.detector_config)
     switches = [args.switch_every * (j + 1) for j in range(args.switches)]
-    streams: list[tuple[str, Callable[[], Iterator[StepBatch]], list[int]]] = [
+    streams: list[tuple[str, Callable[[], Iterator[StepBatch]]]] = [
         ("random", lambda: switch_stream(random_actor(args.seed), args.seed, args.num_envs, args.switch_every,
-                                         args.switches), switches)]
+                                         args.switches))]
     anchor_id = None
-    if args.anchors is not None:
-        actor, anchor_id = policy_actor(Path(args.anchors), args.seed)
+    if policy is not None:
+        actor, anchor_id = policy
         streams.append(("policy", lambda: switch_stream(actor, args.seed + 1, args.num_envs, args.switch_every,
-                                                        args.switches), switches))
-    flip_config = FlipDetectorConfig()
+                                                        args.switches)))
+    flip_config = args.detector_config.flip
     results = []
-    for name, make_stream, stream_switches in streams:
-        results.append(run_stream(name, make_stream(), stream_switches, {m: make() for m, make in makers.items()},
-                                  flip_config))
+    for name, make_stream in streams:
+        detectors = {m: make() for m, make in makers.items()}
+        results.append(run_stream(name, make_stream(), switches, detectors, flip_config))
         note(f"detect-eval: {name} stream done ({results[-1].env_steps:,} env-steps, "
              f"{time.monotonic() - t_start:.0f} s)")
-    if args.flip_steps > 0:
-        results.append(run_stream("flip", flip_stream(args.seed + 2, args.num_envs, args.flip_steps), [], {},
-                                  flip_config))
 
     per_stream, pooled = {}, {}
     for method in makers:
         total, busy, batches, labels = ChangeScore(), 0.0, 0, 0
         for r in results:
-            if method not in r.changes:
-                continue
             s = score_changes(r.changes[method], r.switches, r.env_steps, args.max_delay)
-            per_stream.setdefault(r.name, {})[method] = method_row(s, r.busy_s[method], r.batches, len(r.labels[method]))
+            row = method_row(s, r.busy_s[method], r.batches, len(r.labels[method]))
+            per_stream.setdefault(r.name, {})[method] = row
             total, busy, batches = total.add(s), busy + r.busy_s[method], batches + r.batches
             labels = max(labels, len(r.labels[method]))
         pooled[method] = method_row(total, busy, batches, labels)
-    flips = FlipScore()
+    natural = FlipScore()
     for r in results:
-        flips = flips.add(r.flip)
+        natural = natural.add(score_flips(r.flip_events, r.natural_flips, flip_config.recover_steps))
+
+    scripted, flip_env_steps = FlipScore(), 0
+    if args.flip_steps > 0:
+        stream = FlipStream(args.seed + 2, args.num_envs, args.flip_steps)
+        r = run_stream("flip", stream.batches(), [], {}, flip_config)
+        scripted = score_flips(r.flip_events, stream.flips, flip_config.recover_steps, stream.blips)
+        flip_env_steps = r.env_steps
     return {
         "bench": "detect",
         "methods": pooled,
-        "flip": flips.summary(),
-        "env_steps": sum(r.env_steps for r in results if r.name != "flip"),
-        "flip_stream_env_steps": sum(r.env_steps for r in results if r.name == "flip"),
-        "switches": sum(len(r.switches) for r in results),
+        "flip": scripted.summary(),
+        "env_steps": sum(r.env_steps for r in results),
+        "switches": len(switches) * len(results),
         "switch_every": args.switch_every,
         "max_delay": args.max_delay,
         "num_envs": args.num_envs,
         "seed": args.seed,
         "anchor": anchor_id,
         "streams": per_stream,
+        "flip_natural": natural.summary(),
+        "flip_stream_env_steps": flip_env_steps,
         "wall_s": round(time.monotonic() - t_start, 1),
     }
 
@@ -431,9 +470,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--switch-every", type=int, default=100_000, help="env-steps between task switches")
     p.add_argument("--switches", type=int, default=5, help="task switches per stream (vanilla <-> bigleg)")
     p.add_argument("--num-envs", type=int, default=16, help="cheetahs stepped together")
-    p.add_argument("--max-delay", type=int, default=50_000, help="env-steps after a switch an event may come to detect it")
+    p.add_argument("--max-delay", type=int, default=50_000,
+                   help="env-steps after a switch within which an event detects it (and before the next switch)")
     p.add_argument("--anchors", default=None, help="anchor store folder: adds a stream acted by its best anchor")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, any of {','.join(METHODS)}")
+    p.add_argument("--config", default=None, help="detector parameters: the dpa_detector section of this file "
+                                                  "(e.g. config/detector.yaml; default: the built-in defaults)")
     p.add_argument("--flip-steps", type=int, default=2000, help="batches of the flip stream (0: none)")
     p.add_argument("--torch-threads", type=int, default=1, help="torch threads (policy, dynamics detector)")
     p.add_argument("--quiet", action="store_true", help="print only the JSON line")
@@ -451,21 +493,31 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("need --num-envs >= 1, --switches >= 0, --switch-every >= --num-envs and --max-delay >= 1")
     if args.switch_every % args.num_envs:
         parser.error(f"--switch-every ({args.switch_every}) must be a multiple of --num-envs ({args.num_envs})")
+    try:
+        args.detector_config = load_params(DetectorConfig, args.config, "dpa_detector")
+        args.detector_config.validate()
+    except (ConfigError, ValueError) as err:
+        parser.error(str(err))
     if args.anchors is not None and not (Path(args.anchors) / "index.json").is_file():
         parser.error(f"--anchors {args.anchors}: not an anchor store (no index.json)")
 
-    def note(text: str) -> None:
+    def note(text: str) -> None:  # progress, on stderr: stdout keeps the table and the JSON line
         if not args.quiet:
             print(text, file=sys.stderr, flush=True)
 
     import torch  # the policy and the dynamics detector use it; one thread each keeps runs comparable
 
     torch.set_num_threads(args.torch_threads)
-    try:
-        result = evaluate(args, note)
-    except ValueError as err:  # e.g. an anchor store without anchors
-        print(f"dpa detect-eval: {err}", file=sys.stderr)
-        return 2
+    policy = None
+    if args.anchors is not None:
+        from dpa_learner.anchor_store import AnchorStoreError
+
+        try:
+            policy = policy_actor(Path(args.anchors), args.seed)
+        except (ValueError, AnchorStoreError) as err:  # no anchors, or its weight file is unusable
+            print(f"dpa detect-eval: {err}", file=sys.stderr)
+            return 2
+    result = evaluate(args, policy, note)
     if not args.quiet:
         print_table(result)
     print(json.dumps(result), flush=True)

@@ -21,7 +21,6 @@ from dpa_bringup.recorder_config import DEFAULT_TOPICS, RecorderConfig
 from dpa_bringup.recorder_node import import_message_type, subscription_qos
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, encode_events
-from dpa_msgs_py.params import load_params, params_of, read_params_file, to_flat
 from dpa_msgs_py.records import Event
 
 T0 = 1_700_000_000 * 10**9  # receive times: ns since the epoch
@@ -253,11 +252,3 @@ def test_default_topics_are_the_low_rate_dpa_topics():
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         RecorderConfig(**kw).validate()
-
-
-def test_shipped_recorder_yaml_is_valid_and_lists_every_parameter_at_its_default(repo_root):
-    path = repo_root / "config" / "recorder.yaml"
-    assert set(read_params_file(path, "dpa_recorder")) == {p.name for p in params_of(RecorderConfig)}
-    cfg = load_params(RecorderConfig, path, "dpa_recorder")
-    cfg.validate()
-    assert to_flat(cfg) == to_flat(RecorderConfig())  # the file documents the defaults

@@ -1,7 +1,6 @@
 import numpy as np
 import pytest
 
-from dpa_msgs_py.params import load_params, params_of, read_params_file, to_flat
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession, StaleAction
@@ -78,11 +77,3 @@ def test_idle_actions_are_seeded():
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         SimSession(SimConfig(**kw))
-
-
-def test_shipped_sim_yaml_is_valid_and_lists_every_parameter_at_its_default(repo_root):
-    path = repo_root / "config" / "sim.yaml"
-    assert set(read_params_file(path, "dpa_sim")) == {p.name for p in params_of(SimConfig)}
-    cfg = load_params(SimConfig, path, "dpa_sim")
-    cfg.validate()
-    assert to_flat(cfg) == to_flat(SimConfig())  # the file documents the defaults

@@ -1,0 +1,461 @@
+"""Task changes from the body's dynamics: a learned model of s' - s given (s, a), tested online.
+
+A different body moves differently under the same action, so a model fitted on one body
+mispredicts the other. Per detected task, the detector goes through four phases:
+
+1. warm-up: a small MLP learns the state change s' - s from (s, a), with a second head for
+   the log-variance of its own error in each state dimension;
+2. calibration: fresh transitions are scored before they are learnt from, and the mean and
+   sd of those scores become "what the model expects" on this task;
+3. test: one one-sided CUSUM per channel on the standardised block scores. The model keeps
+   learning slowly and the statistics follow a slow running mean, so the drift a learning
+   policy causes is absorbed, while a body change (caught within a few thousand env-steps)
+   is not;
+4. confirm: when a CUSUM fires, a short window is scored under every stored task model. If
+   the current task's model still fits, it was a false alarm and nothing is reported. If
+   another stored model fits, the stream went back to that task and its label is reused.
+   If none fits, it is a new task, and a copy of the closest model starts a new warm-up.
+
+Scores. For transition i and state dimension d, with r the model's error (standardised
+units) and v its predicted error variance there, the score is log(r^2 / v + floor): the
+error is judged against what the model expects in that state, not against a fixed
+threshold. The variance head learns from held-out transitions, so it expects large errors
+where the model generalises badly (rare states such as a flip), not only where it fits
+badly. A block of a few batches gets one score per channel: each env's mean, then the mean
+over the middle half of the envs. Every env gets the new body at once, while a rare state
+(one cheetah that does not flip, say) is reached by one env at a time: the trimmed mean
+sees the first and shrugs off the second. The channels are a few chosen dimensions, one
+each, plus the mean over all dimensions. Which dimension shows a new body
+depends on the gait: under random actions and a policy that runs, the forward velocity
+(v_rootx) changes most; for a cheetah moving on its back, the feet do.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from dpa_detector.change_detector import ChangeDetector, TransitionTracker
+from dpa_detector.sequential_test import Cusum
+from dpa_msgs_py.params import option
+from dpa_msgs_py.records import StepBatch, TaskChange
+
+WARMUP, CALIBRATE, TEST, CONFIRM = "warmup", "calibrate", "test", "confirm"
+
+# The predicted log-variance is kept in a sane range, so a few perfect fits cannot make
+# later errors look infinitely surprising.
+_LOG_VAR_MIN, _LOG_VAR_MAX = -8.0, 6.0
+
+
+@dataclass
+class DynamicsDetectorConfig:
+    seed: int = option(0, "seeds the models' initial weights and the replay sampling")
+    hidden_size: int = option(128, "units in each of the 2 hidden layers of the dynamics MLP")
+    learning_rate: float = option(1e-3, "Adam's learning rate for the dynamics MLP")
+    train_batch: int = option(512, "transitions per gradient step")
+    buffer_size: int = option(100_000, "transitions of replay kept per task (oldest dropped first)")
+    holdout_every: int = option(5, "every k-th transition is kept from the mean head and teaches the variance head "
+                                   "the out-of-sample error")
+    warmup_steps: int = option(48_000, "env-steps a new task's model learns before it is calibrated")
+    warmup_train_every: int = option(16, "env-steps per gradient step during warm-up")
+    train_every: int = option(128, "env-steps per gradient step after warm-up (slow: absorbs drift, not a switch)")
+    calibration_steps: int = option(16_384, "env-steps whose scores set the error statistics before testing "
+                                            "(cover one episode of every env: the error varies along an episode)")
+    block_batches: int = option(8, "batches per block: the CUSUMs see one score per block and channel")
+    env_trim: float = option(0.25, "share of envs dropped at each end (per channel) before averaging a block over envs")
+    score_obs: list[str] = option(["v_rootx"], "observation names scored one by one, a channel each (empty: all)")
+    score_mean: bool = option(True, "one more channel: the mean score over all observation dimensions")
+    error_floor: float = option(0.1, "added to the variance-normalised squared error before its log")
+    stats_half_life: int = option(50_000, "env-steps over which the running mean/sd of block scores halve their memory")
+    cusum_k: float = option(1.0, "CUSUM allowance: half the shift (in block sd) it is tuned to")
+    cusum_h: float = option(12.0, "CUSUM threshold (in block sd), the same for every channel")
+    z_clip: float = option(5.0, "standardised block scores are clipped to +- this, so no single block decides")
+    confirm_steps: int = option(1_024, "env-steps scored under every known task model after a CUSUM fires")
+    match_z: float = option(1.5, "a task model fits the confirm window when no channel's mean standardised "
+                                 "score exceeds this")
+    max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
+
+    def validate(self) -> None:
+        for name in ("hidden_size", "learning_rate", "train_batch", "buffer_size", "holdout_every", "warmup_steps",
+                     "warmup_train_every", "train_every", "calibration_steps", "block_batches",
+                     "error_floor", "stats_half_life", "cusum_h", "z_clip", "confirm_steps",
+                     "match_z", "max_tasks"):
+            value = getattr(self, name)
+            if not value > 0:  # also refuses NaN
+                raise ValueError(f"dynamics detector: {name} must be > 0, got {value!r}")
+        for name in ("learning_rate", "error_floor", "cusum_k", "cusum_h", "z_clip", "match_z"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"dynamics detector: {name} must be finite, got {getattr(self, name)!r}")
+        if not self.cusum_k >= 0:
+            raise ValueError(f"dynamics detector: cusum_k must be >= 0, got {self.cusum_k!r}")
+        if self.holdout_every < 2:
+            raise ValueError(f"dynamics detector: holdout_every must be >= 2 (1 would hold out everything), "
+                             f"got {self.holdout_every}")
+        if self.buffer_size < self.train_batch:
+            raise ValueError(f"dynamics detector: buffer_size ({self.buffer_size}) must hold at least one "
+                             f"train_batch ({self.train_batch})")
+        if not 0.0 <= self.env_trim < 0.5:
+            raise ValueError(f"dynamics detector: env_trim must be in [0, 0.5), got {self.env_trim!r}")
+        if self.max_tasks < 2:
+            raise ValueError(f"dynamics detector: max_tasks must be >= 2 to tell tasks apart, got {self.max_tasks}")
+        if not all(isinstance(n, str) and n for n in self.score_obs):
+            raise ValueError(f"dynamics detector: score_obs must be observation names, got {self.score_obs!r}")
+
+
+class BlockScores:
+    """Turns per-transition scores into one score per channel for every `batches` batches.
+
+    A block's score is, per channel, each env's mean score in the block, then the mean of
+    those env means without the `trim` share at either end.
+    """
+
+    def __init__(self, batches: int, trim: float) -> None:
+        self.batches, self.trim = batches, trim
+        self.clear()
+
+    def clear(self) -> None:
+        self._sums: np.ndarray | None = None   # (num_envs, channels)
+        self._counts = np.zeros(0)
+        self._seen = 0
+        self.steps = 0                          # transitions in the block so far
+
+    def add(self, scores: np.ndarray, envs: np.ndarray, num_envs: int) -> np.ndarray:
+        """Add one batch's rows; returns the finished block's score, (1, channels), or (0, channels)."""
+        if self._sums is None or self._sums.shape != (num_envs, scores.shape[1]):
+            self.clear()  # a new set of envs: env i is not the same cheetah any more
+            self._sums, self._counts = np.zeros((num_envs, scores.shape[1])), np.zeros(num_envs)
+        np.add.at(self._sums, envs, scores)
+        np.add.at(self._counts, envs, 1)
+        self._seen += 1
+        self.steps += len(scores)
+        if self._seen < self.batches:
+            return np.zeros((0, scores.shape[1]))
+        present = self._counts > 0
+        env_means = np.sort(self._sums[present] / self._counts[present, None], axis=0)
+        cut = int(self.trim * len(env_means))
+        block = env_means[cut:len(env_means) - cut].mean(axis=0, keepdims=True)
+        self.clear()
+        return block
+
+
+class ScoreStats:
+    """Per-channel mean and sd of block scores: set from calibration, then a slow running average."""
+
+    def __init__(self, blocks: np.ndarray, half_life_steps: float) -> None:
+        self.mean = blocks.mean(axis=0)
+        self.var = blocks.var(axis=0, ddof=1)
+        self.half_life_steps = half_life_steps
+
+    def z(self, blocks: np.ndarray) -> np.ndarray:
+        return (blocks - self.mean) / np.sqrt(np.maximum(self.var, 1e-12))
+
+    def update(self, block: np.ndarray, steps: int) -> None:
+        alpha = 1.0 - 0.5 ** (steps / self.half_life_steps)
+        delta = block - self.mean
+        self.mean = self.mean + alpha * delta
+        self.var = (1.0 - alpha) * (self.var + alpha * delta * delta)
+
+
+@dataclass
+class Rows:
+    """One batch's usable transitions as model inputs (s, a) and targets s' - s."""
+
+    x: torch.Tensor
+    y: torch.Tensor
+    envs: np.ndarray
+    num_envs: int
+
+
+class Replay:
+    """A ring buffer of (x, y) rows; the oldest are overwritten first."""
+
+    def __init__(self, capacity: int, x_dim: int, y_dim: int) -> None:
+        self.x, self.y = torch.zeros(capacity, x_dim), torch.zeros(capacity, y_dim)
+        self.capacity, self.size, self._next = capacity, 0, 0
+
+    def add(self, x: torch.Tensor, y: torch.Tensor) -> None:
+        x, y = x[-self.capacity:], y[-self.capacity:]
+        idx = (self._next + torch.arange(len(x))) % self.capacity
+        self.x[idx], self.y[idx] = x, y
+        self._next = (self._next + len(x)) % self.capacity
+        self.size = min(self.size + len(x), self.capacity)
+
+    def sample(self, n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = torch.randint(0, self.size, (n,), generator=generator)
+        return self.x[idx], self.y[idx]
+
+
+class DynamicsModel:
+    """One task's model of s' - s from (s, a), its replay, and the statistics of its scores.
+
+    Inputs and targets are standardised with statistics gathered during the model's first
+    warm-up and frozen after it (the weights only make sense with the scaling they learnt
+    with); a copy for a new task keeps its parent's scaling.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, score_dims: list[int], config: DynamicsDetectorConfig,
+                 generator: torch.Generator) -> None:
+        self.obs_dim, self.act_dim, self.score_dims = obs_dim, act_dim, score_dims
+        self.config = config
+        self.generator = generator
+        h, n_in = config.hidden_size, obs_dim + act_dim
+        self.net = nn.Sequential(nn.Linear(n_in, h), nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, 2 * obs_dim))
+        for layer in self.net:
+            if isinstance(layer, nn.Linear):  # a private generator: same seed, same weights
+                bound = 1.0 / math.sqrt(layer.in_features)
+                nn.init.uniform_(layer.weight, -bound, bound, generator=generator)
+                nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        # The mean head learns from `fit`; the variance head from `held_out`, which the mean
+        # head never sees, so it learns how wrong the mean head is on new data.
+        self.fit = Replay(config.buffer_size, n_in, obs_dim)
+        self.held_out = Replay(config.buffer_size // config.holdout_every, n_in, obs_dim)
+        self._rows_added = 0
+        self._train_credit = 0
+        # Running sums for the input and target scaling, until `freeze_scaling`.
+        self._count = 0
+        self._sums = [torch.zeros(n, dtype=torch.float64) for n in (n_in, n_in, obs_dim, obs_dim)]
+        self.frozen = False
+        self._set_scaling()
+        self.stats: ScoreStats | None = None
+
+    def copy(self) -> DynamicsModel:
+        """A new task's starting point: same weights and scaling, empty replay, fresh optimiser."""
+        twin = DynamicsModel(self.obs_dim, self.act_dim, self.score_dims, self.config, self.generator)
+        twin.net.load_state_dict(self.net.state_dict())
+        twin.x_mean, twin.x_sd, twin.y_mean, twin.y_sd = self.x_mean, self.x_sd, self.y_mean, self.y_sd
+        twin.frozen = True
+        return twin
+
+    @property
+    def channels(self) -> int:
+        return len(self.score_dims) + self.config.score_mean
+
+    # --- data -----------------------------------------------------------------------------
+
+    def add(self, x: torch.Tensor, y: torch.Tensor) -> None:
+        held = (self._rows_added + torch.arange(len(x))) % self.config.holdout_every == 0
+        self._rows_added += len(x)
+        self.fit.add(x[~held], y[~held])
+        self.held_out.add(x[held], y[held])
+        if not self.frozen:
+            self._count += len(x)
+            for total, values in zip(self._sums, (x, x.square(), y, y.square())):
+                total += values.sum(0, dtype=torch.float64)
+            self._set_scaling()
+
+    def _set_scaling(self) -> None:
+        def mean_sd(total: torch.Tensor, squares: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+            if self._count < 2:
+                return torch.zeros(len(total)), torch.ones(len(total))
+            mean = total / self._count
+            var = (squares / self._count - mean.square()).clamp_min(0.0)
+            # A floor keeps near-constant inputs (or targets) from being blown up.
+            return mean.float(), var.sqrt().clamp_min(1e-3).float()
+
+        self.x_mean, self.x_sd = mean_sd(self._sums[0], self._sums[1])
+        self.y_mean, self.y_sd = mean_sd(self._sums[2], self._sums[3])
+
+    def freeze_scaling(self) -> None:
+        self.frozen = True
+
+    # --- learning and scoring -------------------------------------------------------------
+
+    def _forward(self, x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Squared error (standardised units) and predicted log-variance, per dimension."""
+        out = self.net((x - self.x_mean) / self.x_sd)
+        mean, log_var = out[:, : self.obs_dim], out[:, self.obs_dim :].clamp(_LOG_VAR_MIN, _LOG_VAR_MAX)
+        return ((y - self.y_mean) / self.y_sd - mean).square(), log_var
+
+    def train(self, new_steps: int, every: int) -> None:
+        """One gradient step per `every` env-steps seen (a credit, so batch sizes don't matter)."""
+        self._train_credit += new_steps
+        while self._train_credit >= every:
+            self._train_credit -= every
+            if self.held_out.size >= self.config.train_batch // self.config.holdout_every:
+                self._gradient_step()
+
+    def _gradient_step(self) -> None:
+        n_fit = self.config.train_batch
+        x_fit, y_fit = self.fit.sample(n_fit, self.generator)
+        x_out, y_out = self.held_out.sample(max(1, n_fit // self.config.holdout_every), self.generator)
+        sq_err, log_var = self._forward(torch.cat([x_fit, x_out]), torch.cat([y_fit, y_out]))
+        # The mean head fits the target on `fit` rows; the variance head fits the detached
+        # squared error on held-out rows (a Gaussian likelihood for the variance alone).
+        out_err, out_log_var = sq_err[n_fit:].detach(), log_var[n_fit:]
+        loss = sq_err[:n_fit].mean() + (out_log_var + out_err * torch.exp(-out_log_var)).mean()
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+
+    @torch.no_grad()
+    def scores(self, x: torch.Tensor, y: torch.Tensor) -> np.ndarray:
+        """(rows, channels): log(squared error / expected + floor) per scored dim, then the mean over all dims."""
+        sq_err, log_var = self._forward(x, y)
+        per_dim = torch.log(sq_err * torch.exp(-log_var) + self.config.error_floor).double()
+        channels = [per_dim[:, self.score_dims]]
+        if self.config.score_mean:
+            channels.append(per_dim.mean(1, keepdim=True))
+        return torch.cat(channels, dim=1).numpy()
+
+    def misfit(self, window: list[Rows]) -> float:
+        """How badly a window of batches fits: the largest channel mean of its standardised block scores."""
+        assert self.stats is not None
+        blocker = BlockScores(self.config.block_batches, self.config.env_trim)
+        blocks = np.concatenate([blocker.add(self.scores(r.x, r.y), r.envs, r.num_envs) for r in window])
+        return float(self.stats.z(blocks).mean(axis=0).max())
+
+
+class DynamicsResidualDetector(ChangeDetector):
+    """Fires when a learned dynamics model's error, judged against its own norm, shifts up."""
+
+    method = "dynamics"
+
+    def __init__(self, config: DynamicsDetectorConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or DynamicsDetectorConfig()
+        self.config.validate()
+        self._generator = torch.Generator().manual_seed(self.config.seed)
+        self._tracker = TransitionTracker()
+        self._blocks = BlockScores(self.config.block_batches, self.config.env_trim)
+        self._tests: list[Cusum] = []                   # one per channel, made with the first model
+        self._models: OrderedDict[str, DynamicsModel] = OrderedDict()  # least recently used first
+        self.phase = WARMUP
+        self._phase_steps = 0                           # env-steps (transitions) in this phase
+        self._calibration: list[np.ndarray] = []
+        self._window: list[Rows] = []
+        self._fired_score = 0.0
+        self.fired_channel = -1                         # the channel whose CUSUM fired last
+        self.last_fit: dict[str, float] = {}            # the confirm window's misfit under each task model
+        self.false_alarms_vetoed = 0
+
+    @property
+    def model(self) -> DynamicsModel | None:
+        return self._models.get(self.task)
+
+    @property
+    def statistic(self) -> float:
+        """The largest CUSUM statistic now (0 outside the test phase)."""
+        return max((t.statistic for t in self._tests), default=0.0)
+
+    # --- the stream -----------------------------------------------------------------------
+
+    def observe(self, batch: StepBatch) -> list[TaskChange]:
+        rows = self._rows(batch)
+        if rows is None:
+            return []
+        if self.model is None:
+            self._start(batch, rows)
+        model = self.model
+        if (model.obs_dim + model.act_dim, model.obs_dim) != (rows.x.shape[1], rows.y.shape[1]):
+            return []  # another robot's stream: nothing this model can judge
+        self._phase_steps += len(rows.x)
+        if self.phase == WARMUP:
+            self._warm_up(model, rows)
+        elif self.phase == CALIBRATE:
+            self._calibrate(model, rows)
+        elif self.phase == TEST:
+            self._watch(model, rows)
+        else:
+            return self._confirm(batch, rows)
+        return []
+
+    def _rows(self, batch: StepBatch) -> Rows | None:
+        """The batch's transitions with finite values, or None when it has none to judge."""
+        t = self._tracker.transitions(batch)
+        if t is None or t.obs.ndim != 2 or t.action.ndim != 2:
+            return None
+        x = np.concatenate([t.obs, t.action], axis=1)
+        y = t.next_obs - t.obs
+        finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
+        if not finite.any():
+            return None
+        return Rows(torch.from_numpy(x[finite].astype(np.float32)), torch.from_numpy(y[finite].astype(np.float32)),
+                    t.envs[finite], batch.num_envs)
+
+    def _start(self, batch: StepBatch, rows: Rows) -> None:
+        obs_dim = rows.y.shape[1]
+        names = list(batch.obs_names)
+        dims = [names.index(n) for n in self.config.score_obs if n in names]
+        if not dims and not (self.config.score_obs and self.config.score_mean):
+            dims = list(range(obs_dim))  # all of them one by one
+        model = DynamicsModel(obs_dim, rows.x.shape[1] - obs_dim, dims, self.config, self._generator)
+        self._models[self.task] = model
+        self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in range(model.channels)]
+
+    def _enter(self, phase: str) -> None:
+        self.phase, self._phase_steps = phase, 0
+        self._blocks.clear()
+        self._calibration, self._window = [], []
+        for test in self._tests:
+            test.reset()
+
+    # --- phases ---------------------------------------------------------------------------
+
+    def _warm_up(self, model: DynamicsModel, rows: Rows) -> None:
+        model.add(rows.x, rows.y)
+        model.train(len(rows.x), self.config.warmup_train_every)
+        if self._phase_steps >= self.config.warmup_steps:
+            model.freeze_scaling()
+            self._enter(CALIBRATE)
+
+    def _calibrate(self, model: DynamicsModel, rows: Rows) -> None:
+        # Scored before it is learnt from, as every transition is while testing.
+        self._calibration.append(self._blocks.add(model.scores(rows.x, rows.y), rows.envs, rows.num_envs))
+        model.add(rows.x, rows.y)
+        model.train(len(rows.x), self.config.train_every)
+        blocks = np.concatenate(self._calibration)
+        if self._phase_steps >= self.config.calibration_steps and len(blocks) >= 2:
+            model.stats = ScoreStats(blocks, self.config.stats_half_life)
+            self._enter(TEST)
+
+    def _watch(self, model: DynamicsModel, rows: Rows) -> None:
+        assert model.stats is not None
+        k, clip = self.config.cusum_k, self.config.z_clip
+        steps = self._blocks.steps + len(rows.x)  # the block this batch may finish
+        for block in self._blocks.add(model.scores(rows.x, rows.y), rows.envs, rows.num_envs):
+            z = np.clip(model.stats.z(block), -clip, clip)
+            model.stats.update(block, steps)
+            fired = []
+            for channel, (test, value) in enumerate(zip(self._tests, z.tolist())):
+                before = test.statistic
+                if test.update([value]) is not None:
+                    fired.append((before + value - k, channel))
+            if fired:
+                self._fired_score, self.fired_channel = max(fired)
+                self._enter(CONFIRM)
+        model.add(rows.x, rows.y)
+        model.train(len(rows.x), self.config.train_every)
+
+    def _confirm(self, batch: StepBatch, rows: Rows) -> list[TaskChange]:
+        """Collect a window after the alarm, then decide: false alarm, a known task, or a new one."""
+        self._window.append(rows)
+        if self._phase_steps < self.config.confirm_steps or len(self._window) < self.config.block_batches:
+            return []
+        window = self._window
+        self.last_fit = {label: m.misfit(window) for label, m in self._models.items() if m.stats is not None}
+        best = min(self.last_fit, key=self.last_fit.__getitem__)
+        fits = self.last_fit[best] < self.config.match_z
+        if fits and best == self.task:
+            self.false_alarms_vetoed += 1  # the current model still explains the data
+            change = None
+            self._enter(TEST)
+        elif fits:
+            change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
+            self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now
+        else:
+            model = self._models[best].copy()  # the closest body is the best starting point
+            change = self._change(batch, self._fired_score, self.config.cusum_h)
+            self._models[change.to_task] = model
+            self._enter(WARMUP)
+        self._models.move_to_end(self.task)
+        while len(self._models) > self.config.max_tasks:
+            self._models.popitem(last=False)
+        for r in window:
+            self.model.add(r.x, r.y)
+        return [] if change is None else [change]

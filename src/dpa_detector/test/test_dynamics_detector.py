@@ -1,0 +1,174 @@
+"""DynamicsResidualDetector on short real CheetahBatch streams (random actions).
+
+The streams are kept short for test time, so the detector runs a scaled-down config
+(smaller net, shorter warm-up); the stream is real MuJoCo, vanilla <-> BigLeg.
+"""
+
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from dpa_detector.dynamics_detector import DynamicsDetectorConfig, DynamicsResidualDetector
+from dpa_sim.cheetah_batch import CheetahBatch
+from dpa_sim.morphology import PRESETS
+
+NUM_ENVS = 16
+SEGMENT = 28_000          # env-steps per task: warm-up + calibration + room to test
+TAIL = 8_000              # env-steps after the last switch
+DELAY_GOAL = 5_000
+
+
+@pytest.fixture(scope="module", autouse=True)
+def one_torch_thread():
+    """As the nodes run it: two threads on two busy cores mostly wait for each other."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+def small_config(**changes) -> DynamicsDetectorConfig:
+    config = DynamicsDetectorConfig(hidden_size=64, warmup_steps=16_000, warmup_train_every=4, calibration_steps=4_096,
+                                    confirm_steps=1_024)
+    return dataclasses.replace(config, **changes)
+
+
+def record(tasks_and_steps, seed):
+    """The batches of a random-action stream that runs each (task, env-steps) in turn."""
+    rng = np.random.default_rng(seed)
+    sim = CheetahBatch(PRESETS[tasks_and_steps[0][0]], num_envs=NUM_ENVS, seed=seed)
+    batch, _ = sim.reset()
+    batches, switches = [batch], []
+    end = 0
+    for i, (_, steps) in enumerate(tasks_and_steps):
+        end += steps
+        while sim.env_steps < end:
+            last = sim.env_steps + NUM_ENVS >= end and i + 1 < len(tasks_and_steps)
+            switch_to = PRESETS[tasks_and_steps[i + 1][0]] if last else None
+            batch, _ = sim.step(rng.uniform(-1, 1, (NUM_ENVS, 6)), switch_to=switch_to)
+            batches.append(batch)
+            if last:
+                switches.append(batch.env_steps)
+    return batches, switches
+
+
+def run(detector, batches):
+    return [change for batch in batches for change in detector.observe(batch)]
+
+
+@pytest.fixture(scope="module")
+def switching():
+    """vanilla -> bigleg -> vanilla, what the detector made of it, and the detector just before the switch."""
+    batches, switches = record([("vanilla", SEGMENT), ("bigleg", SEGMENT), ("vanilla", TAIL)], seed=3)
+    detector = DynamicsResidualDetector(small_config())
+    first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
+    changes = run(detector, batches[:first_switch])
+    before_switch = copy.deepcopy(detector)
+    changes += run(detector, batches[first_switch:])
+    return batches, switches, changes, before_switch
+
+
+def test_fires_after_each_switch_within_the_delay_goal(switching):
+    _, switches, changes, _ = switching
+    assert len(changes) == len(switches) == 2, changes
+    for change, switch in zip(changes, switches):
+        assert 0 <= change.env_steps - switch <= DELAY_GOAL, (change, switch)
+        assert change.method == "dynamics"
+        assert change.score > change.threshold
+
+
+def test_labels_a_new_task_then_recognises_the_first_one_again(switching):
+    _, _, changes, _ = switching
+    assert [(c.from_task, c.to_task) for c in changes] == [("task_0", "task_1"), ("task_1", "task_0")]
+
+
+def test_a_stream_without_a_switch_gives_no_event(switching):
+    # The same seed and actions without the switch: up to it, the stream is the one above,
+    # so the detector picks up from its state there instead of warming up again.
+    _, switches, _, before_switch = switching
+    batches, _ = record([("vanilla", SEGMENT + 20_000)], seed=3)
+    first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
+    detector = copy.deepcopy(before_switch)
+    assert detector.phase == "test" and detector.task == "task_0"
+    assert run(detector, batches[first_switch:]) == []
+    assert detector.phase == "test" and detector.task == "task_0"
+
+
+def tiny_config(**changes) -> DynamicsDetectorConfig:
+    """Far too small to detect well; enough to run every phase quickly."""
+    config = DynamicsDetectorConfig(hidden_size=16, train_batch=64, buffer_size=4_096, warmup_steps=2_048,
+                                    calibration_steps=512, block_batches=2, confirm_steps=256, cusum_h=3.0)
+    return dataclasses.replace(config, **changes)
+
+
+def trace(detector, batches):
+    """What the detector did on every batch: its events, phase, label and test statistic."""
+    return [(detector.observe(b), detector.phase, detector.task, detector.statistic) for b in batches]
+
+
+def test_the_same_stream_and_seed_give_the_same_decisions(switching):
+    batches, *_ = switching
+    part = batches[1_500:2_300]  # around the first switch
+    first = trace(DynamicsResidualDetector(tiny_config()), part)
+    assert {phase for _, phase, _, _ in first} >= {"warmup", "calibrate", "test"}
+    assert any(statistic > 0 for *_, statistic in first)
+    assert trace(DynamicsResidualDetector(tiny_config()), part) == first
+    assert trace(DynamicsResidualDetector(tiny_config(seed=1)), part) != first
+
+
+def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
+    batches, *_ = switching
+    detector = DynamicsResidualDetector(tiny_config())
+    run(detector, batches[:300])
+    rng = np.random.default_rng(0)
+    sim = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=9)
+    batch, _ = sim.reset()
+    odd = [batch]
+    for _ in range(50):
+        batch, _ = sim.step(rng.uniform(-1, 1, (3, 6)))
+        odd.append(batch)
+    odd[20] = dataclasses.replace(odd[20], step_id=odd[20].step_id + 7)   # a lost message
+    reset, _ = sim.reset()
+    odd.append(reset)
+    for batch in odd:
+        assert detector.observe(batch) == []
+    # Back to the 16-env stream (after a step id gap): it carries on to testing.
+    run(detector, batches[300:600])
+    assert detector.phase == "test"
+    assert detector.model is not None and detector.model.obs_dim == 17
+
+
+def test_rows_with_nan_are_skipped(switching):
+    batches, *_ = switching
+    detector = DynamicsResidualDetector(tiny_config())
+    bad = dataclasses.replace(batches[2], final_obs=np.full_like(batches[2].final_obs, np.nan))
+    for batch in [batches[0], batches[1], bad, *batches[3:40]]:
+        assert detector.observe(batch) == []
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("hidden_size", 0, "hidden_size must be > 0"),
+    ("learning_rate", -1e-3, "learning_rate must be > 0"),
+    ("cusum_k", -0.5, "cusum_k must be >= 0"),
+    ("cusum_h", float("nan"), "cusum_h must be > 0"),
+    ("match_z", float("inf"), "match_z must be finite"),
+    ("buffer_size", 100, "buffer_size .* at least one train_batch"),
+    ("block_batches", 0, "block_batches must be > 0"),
+    ("env_trim", 0.5, r"env_trim must be in \[0, 0.5\)"),
+    ("holdout_every", 1, "holdout_every must be >= 2"),
+    ("max_tasks", 1, "max_tasks must be >= 2"),
+    ("score_obs", [""], "score_obs must be observation names"),
+])
+def test_bad_config_values_are_refused(field, value, message):
+    config = dataclasses.replace(DynamicsDetectorConfig(), **{field: value})
+    with pytest.raises(ValueError, match=message):
+        config.validate()
+    with pytest.raises(ValueError, match=message):
+        DynamicsResidualDetector(config)
+
+
+def test_default_config_is_valid():
+    DynamicsDetectorConfig().validate()
