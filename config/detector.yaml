@@ -19,7 +19,8 @@ dpa_detector:
       warmup_train_every: 16
       train_every: 128
       calibration_steps: 16384
-      block_size: 128
+      block_batches: 8
+      env_trim: 0.25
       score_obs: [v_rootx]
       score_mean: true
       error_floor: 0.1

@@ -33,6 +33,14 @@ dpa_learner:
 dpa_detector:
   ros__parameters:
     methods: [dynamics, reward, state_gmm]
+    # Blocks of 65,536 env-steps are shorter than the default warm-up + calibration of a new
+    # task's dynamics model (48k + 16k), so this short run gives it a smaller, faster-learning one.
+    dynamics:
+      hidden_size: 64
+      warmup_steps: 16000
+      warmup_train_every: 4
+      calibration_steps: 4096
+      confirm_steps: 1024
 dpa_recorder:
   ros__parameters:
     storage: mcap

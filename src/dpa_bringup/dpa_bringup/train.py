@@ -136,7 +136,7 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
     return 0
 
 
-def _task_labeller(learner_cfg: LearnerConfig) -> Callable[[StepBatch], StepBatch]:
+def _task_labeller(learner_cfg: LearnerConfig, detector_cfg=None) -> Callable[[StepBatch], StepBatch]:
     """Oracle: batches as the sim labels them. Detector: the detector runs on every batch
     first and the batch gets its label, as detector_node and learner_node do over DDS."""
     if learner_cfg.task_source == "oracle":
@@ -144,7 +144,7 @@ def _task_labeller(learner_cfg: LearnerConfig) -> Callable[[StepBatch], StepBatc
     from dpa_detector.config import DetectorConfig
     from dpa_detector.detection_session import make_detector
 
-    detector = make_detector(learner_cfg.detector_method, DetectorConfig(methods=[learner_cfg.detector_method]))
+    detector = make_detector(learner_cfg.detector_method, detector_cfg or DetectorConfig())
     detected = DetectedTask(learner_cfg.detector_method)
 
     def relabel(batch: StepBatch) -> StepBatch:
@@ -155,13 +155,15 @@ def _task_labeller(learner_cfg: LearnerConfig) -> Callable[[StepBatch], StepBatc
     return relabel
 
 
-def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True) -> int:
+def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
+                     detector_cfg=None) -> int:
+    """`detector_cfg` (a DetectorConfig) configures the detector a `task_source: detector` run follows."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({"dpa_sim": to_flat(sim_cfg), "dpa_learner": to_flat(learner_cfg)}, indent=2))
     writer = MetricsWriter(out / METRICS_FILE, learner_cfg.total_env_steps, progress)
     session = SimSession(sim_cfg)
     learner = ContinualLearner(learner_cfg, sim_cfg.num_envs, out / learner_cfg.anchor.store_dir, on_metrics=writer)
-    task_of = _task_labeller(learner_cfg)
+    task_of = _task_labeller(learner_cfg, detector_cfg)
     batch = session.current.batch
     t0 = time.monotonic()
     try:

@@ -91,15 +91,15 @@ class Progress:
             self._shown = line
 
     def line(self) -> str:
-        last = self.updates[-1][-1].values if self.updates else {}
+        updates = [group[-1].values for group in list(self.updates)]
+        steps = updates[-1].get("env_steps", "0") if updates else "0"
+        # Most updates finish no episode; show the last one that did.
+        ret = next((u["episode_return_mean"] for u in reversed(updates) if u.get("episode_return_mean")), None)
         per_method = Counter(e.name for group in list(self.changes) for e in group)
         flips = sum(e.name == "flip" for group in list(self.flips) for e in group)
         changes = " ".join(f"{m}:{n}" for m, n in sorted(per_method.items())) or "none"
-        ret = last.get("episode_return_mean") or "n/a"
-        if ret != "n/a":
-            ret = f"{float(ret):.1f}"
-        return (f"{last.get('env_steps', '0'):>9}/{self.total} env-steps | task {self.task[-1] if self.task else '?'} "
-                f"| return {ret} | changes {changes} | flips {flips}")
+        return (f"{steps:>9}/{self.total} env-steps | task {self.task[-1] if self.task else '?'} "
+                f"| return {'n/a' if ret is None else f'{float(ret):.1f}'} | changes {changes} | flips {flips}")
 
 
 def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:

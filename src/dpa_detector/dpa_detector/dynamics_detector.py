@@ -32,8 +32,9 @@ depends on the gait: under random actions and a policy that runs, the forward ve
 
 from __future__ import annotations
 
+import copy
 import math
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,8 @@ class DynamicsDetectorConfig:
     warmup_steps: int = option(48_000, "env-steps a new task's model learns before it is calibrated")
     warmup_train_every: int = option(16, "env-steps per gradient step during warm-up")
     train_every: int = option(128, "env-steps per gradient step after warm-up (slow: absorbs drift, not a switch)")
+    rollback_steps: int = option(8_192, "a model leaving its task goes back to a checkpoint 1-2x this many env-steps "
+                                        "old, from before the change it kept learning on until its test fired")
     calibration_steps: int = option(16_384, "env-steps whose scores set the error statistics before testing "
                                             "(cover one episode of every env: the error varies along an episode)")
     block_batches: int = option(8, "batches per block: the CUSUMs see one score per block and channel")
@@ -82,7 +85,7 @@ class DynamicsDetectorConfig:
 
     def validate(self) -> None:
         for name in ("hidden_size", "learning_rate", "train_batch", "buffer_size", "holdout_every", "warmup_steps",
-                     "warmup_train_every", "train_every", "calibration_steps", "block_batches",
+                     "warmup_train_every", "train_every", "rollback_steps", "calibration_steps", "block_batches",
                      "error_floor", "stats_half_life", "cusum_h", "z_clip", "confirm_steps",
                      "match_z", "max_tasks"):
             value = getattr(self, name)
@@ -171,6 +174,14 @@ class Rows:
     num_envs: int
 
 
+@dataclass
+class Checkpoint:
+    """A model's weights and score statistics at one time."""
+
+    weights: dict[str, torch.Tensor]
+    stats: ScoreStats | None
+
+
 class Replay:
     """A ring buffer of (x, y) rows; the oldest are overwritten first."""
 
@@ -231,6 +242,13 @@ class DynamicsModel:
         twin.x_mean, twin.x_sd, twin.y_mean, twin.y_sd = self.x_mean, self.x_sd, self.y_mean, self.y_sd
         twin.frozen = True
         return twin
+
+    def checkpoint(self) -> Checkpoint:
+        return Checkpoint({k: v.clone() for k, v in self.net.state_dict().items()}, copy.copy(self.stats))
+
+    def restore(self, checkpoint: Checkpoint) -> None:
+        self.net.load_state_dict(checkpoint.weights)
+        self.stats = copy.copy(checkpoint.stats)
 
     @property
     def channels(self) -> int:
@@ -329,6 +347,8 @@ class DynamicsResidualDetector(ChangeDetector):
         self._phase_steps = 0                           # env-steps (transitions) in this phase
         self._calibration: list[np.ndarray] = []
         self._window: list[Rows] = []
+        self._checkpoints: deque[Checkpoint] = deque(maxlen=2)  # of the current model, while testing
+        self._since_checkpoint = 0
         self._fired_score = 0.0
         self.fired_channel = -1                         # the channel whose CUSUM fired last
         self.last_fit: dict[str, float] = {}            # the confirm window's misfit under each task model
@@ -392,6 +412,8 @@ class DynamicsResidualDetector(ChangeDetector):
         self.phase, self._phase_steps = phase, 0
         self._blocks.clear()
         self._calibration, self._window = [], []
+        self._checkpoints.clear()
+        self._since_checkpoint = 0
         for test in self._tests:
             test.reset()
 
@@ -428,9 +450,15 @@ class DynamicsResidualDetector(ChangeDetector):
                     fired.append((before + value - k, channel))
             if fired:
                 self._fired_score, self.fired_channel = max(fired)
-                self._enter(CONFIRM)
+                self.phase, self._phase_steps = CONFIRM, 0  # (keeps the checkpoints)
+                self._blocks.clear()
+                return
         model.add(rows.x, rows.y)
         model.train(len(rows.x), self.config.train_every)
+        self._since_checkpoint += len(rows.x)
+        if not self._checkpoints or self._since_checkpoint >= self.config.rollback_steps:
+            self._checkpoints.append(model.checkpoint())
+            self._since_checkpoint = 0
 
     def _confirm(self, batch: StepBatch, rows: Rows) -> list[TaskChange]:
         """Collect a window after the alarm, then decide: false alarm, a known task, or a new one."""
@@ -438,6 +466,9 @@ class DynamicsResidualDetector(ChangeDetector):
         if self._phase_steps < self.config.confirm_steps or len(self._window) < self.config.block_batches:
             return []
         window = self._window
+        # The model kept learning during the detection delay, perhaps on a new task already:
+        # judge (and keep) it as it was before.
+        self.model.restore(self._checkpoints[0])
         self.last_fit = {label: m.misfit(window) for label, m in self._models.items() if m.stats is not None}
         best = min(self.last_fit, key=self.last_fit.__getitem__)
         fits = self.last_fit[best] < self.config.match_z

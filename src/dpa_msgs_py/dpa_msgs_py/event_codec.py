@@ -100,7 +100,7 @@ def episode_from_event(event: Event) -> EpisodeSummary:
 def task_change_event(change: TaskChange) -> Event:
     message = (
         f"{change.method}: {change.from_task} -> {change.to_task} at env-step {change.env_steps} "
-        f"(score {change.score:.1f} > {change.threshold:g})"
+        f"(score {change.score:.3g} > {change.threshold:.3g})"
     )
     return Event(name=change.method, message=message, values=record_values(change))
 

@@ -22,10 +22,13 @@ from dpa_msgs_py.params import ConfigError
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
-    if until is None:
-        executor.spin()
-    while node.context.ok() and until is not None and not until():
-        executor.spin_once(timeout_sec=0.1)
+    try:
+        if until is None:
+            executor.spin()
+        while node.context.ok() and until is not None and not until():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown(timeout_sec=1.0)  # before the node is destroyed
 
 
 def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None,

@@ -1,0 +1,41 @@
+"""`dpa train` in the unsupervised setting: batches are relabelled with the detector's tasks.
+
+The stream here is random actions (a learning policy is harder for the detector: see the
+scoreboard); what is tested is that in-process training hands the learner the labels of the
+real dynamics detector, switch for switch, never the sim's names.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from dpa_bringup.train import _task_labeller
+from dpa_detector.config import DetectorConfig
+from dpa_learner.config import LearnerConfig
+from dpa_msgs_py.params import from_flat
+from dpa_sim.config import SimConfig
+from dpa_sim.sim_session import SimSession
+
+SWITCH_EVERY = 24_576
+
+
+def test_in_process_batches_carry_the_detectors_labels(tmp_path):
+    learner = from_flat(LearnerConfig, {"task_source": "detector", "detector_method": "dynamics"})
+    detector = DetectorConfig(methods=["dynamics"])
+    detector.dynamics = dataclasses.replace(detector.dynamics, hidden_size=64, warmup_steps=16_000,
+                                            warmup_train_every=4, calibration_steps=4_096, confirm_steps=1_024)
+    label = _task_labeller(learner, detector)
+    session = SimSession(SimConfig(num_envs=16, switch_every=SWITCH_EVERY, seed=4))
+    rng = np.random.default_rng(4)
+    seen = []
+    batch = session.current.batch
+    while batch.env_steps < 2 * SWITCH_EVERY + 5_200:
+        labelled = label(batch)
+        seen.append((batch.env_steps, batch.task, labelled.task))
+        batch = session.step(rng.uniform(-1, 1, size=(16, 6))).batch
+    assert {t for _, _, t in seen} == {"task_0", "task_1"}  # back to task_0 after bigleg -> vanilla
+    first = min(s for s, _, lt in seen if lt == "task_1")
+    assert SWITCH_EVERY < first <= SWITCH_EVERY + 5_000
+    assert all(t == "vanilla" for s, t, lt in seen if lt == "task_0" and s <= SWITCH_EVERY)
+    back = min(s for s, _, lt in seen if lt == "task_0" and s > first)
+    assert 2 * SWITCH_EVERY < back <= 2 * SWITCH_EVERY + 5_000
