@@ -18,6 +18,7 @@ dpa_detector:
       warmup_steps: 48000
       warmup_train_every: 16
       train_every: 128
+      rollback_steps: 8192
       calibration_steps: 16384
       block_batches: 8
       env_trim: 0.25
@@ -29,6 +30,7 @@ dpa_detector:
       cusum_h: 12.0
       z_clip: 5.0
       confirm_steps: 1024
+      veto_z: 1.0
       match_z: 1.5
       max_tasks: 8
     reward: {min_episode_steps: 1000, reference_episodes: 32, min_reference: 32, min_relative_spread: 0.01,

@@ -36,6 +36,6 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
     assert {t for _, _, t in seen} == {"task_0", "task_1"}  # back to task_0 after bigleg -> vanilla
     first = min(s for s, _, lt in seen if lt == "task_1")
     assert SWITCH_EVERY < first <= SWITCH_EVERY + 5_000
-    assert all(t == "vanilla" for s, t, lt in seen if lt == "task_0" and s <= SWITCH_EVERY)
+    assert all(t == "vanilla" for s, t, lt in seen if lt == "task_0" and s < SWITCH_EVERY)
     back = min(s for s, _, lt in seen if lt == "task_0" and s > first)
     assert 2 * SWITCH_EVERY < back <= 2 * SWITCH_EVERY + 5_000

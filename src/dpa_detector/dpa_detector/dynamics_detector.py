@@ -7,27 +7,31 @@ mispredicts the other. Per detected task, the detector goes through four phases:
    the log-variance of its own error in each state dimension;
 2. calibration: fresh transitions are scored before they are learnt from, and the mean and
    sd of those scores become "what the model expects" on this task;
-3. test: one one-sided CUSUM per channel on the standardised block scores. The model keeps
+3. test: a one-sided CUSUM per channel on the standardised block scores. The model keeps
    learning slowly and the statistics follow a slow running mean, so the drift a learning
    policy causes is absorbed, while a body change (caught within a few thousand env-steps)
    is not;
-4. confirm: when a CUSUM fires, a short window is scored under every stored task model. If
-   the current task's model still fits, it was a false alarm and nothing is reported. If
-   another stored model fits, the stream went back to that task and its label is reused.
-   If none fits, it is a new task, and a copy of the closest model starts a new warm-up.
+4. confirm: when a CUSUM fires, the model is rolled back to a checkpoint from before the
+   change (it kept learning during the detection delay) and a short window is scored under
+   every stored task model. If another stored model fits, the stream went back to that
+   task and its label is reused. If none fits and the current model still does, it was a
+   false alarm and nothing is reported. Otherwise it is a new task, and a copy of the
+   closest model starts a new warm-up.
 
-Scores. For transition i and state dimension d, with r the model's error (standardised
+Scores. For a transition and a state dimension, with r the model's error (standardised
 units) and v its predicted error variance there, the score is log(r^2 / v + floor): the
 error is judged against what the model expects in that state, not against a fixed
 threshold. The variance head learns from held-out transitions, so it expects large errors
-where the model generalises badly (rare states such as a flip), not only where it fits
-badly. A block of a few batches gets one score per channel: each env's mean, then the mean
-over the middle half of the envs. Every env gets the new body at once, while a rare state
-(one cheetah that does not flip, say) is reached by one env at a time: the trimmed mean
-sees the first and shrugs off the second. The channels are a few chosen dimensions, one
-each, plus the mean over all dimensions. Which dimension shows a new body
-depends on the gait: under random actions and a policy that runs, the forward velocity
-(v_rootx) changes most; for a cheetah moving on its back, the feet do.
+where the model generalises badly (rare states, such as rolling onto the back), not only
+where it fits badly.
+
+Channels and blocks. A few chosen dimensions are a channel each, plus the mean over all
+dimensions: which dimension shows a new body depends on the gait (forward velocity under
+random actions or a running policy; the feet for a cheetah moving on its back). A block of
+a few batches gets one score per channel: each env's mean, then the mean over the middle
+half of the envs. Every env gets the new body at once, while a rare state (one cheetah
+that does not flip, say) is reached by one env at a time: the trimmed mean sees the first
+and shrugs off the second.
 """
 
 from __future__ import annotations
@@ -79,19 +83,20 @@ class DynamicsDetectorConfig:
     cusum_h: float = option(12.0, "CUSUM threshold (in block sd), the same for every channel")
     z_clip: float = option(5.0, "standardised block scores are clipped to +- this, so no single block decides")
     confirm_steps: int = option(1_024, "env-steps scored under every known task model after a CUSUM fires")
-    match_z: float = option(1.5, "a task model fits the confirm window when no channel's mean standardised "
-                                 "score exceeds this")
+    veto_z: float = option(1.0, "the alarm is dropped when the current task's model has a misfit below this on the "
+                                "confirm window and no other fits (misfit: the largest channel mean of its z scores)")
+    match_z: float = option(1.5, "another known task's model fits the confirm window when its misfit is below this")
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
     def validate(self) -> None:
         for name in ("hidden_size", "learning_rate", "train_batch", "buffer_size", "holdout_every", "warmup_steps",
                      "warmup_train_every", "train_every", "rollback_steps", "calibration_steps", "block_batches",
                      "error_floor", "stats_half_life", "cusum_h", "z_clip", "confirm_steps",
-                     "match_z", "max_tasks"):
+                     "veto_z", "match_z", "max_tasks"):
             value = getattr(self, name)
             if not value > 0:  # also refuses NaN
                 raise ValueError(f"dynamics detector: {name} must be > 0, got {value!r}")
-        for name in ("learning_rate", "error_floor", "cusum_k", "cusum_h", "z_clip", "match_z"):
+        for name in ("learning_rate", "error_floor", "cusum_k", "cusum_h", "z_clip", "veto_z", "match_z"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"dynamics detector: {name} must be finite, got {getattr(self, name)!r}")
         if not self.cusum_k >= 0:
@@ -401,9 +406,12 @@ class DynamicsResidualDetector(ChangeDetector):
     def _start(self, batch: StepBatch, rows: Rows) -> None:
         obs_dim = rows.y.shape[1]
         names = list(batch.obs_names)
-        dims = [names.index(n) for n in self.config.score_obs if n in names]
-        if not dims and not (self.config.score_obs and self.config.score_mean):
-            dims = list(range(obs_dim))  # all of them one by one
+        if self.config.score_obs:  # (none of them in a stream without these names)
+            dims = [names.index(n) for n in self.config.score_obs if n in names]
+        else:
+            dims = list(range(obs_dim))
+        if not dims and not self.config.score_mean:
+            dims = list(range(obs_dim))  # at least one channel
         model = DynamicsModel(obs_dim, rows.x.shape[1] - obs_dim, dims, self.config, self._generator)
         self._models[self.task] = model
         self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in range(model.channels)]
@@ -468,19 +476,22 @@ class DynamicsResidualDetector(ChangeDetector):
         window = self._window
         # The model kept learning during the detection delay, perhaps on a new task already:
         # judge (and keep) it as it was before.
-        self.model.restore(self._checkpoints[0])
+        if self._checkpoints:
+            self.model.restore(self._checkpoints[0])
         self.last_fit = {label: m.misfit(window) for label, m in self._models.items() if m.stats is not None}
-        best = min(self.last_fit, key=self.last_fit.__getitem__)
-        fits = self.last_fit[best] < self.config.match_z
-        if fits and best == self.task:
-            self.false_alarms_vetoed += 1  # the current model still explains the data
+        others = {label: fit for label, fit in self.last_fit.items() if label != self.task}
+        best = min(others, key=others.__getitem__, default=self.task)
+        known = best != self.task and others[best] < self.config.match_z
+        if self.last_fit[self.task] < self.config.veto_z and not known:
+            self.false_alarms_vetoed += 1  # the current model still explains the data, and no other does
             change = None
             self._enter(TEST)
-        elif fits:
+        elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
             change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
             self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now
         else:
-            model = self._models[best].copy()  # the closest body is the best starting point
+            closest = min(self.last_fit, key=self.last_fit.__getitem__)
+            model = self._models[closest].copy()  # the closest body is the best starting point
             change = self._change(batch, self._fired_score, self.config.cusum_h)
             self._models[change.to_task] = model
             self._enter(WARMUP)
