@@ -16,6 +16,7 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 from rclpy.node import Node
 
 from dpa_msgs_py.contract import Topic
@@ -45,10 +46,14 @@ def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | Non
     """Spin `main` in a side thread and the endpoint in this one, until shutdown (or `until()`)."""
     side = SingleThreadedExecutor(context=main.context)
     side.add_node(main)
+    # The side thread must have left its wait before its executor is shut down (shutting an
+    # executor down destroys what a wait in another thread may still use): it spins until
+    # this future is done (or the context is shut down), and is joined first.
+    done = Future()
 
     def spin_side() -> None:
         try:
-            side.spin()
+            side.spin_until_future_complete(done)
         except ExternalShutdownException:
             pass
 
@@ -61,5 +66,7 @@ def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | Non
             while main.context.ok() and not until():
                 endpoint.executor.spin_once(timeout_sec=0.1)
     finally:
+        if not done.done():
+            done.set_result(None)  # wakes the side executor
+        thread.join(timeout=5.0)
         side.shutdown(timeout_sec=1.0)
-        thread.join(timeout=2.0)
