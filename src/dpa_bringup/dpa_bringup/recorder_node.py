@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import threading
 import time
 from typing import Any
 
@@ -64,6 +65,9 @@ class RecorderNode(Node):
         self._recorded: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._closed = False
+        self._lock = threading.Lock()
+        # Ctrl-C shuts the context down first: the bag is closed right then, before any teardown.
+        self.context.on_shutdown(self.close_bag)
         self.create_timer(cfg.discovery_period_s, self._discover)
         limits = [text for text, on in ((f"{cfg.split_bytes} bytes", cfg.split_bytes),
                                          (f"{cfg.split_seconds:g} s", cfg.split_seconds)) if on]
@@ -72,7 +76,10 @@ class RecorderNode(Node):
         self._discover()
 
     def _discover(self) -> None:
-        self.writer.tick(time.time_ns())
+        with self._lock:
+            if self._closed:
+                return
+            self.writer.tick(time.time_ns())
         types = dict(self.get_topic_names_and_types())
         for topic in self.config.topics:
             if topic in self._recorded or topic in self._skipped or topic not in types:
@@ -97,7 +104,9 @@ class RecorderNode(Node):
         qos = subscription_qos(offered)
 
         def on_message(data: bytes, info: dict) -> None:
-            self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
+            with self._lock:  # the bag may be closing in the shutdown callback
+                if not self._closed:
+                    self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
 
         self._recorded[topic] = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
         self.get_logger().info(
@@ -113,11 +122,16 @@ class RecorderNode(Node):
     def _on_split_closed(self, split: SplitInfo) -> None:
         self._log().info(f"{split.path.name} complete: {split.messages} messages, {split.bytes} bytes")
 
-    def destroy_node(self) -> None:
-        if not self._closed:  # close the bag first: nothing else here is worth more
-            self._closed = True
+    def close_bag(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True  # close the bag first: nothing else here is worth more
             self.writer.close()
-            self._log().info(f"closed {self.writer.out_dir}: {len(self.writer.splits)} split(s)")
+        self._log().info(f"closed {self.writer.out_dir}: {len(self.writer.splits)} split(s)")
+
+    def destroy_node(self) -> None:
+        self.close_bag()
         super().destroy_node()
 
 

@@ -226,7 +226,7 @@ class DynamicsModel:
                 bound = 1.0 / math.sqrt(layer.in_features)
                 nn.init.uniform_(layer.weight, -bound, bound, generator=generator)
                 nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate)
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate, fused=True)  # fewer kernel calls
         # The mean head learns from `fit`; the variance head from `held_out`, which the mean
         # head never sees, so it learns how wrong the mean head is on new data.
         self.fit = Replay(config.buffer_size, n_in, obs_dim)

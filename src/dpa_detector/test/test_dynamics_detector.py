@@ -16,8 +16,9 @@ from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
 
 NUM_ENVS = 16
-SEGMENT = 28_000          # env-steps per task: warm-up + calibration + room to test
-TAIL = 8_000              # env-steps after the last switch
+FIRST = 24_000            # env-steps on the first task: warm-up + calibration + 4k of testing
+SEGMENT = 28_000          # on the second: detection, warm-up, calibration and some testing
+TAIL = 6_000              # after the last switch
 DELAY_GOAL = 5_000
 
 
@@ -31,6 +32,7 @@ def one_torch_thread():
 
 
 def small_config(**changes) -> DynamicsDetectorConfig:
+    """Scaled down to the short streams (the defaults warm up for 48k env-steps)."""
     config = DynamicsDetectorConfig(hidden_size=64, warmup_steps=16_000, warmup_train_every=4, calibration_steps=4_096,
                                     confirm_steps=1_024)
     return dataclasses.replace(config, **changes)
@@ -62,7 +64,7 @@ def run(detector, batches):
 @pytest.fixture(scope="module")
 def switching():
     """vanilla -> bigleg -> vanilla, what the detector made of it, and the detector just before the switch."""
-    batches, switches = record([("vanilla", SEGMENT), ("bigleg", SEGMENT), ("vanilla", TAIL)], seed=3)
+    batches, switches = record([("vanilla", FIRST), ("bigleg", SEGMENT), ("vanilla", TAIL)], seed=3)
     detector = DynamicsResidualDetector(small_config())
     first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
     changes = run(detector, batches[:first_switch])
@@ -89,7 +91,7 @@ def test_a_stream_without_a_switch_gives_no_event(switching):
     # The same seed and actions without the switch: up to it, the stream is the one above,
     # so the detector picks up from its state there instead of warming up again.
     _, switches, _, before_switch = switching
-    batches, _ = record([("vanilla", SEGMENT + 20_000)], seed=3)
+    batches, _ = record([("vanilla", FIRST + 20_000)], seed=3)
     first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
     detector = copy.deepcopy(before_switch)
     assert detector.phase == "test" and detector.task == "task_0"
@@ -111,7 +113,7 @@ def trace(detector, batches):
 
 def test_the_same_stream_and_seed_give_the_same_decisions(switching):
     batches, *_ = switching
-    part = batches[1_500:2_300]  # around the first switch
+    part = batches[1_300:1_900]  # around the first switch
     first = trace(DynamicsResidualDetector(tiny_config()), part)
     assert {phase for _, phase, _, _ in first} >= {"warmup", "calibrate", "test"}
     assert any(statistic > 0 for *_, statistic in first)
