@@ -10,6 +10,7 @@ dpa_sim:
     seed: 0
     switch_every: 0              # env-steps; the paper switches every 1000000
     max_episode_steps: 1000
+    physics_threads: 1           # 2: step the physics on both cores (same results)
     autostep_hz: 0.0             # 0: lockstep with the learner
     idle_action: zero
     diagnostics_period_s: 1.0

@@ -2,7 +2,13 @@
 # 1M env-steps, 20M in total, PPO 2x64, horizon 2048, 10 epochs, Adam 3e-4, oracle task
 # changes; the anchor weight lambda in {0, 0.1, 1, 10} over 3 seeds.
 #   dpa sweep --config config/experiments/paper_halfcheetah.yaml --out runs/paper
-# One run takes about 5 h through ROS on a 2-core machine (see the README); 12 runs ~ 2.5 days.
+# The horizon of 2048 env-steps per update is gathered as 64 envs x 32 steps, in 4
+# minibatches of 512 (config/learner.yaml's CleanRL setting is 16 x 128 in 32 of 64). That is
+# 8x fewer gradient steps and 4x fewer messages per env-step, which is what lets 20M
+# env-steps run through sim_node + learner_node in about an hour on 2 cores (`dpa bench
+# train`: 0.9 h; `dpa up`, which also runs the detectors and the recorder on the same cores,
+# ~1.0 h). On vanilla after 1M env-steps it scores 1451, 1441, 2472 (seeds 1-3; `dpa bench
+# quality --config` this file), against 2311 +- 1043 for learner.yaml and CleanRL's 1442 +- 46.
 dpa_sweep:
   ros__parameters:
     seeds: [1, 2, 3]
@@ -15,7 +21,8 @@ dpa_up:
     timeout_s: 0.0
 dpa_sim:
   ros__parameters:
-    num_envs: 16
+    num_envs: 64
+    physics_threads: 2        # MuJoCo steps the envs on both cores while the learner waits
     tasks: [vanilla, bigleg]
     initial_task: vanilla
     switch_every: 1000000
@@ -24,9 +31,9 @@ dpa_learner:
     total_env_steps: 20000000
     task_source: oracle
     ppo:
-      num_steps: 128          # x 16 envs = 2048 per update
+      num_steps: 32           # x 64 envs = 2048 per update
       update_epochs: 10
-      num_minibatches: 32
+      num_minibatches: 4      # of 512
       learning_rate: 0.0003
       max_grad_norm: 0.5
     anchor:

@@ -102,18 +102,21 @@ def _cmd_events(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+    from dpa_bringup.train import (TrainOverrides, load_detector_config, load_run_config, train_in_process,
+                                   train_with_ros)
     from dpa_msgs_py.params import ConfigError
 
     try:
         sim_cfg, learner_cfg = load_run_config(args.config, TrainOverrides(
             seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every,
             anchor_lambda=args.anchor_lambda, anchor_tau=args.anchor_tau))
+        # The file's dpa_detector section configures the detector an unsupervised run follows.
+        detector_cfg = load_detector_config(args.config) if learner_cfg.task_source == "detector" else None
     except (ConfigError, ValueError) as err:
         print(f"dpa train: {err}", file=sys.stderr)
         return 2
     run = train_with_ros if args.ros else train_in_process
-    return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet)
+    return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet, detector_cfg=detector_cfg)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -149,9 +152,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
             print(json.dumps(run(seconds=args.seconds)), flush=True)
         elif name == "train":
-            from dpa_bringup.bench_train import run as run_train
+            from dpa_bringup.bench_train import DEFAULT_CONFIG, run as run_train
 
-            print(json.dumps(run_train(args.config, args.train_steps)), flush=True)
+            print(json.dumps(run_train(args.config or DEFAULT_CONFIG, args.train_steps)), flush=True)
         elif name == "detect":
             from dpa_bringup.detect_eval import main as detect_eval
 
@@ -159,7 +162,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         elif name == "quality":
             from dpa_bringup.bench_quality import run as run_quality
 
-            print(json.dumps(run_quality(args.config, args.seeds)), flush=True)
+            print(json.dumps(run_quality(args.config or "config/learner.yaml", args.seeds)), flush=True)
     return 0
 
 
@@ -224,8 +227,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}; quality when named); one JSON line each")
     p.add_argument("names", nargs="*", metavar="NAME")
     p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement (sim)")
-    p.add_argument("--config", default="config/learner.yaml", help="run config of the train benchmark")
-    p.add_argument("--train-steps", type=int, default=32_768, help="env-steps of each train benchmark run")
+    p.add_argument("--config", default=None, help="run config of the train and quality benchmarks (default: "
+                   "config/experiments/paper_halfcheetah.yaml for train, config/learner.yaml for quality)")
+    p.add_argument("--train-steps", type=int, default=65_536, help="env-steps of each train benchmark run")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="seeds of the quality benchmark")
     p.set_defaults(func=_cmd_bench)
     return parser

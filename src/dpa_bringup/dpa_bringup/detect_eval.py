@@ -6,6 +6,10 @@ Streams (MuJoCo, no ROS; seeded, so the same seed gives the same numbers):
   own switch: every episode is cut and every env reset);
 * `policy` (with `--anchors DIR`): the same, acted by the best anchor of that store (highest
   score), sampling from its Gaussian with its own observation normaliser, as the learner acts;
+* `learning` (with `--learning`): the same switches, acted by a PPO learner (the built-in
+  defaults of config/learner.yaml: DPA with lambda 1, oracle task labels) that trains from
+  scratch on the stream it acts in, so the detectors face a policy that keeps changing, from
+  random-like at the start to running well (slow: PPO updates every 2048 env-steps);
 * `flip`: gentle random actions (x `GENTLE_ACTIONS`: no cheetah flips by itself) on
   `vanilla`, where at seeded random times (about every `FLIP_EVERY` steps per env) an env is
   turned onto its back and, `FLIP_HOLD` steps later, set upright again: flips and
@@ -45,6 +49,7 @@ import json
 import math
 import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -70,7 +75,7 @@ FLIP_HOLD = (2, 200)      # flip stream: steps a scripted flip lasts (uniform, i
 FLIP_REST = 40            # flip stream: steps an env stays upright after a scripted flip before the next
 GENTLE_ACTIONS = 0.5      # flip stream: random actions scaled so that no cheetah flips by itself
 
-Actor = Callable[[np.ndarray], np.ndarray]
+Actor = Callable[[StepBatch], np.ndarray]  # a batch in, one action row per env out
 
 
 # --- detectors ------------------------------------------------------------------------------
@@ -84,7 +89,7 @@ def detector_factories(methods: list[str], config: DetectorConfig) -> dict[str, 
 
 def random_actor(seed: int, act_dim: int = 6) -> Actor:
     rng = np.random.default_rng(seed)
-    return lambda obs: rng.uniform(-1.0, 1.0, size=(len(obs), act_dim))
+    return lambda batch: rng.uniform(-1.0, 1.0, size=(batch.num_envs, act_dim))
 
 
 def policy_actor(anchors: Path, seed: int) -> tuple[Actor, str]:
@@ -99,7 +104,20 @@ def policy_actor(anchors: Path, seed: int) -> tuple[Actor, str]:
         raise ValueError(f"anchor store {anchors} holds no anchors")
     policy = store.get(best.id).policy
     generator = torch.Generator().manual_seed(seed)
-    return (lambda obs: np.clip(policy.act(obs, generator)[0], -1.0, 1.0).astype(np.float64)), best.id
+    return (lambda batch: np.clip(policy.act(batch.obs, generator)[0], -1.0, 1.0).astype(np.float64)), best.id
+
+
+def fresh_learner(seed: int, num_envs: int, total_env_steps: int, store_dir: Path):
+    """A ContinualLearner (LearnerConfig's defaults, oracle task labels): as an actor
+    (`.on_batch`) it learns from every batch it answers, as in `dpa train`; its anchors go to
+    `store_dir`."""
+    from dpa_learner.config import LearnerConfig
+    from dpa_learner.continual_learner import ContinualLearner
+
+    config = LearnerConfig()
+    config.total_env_steps = total_env_steps
+    config.ppo.seed = seed
+    return ContinualLearner(config, num_envs, store_dir)
 
 
 def switch_stream(actor: Actor, seed: int, num_envs: int, switch_every: int, switches: int) -> Iterator[StepBatch]:
@@ -112,7 +130,7 @@ def switch_stream(actor: Actor, seed: int, num_envs: int, switch_every: int, swi
         for k in range(per_task):
             last = k == per_task - 1 and task_index < switches
             switch_to = PRESETS[TASKS[(task_index + 1) % len(TASKS)]] if last else None
-            batch, _ = sim.step(actor(batch.obs), switch_to=switch_to)
+            batch, _ = sim.step(actor(batch), switch_to=switch_to)
             yield batch
 
 
@@ -170,7 +188,7 @@ class FlipStream:
                     _upright(sim, i)
                     self._record(TrueFlip(i, int(start[i]), next_id - 1, recovered=True))
                     start[i], rest_until[i] = -1, t + FLIP_REST
-            batch, _ = sim.step(GENTLE_ACTIONS * act(batch.obs))
+            batch, _ = sim.step(GENTLE_ACTIONS * act(batch))
             for i in np.flatnonzero(batch.done & (start >= 0)):   # the episode ended first
                 self._record(TrueFlip(int(i), int(start[i]), batch.step_id, recovered=False))
                 start[i] = -1
@@ -417,6 +435,12 @@ def evaluate(args: argparse.Namespace, policy: tuple[Actor, str] | None, note: C
         actor, anchor_id = policy
         streams.append(("policy", lambda: switch_stream(actor, args.seed + 1, args.num_envs, args.switch_every,
                                                         args.switches)))
+    if args.learning:
+        store = Path(tempfile.mkdtemp(prefix="dpa-detect-eval-anchors-"))
+        total = args.switch_every * (args.switches + 1)
+        learner = fresh_learner(args.seed + 3, args.num_envs, total, store)
+        streams.append(("learning", lambda: switch_stream(learner.on_batch, args.seed + 3, args.num_envs,
+                                                          args.switch_every, args.switches)))
     flip_config = args.detector_config.flip
     results = []
     for name, make_stream in streams:
@@ -473,6 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-delay", type=int, default=50_000,
                    help="env-steps after a switch within which an event detects it (and before the next switch)")
     p.add_argument("--anchors", default=None, help="anchor store folder: adds a stream acted by its best anchor")
+    p.add_argument("--learning", action="store_true",
+                   help="adds a stream acted by a PPO learner training from scratch on it (slow: ~10 min "
+                        "at the defaults)")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated, any of {','.join(METHODS)}")
     p.add_argument("--config", default=None, help="detector parameters: the dpa_detector section of this file "
                                                   "(e.g. config/detector.yaml; default: the built-in defaults)")

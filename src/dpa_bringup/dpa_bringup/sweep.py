@@ -12,6 +12,7 @@ seeds: OUT/lam-<lambda>/report/), and OUT/sweep.md / sweep.json put the settings
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -131,25 +132,26 @@ def _headline(run: dict) -> dict:
             "flipped_share": run["flips"]["flipped_share"]}
 
 
+def _across_seeds(heads: list[dict], key: str, task: str) -> str:
+    """'task mean +- sd' of one per-task metric over the runs that have it ('task n/a' if none do)."""
+    values = [h[key][task] for h in heads if h[key].get(task) is not None]
+    if not values:
+        return f"{task} n/a"
+    spread = f" +- {statistics.stdev(values):.1f}" if len(values) > 1 else ""
+    return f"{task} {statistics.mean(values):.1f}{spread}"
+
+
 def sweep_markdown(summary: dict) -> str:
     lines = ["# Sweep", "", "| setting | runs | final return per task (mean over seeds) | forgetting per task | flipped share |",
              "|---|---|---|---|---|"]
     for name, s in summary["settings"].items():
         heads = s["runs_summary"]
         tasks = sorted({t for h in heads for t in h["final_return_per_task"]})
-
-        def mean_of(key: str, task: str) -> str:
-            values = [h[key][task] for h in heads if h[key].get(task) is not None]
-            if not values:
-                return "n/a"
-            m = sum(values) / len(values)
-            sd = (sum((v - m) ** 2 for v in values) / (len(values) - 1)) ** 0.5 if len(values) > 1 else None
-            return f"{task} {m:.1f}" + (f" +- {sd:.1f}" if sd is not None else "")
-
+        returns = ", ".join(_across_seeds(heads, "final_return_per_task", t) for t in tasks) or "n/a"
+        forgetting = ", ".join(_across_seeds(heads, "forgetting_per_task", t) for t in tasks) or "n/a"
         flips = [h["flipped_share"] for h in heads if h["flipped_share"] is not None]
-        lines.append(f"| {name} | {s['runs']} | {', '.join(mean_of('final_return_per_task', t) for t in tasks)} "
-                     f"| {', '.join(mean_of('forgetting_per_task', t) for t in tasks)} "
-                     f"| {sum(flips) / len(flips):.3f} |" if flips else f"| {name} | {s['runs']} | n/a | n/a | n/a |")
+        flipped = f"{statistics.mean(flips):.3f}" if flips else "n/a"
+        lines.append(f"| {name} | {s['runs']} | {returns} | {forgetting} | {flipped} |")
     lines += ["", "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
               "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
               "standard deviation over seeds.", ""]

@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -26,6 +27,9 @@ from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
 from dpa_msgs_py.records import StepBatch
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
+
+if TYPE_CHECKING:  # dpa_detector (torch, scikit-learn) is imported only by runs that use it
+    from dpa_detector.config import DetectorConfig
 
 
 @dataclass
@@ -93,21 +97,34 @@ class MetricsWriter(MetricsLog):
             print(file=sys.stderr)
 
 
-def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path) -> None:
-    """One ROS parameter file for both nodes of a `--ros` run."""
+def load_detector_config(path: str | Path | None) -> DetectorConfig:
+    """The `dpa_detector` section of a run file (the defaults where it has none), validated."""
+    from dpa_detector.config import DetectorConfig
+
+    config = load_params(DetectorConfig, path, "dpa_detector")
+    config.validate()
+    return config
+
+
+def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path,
+                      detector_cfg: DetectorConfig | None = None) -> None:
+    """One ROS parameter file for the nodes of a `--ros` run."""
     learner = nest(to_flat(learner_cfg)) | {"out_dir": str(out)}
     doc = {"dpa_sim": {"ros__parameters": nest(to_flat(sim_cfg))},
            "dpa_learner": {"ros__parameters": learner}}
+    if detector_cfg is not None:
+        doc["dpa_detector"] = {"ros__parameters": nest(to_flat(detector_cfg))}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
 def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
-                   timeout_s: float | None = None) -> int:
-    """The same run through sim_node and learner_node (and detector_node when the learner
-    follows a detector), each a process, on a domain of their own."""
+                   timeout_s: float | None = None, detector_cfg: DetectorConfig | None = None) -> int:
+    """The same run through sim_node and learner_node (and detector_node, configured by
+    `detector_cfg`, when the learner follows a detector), each a process, on a domain of their own."""
     out.mkdir(parents=True, exist_ok=True)
     params = out / "params.yaml"
-    write_params_file(params, sim_cfg, learner_cfg, out)
+    follows_detector = learner_cfg.task_source == "detector"
+    write_params_file(params, sim_cfg, learner_cfg, out, detector_cfg if follows_detector else None)
     metrics = out / METRICS_FILE
     metrics.unlink(missing_ok=True)
     follower = MetricsFollower(metrics)
@@ -120,7 +137,7 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
                 print_progress(row, learner_cfg.total_env_steps)
 
     with NodeGroup(out) as nodes:
-        if learner_cfg.task_source == "detector":
+        if follows_detector:
             nodes.start("detector_node", "dpa_detector.detector_node", args)
         nodes.start("sim_node", "dpa_sim.sim_node", args)
         learner = nodes.start("learner_node", "dpa_learner.learner_node", args)
@@ -136,7 +153,8 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
     return 0
 
 
-def _task_labeller(learner_cfg: LearnerConfig, detector_cfg=None) -> Callable[[StepBatch], StepBatch]:
+def _task_labeller(learner_cfg: LearnerConfig, detector_cfg: DetectorConfig | None = None
+                   ) -> Callable[[StepBatch], StepBatch]:
     """Oracle: batches as the sim labels them. Detector: the detector runs on every batch
     first and the batch gets its label, as detector_node and learner_node do over DDS."""
     if learner_cfg.task_source == "oracle":
@@ -156,8 +174,8 @@ def _task_labeller(learner_cfg: LearnerConfig, detector_cfg=None) -> Callable[[S
 
 
 def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
-                     detector_cfg=None) -> int:
-    """`detector_cfg` (a DetectorConfig) configures the detector a `task_source: detector` run follows."""
+                     detector_cfg: DetectorConfig | None = None) -> int:
+    """`detector_cfg` configures the detector a `task_source: detector` run follows (default: its defaults)."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps({"dpa_sim": to_flat(sim_cfg), "dpa_learner": to_flat(learner_cfg)}, indent=2))
     writer = MetricsWriter(out / METRICS_FILE, learner_cfg.total_env_steps, progress)

@@ -171,7 +171,8 @@ def run_up(config: str | Path, out: str | Path) -> int:
         stopped = nodes.stop()
         _say("stopped: " + ", ".join(f"{name} ({rc})" for name, rc in stopped.items()))
     if up.record and up.analyse and folders.bag.exists():
-        code = _analyse(folders) or code
+        analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
+        code = code or analysed       # the first failure is the run's exit code
     _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
     if (folders.report / "summary.md").exists():
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")

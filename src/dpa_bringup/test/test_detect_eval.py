@@ -1,6 +1,7 @@
 import json
 
 import pytest
+import torch
 
 
 from dpa_bringup.detect_eval import METHODS, TrueFlip, detector_factories, main, score_changes, score_flips
@@ -120,3 +121,21 @@ def test_detectors_are_configured_from_the_detector_config():
     assert list(makers) == list(METHODS) and makers["dynamics"]().method == "dynamics"
     assert makers["reward"]().config.cusum_h == 3.5
     assert makers["reward"]() is not makers["reward"]()  # a fresh detector per stream
+
+
+def test_the_learning_stream_trains_its_actor_on_what_it_acts_in(tmp_path):
+    from dpa_bringup.detect_eval import fresh_learner, switch_stream
+
+    learner = fresh_learner(0, 4, 4800, tmp_path)
+    before = {k: v.clone() for k, v in learner.ppo.policy.state_dict().items()}
+    batches = list(switch_stream(learner.on_batch, 0, 4, 1600, 2))
+    assert batches[-1].env_steps == 4800 and learner.updates == 4800 // (4 * 128)
+    after = learner.ppo.policy.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+
+
+def test_learning_adds_a_scored_stream(capsys):
+    assert main([*TINY, "--learning", "--flip-steps", "0"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(result["streams"]) == {"random", "learning"}
+    assert result["env_steps"] == 2 * 3 * 1600 and result["switches"] == 4

@@ -8,6 +8,7 @@ real dynamics detector, switch for switch, never the sim's names.
 import dataclasses
 
 import numpy as np
+import pytest
 
 from dpa_bringup.train import _task_labeller
 from dpa_detector.config import DetectorConfig
@@ -39,3 +40,23 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
     assert all(t == "vanilla" for s, t, lt in seen if lt == "task_0" and s < SWITCH_EVERY)
     back = min(s for s, _, lt in seen if lt == "task_0" and s > first)
     assert 2 * SWITCH_EVERY < back <= 2 * SWITCH_EVERY + 5_000
+
+
+def test_a_run_files_detector_section_reaches_both_settings(tmp_path):
+    import yaml
+
+    from dpa_bringup.train import load_detector_config, write_params_file
+
+    run_file = tmp_path / "run.yaml"
+    run_file.write_text(yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"hidden_size": 32}}}}))
+    detector = load_detector_config(run_file)              # what in-process training uses
+    assert detector.dynamics.hidden_size == 32 and detector.dynamics.cusum_h == DetectorConfig().dynamics.cusum_h
+    params = tmp_path / "params.yaml"                        # what detector_node gets with --ros
+    write_params_file(params, SimConfig(), LearnerConfig(), tmp_path, detector)
+    assert yaml.safe_load(params.read_text())["dpa_detector"]["ros__parameters"]["dynamics"]["hidden_size"] == 32
+    write_params_file(params, SimConfig(), LearnerConfig(), tmp_path)
+    assert "dpa_detector" not in yaml.safe_load(params.read_text())
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"cusum_h": -1.0}}}}))
+    with pytest.raises(ValueError, match="cusum_h"):
+        load_detector_config(bad)

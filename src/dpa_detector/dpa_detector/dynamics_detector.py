@@ -85,7 +85,7 @@ class DynamicsDetectorConfig:
     confirm_steps: int = option(1_024, "env-steps scored under every known task model after a CUSUM fires")
     veto_z: float = option(1.0, "the alarm is dropped when the current task's model has a misfit below this on the "
                                 "confirm window and no other fits (misfit: the largest channel mean of its z scores)")
-    match_z: float = option(1.5, "another known task's model fits the confirm window when its misfit is below this")
+    match_z: float = option(2.0, "another known task's model fits the confirm window when its misfit is below this")
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
     def validate(self) -> None:
@@ -481,7 +481,8 @@ class DynamicsResidualDetector(ChangeDetector):
         self.last_fit = {label: m.misfit(window) for label, m in self._models.items() if m.stats is not None}
         others = {label: fit for label, fit in self.last_fit.items() if label != self.task}
         best = min(others, key=others.__getitem__, default=self.task)
-        known = best != self.task and others[best] < self.config.match_z
+        # A known task is taken only when it fits, and fits better than the current one.
+        known = best != self.task and others[best] < min(self.config.match_z, self.last_fit[self.task])
         if self.last_fit[self.task] < self.config.veto_z and not known:
             self.false_alarms_vetoed += 1  # the current model still explains the data, and no other does
             change = None

@@ -80,8 +80,13 @@ class ActorCritic(nn.Module):
 
     def distribution(self, obs: torch.Tensor) -> Normal:
         """pi(. | obs) for raw observations (..., obs_dim)."""
-        mean = self.actor_mean(self.obs_normalizer(obs))
-        return Normal(mean, self.actor_log_std.exp().expand_as(mean))
+        return self._distribution(self.obs_normalizer(obs))
+
+    def _distribution(self, normalised_obs: torch.Tensor) -> Normal:
+        mean = self.actor_mean(normalised_obs)
+        # No argument validation: the scale is exp(.) > 0 by construction, and the checks
+        # cost more than the tiny networks themselves.
+        return Normal(mean, self.actor_log_std.exp().expand_as(mean), validate_args=False)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """V(obs) for raw observations, shape (...)."""
@@ -107,10 +112,17 @@ class ActorCritic(nn.Module):
         self, obs: torch.Tensor, actions: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(log_prob, entropy, value, mean, std) of `actions` at raw `obs`, with gradients."""
-        dist = self.distribution(obs)
+        return self.evaluate_normalised(self.obs_normalizer(obs), actions)
+
+    def evaluate_normalised(
+        self, normalised_obs: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(log_prob, entropy, value, mean, std) of `actions` at observations already passed
+        through `obs_normalizer`, with gradients (the update normalises its rollout once)."""
+        dist = self._distribution(normalised_obs)
         log_prob = dist.log_prob(actions).sum(-1)
         entropy = dist.entropy().sum(-1)
-        return log_prob, entropy, self.value(obs), dist.mean, dist.stddev
+        return log_prob, entropy, self.critic(normalised_obs).squeeze(-1), dist.mean, dist.stddev
 
 
 def _layer_index(key: str) -> int:

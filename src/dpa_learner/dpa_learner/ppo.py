@@ -23,6 +23,10 @@ from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot, kl_anchor_to_policy
 
 
+# The loss terms reported per update (each the mean over all its minibatches).
+STAT_TERMS = ("policy_loss", "value_loss", "entropy", "kl_anchor", "approx_kl", "clip_fraction")
+
+
 class PPO:
     def __init__(self, obs_dim: int, act_dim: int, config: PPOConfig) -> None:
         config.validate()
@@ -32,9 +36,10 @@ class PPO:
             init_log_std=config.init_log_std, obs_clip=config.obs_clip, seed=config.seed,
         )
         # eps 1e-5 as in CleanRL (PyTorch's default is 1e-8).
-        # foreach: one batched kernel per step for all tensors (the default per-tensor loop is
-        # a third of the update time for these small nets on a CPU).
-        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5, foreach=True)
+        # fused: one kernel per step for all tensors (the default per-tensor loop was a third
+        # of the update time for these small nets on a CPU; fused is another ~10 % faster
+        # than foreach here).
+        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5, fused=True)
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
 
@@ -62,15 +67,16 @@ class PPO:
         anchor_means = [d.mean for d in anchor_dists]
         anchor_stds = [d.stddev for d in anchor_dists]
         kl_anchor_before = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+        # The normaliser is fixed until the end of the update: normalise the rollout once.
+        normalised_obs = self.policy.obs_normalizer(data.obs)
 
-        sums = {"policy_loss": 0.0, "value_loss": 0.0, "entropy": 0.0, "kl_anchor": 0.0,
-                "approx_kl": 0.0, "clip_fraction": 0.0}
-        num_minibatches = 0
+        terms: dict[str, list[torch.Tensor]] = {name: [] for name in STAT_TERMS}
         for _epoch in range(cfg.update_epochs):
             order = torch.randperm(n, generator=self.shuffle_generator)
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
             for idx in order.tensor_split(cfg.num_minibatches):
-                log_prob, entropy, value, mean, std = self.policy.evaluate(data.obs[idx], data.actions[idx])
+                log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(normalised_obs[idx],
+                                                                                      data.actions[idx])
                 log_ratio = log_prob - data.log_probs[idx]
                 ratio = log_ratio.exp()
                 with torch.no_grad():
@@ -108,11 +114,9 @@ class PPO:
                 nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
 
-                for name, term in (("policy_loss", policy_loss), ("value_loss", value_loss),
-                                   ("entropy", entropy_mean), ("kl_anchor", kl_anchor),
-                                   ("approx_kl", approx_kl), ("clip_fraction", clip_fraction)):
-                    sums[name] += term.item()
-                num_minibatches += 1
+                for name, term in zip(STAT_TERMS, (policy_loss, value_loss, entropy_mean, kl_anchor,
+                                                   approx_kl, clip_fraction)):
+                    terms[name].append(term.detach())
 
         kl_anchor_after = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
         # Only now does the normaliser see this rollout (see the module docstring).
@@ -120,7 +124,7 @@ class PPO:
 
         # Every loss term is the mean over all minibatches of all epochs; in particular
         # kl_anchor is the (anchor-summed) penalty the optimiser saw, averaged over minibatches.
-        stats = {name: total / num_minibatches for name, total in sums.items()}
+        stats = {name: torch.stack(values).double().mean().item() for name, values in terms.items()}
         return stats | {
             "kl_anchor_before": kl_anchor_before,  # on the whole rollout, before the first step
             "kl_anchor_after": kl_anchor_after,    # on the whole rollout, after the last step

@@ -8,6 +8,8 @@ episode ends is reset in the same call (its last observation is kept in `final_o
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import mujoco
 import numpy as np
 from gymnasium.utils import seeding
@@ -49,7 +51,10 @@ class CheetahBatch:
         flip: FlipOptions | None = None,
         max_episode_steps: int = 1000,
         autoreset: bool = True,
+        physics_threads: int = 1,
     ) -> None:
+        if physics_threads < 1:
+            raise ValueError(f"physics_threads must be >= 1, got {physics_threads}")
         self.num_envs = num_envs
         self.flip = flip or FlipOptions()
         self.max_episode_steps = max_episode_steps  # 0: no time limit (a TimeLimit wrapper adds it)
@@ -57,6 +62,12 @@ class CheetahBatch:
         self.env_steps = 0
         self.step_id = -1
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(num_envs)]
+        # mj_step releases the GIL, so threads step disjoint chunks of envs in parallel. Each
+        # env's physics depends on its own MjData only: the result is the same in any order.
+        threads = min(physics_threads, num_envs)
+        bounds = [num_envs * k // threads for k in range(threads + 1)]
+        self._chunks = list(zip(bounds[:-1], bounds[1:]))
+        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="physics") if threads > 1 else None
         self._load(morphology)
 
     # --- model ----------------------------------------------------------------------------
@@ -156,7 +167,7 @@ class CheetahBatch:
             actions = actions.astype(np.float64)
         # The control cost is taken in the actions' own precision, as Gymnasium does
         # (float32 actions from a Box space give a float32 cost).
-        n, m = self.num_envs, self.model
+        n = self.num_envs
         if actions.shape != (n, self.act_dim):
             raise MalformedRecord(f"actions have shape {actions.shape}, expected {(n, self.act_dim)}")
         if not np.all(np.isfinite(actions)):
@@ -167,10 +178,15 @@ class CheetahBatch:
         head, torso = self._head, self._torso
         qpos_all, qvel_all = self._qpos_all, self._qvel_all
         x_before = qpos_all[:, 0].copy()
-        # The hot loop: one mj_step per env; everything else is done for all envs at once.
-        for i, (d, ctrl, qpos, qvel) in enumerate(self._envs):
-            ctrl[:] = actions[i]
-            mujoco.mj_step(m, d, nstep=FRAME_SKIP)
+        for (_, ctrl, _, _), action in zip(self._envs, actions):
+            ctrl[:] = action
+        if self._pool is None:
+            self._advance(0, n)
+        else:
+            for done in [self._pool.submit(self._advance, lo, hi) for lo, hi in self._chunks]:
+                done.result()  # re-raises a worker's error here
+        # Everything else is done for all envs at once, or in one light loop.
+        for i, (d, _, qpos, qvel) in enumerate(self._envs):
             qpos_all[i] = qpos
             qvel_all[i] = qvel
             if d.ncon:  # every contact is with the floor: the only geom others collide with
@@ -218,6 +234,12 @@ class CheetahBatch:
             obs_names=self.obs_names, action_names=self.action_names,
         )
         return batch, ended
+
+    def _advance(self, lo: int, hi: int) -> None:
+        """The hot loop: one mj_step (of FRAME_SKIP substeps) for envs lo..hi-1."""
+        m = self.model
+        for d in self._datas[lo:hi]:
+            mujoco.mj_step(m, d, nstep=FRAME_SKIP)
 
     def _observe(self) -> np.ndarray:
         """HalfCheetah-v5's observation of every env: qpos[1:] then qvel."""

@@ -29,6 +29,8 @@ class SimConfig:
     seed: int = option(0, "env i is seeded with seed + i, as Gymnasium's vector envs do")
     switch_every: int = option(0, "switch to the next task every K env-steps (0: only on a service call)")
     max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
+    physics_threads: int = option(1, "threads stepping the envs' physics (MuJoCo releases the GIL); 2 puts both "
+                                     "cores to work while the learner waits; the results are the same")
     autostep_hz: float = option(0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s")
     idle_action: str = option("zero", "action when free-running: 'zero' or 'random' (seeded)")
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
@@ -41,6 +43,8 @@ class SimConfig:
             raise ValueError("tasks must name at least one task")
         if self.initial_task not in self.tasks:
             raise ValueError(f"initial_task {self.initial_task!r} is not one of tasks {self.tasks}")
+        if self.physics_threads < 1:
+            raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}")
         if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
             raise ValueError("switch_every, max_episode_steps and autostep_hz must be >= 0")
         if self.idle_action not in ("zero", "random"):

@@ -49,6 +49,7 @@ class SimSession:
             seed=config.seed,
             flip=config.flip,
             max_episode_steps=config.max_episode_steps,
+            physics_threads=config.physics_threads,
         )
         self.counters = SimCounters()
         self._idle_rng = np.random.default_rng(config.seed)

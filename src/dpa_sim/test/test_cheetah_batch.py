@@ -37,6 +37,22 @@ def test_same_seed_same_numbers_different_seed_different_numbers():
     assert not np.allclose(rollout(5), rollout(6))
 
 
+def test_physics_threads_give_the_same_numbers_as_one():
+    actions = np.random.default_rng(4).uniform(-1, 1, size=(300, 5, 6))
+
+    def rollout(threads):
+        b = CheetahBatch(PRESETS["vanilla"], num_envs=5, seed=2, physics_threads=threads, max_episode_steps=120)
+        b.reset()
+        batches = [b.step(a)[0] for a in actions]  # random actions flip some; episodes end and reset
+        return np.stack([np.hstack([x.obs, x.final_obs, x.reward[:, None], x.flipped[:, None]]) for x in batches])
+
+    one = rollout(1)
+    np.testing.assert_array_equal(rollout(2), one)
+    np.testing.assert_array_equal(rollout(3), one)   # uneven chunks (1 + 2 + 2 envs)
+    with pytest.raises(ValueError, match="physics_threads"):
+        CheetahBatch(PRESETS["vanilla"], num_envs=2, physics_threads=0)
+
+
 def test_flip_ground_truth_on_its_back_not_when_standing():
     b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
     b.reset()
