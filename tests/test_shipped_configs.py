@@ -23,7 +23,8 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
     assert to_flat(cfg) == to_flat(cls())  # the file documents the defaults
 
 
-@pytest.mark.parametrize("file", ["experiments/default.yaml", "experiments/paper_halfcheetah.yaml", "learner.yaml"])
+@pytest.mark.parametrize("file", ["experiments/default.yaml", "experiments/paper_halfcheetah.yaml", "learner.yaml",
+                                  "learner_tuned.yaml"])
 def test_experiment_files_load_for_every_node(repo_root, file):
     from dpa_bringup.up import load_up_config
     from dpa_learner.config import LearnerConfig
