@@ -58,11 +58,11 @@ from pathlib import Path
 import numpy as np
 
 from dpa_detector.change_detector import ChangeDetector
-from dpa_detector.config import METHODS, DetectorConfig
+from dpa_detector.config import METHODS, DetectorConfig, load_detector_config
 from dpa_detector.detection_session import make_detector
 from dpa_detector.flip_detector import FlipDetector, FlipDetectorConfig
 from dpa_detector.scoring import match_switches
-from dpa_msgs_py.params import ConfigError, load_params
+from dpa_msgs_py.params import ConfigError
 from dpa_msgs_py.records import FLIP, RECOVERY, FlipEvent, StepBatch
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
@@ -521,8 +521,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.switch_every % args.num_envs:
         parser.error(f"--switch-every ({args.switch_every}) must be a multiple of --num-envs ({args.num_envs})")
     try:
-        args.detector_config = load_params(DetectorConfig, args.config, "dpa_detector")
-        args.detector_config.validate()
+        args.detector_config = load_detector_config(args.config)
     except (ConfigError, ValueError) as err:
         parser.error(str(err))
     if args.anchors is not None and not (Path(args.anchors) / "index.json").is_file():

@@ -97,15 +97,6 @@ class MetricsWriter(MetricsLog):
             print(file=sys.stderr)
 
 
-def load_detector_config(path: str | Path | None) -> DetectorConfig:
-    """The `dpa_detector` section of a run file (the defaults where it has none), validated."""
-    from dpa_detector.config import DetectorConfig
-
-    config = load_params(DetectorConfig, path, "dpa_detector")
-    config.validate()
-    return config
-
-
 def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path,
                       detector_cfg: DetectorConfig | None = None) -> None:
     """One ROS parameter file for the nodes of a `--ros` run."""

@@ -45,7 +45,8 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
 def test_a_run_files_detector_section_reaches_both_settings(tmp_path):
     import yaml
 
-    from dpa_bringup.train import load_detector_config, write_params_file
+    from dpa_bringup.train import write_params_file
+    from dpa_detector.config import load_detector_config
 
     run_file = tmp_path / "run.yaml"
     run_file.write_text(yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"hidden_size": 32}}}}))

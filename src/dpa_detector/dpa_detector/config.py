@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from dpa_detector.dynamics_detector import DynamicsDetectorConfig
 from dpa_detector.flip_detector import FlipDetectorConfig
 from dpa_detector.reward_detector import RewardDetectorConfig
 from dpa_detector.state_gmm_detector import StateGmmConfig
-from dpa_msgs_py.params import option
+from dpa_msgs_py.params import load_params, option
 
 METHODS = ("dynamics", "reward", "state_gmm")
 
@@ -33,3 +34,11 @@ class DetectorConfig:
         for method in self.methods:
             getattr(self, method).validate()
         self.flip.validate()
+
+
+def load_detector_config(path: str | Path | None) -> DetectorConfig:
+    """The `dpa_detector` section of a parameter or run file (the defaults where it has none),
+    validated. Raises ConfigError or ValueError with the reason."""
+    config = load_params(DetectorConfig, path, "dpa_detector")
+    config.validate()
+    return config
