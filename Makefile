@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 COLCON_BUILD := colcon build --symlink-install --base-paths src --event-handlers console_stderr- summary-
 IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 
-.PHONY: setup build run test bench clean
+.PHONY: setup build lint run test bench clean
 
 setup: $(STAMP)
 
@@ -26,7 +26,12 @@ build: setup
 run: build
 	$(IN_WORKSPACE) && dpa run
 
-test: build
+# ruff (pinned in requirements.txt, configured in ruff.toml): lint rules and the code's format.
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+test: lint build
 	$(IN_WORKSPACE) && python -m pytest
 
 bench: build

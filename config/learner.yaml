@@ -6,6 +6,8 @@ dpa_learner:
     torch_threads: 1
     task_source: oracle       # or detector: follow /dpa/task_change of detector_method
     detector_method: dynamics
+    eval_every: 50000         # publish the policy for evaluation (evaluator_node / dpa train); 0: never
+    eval_wait_s: 120.0
     ppo:
       seed: 0
       num_steps: 128          # x 16 envs = 2048 per update, as in Kaplanis et al.

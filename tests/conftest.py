@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import signal
 
 import pytest
 
@@ -19,9 +20,16 @@ def domain_id() -> int:
     return DOMAIN_ID_RANGE[next(_domains) % len(DOMAIN_ID_RANGE)]
 
 
+# Exit codes a node may end a test with: a clean exit (0) or the SIGKILL a test sent it.
+CLEAN_OR_KILLED = (0, -signal.SIGKILL)
+
+
 @pytest.fixture
 def start_node(domain_id, tmp_path):
-    """start_node(module, params=None, params_file=None) -> a running NodeProcess."""
+    """start_node(module, params=None, params_file=None) -> a running NodeProcess.
+
+    At the end of the test every node is stopped (SIGINT); a node that exited with an error
+    (an exception, a crash, a bad configuration) fails the test with its last log lines."""
     procs: list[NodeProcess] = []
 
     def start(module: str, params: dict | None = None, params_file=None, name: str = "") -> NodeProcess:
@@ -30,10 +38,15 @@ def start_node(domain_id, tmp_path):
         return proc
 
     yield start
-    for proc in procs:
-        code = proc.stop()
-        if code not in (0, -9, None):
-            print(f"--- {proc.name} exited {code}; log tail:\n{proc.log_tail()}")
+    failed = [(proc, code) for proc in procs if (code := proc.stop()) not in CLEAN_OR_KILLED]
+    if failed:
+        pytest.fail(
+            "\n".join(
+                f"{proc.name} exited with code {code}; its last log lines:\n{proc.log_tail()}"
+                for proc, code in failed
+            ),
+            pytrace=False,
+        )
 
 
 @pytest.fixture

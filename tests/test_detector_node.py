@@ -28,15 +28,33 @@ def synthetic_batch(step_id: int, n: int, flipped_env: int | None, pitch: float)
     if flipped_env is not None:
         flipped[flipped_env], pitches[flipped_env] = True, pitch
     zeros = np.zeros((n, 17))
-    return StepBatch(step_id=step_id, obs=zeros, final_obs=zeros, action=np.zeros((n, 6)), reward=np.zeros(n),
-                     reward_parts=np.zeros((n, len(REWARD_PARTS))), terminated=np.zeros(n, bool),
-                     truncated=np.zeros(n, bool), flipped=flipped, pitch=pitches, task="vanilla",
-                     env_steps=n * step_id, obs_names=tuple(f"o{i}" for i in range(17)))
+    return StepBatch(
+        step_id=step_id,
+        obs=zeros,
+        final_obs=zeros,
+        action=np.zeros((n, 6)),
+        reward=np.zeros(n),
+        reward_parts=np.zeros((n, len(REWARD_PARTS))),
+        terminated=np.zeros(n, bool),
+        truncated=np.zeros(n, bool),
+        flipped=flipped,
+        pitch=pitches,
+        task="vanilla",
+        env_steps=n * step_id,
+        obs_names=tuple(f"o{i}" for i in range(17)),
+    )
 
 
 def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client):
-    start_node(DETECTOR, {"methods": ["reward"], "diagnostics_period_s": 0.2, "flip.confirm_steps": 3,
-                          "flip.recover_steps": 2})
+    start_node(
+        DETECTOR,
+        {
+            "methods": ["reward"],
+            "diagnostics_period_s": 0.2,
+            "flip.confirm_steps": 3,
+            "flip.recover_steps": 2,
+        },
+    )
     flips = client.collect(contract.FLIP, lambda m: [flip_from_event(e) for e in decode_events(m)])
     diags = client.collect(contract.DIAGNOSTICS)
     steps = client.publisher(contract.STEP)
@@ -44,13 +62,15 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
     for k in range(1, 9):  # env 1 on its back for steps 2..5, upright after
         msg = encode_step(synthetic_batch(k, 2, 1 if 2 <= k <= 5 else None, pitch=3.0))
         steps.publish(msg)
-        client.wait_for(lambda: detector_values(diags).get("batches") == str(k), WAIT, f"batch {k} seen")
+        client.wait_for(lambda k=k: detector_values(diags).get("batches") == str(k), WAIT, f"batch {k} seen")
     client.wait_for(lambda: len([f for g in flips for f in g]) == 2, WAIT, "a flip and a recovery")
     flip, recovery = [f for g in flips for f in g]
     assert (flip.kind, flip.env, flip.step_id) == ("flip", 1, 4)  # confirmed at the third step
     assert (recovery.kind, recovery.env, recovery.steps) == ("recovery", 1, 4)
     steps.publish(encode_table(("step", "nonsense"), np.zeros((2, 2))))
-    client.wait_for(lambda: detector_values(diags).get("malformed") == "1", WAIT, "the malformed batch counted")
+    client.wait_for(
+        lambda: detector_values(diags).get("malformed") == "1", WAIT, "the malformed batch counted"
+    )
     steps.publish(encode_step(synthetic_batch(9, 2, None, 0.0)))  # and the detector goes on
     client.wait_for(lambda: detector_values(diags).get("batches") == "9", WAIT, "the batch after it")
 
@@ -58,14 +78,19 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
 def test_a_service_switch_of_a_free_running_sim_is_detected_within_seconds(start_node, client):
     start_node(DETECTOR, {"methods": ["dynamics"], "diagnostics_period_s": 0.2})
     start_node("dpa_sim.sim_node", {"num_envs": 16, "autostep_hz": 150.0, "idle_action": "random"})
-    changes = client.collect(contract.TASK_CHANGE, lambda m: [task_change_from_event(e) for e in decode_events(m)])
+    changes = client.collect(
+        contract.TASK_CHANGE, lambda m: [task_change_from_event(e) for e in decode_events(m)]
+    )
     diags = client.collect(contract.DIAGNOSTICS)
     batches = client.collect(contract.STEP, decode_step)
     # The detector learns the vanilla body first (its warm-up and calibration), then is tested.
     model = DynamicsDetectorConfig()
     warm = model.warmup_steps + model.calibration_steps + 4_096
-    client.wait_for(lambda: 16 * int(detector_values(diags).get("batches", "0")) > warm, 120,
-                    "the dynamics model's warm-up")
+    client.wait_for(
+        lambda: 16 * int(detector_values(diags).get("batches", "0")) > warm,
+        120,
+        "the dynamics model's warm-up",
+    )
     assert not [c for g in changes for c in g], "a change was reported before any switch"
     reply = client.call_trigger(contract.set_task_service("bigleg"))
     assert reply.success

@@ -11,11 +11,29 @@ def dpa(*args, env=None, timeout=120):
     return subprocess.run(["dpa", *args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
-def test_help_lists_the_subcommands():
+SUBCOMMANDS = (
+    "run",
+    "up",
+    "demo",
+    "sim",
+    "task",
+    "events",
+    "train",
+    "sweep",
+    "analyse",
+    "detect-eval",
+    "bench",
+)
+
+
+def test_every_subcommand_is_listed_and_has_its_own_help():
     out = dpa("--help")
     assert out.returncode == 0
-    for command in ("run", "up", "demo", "sim", "task", "events", "train", "bench"):
-        assert command in out.stdout
+    listed = out.stdout.split("{", 1)[1].split("}", 1)[0].split(",")  # usage: dpa [-h] {run,up,...} ...
+    assert listed == list(SUBCOMMANDS)
+    for command in SUBCOMMANDS:
+        sub = dpa(command, "--help")
+        assert sub.returncode == 0 and sub.stdout.startswith(f"usage: dpa {command} "), command
 
 
 def test_dpa_task_switches_a_running_sim(start_node, client, domain_id):
@@ -46,8 +64,12 @@ def test_dpa_sim_passes_ros_args_to_the_node(client, domain_id):
     import signal
 
     steps = client.collect(contract.STEP, decode_step)
-    proc = subprocess.Popen(["dpa", "sim", "--ros-args", "-p", "num_envs:=3"], env=isolated_env(domain_id),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        ["dpa", "sim", "--ros-args", "-p", "num_envs:=3"],
+        env=isolated_env(domain_id),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
         client.wait_for(lambda: steps, 30, "a batch from `dpa sim`")
         assert steps[-1].num_envs == 3
@@ -58,15 +80,32 @@ def test_dpa_sim_passes_ros_args_to_the_node(client, domain_id):
 
 def test_dpa_train_writes_one_metrics_row_per_update(repo_root, tmp_path):
     out = tmp_path / "run"
-    result = dpa("train", "--config", str(repo_root / "config" / "learner.yaml"), "--seed", "2",
-                 "--total-steps", "4096", "--switch-every", "2048", "--anchor-lambda", "0.5",
-                 "--anchor-tau=-1e9", "--out", str(out), timeout=300)
+    result = dpa(
+        "train",
+        "--config",
+        str(repo_root / "config" / "learner.yaml"),
+        "--seed",
+        "2",
+        "--total-steps",
+        "4096",
+        "--switch-every",
+        "2048",
+        "--anchor-lambda",
+        "0.5",
+        "--anchor-tau=-1e9",
+        "--out",
+        str(out),
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     import json
 
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
-    assert [r["env_steps"] for r in rows] == [2048, 4096] and [r["task"] for r in rows] == ["vanilla", "bigleg"]
-    for key in ("episode_return_mean", "kl_anchor", "lambda", "env_steps_per_s"):
+    assert [r["env_steps"] for r in rows] == [2048, 4096] and [r["task"] for r in rows] == [
+        "vanilla",
+        "bigleg",
+    ]
+    for key in ("episode_return_mean", "kl_anchor", "anchor_lambda", "env_steps_per_s"):
         assert all(key in r for r in rows)
     assert "4096/4096" in result.stderr  # the progress bar
     config = json.loads((out / "config.json").read_text())

@@ -16,14 +16,22 @@ def node_actions(path: Path) -> list[dict[str, str]]:
     found = []
     for call in ast.walk(tree):
         if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            found.append({kw.arg: kw.value.value for kw in call.keywords if isinstance(kw.value, ast.Constant)})
+            found.append(
+                {kw.arg: kw.value.value for kw in call.keywords if isinstance(kw.value, ast.Constant)}
+            )
     return found
 
 
 def test_every_node_of_the_launch_file_is_an_installed_executable():
     share = Path(get_package_share_directory("dpa_bringup"))
     nodes = node_actions(share / "launch" / "dpa.launch.py")
-    assert {n["package"] for n in nodes} == {"dpa_sim", "dpa_learner", "dpa_detector", "dpa_bringup"}
+    assert {n["package"] for n in nodes} == {
+        "dpa_sim",
+        "dpa_learner",
+        "dpa_detector",
+        "dpa_evaluator",
+        "dpa_recorder",
+    }
     for n in nodes:
         exe = Path(get_package_prefix(n["package"])) / "lib" / n["package"] / n["executable"]
         assert exe.exists() and os.access(exe, os.X_OK), f"{exe} (what `ros2 run` would start) is missing"

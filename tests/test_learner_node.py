@@ -9,23 +9,36 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
-from dpa_learner.continual_learner import TIMING_FIELDS
+from dpa_learner.metrics_log import read_evaluations
 from dpa_msgs_py import contract
-from dpa_msgs_py.event_codec import decode_events
+from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat
+from dpa_msgs_py.records import TIMING_FIELDS
 
-SHORT_RUN = {"total_env_steps": 1024, "ppo.num_steps": 32, "ppo.num_minibatches": 4, "ppo.update_epochs": 2,
-             "anchor.tau": [-1e9, -1e9], "anchor.good_window": 2}
+SHORT_RUN = {
+    "total_env_steps": 1024,
+    "ppo.num_steps": 32,
+    "ppo.num_minibatches": 4,
+    "ppo.update_epochs": 2,
+    "anchor.tau": [-1e9, -1e9],
+    "anchor.good_window": 2,
+    "eval_every": 256,  # 4 policies evaluated on both bodies, and they choose the anchor
+}
 
 
 def short_configs(repo_root):
-    sim, learner = load_run_config(repo_root / "config" / "learner.yaml", TrainOverrides(seed=3, switch_every=512))
+    sim, learner = load_run_config(
+        repo_root / "config" / "learner.yaml", TrainOverrides(seed=3, switch_every=512)
+    )
     sim = from_flat(type(sim), {"num_envs": 4, "max_episode_steps": 40}, base=sim)
     return sim, from_flat(type(learner), SHORT_RUN, base=learner)
 
 
 def rows(path):
-    return [{k: v for k, v in json.loads(line).items() if k not in TIMING_FIELDS} for line in path.read_text().splitlines()]
+    return [
+        {k: v for k, v in json.loads(line).items() if k not in TIMING_FIELDS}
+        for line in path.read_text().splitlines()
+    ]
 
 
 def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path):
@@ -34,18 +47,33 @@ def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path):
     assert train_with_ros(sim, learner, tmp_path / "ros", progress=False, timeout_s=240) == 0
     a, b = rows(tmp_path / "inproc" / "metrics.jsonl"), rows(tmp_path / "ros" / "metrics.jsonl")
     assert len(a) == 8 and a == b
+    evaluations = [read_evaluations(tmp_path / mode / "eval.jsonl") for mode in ("inproc", "ros")]
+    assert len(evaluations[0]) == 4 * 2 and evaluations[0] == evaluations[1]  # every number identical
+    assert {(e.eval_index, e.task) for e in evaluations[0]} == {
+        (i, t) for i in range(4) for t in ("vanilla", "bigleg")
+    }
+    assert [e.env_steps for e in evaluations[0][::2]] == [256, 512, 768, 1024]
     assert {r["task"] for r in a} == {"vanilla", "bigleg"}
-    assert any(r["kl_anchor"] > 0 and r["lambda"] == 1.0 for r in a)  # the anchor path ran too
+    assert any(r["kl_anchor"] > 0 and r["anchor_lambda"] == 1.0 for r in a)  # the anchor path ran too
 
 
 def test_anchor_store_services(start_node, client, tmp_path):
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
-    start_node("dpa_learner.learner_node", {
-        "out_dir": str(tmp_path / "run"), "total_env_steps": 10_000_000, "ppo.num_steps": 16,
-        "ppo.num_minibatches": 2, "ppo.update_epochs": 1, "anchor.tau": [-1e9, -1e9], "anchor.good_window": 1,
-    })
-    stats = client.collect(contract.LEARNER_STATS, lambda m: decode_events(m)[0].values)
-    client.wait_for(lambda: any(s["saved_anchor"] for s in list(stats)), 60, "a saved anchor candidate")
+    start_node(
+        "dpa_learner.learner_node",
+        {
+            "out_dir": str(tmp_path / "run"),
+            "total_env_steps": 10_000_000,
+            "ppo.num_steps": 16,
+            "ppo.num_minibatches": 2,
+            "ppo.update_epochs": 1,
+            "anchor.tau": [-1e9, -1e9],
+            "anchor.good_window": 1,
+            "eval_every": 0,  # candidates scored by their training returns: no evaluator here
+        },
+    )
+    stats = client.collect(contract.LEARNER_STATS, lambda m: update_stats_from_event(decode_events(m)[0]))
+    client.wait_for(lambda: any(s.saved_anchor for s in list(stats)), 60, "a saved anchor candidate")
 
     listing = client.call_trigger(contract.ANCHORS_LIST_SERVICE)
     anchors = json.loads(listing.message)
@@ -54,7 +82,7 @@ def test_anchor_store_services(start_node, client, tmp_path):
     saved = client.call_trigger(contract.ANCHORS_SAVE_SERVICE)
     assert saved.success and "saved" in saved.message
 
-    params = AsyncParameterClient(client.node, contract.LEARNER_NODE_NAME)
+    params = AsyncParameterClient(client.node, contract.LEARNER_NODE.name)
     assert params.wait_for_services(timeout_sec=10)
 
     def set_pin(value: str):
@@ -63,19 +91,31 @@ def test_anchor_store_services(start_node, client, tmp_path):
         return future.result().results[0]
 
     assert set_pin(anchors[0]["id"]).successful
-    pinned = [a for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message) if a["pinned"]]
+    pinned = [
+        a for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message) if a["pinned"]
+    ]
     assert [a["id"] for a in pinned] == [anchors[0]["id"]]
     refused = set_pin("no-such-anchor")
     assert not refused.successful and "no-such-anchor" in refused.reason
     unpin = client.call_trigger(contract.ANCHORS_UNPIN_SERVICE)
     assert unpin.success
-    assert not any(a["pinned"] for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message))
+    assert not any(
+        a["pinned"] for a in json.loads(client.call_trigger(contract.ANCHORS_LIST_SERVICE).message)
+    )
 
 
 def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path):
     out = tmp_path / "run"
-    params = {"out_dir": str(out), "total_env_steps": 10_000_000, "ppo.num_steps": 16, "ppo.num_minibatches": 2,
-              "ppo.update_epochs": 1, "anchor.tau": [-1e9, -1e9], "anchor.good_window": 1}
+    params = {
+        "out_dir": str(out),
+        "total_env_steps": 10_000_000,
+        "ppo.num_steps": 16,
+        "ppo.num_minibatches": 2,
+        "ppo.update_epochs": 1,
+        "anchor.tau": [-1e9, -1e9],
+        "anchor.good_window": 1,
+        "eval_every": 0,  # candidates scored by their training returns: no evaluator here
+    }
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
     learner = start_node("dpa_learner.learner_node", params)
     metrics = out / "metrics.jsonl"
@@ -83,7 +123,9 @@ def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path
     def updates():
         return [json.loads(line) for line in metrics.read_text().splitlines()] if metrics.exists() else []
 
-    client.wait_for(lambda: len(updates()) >= 3 and any(r["saved_anchor"] for r in updates()), 60, "3 updates")
+    client.wait_for(
+        lambda: len(updates()) >= 3 and any(r["saved_anchor"] for r in updates()), 60, "3 updates"
+    )
     learner.proc.kill()  # SIGKILL: no clean shutdown
     learner.proc.wait()
     done = updates()
@@ -99,7 +141,9 @@ def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path
     assert resumed["env_steps"] >= last["env_steps"]
     # the anchor store is intact: its best anchor is still there
     best_before = max(anchors_before["anchors"], key=lambda e: e["score"])["id"]
-    assert best_before in {e["id"] for e in json.loads((out / "anchors" / "index.json").read_text())["anchors"]}
+    assert best_before in {
+        e["id"] for e in json.loads((out / "anchors" / "index.json").read_text())["anchors"]
+    }
 
 
 def test_unsupervised_learner_follows_the_detector_events_of_its_method(start_node, client, tmp_path):
@@ -107,17 +151,25 @@ def test_unsupervised_learner_follows_the_detector_events_of_its_method(start_no
     from dpa_msgs_py.records import TaskChange
 
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
-    start_node("dpa_learner.learner_node", {
-        "out_dir": str(tmp_path / "run"), "total_env_steps": 10_000_000, "ppo.num_steps": 16,
-        "ppo.num_minibatches": 2, "ppo.update_epochs": 1, "task_source": "detector", "detector_method": "dynamics",
-    })
-    stats = client.collect(contract.LEARNER_STATS, lambda m: decode_events(m)[0].values)
+    start_node(
+        "dpa_learner.learner_node",
+        {
+            "out_dir": str(tmp_path / "run"),
+            "total_env_steps": 10_000_000,
+            "ppo.num_steps": 16,
+            "ppo.num_minibatches": 2,
+            "ppo.update_epochs": 1,
+            "task_source": "detector",
+            "detector_method": "dynamics",
+        },
+    )
+    stats = client.collect(contract.LEARNER_STATS, lambda m: update_stats_from_event(decode_events(m)[0]))
     client.wait_for(lambda: stats, 60, "a first PPO update")
-    assert stats[-1]["task"] == "task_0"  # not the sim's "vanilla": the learner is never told
+    assert stats[-1].task == "task_0"  # not the sim's "vanilla": the learner is never told
     changes = client.publisher(contract.TASK_CHANGE)
     client.wait_for(lambda: changes.get_subscription_count() > 0, 20, "the learner's subscription")
-    other = TaskChange("reward", 100, 50, "task_0", "task_7", 9.0, 8.0)      # another method's: ignored
+    other = TaskChange("reward", 100, 50, "task_0", "task_7", 9.0, 8.0)  # another method's: ignored
     ours = TaskChange("dynamics", 100, 50, "task_0", "task_1", 20.0, 12.0)
     changes.publish(encode_events([task_change_event(other), task_change_event(ours)], "test"))
-    client.wait_for(lambda: stats[-1]["task"] == "task_1", 60, "updates on the detected task")
-    assert "task_7" not in {s["task"] for s in list(stats)}
+    client.wait_for(lambda: stats[-1].task == "task_1", 60, "updates on the detected task")
+    assert "task_7" not in {s.task for s in list(stats)}

@@ -16,21 +16,29 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 
-from dpa_bringup.bag_writer import completed_splits
 from dpa_bringup.node_process import isolated_env
-from dpa_bringup.recorder_config import DEFAULT_TOPICS
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import decode_events, episode_from_event
+from dpa_recorder.bag_writer import completed_splits
+from dpa_recorder.recorder_config import DEFAULT_TOPICS
 
 SIM = "dpa_sim.sim_node"
-RECORDER = "dpa_bringup.recorder_node"
+RECORDER = "dpa_recorder.recorder_node"
 WAIT = 20.0
 EPISODE_STEPS = 20  # 0.4 s at 50 Hz: several finished episodes in a short recording
-SIM_PARAMS = {"autostep_hz": 50.0, "num_envs": 2, "idle_action": "random",
-              "max_episode_steps": EPISODE_STEPS, "diagnostics_period_s": 0.2}
-PYTHON_TYPES = {"std_msgs/msg/String": String, "std_msgs/msg/Float64MultiArray": Float64MultiArray,
-                "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray}
+SIM_PARAMS = {
+    "autostep_hz": 50.0,
+    "num_envs": 2,
+    "idle_action": "random",
+    "max_episode_steps": EPISODE_STEPS,
+    "diagnostics_period_s": 0.2,
+}
+PYTHON_TYPES = {
+    "std_msgs/msg/String": String,
+    "std_msgs/msg/Float64MultiArray": Float64MultiArray,
+    "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+}
 
 
 def read_split(split):
@@ -42,14 +50,20 @@ def read_split(split):
             reader.deserialize(raw, c.msgtype)
     (path,) = split.glob("*.mcap")
     with open(path, "rb") as f:
-        decoded = [(ch.topic, m.log_time) for _, ch, m, _ in
-                   make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(log_time_order=True)]
+        decoded = [
+            (ch.topic, m.log_time)
+            for _, ch, m, _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                log_time_order=True
+            )
+        ]
     assert sorted(decoded) == sorted((t, ts) for t, ts, _ in messages)
     info = yaml.safe_load((split / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["message_count"] == len(messages)
     for entry in info["topics_with_message_count"]:
         assert entry["message_count"] == sum(t == entry["topic_metadata"]["name"] for t, _, _ in messages)
-    return messages, {e["topic_metadata"]["name"]: e["topic_metadata"] for e in info["topics_with_message_count"]}
+    return messages, {
+        e["topic_metadata"]["name"]: e["topic_metadata"] for e in info["topics_with_message_count"]
+    }
 
 
 def as_ros(topic_meta: dict, raw: bytes):
@@ -69,8 +83,11 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
     out = tmp_path / "bag"
     started_ns = time.time_ns()
     rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
-    client.wait_for(lambda: logged(rec, "recording /dpa/task (", "recording /dpa/episode (", "recording /diagnostics ("),
-                    WAIT, f"the recorder to subscribe; its log:\n{rec.log_tail()}")
+    client.wait_for(
+        lambda: logged(rec, "recording /dpa/task (", "recording /dpa/episode (", "recording /diagnostics ("),
+        WAIT,
+        f"the recorder to subscribe; its log:\n{rec.log_tail()}",
+    )
     time.sleep(2.0)
     assert rec.stop() == 0, rec.log_tail()  # SIGINT: a clean close
     stopped_ns = time.time_ns()
@@ -97,15 +114,24 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
 def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path):
     start_node(SIM, SIM_PARAMS)
     out = tmp_path / "bag"
-    rec = start_node(RECORDER, {"out_dir": str(out), "split_seconds": 1.0, "discovery_period_s": 0.2,
-                                "topics": DEFAULT_TOPICS + [contract.STEP.name]})
-    client.wait_for(lambda: len(completed_splits(out)) >= 3, WAIT, f"three completed splits; log:\n{rec.log_tail()}")
+    rec = start_node(
+        RECORDER,
+        {
+            "out_dir": str(out),
+            "split_seconds": 1.0,
+            "discovery_period_s": 0.2,
+            "topics": DEFAULT_TOPICS + [contract.STEP.name],
+        },
+    )
+    client.wait_for(
+        lambda: len(completed_splits(out)) >= 3, WAIT, f"three completed splits; log:\n{rec.log_tail()}"
+    )
     rec.proc.kill()
     assert rec.proc.wait(10) == -9
 
     done = completed_splits(out)
     folders = sorted(out.glob("split_*"))
-    assert len(done) >= 3 and folders[:len(done)] == done and len(folders) - len(done) <= 1
+    assert len(done) >= 3 and folders[: len(done)] == done and len(folders) - len(done) <= 1
     if len(folders) > len(done):  # killed while writing: that split has data but no metadata
         assert not (folders[-1] / "metadata.yaml").exists() and list(folders[-1].glob("*.mcap"))
 
@@ -114,21 +140,35 @@ def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path
         messages, meta = read_split(split)
         assert messages[0][0] in (contract.TASK.name, contract.STEP.name)  # starts with the latched state
         assert "vanilla" in [as_ros(meta[t], raw).data for t, _, raw in messages if t == contract.TASK.name]
-        new = [(t, ts, raw) for t, ts, raw in messages if (t, ts) not in seen]  # drop repeats of latched messages
+        new = [
+            (t, ts, raw) for t, ts, raw in messages if (t, ts) not in seen
+        ]  # drop repeats of latched messages
         seen |= {(t, ts) for t, ts, _ in messages}
         boundaries.append(len(step_ids))
-        step_ids += [decode_step(as_ros(meta[t], raw)).step_id for t, _, raw in new if t == contract.STEP.name]
+        step_ids += [
+            decode_step(as_ros(meta[t], raw)).step_id for t, _, raw in new if t == contract.STEP.name
+        ]
     # Every step batch the sim published while we recorded is in the completed splits, once,
     # in order: nothing lost or doubled where one split ends and the next begins.
-    assert len(step_ids) >= 100 and step_ids == list(range(step_ids[0], step_ids[0] + len(step_ids))), boundaries
+    assert len(step_ids) >= 100 and step_ids == list(range(step_ids[0], step_ids[0] + len(step_ids))), (
+        boundaries
+    )
 
 
-@pytest.mark.parametrize("args,match", [
-    (["-p", "storage:=zip"], "storage must be one of"),
-    (["-p", "topics:=[dpa/task]"], "not an absolute ROS topic name"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["-p", "storage:=zip"], "storage must be one of"),
+        (["-p", "topics:=[dpa/task]"], "not an absolute ROS topic name"),
+    ],
+)
 def test_bad_configuration_exits_with_a_clear_reason(domain_id, tmp_path, args, match):
-    proc = subprocess.run([sys.executable, "-m", RECORDER, "--ros-args", "-p", f"out_dir:={tmp_path / 'bag'}", *args],
-                          env=isolated_env(domain_id), capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", RECORDER, "--ros-args", "-p", f"out_dir:={tmp_path / 'bag'}", *args],
+        env=isolated_env(domain_id),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 1
     assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr

@@ -2,19 +2,23 @@
 
 import pytest
 
-from dpa_bringup.recorder_config import RECORDER_NODE_NAME, RecorderConfig
 from dpa_detector.config import DetectorConfig
-from dpa_detector.detector_node import NODE_NAME as DETECTOR_NODE_NAME
-from dpa_msgs_py.contract import SIM_NODE_NAME
+from dpa_evaluator.config import EvaluatorConfig
+from dpa_msgs_py.contract import DETECTOR_NODE, EVALUATOR_NODE, LEARNER_NODE, RECORDER_NODE, SIM_NODE
 from dpa_msgs_py.params import load_params, params_of, read_params_file, to_flat
+from dpa_recorder.recorder_config import RecorderConfig
 from dpa_sim.config import SimConfig
 
 
-@pytest.mark.parametrize("file, node, cls", [
-    ("sim.yaml", SIM_NODE_NAME, SimConfig),
-    ("recorder.yaml", RECORDER_NODE_NAME, RecorderConfig),
-    ("detector.yaml", DETECTOR_NODE_NAME, DetectorConfig),
-])
+@pytest.mark.parametrize(
+    "file, node, cls",
+    [
+        ("sim.yaml", SIM_NODE.name, SimConfig),
+        ("recorder.yaml", RECORDER_NODE.name, RecorderConfig),
+        ("detector.yaml", DETECTOR_NODE.name, DetectorConfig),
+        ("evaluator.yaml", EVALUATOR_NODE.name, EvaluatorConfig),
+    ],
+)
 def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, file, node, cls):
     path = repo_root / "config" / file
     assert set(read_params_file(path, node)) == {p.name for p in params_of(cls)}
@@ -23,15 +27,21 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
     assert to_flat(cfg) == to_flat(cls())  # the file documents the defaults
 
 
-@pytest.mark.parametrize("file", ["experiments/default.yaml", "experiments/paper_halfcheetah.yaml", "learner.yaml",
-                                  "learner_tuned.yaml"])
+@pytest.mark.parametrize(
+    "file",
+    ["experiments/default.yaml", "experiments/paper_halfcheetah.yaml", "learner.yaml", "learner_tuned.yaml"],
+)
 def test_experiment_files_load_for_every_node(repo_root, file):
     from dpa_bringup.up import load_up_config
     from dpa_learner.config import LearnerConfig
 
     path = repo_root / "config" / file
-    for node, cls in ((SIM_NODE_NAME, SimConfig), ("dpa_learner", LearnerConfig),
-                      (DETECTOR_NODE_NAME, DetectorConfig), (RECORDER_NODE_NAME, RecorderConfig)):
+    for node, cls in (
+        (SIM_NODE.name, SimConfig),
+        (LEARNER_NODE.name, LearnerConfig),
+        (DETECTOR_NODE.name, DetectorConfig),
+        (RECORDER_NODE.name, RecorderConfig),
+    ):
         load_params(cls, path, node).validate()
     if file.startswith("experiments/"):
         load_up_config(path)

@@ -9,10 +9,10 @@ import threading
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-import pytest
 
 from dpa_bringup.node_process import isolated_env
 from dpa_msgs_py import contract
@@ -26,14 +26,17 @@ WAIT = 20.0
 
 def diagnostics_values(client, diags, key_values: dict[str, str]) -> dict[str, str]:
     """Wait until the sim's /diagnostics status shows the given values; return them all."""
+
     def latest():
         for msg in reversed(list(diags)):
             for ev in decode_events(msg):
-                if ev.name == contract.SIM_NODE_NAME:
+                if ev.name == contract.SIM_NODE.name:
                     return ev.values
         return {}
 
-    client.wait_for(lambda: all(latest().get(k) == v for k, v in key_values.items()), WAIT, f"diagnostics {key_values}")
+    client.wait_for(
+        lambda: all(latest().get(k) == v for k, v in key_values.items()), WAIT, f"diagnostics {key_values}"
+    )
     return latest()
 
 
@@ -98,8 +101,16 @@ def test_task_service_switches_body_and_latched_task_topic(start_node, client):
 
 
 def test_free_running_publishes_episodes_and_follows_the_schedule(start_node, client):
-    start_node(SIM, {"num_envs": 2, "autostep_hz": 200.0, "idle_action": "random",
-                     "max_episode_steps": 5, "switch_every": 100})
+    start_node(
+        SIM,
+        {
+            "num_envs": 2,
+            "autostep_hz": 200.0,
+            "idle_action": "random",
+            "max_episode_steps": 5,
+            "switch_every": 100,
+        },
+    )
     tasks = client.collect(contract.TASK, lambda m: m.data)
     episodes = client.collect(contract.EPISODE, lambda m: [episode_from_event(e) for e in decode_events(m)])
     client.wait_for(lambda: len(tasks) >= 3, WAIT, "two scheduled switches")
@@ -116,8 +127,17 @@ def test_console_script_with_the_shipped_params_file(repo_root, domain_id, clien
     assert script.exists(), "build the workspace first (make build)"
     steps = client.collect(contract.STEP, decode_step)
     proc = subprocess.Popen(
-        [str(script), "--ros-args", "--params-file", str(repo_root / "config" / "sim.yaml"), "-p", "num_envs:=4"],
-        env=isolated_env(domain_id), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        [
+            str(script),
+            "--ros-args",
+            "--params-file",
+            str(repo_root / "config" / "sim.yaml"),
+            "-p",
+            "num_envs:=4",
+        ],
+        env=isolated_env(domain_id),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
     )
     try:
         client.wait_for(lambda: steps, WAIT, "a step batch from the console script")
@@ -127,14 +147,22 @@ def test_console_script_with_the_shipped_params_file(repo_root, domain_id, clien
         assert proc.wait(10) == 0
 
 
-@pytest.mark.parametrize("args,match", [
-    (["-p", "initial_task:=nope"], "initial_task 'nope' is not one of"),
-    (["-p", "tasks:=[vanilla,bogus]"], "unknown task/morphology"),
-    (["-p", "num_envs:=0"], "num_envs must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (["-p", "initial_task:=nope"], "initial_task 'nope' is not one of"),
+        (["-p", "tasks:=[vanilla,bogus]"], "unknown task/morphology"),
+        (["-p", "num_envs:=0"], "num_envs must be >= 1"),
+    ],
+)
 def test_bad_configuration_exits_with_a_clear_reason(domain_id, args, match):
-    proc = subprocess.run([sys.executable, "-m", SIM, "--ros-args", *args], env=isolated_env(domain_id),
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-m", SIM, "--ros-args", *args],
+        env=isolated_env(domain_id),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 1
     assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr
 

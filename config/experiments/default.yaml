@@ -1,47 +1,50 @@
-# The embedded default experiment of `make run` / `dpa run` (about 5 minutes on 2 cores):
-# 4 task blocks of 65,536 env-steps, vanilla -> bigleg -> vanilla -> bigleg, the anchor
-# penalty at lambda = 1 with oracle task changes, the detectors and the recorder running.
-# It is a smoke test of the whole system, far too short to learn to run well; see
-# paper_halfcheetah.yaml for the paper's protocol.
+# The default experiment of `make run` / `dpa run` (about 6 minutes on 2 cores, all nodes and
+# the evaluator running): the tuned PPO of config/learner_tuned.yaml (initial action std 0.37,
+# 64 envs x 32 steps, 4 minibatches) learns to run on vanilla, then on BigLeg, twice:
+# 4 blocks of 300,000 env-steps, vanilla -> bigleg -> vanilla -> bigleg. Every 50,000
+# env-steps the evaluator runs the policy on BOTH bodies (8 deterministic episodes each), so
+# the report shows what training one body does to the other (eval.png, forgetting and
+# retention per task). The anchor penalty is on at lambda = 0.1 (lambda = 1 holds the policy so
+# close to the anchor that it hardly learns the second body), with oracle task changes; the
+# dynamics detector watches the stream and must catch every switch.
 dpa_up:
   ros__parameters:
     detector: true
     record: true
     analyse: true
-    timeout_s: 900.0
+    timeout_s: 1200.0
 dpa_sim:
   ros__parameters:
-    num_envs: 16
+    num_envs: 64
+    physics_threads: 2
     tasks: [vanilla, bigleg]
     initial_task: vanilla
     seed: 0
-    switch_every: 65536
+    switch_every: 300000
 dpa_learner:
   ros__parameters:
-    total_env_steps: 262144
+    total_env_steps: 1200000
     task_source: oracle
+    eval_every: 50000
     ppo:
       seed: 0
+      num_steps: 32           # x 64 envs = 2048 per update
+      num_minibatches: 4      # of 512
+      init_log_std: -1.0
     anchor:
-      lam: 1.0
+      lam: 0.1
       schedule: constant
       tasks: [vanilla, bigleg]
-      # A short run's policies stay far below the paper's level: here a policy is good once it
-      # beats the random policy (about -300 per episode) clearly, so anchors exist to anchor to.
-      tau: [-100.0, -100.0]
-      good_window: 10
+      tau: [1000.0, 1000.0]   # a candidate is good when its own evaluation reaches 1000
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 8          # tasks, bodies and episode length: the sim's (dpa up copies them)
 dpa_detector:
   ros__parameters:
-    methods: [dynamics, reward, state_gmm]
-    # Blocks of 65,536 env-steps are shorter than the default warm-up + calibration of a new
-    # task's dynamics model (48k + 16k), so this short run gives it a smaller, faster-learning one.
-    dynamics:
-      hidden_size: 64
-      warmup_steps: 16000
-      warmup_train_every: 4
-      calibration_steps: 4096
-      confirm_steps: 1024
+    methods: [dynamics]
+    # The default warm-up of a new body's dynamics model (48k env-steps + 16k of calibration)
+    # fits blocks of 300k; a return to a known body is recognised within ~16k.
 dpa_recorder:
   ros__parameters:
     storage: mcap
-    split_seconds: 60.0
+    split_seconds: 120.0

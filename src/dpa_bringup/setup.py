@@ -20,13 +20,15 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=True,
-    description="DPA-ROS bring-up: the dpa command, demo, benchmarks, launcher and analysis.",
+    description=(
+        "DPA-ROS bring-up: the dpa command, dpa up, sweeps, the launch file, the detectors' "
+        "scoreboard and the benchmarks."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "dpa = dpa_bringup.cli:main",
             "lockstep_driver = dpa_bringup.lockstep_driver:main",
-            "recorder_node = dpa_bringup.recorder_node:main",
         ],
     },
 )

@@ -18,6 +18,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>dpa_sim</test_depend>  <!-- the tests run the real cheetahs -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -12,10 +12,11 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
-  <exec_depend>dpa_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>dpa_sim</test_depend>  <!-- the tests run the real cheetahs -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -12,7 +12,10 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=True,
-    description="PPO with the DPA anchor penalty for DPA: policy, observation normaliser, rollout buffer, anchor schedules and a persistent anchor store.",
+    description=(
+        "PPO with the DPA anchor penalty for DPA: policy, observation normaliser, rollout "
+        "buffer, anchor schedules and a persistent anchor store."
+    ),
     license="Apache-2.0",
     entry_points={"console_scripts": ["learner_node = dpa_learner.learner_node:main"]},
 )

@@ -12,7 +12,10 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=True,
-    description="MuJoCo HalfCheetah sim for DPA: morphologies (vanilla, bigleg), a vectorised batch core, Gymnasium envs and sim_node.",
+    description=(
+        "MuJoCo HalfCheetah sim for DPA: morphologies (vanilla, bigleg), a vectorised batch "
+        "core, Gymnasium envs and sim_node."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

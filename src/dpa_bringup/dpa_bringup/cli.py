@@ -11,6 +11,9 @@
     dpa analyse BAG [..]     plots and tables from recorded runs
     dpa detect-eval [flags]  the task-change and flip detectors' scoreboard
     dpa bench [NAME ...]     benchmarks; one JSON line each
+
+One argparse parser with a sub-command each; each sub-command's function turns its flags into
+the typed arguments of a library call and returns the exit code (0 done, 1 failed, 2 refused).
 """
 
 from __future__ import annotations
@@ -19,28 +22,25 @@ import argparse
 import json
 import os
 import sys
+import time
+from pathlib import Path
 
-
-DEFAULT_EXPERIMENT = "experiments/default.yaml"
-
-
-def installed_config(name: str) -> str:
-    """A parameter file of config/, as installed with dpa_bringup (share/dpa_bringup/config)."""
-    from ament_index_python.packages import get_package_share_directory
-
-    return os.path.join(get_package_share_directory("dpa_bringup"), "config", name)
+from dpa_bringup.shipped_config import DEFAULT_EXPERIMENT, PAPER_EXPERIMENT, QUALITY_CONFIG, shipped_config
 
 
 def _default_out(prefix: str) -> str:
-    import time
-
     return os.path.join("runs", time.strftime(f"{prefix}-%Y%m%d-%H%M%S"))
+
+
+def _error(command: str, err: object, code: int = 2) -> int:
+    print(f"dpa {command}: {err}", file=sys.stderr)
+    return code
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from dpa_bringup.up import run_up
 
-    return run_up(installed_config(DEFAULT_EXPERIMENT), args.out or _default_out("default"))
+    return run_up(shipped_config(DEFAULT_EXPERIMENT), args.out or _default_out("default"))
 
 
 def _cmd_up(args: argparse.Namespace) -> int:
@@ -55,14 +55,11 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(DemoConfig(seed=args.seed))
 
 
-def _run_sim_node(ros_args: list[str]) -> int:
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from dpa_msgs_py.contract import SIM_NODE
     from dpa_sim.sim_node import main as sim_main
 
-    return sim_main(["sim_node", *ros_args])
-
-
-def _cmd_sim(args: argparse.Namespace) -> int:
-    return _run_sim_node(args.ros_args)
+    return sim_main([SIM_NODE.executable, *args.ros_args])
 
 
 def _domain_from_env() -> int | None:
@@ -72,19 +69,17 @@ def _domain_from_env() -> int | None:
 
 def _cmd_task(args: argparse.Namespace) -> int:
     from dpa_bringup.graph_client import GraphClient
-    from dpa_msgs_py.contract import check_task_name, set_task_service
+    from dpa_msgs_py.contract import set_task_service
 
     try:
-        service = set_task_service(check_task_name(args.name))
+        service = set_task_service(args.name)
     except ValueError as err:
-        print(f"dpa task: {err}", file=sys.stderr)
-        return 2
+        return _error("task", err)
     with GraphClient("dpa_task", domain_id=_domain_from_env()) as client:
         try:
             reply = client.call_trigger(service, timeout=args.timeout)
         except TimeoutError as err:
-            print(f"dpa task: {err}", file=sys.stderr)
-            return 1
+            return _error("task", err, 1)
     print(reply.message)
     return 0 if reply.success else 1
 
@@ -100,21 +95,25 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
     from dpa_detector.config import load_detector_config
     from dpa_msgs_py.params import ConfigError
 
     try:
-        sim_cfg, learner_cfg = load_run_config(args.config, TrainOverrides(
-            seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every,
-            anchor_lambda=args.anchor_lambda, anchor_tau=args.anchor_tau))
+        sim_cfg, learner_cfg = load_run_config(
+            args.config,
+            TrainOverrides(
+                seed=args.seed,
+                total_steps=args.total_steps,
+                switch_every=args.switch_every,
+                anchor_lambda=args.anchor_lambda,
+                anchor_tau=args.anchor_tau,
+            ),
+        )
         # The file's dpa_detector section configures the detector an unsupervised run follows.
         detector_cfg = load_detector_config(args.config) if learner_cfg.task_source == "detector" else None
     except (ConfigError, ValueError) as err:
-        print(f"dpa train: {err}", file=sys.stderr)
-        return 2
+        return _error("train", err)
     run = train_with_ros if args.ros else train_in_process
     return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet, detector_cfg=detector_cfg)
 
@@ -122,21 +121,85 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from dpa_bringup.sweep import run_sweep
 
-    return run_sweep(args.config, args.out or _default_out("sweep"), args.seeds, args.lambdas,
-                     args.total_steps, args.switch_every)
+    return run_sweep(
+        args.config,
+        args.out or _default_out("sweep"),
+        args.seeds,
+        args.lambdas,
+        args.total_steps,
+        args.switch_every,
+    )
 
 
-# Commands with a parser of their own: everything after the name is theirs.
-def _delegated(module: str):
-    def run(argv: list[str]) -> int:
-        import importlib
+def _cmd_analyse(args: argparse.Namespace) -> int:
+    """0: written; 1: written, but no run had an episode; 2: a BAG could not be opened (nothing written)."""
+    from dpa_analysis import NotABag, analyse_bags, write_report
+    from dpa_analysis.report import read_line
 
-        return importlib.import_module(module).main(argv)
+    if args.rolling < 1:
+        return _error("analyse", "--rolling must be >= 1")
+    paths = [Path(b) for b in args.bags]
+    out = Path(args.out) if args.out else (paths[0] / "analysis" if len(paths) == 1 else Path("analysis"))
+    try:
+        analysis = analyse_bags(paths, window=args.window, references=args.reference)
+    except (NotABag, ValueError) as err:
+        return _error("analyse", err)
+    for run in analysis.data:
+        for warning in run.warnings:
+            print(f"dpa analyse: warning: {warning}", file=sys.stderr)
+        print(read_line(run))
+    files = write_report(analysis, out, rolling=args.rolling)
+    print(f"returns plot: {files.returns_plot}\nflips plot: {files.flips_plot}\nsummary: {files.summary_md}")
+    if files.eval_plot is not None:
+        print(f"evaluation plot: {files.eval_plot}")
+    print(files.summary_json)  # the last line: where the machine-readable summary is
+    return 0 if any(r.episodes for r in analysis.data) else 1
 
-    return run
+
+def _scoreboard_config(args: argparse.Namespace):
+    from dpa_bringup.scoreboard.evaluate import ScoreboardConfig
+    from dpa_detector.config import load_detector_config
+
+    config = ScoreboardConfig(
+        seed=args.seed,
+        switch_every=args.switch_every,
+        switches=args.switches,
+        num_envs=args.num_envs,
+        max_delay=args.max_delay,
+        learning=args.learning,
+        flip_steps=args.flip_steps,
+        torch_threads=args.torch_threads,
+        methods=[m.strip() for m in args.methods.split(",") if m.strip()],
+        detector=load_detector_config(args.config),
+    )
+    config.validate()
+    return config
 
 
-DELEGATED = {"analyse": _delegated("dpa_bringup.analysis"), "detect-eval": _delegated("dpa_bringup.detect_eval")}
+def _cmd_detect_eval(args: argparse.Namespace) -> int:
+    from dpa_bringup.scoreboard.evaluate import evaluate, print_table
+    from dpa_bringup.scoreboard.streams import policy_actor
+    from dpa_learner.anchor_store import AnchorStoreError
+    from dpa_msgs_py.params import ConfigError
+
+    try:
+        config = _scoreboard_config(args)
+        if args.anchors is not None and not (Path(args.anchors) / "index.json").is_file():
+            raise ValueError(f"--anchors {args.anchors}: not an anchor store (no index.json)")
+        policy = policy_actor(Path(args.anchors), args.seed) if args.anchors is not None else None
+    except (ConfigError, ValueError, AnchorStoreError) as err:  # e.g. no anchors, or an unusable weight file
+        return _error("detect-eval", err)
+
+    def note(text: str) -> None:  # progress, on stderr: stdout keeps the table and the JSON line
+        if not args.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    result = evaluate(config, policy, note)
+    if not args.quiet:
+        print_table(result)
+    print(json.dumps(result), flush=True)
+    return 0
+
 
 BENCHES = ("sim", "train", "detect")  # `make bench`; `quality` (~30 min) only when named
 
@@ -144,73 +207,94 @@ BENCHES = ("sim", "train", "detect")  # `make bench`; `quality` (~30 min) only w
 def _cmd_bench(args: argparse.Namespace) -> int:
     unknown = [n for n in args.names if n not in (*BENCHES, "quality")]
     if unknown:
-        print(f"dpa bench: unknown benchmark {unknown}; known: {list(BENCHES)}", file=sys.stderr)
-        return 2
+        return _error("bench", f"unknown benchmark {unknown}; known: {[*BENCHES, 'quality']}")
     for name in args.names or BENCHES:
         if name == "sim":
-            from dpa_bringup.bench_sim import run
+            from dpa_bringup.bench.sim import run as run_sim
 
-            print(json.dumps(run(seconds=args.seconds)), flush=True)
+            result = run_sim(seconds=args.seconds)
         elif name == "train":
-            from dpa_bringup.bench_train import DEFAULT_CONFIG, run as run_train
+            from dpa_bringup.bench.train import run as run_train
 
-            print(json.dumps(run_train(args.config or DEFAULT_CONFIG, args.train_steps)), flush=True)
+            result = run_train(args.config or shipped_config(PAPER_EXPERIMENT), args.train_steps)
         elif name == "detect":
-            from dpa_bringup.detect_eval import main as detect_eval
+            from dpa_bringup.scoreboard.evaluate import ScoreboardConfig, evaluate
 
-            detect_eval(["--quiet"])  # prints its JSON line
-        elif name == "quality":
-            from dpa_bringup.bench_quality import run as run_quality
+            result = evaluate(ScoreboardConfig())
+        else:
+            from dpa_bringup.bench.quality import run as run_quality
 
-            print(json.dumps(run_quality(args.config or "config/learner.yaml", args.seeds)), flush=True)
+            result = run_quality(args.config or shipped_config(QUALITY_CONFIG), args.seeds)
+        print(json.dumps(result), flush=True)
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="dpa", description="DPA-ROS: continual RL with Dynamic Policy Anchoring on ROS 2.")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    from dpa_detector.config import METHODS
 
-    p = sub.add_parser("run", help="the main job: the default experiment (~5 min), then its bag, plots and table")
+    parser = argparse.ArgumentParser(
+        prog="dpa", description="DPA-ROS: continual RL with Dynamic Policy Anchoring on ROS 2."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="the main job: the default experiment, then its bag, plots and table")
     p.add_argument("--out", default=None, help="output folder (default runs/default-<date>-<time>)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("up", help="run an experiment file: sim, learner, detector, recorder as processes")
-    p.add_argument("--config", required=True, help="experiment file (sections dpa_up, dpa_sim, dpa_learner, ...)")
+    p.add_argument(
+        "--config", required=True, help="experiment file (sections dpa_up, dpa_sim, dpa_learner, ...)"
+    )
     p.add_argument("--out", default=None, help="output folder (default runs/up-<date>-<time>)")
     p.set_defaults(func=_cmd_up)
 
-    p = sub.add_parser("demo", help="the sim alone, free-running with random actions, one task switch by service")
+    p = sub.add_parser(
+        "demo", help="the sim alone, free-running with random actions, one task switch by service"
+    )
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_demo)
 
-    p = sub.add_parser("sim", help="run sim_node (arguments after it go to ROS, e.g. --ros-args -p num_envs:=4)")
-    p.add_argument("ros_args", nargs=argparse.REMAINDER)
-    p.set_defaults(func=_cmd_sim)
+    # The node's own arguments (--ros-args -p num_envs:=4 ...) are not the parser's: main() hands
+    # them over untouched.
+    p = sub.add_parser(
+        "sim", help="run sim_node (arguments after it go to ROS, e.g. --ros-args -p num_envs:=4)"
+    )
+    p.set_defaults(func=_cmd_sim, takes_ros_args=True)
 
     p = sub.add_parser("task", help="switch the sim's task via /dpa_sim/set_task/NAME (uses ROS_DOMAIN_ID)")
     p.add_argument("name")
     p.add_argument("--timeout", type=float, default=10.0)
     p.set_defaults(func=_cmd_task)
 
-    p = sub.add_parser("events", help="print /dpa/task_change and /dpa/flip events as they come (uses ROS_DOMAIN_ID)")
+    p = sub.add_parser(
+        "events", help="print /dpa/task_change and /dpa/flip events as they come (uses ROS_DOMAIN_ID)"
+    )
     p.add_argument("--count", type=int, default=0, help="stop after this many events (0: run until Ctrl-C)")
     p.add_argument("--timeout", type=float, default=0.0, help="stop after this many seconds (0: no limit)")
     p.add_argument("--json", action="store_true", help="one JSON object per event")
     p.set_defaults(func=_cmd_events)
 
     p = sub.add_parser("train", help="a continual-learning run from a config; writes DIR/metrics.jsonl")
-    p.add_argument("--config", default=None, help="ROS parameter file with dpa_learner (and dpa_sim) sections")
+    p.add_argument(
+        "--config", default=None, help="ROS parameter file with dpa_learner (and dpa_sim) sections"
+    )
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--total-steps", type=int, default=None)
-    p.add_argument("--switch-every", type=int, default=None, help="env-steps between task switches (0: never)")
+    p.add_argument(
+        "--switch-every", type=int, default=None, help="env-steps between task switches (0: never)"
+    )
     p.add_argument("--anchor-lambda", type=float, default=None)
     p.add_argument("--anchor-tau", type=float, default=None, help="good-policy threshold for every task")
     p.add_argument("--out", default="runs/train", help="output folder")
-    p.add_argument("--ros", action="store_true", help="through sim_node + learner_node processes on their own domain")
+    p.add_argument(
+        "--ros", action="store_true", help="through sim_node + learner_node processes on their own domain"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)
 
-    p = sub.add_parser("sweep", help="an experiment file over seeds x lambdas (its dpa_sweep section), one dpa up each")
+    p = sub.add_parser(
+        "sweep", help="an experiment file over seeds x lambdas (its dpa_sweep section), one dpa up each"
+    )
     p.add_argument("--config", required=True)
     p.add_argument("--out", default=None, help="output folder (default runs/sweep-<date>-<time>)")
     p.add_argument("--seeds", type=int, nargs="+", default=None)
@@ -219,16 +303,84 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--switch-every", type=int, default=None)
     p.set_defaults(func=_cmd_sweep)
 
-    for name, text in (("analyse", "plots and tables (PNG, Markdown, JSON) from recorded bags; see dpa analyse -h"),
-                       ("detect-eval", "score the detectors on streams with known switches; see dpa detect-eval -h")):
-        p = sub.add_parser(name, help=text, add_help=False)
-        p.add_argument("args", nargs=argparse.REMAINDER)
+    p = sub.add_parser(
+        "analyse",
+        help="plots and tables (PNG, Markdown, JSON) from recorded bags",
+        description="Plots and tables from recorded DPA runs: returns.png, flips.png, summary.md, "
+        "summary.json. Each BAG is one run: a recording folder of splits, a rosbag2 bag folder "
+        "or a bag file.",
+    )
+    p.add_argument("bags", nargs="+", metavar="BAG")
+    p.add_argument(
+        "--out", default=None, help="output folder (default: BAG/analysis, or ./analysis for several BAGs)"
+    )
+    p.add_argument(
+        "--window",
+        type=int,
+        default=10,
+        help="episodes at the start / end of a block that give its return after / before a switch",
+    )
+    p.add_argument("--rolling", type=int, default=20, help="episodes in the plotted rolling mean")
+    p.add_argument(
+        "--reference",
+        nargs="+",
+        default=[],
+        metavar="RUN",
+        help="single-task reference runs for the forward transfer (`dpa train --switch-every 0` "
+        "folders with eval.jsonl, or bags), one or more per task",
+    )
+    p.set_defaults(func=_cmd_analyse)
 
-    p = sub.add_parser("bench", help=f"run benchmarks ({', '.join(BENCHES)}; quality when named); one JSON line each")
+    p = sub.add_parser(
+        "detect-eval",
+        help="score the detectors on streams with known switches",
+        description="The task-change and flip detectors scored on streams with known switches "
+        "(see dpa_bringup.scoreboard).",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seeds the sims, the actions and the scripted flips")
+    p.add_argument("--switch-every", type=int, default=100_000, help="env-steps between task switches")
+    p.add_argument("--switches", type=int, default=5, help="task switches per stream (vanilla <-> bigleg)")
+    p.add_argument("--num-envs", type=int, default=16, help="cheetahs stepped together")
+    p.add_argument(
+        "--max-delay",
+        type=int,
+        default=50_000,
+        help="env-steps after a switch within which an event detects it (and before the next switch)",
+    )
+    p.add_argument(
+        "--anchors", default=None, help="anchor store folder: adds a stream acted by its best anchor"
+    )
+    p.add_argument(
+        "--learning",
+        action="store_true",
+        help="adds a stream acted by a PPO learner training from scratch on it (slow: ~10 min at the "
+        "defaults)",
+    )
+    p.add_argument(
+        "--methods", default=",".join(METHODS), help=f"comma-separated, any of {','.join(METHODS)}"
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        help="detector parameters: the dpa_detector section of this file "
+        "(e.g. config/detector.yaml; default: the built-in defaults)",
+    )
+    p.add_argument("--flip-steps", type=int, default=2000, help="batches of the flip stream (0: none)")
+    p.add_argument("--torch-threads", type=int, default=1, help="torch threads (policy, dynamics detector)")
+    p.add_argument("--quiet", action="store_true", help="print only the JSON line")
+    p.set_defaults(func=_cmd_detect_eval)
+
+    p = sub.add_parser(
+        "bench", help=f"run benchmarks ({', '.join(BENCHES)}; quality when named); one JSON line each"
+    )
     p.add_argument("names", nargs="*", metavar="NAME")
     p.add_argument("--seconds", type=float, default=2.0, help="length of each timed measurement (sim)")
-    p.add_argument("--config", default=None, help="run config of the train and quality benchmarks (default: "
-                   "config/experiments/paper_halfcheetah.yaml for train, config/learner.yaml for quality)")
+    p.add_argument(
+        "--config",
+        default=None,
+        help="run config of the train and quality benchmarks (default: "
+        f"the shipped {PAPER_EXPERIMENT} for train, {QUALITY_CONFIG} for quality)",
+    )
     p.add_argument("--train-steps", type=int, default=65_536, help="env-steps of each train benchmark run")
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="seeds of the quality benchmark")
     p.set_defaults(func=_cmd_bench)
@@ -236,13 +388,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ["sim"] and argv[1:2] != ["-h"] and argv[1:2] != ["--help"]:
-        # argparse cannot pass on `--ros-args -p ...` untouched; they all belong to the node
-        return _run_sim_node(argv[1:])
-    if argv[:1] and argv[0] in DELEGATED:
-        return int(DELEGATED[argv[0]](argv[1:]) or 0)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
+    if getattr(args, "takes_ros_args", False):
+        args.ros_args = extra
+    elif extra:
+        parser.error(f"unrecognized arguments: {' '.join(extra)}")
     return int(args.func(args) or 0)
 
 

@@ -22,7 +22,7 @@ from dpa_msgs_py.event_codec import decode_events, episode_from_event
 class DemoConfig:
     num_envs: int = 4
     autostep_hz: float = 100.0
-    max_episode_steps: int = 100        # short episodes, so some finish within the demo
+    max_episode_steps: int = 100  # short episodes, so some finish within the demo
     batches_per_task: int = 300
     first_task: str = "vanilla"
     second_task: str = "bigleg"
@@ -37,17 +37,23 @@ def _say(text: str) -> None:
 def run_demo(cfg: DemoConfig = DemoConfig()) -> int:
     domain = pick_domain_id()
     params = {
-        "num_envs": cfg.num_envs, "autostep_hz": cfg.autostep_hz, "idle_action": "random",
-        "max_episode_steps": cfg.max_episode_steps, "seed": cfg.seed,
-        "tasks": [cfg.first_task, cfg.second_task], "initial_task": cfg.first_task,
+        "num_envs": cfg.num_envs,
+        "autostep_hz": cfg.autostep_hz,
+        "idle_action": "random",
+        "max_episode_steps": cfg.max_episode_steps,
+        "seed": cfg.seed,
+        "tasks": [cfg.first_task, cfg.second_task],
+        "initial_task": cfg.first_task,
     }
-    sim = NodeProcess("dpa_sim.sim_node", domain, ros_args(params), name="sim_node")
+    sim = NodeProcess(contract.SIM_NODE.module, domain, ros_args(params), name=contract.SIM_NODE.executable)
     _say(f"sim_node started (pid {sim.proc.pid}) on ROS domain {domain}, log {sim.log_path}")
     client = GraphClient("dpa_demo", domain_id=domain)
     try:
         tasks = client.collect(contract.TASK, lambda m: m.data)
         steps = client.collect(contract.STEP, decode_step)
-        episodes = client.collect(contract.EPISODE, lambda m: [episode_from_event(e) for e in decode_events(m)])
+        episodes = client.collect(
+            contract.EPISODE, lambda m: [episode_from_event(e) for e in decode_events(m)]
+        )
 
         def batches_on(task: str) -> int:
             return sum(1 for b in list(steps) if b.task == task)
@@ -61,12 +67,25 @@ def run_demo(cfg: DemoConfig = DemoConfig()) -> int:
                     raise TimeoutError(f"no {what} within {cfg.timeout_s:.0f} s; sim log:\n{sim.log_tail()}")
                 time.sleep(0.05)
 
-        wait(lambda: batches_on(cfg.first_task) >= cfg.batches_per_task, f"{cfg.batches_per_task} batches on {cfg.first_task}")
-        _say(f"/dpa/task = {tasks[-1]!r}; {batches_on(cfg.first_task)} step batches of {cfg.num_envs} envs received")
+        wait(
+            lambda: batches_on(cfg.first_task) >= cfg.batches_per_task,
+            f"{cfg.batches_per_task} batches on {cfg.first_task}",
+        )
+        _say(
+            f"/dpa/task = {tasks[-1]!r}; {batches_on(cfg.first_task)} step batches of {cfg.num_envs} "
+            "envs received"
+        )
         reply = client.call_trigger(contract.set_task_service(cfg.second_task))
-        _say(f"called {contract.set_task_service(cfg.second_task)}: success={reply.success}, {reply.message!r}")
-        wait(lambda: batches_on(cfg.second_task) >= cfg.batches_per_task, f"{cfg.batches_per_task} batches on {cfg.second_task}")
-        _say(f"/dpa/task = {tasks[-1]!r}; {batches_on(cfg.second_task)} step batches received since the switch")
+        _say(
+            f"called {contract.set_task_service(cfg.second_task)}: success={reply.success}, {reply.message!r}"
+        )
+        wait(
+            lambda: batches_on(cfg.second_task) >= cfg.batches_per_task,
+            f"{cfg.batches_per_task} batches on {cfg.second_task}",
+        )
+        _say(
+            f"/dpa/task = {tasks[-1]!r}; {batches_on(cfg.second_task)} step batches received since the switch"
+        )
 
         finished = [e for group in list(episodes) for e in group]
         _say("summary per task (random actions):")

@@ -20,7 +20,9 @@ WATCHED = (contract.TASK_CHANGE, contract.FLIP)
 
 def format_event(topic: str, event: Event, as_json: bool) -> str:
     if as_json:
-        return json.dumps({"topic": topic, "name": event.name, "message": event.message, "values": event.values})
+        return json.dumps(
+            {"topic": topic, "name": event.name, "message": event.message, "values": event.values}
+        )
     return f"{topic} {event.name}: {event.message}"
 
 
@@ -34,8 +36,11 @@ def watch_events(domain_id: int | None, count: int = 0, timeout_s: float = 0.0, 
     with GraphClient("dpa_events", domain_id=domain_id) as client:
         for topic in WATCHED:
             client.node.create_subscription(
-                topic.msg_type, topic.name,
-                lambda msg, name=topic.name: [arrived.put((name, e)) for e in decode_events(msg)], topic.qos)
+                topic.msg_type,
+                topic.name,
+                lambda msg, name=topic.name: [arrived.put((name, e)) for e in decode_events(msg)],
+                topic.qos,
+            )
         while (count == 0 or printed < count) and (deadline is None or time.monotonic() < deadline):
             try:
                 topic_name, event = arrived.get(timeout=0.1)

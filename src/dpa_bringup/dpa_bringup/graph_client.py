@@ -74,15 +74,14 @@ class GraphClient:
         client = self.node.create_client(Trigger, service)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {service} is not available (is the node running on this domain?)")
+                raise TimeoutError(
+                    f"service {service} is not available (is the node running on this domain?)"
+                )
             future = client.call_async(Trigger.Request())
             self.wait_for(future.done, timeout, f"the reply of {service}")
             return future.result()
         finally:
             self.node.destroy_client(client)
-
-    def topic_names(self) -> dict[str, list[str]]:
-        return dict(self.node.get_topic_names_and_types())
 
     def close(self) -> None:
         self._executor.shutdown(timeout_sec=1.0)

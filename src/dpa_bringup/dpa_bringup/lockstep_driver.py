@@ -40,7 +40,9 @@ class LockstepDriver(Node):
         super().__init__("lockstep_driver", **node_kwargs)
         self.config = declare_parameters(self, DriverConfig)
         self._rng = np.random.default_rng(self.config.seed)
-        self.lockstep = LockstepEndpoint("lockstep_driver_io", contract.STEP, contract.ACTION, self._on_step, self.context)
+        self.lockstep = LockstepEndpoint(
+            "lockstep_driver_io", contract.STEP, contract.ACTION, self._on_step, self.context
+        )
         self._pub = self.lockstep.publisher
         self.answered = 0
         self.env_steps = 0
@@ -67,8 +69,11 @@ class LockstepDriver(Node):
             self.env_steps += n
         if self.config.max_batches and self.answered >= self.config.warmup_batches + self.config.max_batches:
             elapsed = time.perf_counter() - self._t0
-            self.result = {"num_envs": n, "batches": self.config.max_batches,
-                           "env_steps_per_s": self.env_steps / elapsed}
+            self.result = {
+                "num_envs": n,
+                "batches": self.config.max_batches,
+                "env_steps_per_s": self.env_steps / elapsed,
+            }
             self.done = True
 
     def destroy_node(self) -> None:

@@ -12,11 +12,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 from dpa_bringup.node_process import NodeProcess, pick_domain_id
+from dpa_msgs_py.contract import NodeInfo
 
 
 class NodeDied(RuntimeError):
     def __init__(self, node: NodeProcess) -> None:
-        super().__init__(f"{node.name} exited with code {node.proc.returncode}; its last log lines:\n{node.log_tail()}")
+        super().__init__(
+            f"{node.name} exited with code {node.proc.returncode}; its last log lines:\n{node.log_tail()}"
+        )
         self.node = node
 
 
@@ -26,13 +29,19 @@ class NodeGroup:
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
         self.nodes: list[NodeProcess] = []
 
-    def start(self, name: str, module: str, args: list[str]) -> NodeProcess:
-        node = NodeProcess(module, self.domain_id, args, self.log_dir, name)
+    def start(self, info: NodeInfo, args: list[str]) -> NodeProcess:
+        """Start a node as `python -m <its module>`; its log is LOG_DIR/<executable>.log."""
+        node = NodeProcess(info.module, self.domain_id, args, self.log_dir, info.executable)
         self.nodes.append(node)
         return node
 
-    def wait(self, main: NodeProcess, poll: Callable[[], None] = lambda: None,
-             timeout_s: float | None = None, period_s: float = 0.2) -> None:
+    def wait(
+        self,
+        main: NodeProcess,
+        poll: Callable[[], None] = lambda: None,
+        timeout_s: float | None = None,
+        period_s: float = 0.2,
+    ) -> None:
         """Until `main` exits; raises NodeDied when it fails or another node dies first,
         TimeoutError after `timeout_s`. `poll` runs every `period_s` (progress lines)."""
         t0 = time.monotonic()

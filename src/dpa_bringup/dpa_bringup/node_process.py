@@ -51,7 +51,9 @@ def ros_args(params: Mapping[str, Any] | None = None, params_file: str | Path | 
 class NodeProcess:
     """One node as a child process (`python -m module --ros-args ...`), its log in a file."""
 
-    def __init__(self, module: str, domain_id: int, args: list[str], log_dir: str | Path | None = None, name: str = "") -> None:
+    def __init__(
+        self, module: str, domain_id: int, args: list[str], log_dir: str | Path | None = None, name: str = ""
+    ) -> None:
         self.name = name or module.rsplit(".", 1)[-1]
         log_dir = Path(log_dir or tempfile.mkdtemp(prefix="dpa-logs-"))
         log_dir.mkdir(parents=True, exist_ok=True)

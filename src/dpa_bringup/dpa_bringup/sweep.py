@@ -19,9 +19,10 @@ from pathlib import Path
 
 import yaml
 
-from dpa_bringup.analysis import analyse, read_run, to_json
-from dpa_bringup.analysis import main as analyse_main
+from dpa_analysis import analyse_bags, write_report
+from dpa_analysis.report import to_json
 from dpa_bringup.up import run_up
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params, option
 
 SWEEP_SECTION = "dpa_sweep"
@@ -55,7 +56,7 @@ def derive_experiment(doc: dict, o: RunOverrides) -> dict:
     """The experiment file of one run: the sweep's file with this run's seed and lambda."""
     doc = yaml.safe_load(yaml.safe_dump(doc))  # a deep copy of plain data
     doc.pop(SWEEP_SECTION, None)
-    sim, learner = _params(doc, "dpa_sim"), _params(doc, "dpa_learner")
+    sim, learner = _params(doc, contract.SIM_NODE.name), _params(doc, contract.LEARNER_NODE.name)
     sim["seed"] = o.seed
     learner.setdefault("ppo", {})["seed"] = o.seed
     learner.setdefault("anchor", {})["lam"] = float(o.lam)
@@ -74,8 +75,14 @@ def _say(text: str) -> None:
     print(f"[dpa sweep] {text}", flush=True)
 
 
-def run_sweep(config: str | Path, out: str | Path, seeds: list[int] | None = None, lambdas: list[float] | None = None,
-              total_steps: int | None = None, switch_every: int | None = None) -> int:
+def run_sweep(
+    config: str | Path,
+    out: str | Path,
+    seeds: list[int] | None = None,
+    lambdas: list[float] | None = None,
+    total_steps: int | None = None,
+    switch_every: int | None = None,
+) -> int:
     config, out = Path(config), Path(out)
     try:
         sweep = load_params(SweepConfig, config, SWEEP_SECTION)
@@ -92,8 +99,11 @@ def run_sweep(config: str | Path, out: str | Path, seeds: list[int] | None = Non
         run_dir = out / setting_name(lam) / f"seed-{seed}"
         run_dir.mkdir(parents=True, exist_ok=True)
         experiment = run_dir.parent / f"seed-{seed}.yaml"
-        experiment.write_text(yaml.safe_dump(derive_experiment(doc, RunOverrides(seed, lam, total_steps, switch_every)),
-                                             sort_keys=False))
+        experiment.write_text(
+            yaml.safe_dump(
+                derive_experiment(doc, RunOverrides(seed, lam, total_steps, switch_every)), sort_keys=False
+            )
+        )
         _say(f"run {n}/{len(runs)}: lambda {lam:g}, seed {seed} -> {run_dir}")
         if run_up(experiment, run_dir) != 0:
             failed.append(str(run_dir))
@@ -115,11 +125,16 @@ def summarise_sweep(out: Path, sweep: SweepConfig) -> dict:
         if not bags:
             continue
         report = out / setting_name(lam) / "report"
-        analyse_main([*map(str, bags), "--out", str(report)])
-        result = to_json(analyse([read_run(b, b.parent.name) for b in bags]))
-        settings[setting_name(lam)] = {"lambda": lam, "runs": len(bags), "report": str(report),
-                                       "across_runs": result.get("across_runs"),
-                                       "runs_summary": [_headline(r) for r in result["runs"]]}
+        analysis = analyse_bags(bags, names=[b.parent.name for b in bags])  # each bag is read once
+        write_report(analysis, report)
+        result = to_json(analysis)
+        settings[setting_name(lam)] = {
+            "lambda": lam,
+            "runs": len(bags),
+            "report": str(report),
+            "across_runs": result.get("across_runs"),
+            "runs_summary": [_headline(r) for r in result["runs"]],
+        }
     return {"bench": "sweep", "settings": settings}
 
 
@@ -128,8 +143,12 @@ def _headline(run: dict) -> dict:
     last = {}
     for block in run["blocks"]:
         last[block["task"]] = block["return_last_mean"]
-    return {"name": run["name"], "final_return_per_task": last, "forgetting_per_task": run["forgetting_per_task"],
-            "flipped_share": run["flips"]["flipped_share"]}
+    return {
+        "name": run["name"],
+        "final_return_per_task": last,
+        "forgetting_per_task": run["forgetting_per_task"],
+        "flipped_share": run["flips"]["flipped_share"],
+    }
 
 
 def _across_seeds(heads: list[dict], key: str, task: str) -> str:
@@ -142,8 +161,12 @@ def _across_seeds(heads: list[dict], key: str, task: str) -> str:
 
 
 def sweep_markdown(summary: dict) -> str:
-    lines = ["# Sweep", "", "| setting | runs | final return per task (mean over seeds) | forgetting per task | flipped share |",
-             "|---|---|---|---|---|"]
+    lines = [
+        "# Sweep",
+        "",
+        "| setting | runs | final return per task (mean over seeds) | forgetting per task | flipped share |",
+        "|---|---|---|---|---|",
+    ]
     for name, s in summary["settings"].items():
         heads = s["runs_summary"]
         tasks = sorted({t for h in heads for t in h["final_return_per_task"]})
@@ -152,7 +175,11 @@ def sweep_markdown(summary: dict) -> str:
         flips = [h["flipped_share"] for h in heads if h["flipped_share"] is not None]
         flipped = f"{statistics.mean(flips):.3f}" if flips else "n/a"
         lines.append(f"| {name} | {s['runs']} | {returns} | {forgetting} | {flipped} |")
-    lines += ["", "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
-              "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
-              "standard deviation over seeds.", ""]
+    lines += [
+        "",
+        "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
+        "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
+        "standard deviation over seeds.",
+        "",
+    ]
     return "\n".join(lines)

@@ -1,8 +1,9 @@
 """`dpa train`: a continual-learning run from a config, in-process or through the ROS nodes.
 
-The sim (SimSession) and the learner (ContinualLearner) are the very cores the nodes run;
-in-process they are simply called in turn. One JSON object per PPO update goes to
-DIR/metrics.jsonl; a progress line goes to stderr.
+The sim (SimSession), the learner (ContinualLearner) and the evaluator (evaluate_policy) are
+the very cores the nodes run; in-process they are simply called in turn. One JSON object per
+PPO update goes to DIR/metrics.jsonl, one per evaluated task of a policy to DIR/eval.jsonl
+(with `eval_every` > 0), TensorBoard scalars to DIR/tensorboard; a progress line to stderr.
 """
 
 from __future__ import annotations
@@ -19,12 +20,16 @@ import yaml
 
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
+from dpa_evaluator.config import EvaluatorConfig
+from dpa_evaluator.evaluation import evaluate_policy
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
-from dpa_learner.metrics_log import METRICS_FILE, MetricsFollower, MetricsLog
+from dpa_learner.metrics_log import MetricsFollower, MetricsLog
+from dpa_learner.tensorboard_log import TensorBoardLog
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
-from dpa_msgs_py.records import StepBatch
+from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
@@ -44,8 +49,8 @@ class TrainOverrides:
 
 
 def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConfig, LearnerConfig]:
-    sim = load_params(SimConfig, path, "dpa_sim")
-    learner = load_params(LearnerConfig, path, "dpa_learner")
+    sim = load_params(SimConfig, path, contract.SIM_NODE.name)
+    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
     sim_over: dict = {}
     learner_over: dict = {}
     if o.seed is not None:
@@ -67,15 +72,30 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
     return sim, learner
 
 
-def print_progress(row: dict, total_steps: int) -> None:
-    bar = "#" * int(30 * row["env_steps"] / total_steps)
+def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:
+    """The file's `dpa_evaluator` section, with the bodies the sim has: every task of the
+    experiment, its morphology file, episode length and flip counter-measures."""
+    config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
+    config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
+    config.max_episode_steps, config.flip = sim.max_episode_steps, sim.flip
+    config.validate()
+    return config
 
-    def fmt(key: str, spec: str) -> str:
-        return "n/a" if row.get(key) is None else format(row[key], spec)
 
-    print(f"\r[{bar:<30}] {row['env_steps']:>9}/{total_steps} {row['task']:>8} "
-          f"return {fmt('episode_return_mean', '8.1f')} lambda {fmt('lambda', '.2f')} "
-          f"kl {fmt('kl_anchor', '.4f')} {fmt('env_steps_per_s', '7.0f')} steps/s", end="", file=sys.stderr, flush=True)
+def print_progress(stats: UpdateStats, total_steps: int) -> None:
+    bar = "#" * int(30 * stats.env_steps / total_steps)
+
+    def fmt(value: float | None, spec: str) -> str:
+        return "n/a" if value is None else format(value, spec)
+
+    print(
+        f"\r[{bar:<30}] {stats.env_steps:>9}/{total_steps} {stats.task:>8} "
+        f"return {fmt(stats.episode_return_mean, '8.1f')} lambda {stats.anchor_lambda:.2f} "
+        f"kl {fmt(stats.kl_anchor, '.4f')} {stats.env_steps_per_s:7.0f} steps/s",
+        end="",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 class MetricsWriter(MetricsLog):
@@ -86,10 +106,10 @@ class MetricsWriter(MetricsLog):
         self.total_steps = total_steps
         self.progress = progress
 
-    def __call__(self, row: dict) -> None:
-        self.write(row)
+    def __call__(self, stats: UpdateStats) -> None:
+        self.write(stats)
         if self.progress:
-            print_progress(row, self.total_steps)
+            print_progress(stats, self.total_steps)
 
     def close(self) -> None:
         super().close()
@@ -97,27 +117,51 @@ class MetricsWriter(MetricsLog):
             print(file=sys.stderr)
 
 
-def write_params_file(path: Path, sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path,
-                      detector_cfg: DetectorConfig | None = None) -> None:
+def write_params_file(
+    path: Path,
+    sim_cfg: SimConfig,
+    learner_cfg: LearnerConfig,
+    out: Path,
+    detector_cfg: DetectorConfig | None = None,
+    evaluator_cfg: EvaluatorConfig | None = None,
+) -> None:
     """One ROS parameter file for the nodes of a `--ros` run."""
     learner = nest(to_flat(learner_cfg)) | {"out_dir": str(out)}
-    doc = {"dpa_sim": {"ros__parameters": nest(to_flat(sim_cfg))},
-           "dpa_learner": {"ros__parameters": learner}}
+    doc = {
+        contract.SIM_NODE.name: {"ros__parameters": nest(to_flat(sim_cfg))},
+        contract.LEARNER_NODE.name: {"ros__parameters": learner},
+    }
+    if evaluator_cfg is not None:
+        evaluator = nest(to_flat(evaluator_cfg)) | {"out_dir": str(out)}
+        doc[contract.EVALUATOR_NODE.name] = {"ros__parameters": evaluator}
     if detector_cfg is not None:
-        doc["dpa_detector"] = {"ros__parameters": nest(to_flat(detector_cfg))}
+        doc[contract.DETECTOR_NODE.name] = {"ros__parameters": nest(to_flat(detector_cfg))}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
-def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
-                   timeout_s: float | None = None, detector_cfg: DetectorConfig | None = None) -> int:
+def train_with_ros(
+    sim_cfg: SimConfig,
+    learner_cfg: LearnerConfig,
+    out: Path,
+    progress: bool = True,
+    timeout_s: float | None = None,
+    detector_cfg: DetectorConfig | None = None,
+    evaluator_cfg: EvaluatorConfig | None = None,
+) -> int:
     """The same run through sim_node and learner_node (and detector_node, configured by
-    `detector_cfg`, when the learner follows a detector), each a process, on a domain of their own."""
+    `detector_cfg`, when the learner follows a detector; evaluator_node, configured by
+    `evaluator_cfg`, when it publishes policies), each a process, on a domain of their own."""
     out.mkdir(parents=True, exist_ok=True)
-    params = out / "params.yaml"
+    params = out / contract.PARAMS_FILE
     follows_detector = learner_cfg.task_source == "detector"
-    write_params_file(params, sim_cfg, learner_cfg, out, detector_cfg if follows_detector else None)
-    metrics = out / METRICS_FILE
-    metrics.unlink(missing_ok=True)
+    evaluates = learner_cfg.eval_every > 0
+    evaluator_cfg = (evaluator_cfg or load_evaluator_config(None, sim_cfg)) if evaluates else None
+    write_params_file(
+        params, sim_cfg, learner_cfg, out, detector_cfg if follows_detector else None, evaluator_cfg
+    )
+    metrics = out / contract.METRICS_FILE
+    for stale in (metrics, out / contract.EVAL_FILE):
+        stale.unlink(missing_ok=True)
     follower = MetricsFollower(metrics)
     args = ros_args(params_file=params)
     t0 = time.monotonic()
@@ -129,9 +173,11 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
 
     with NodeGroup(out) as nodes:
         if follows_detector:
-            nodes.start("detector_node", "dpa_detector.detector_node", args)
-        nodes.start("sim_node", "dpa_sim.sim_node", args)
-        learner = nodes.start("learner_node", "dpa_learner.learner_node", args)
+            nodes.start(contract.DETECTOR_NODE, args)
+        if evaluates:  # before the learner: it must be listening when the first policy goes out
+            nodes.start(contract.EVALUATOR_NODE, args)
+        nodes.start(contract.SIM_NODE, args)
+        learner = nodes.start(contract.LEARNER_NODE, args)
         try:
             nodes.wait(learner, show_progress, timeout_s)
         except (NodeDied, TimeoutError) as err:
@@ -139,13 +185,18 @@ def train_with_ros(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, pr
             return 1
     if progress:
         print(file=sys.stderr)
-    print(f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {nodes.domain_id}; metrics in {metrics}, "
-          f"node logs in {out}", file=sys.stdout if progress else sys.stderr)
+    print(
+        f"dpa train --ros: done in {time.monotonic() - t0:.0f} s on ROS domain {nodes.domain_id}; "
+        f"metrics in {metrics}, "
+        f"node logs in {out}",
+        file=sys.stdout if progress else sys.stderr,
+    )
     return 0
 
 
-def _task_labeller(learner_cfg: LearnerConfig, detector_cfg: DetectorConfig | None = None
-                   ) -> Callable[[StepBatch], StepBatch]:
+def _task_labeller(
+    learner_cfg: LearnerConfig, detector_cfg: DetectorConfig | None = None
+) -> Callable[[StepBatch], StepBatch]:
     """Oracle: batches as the sim labels them. Detector: the detector runs on every batch
     first and the batch gets its label, as detector_node and learner_node do over DDS."""
     if learner_cfg.task_source == "oracle":
@@ -164,23 +215,89 @@ def _task_labeller(learner_cfg: LearnerConfig, detector_cfg: DetectorConfig | No
     return relabel
 
 
-def train_in_process(sim_cfg: SimConfig, learner_cfg: LearnerConfig, out: Path, progress: bool = True,
-                     detector_cfg: DetectorConfig | None = None) -> int:
-    """`detector_cfg` configures the detector a `task_source: detector` run follows (default: its defaults)."""
+class InProcessEvaluator:
+    """The evaluator's core called in turn: the policies the learner published since the last
+    batch are evaluated, logged to eval.jsonl and TensorBoard, and handed back to the learner
+    before it sees the next batch (so it never waits)."""
+
+    def __init__(self, config: EvaluatorConfig, out: Path) -> None:
+        self.config = config
+        self.log = MetricsLog(out / contract.EVAL_FILE)
+        self.tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator")
+        self.queue: list[PolicyWeights] = []
+
+    def publish(self, weights: PolicyWeights) -> bool:
+        self.queue.append(weights)
+        return True  # its evaluation comes back before the next batch
+
+    def evaluate_queued(self, learner: ContinualLearner) -> None:
+        while self.queue:
+            results = evaluate_policy(self.queue.pop(0), self.config)
+            for result in results:
+                self.log.write(result)
+                learner.on_eval(result)
+            self.tensorboard.evaluation(results)
+
+    def close(self) -> None:
+        self.log.close()
+        self.tensorboard.close()
+
+
+def train_in_process(
+    sim_cfg: SimConfig,
+    learner_cfg: LearnerConfig,
+    out: Path,
+    progress: bool = True,
+    detector_cfg: DetectorConfig | None = None,
+    evaluator_cfg: EvaluatorConfig | None = None,
+) -> int:
+    """`detector_cfg` configures the detector a `task_source: detector` run follows (default:
+    its defaults); `evaluator_cfg` the evaluation of a run with `eval_every` > 0 (default: its
+    defaults on the sim's bodies)."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(json.dumps({"dpa_sim": to_flat(sim_cfg), "dpa_learner": to_flat(learner_cfg)}, indent=2))
-    writer = MetricsWriter(out / METRICS_FILE, learner_cfg.total_env_steps, progress)
+    (out / "config.json").write_text(
+        json.dumps(
+            {contract.SIM_NODE.name: to_flat(sim_cfg), contract.LEARNER_NODE.name: to_flat(learner_cfg)},
+            indent=2,
+        )
+    )
+    for stale in (out / contract.METRICS_FILE, out / contract.EVAL_FILE):
+        stale.unlink(missing_ok=True)
+    writer = MetricsWriter(out / contract.METRICS_FILE, learner_cfg.total_env_steps, progress)
+    tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "learner")
+    evaluator = None
+    if learner_cfg.eval_every:
+        evaluator = InProcessEvaluator(evaluator_cfg or load_evaluator_config(None, sim_cfg), out)
+
+    def on_metrics(stats: UpdateStats) -> None:
+        writer(stats)
+        tensorboard.update(stats)
+
     session = SimSession(sim_cfg)
-    learner = ContinualLearner(learner_cfg, sim_cfg.num_envs, out / learner_cfg.anchor.store_dir, on_metrics=writer)
+    learner = ContinualLearner(
+        learner_cfg,
+        session.current.batch.shape,
+        out / learner_cfg.anchor.store_dir,
+        on_metrics=on_metrics,
+        on_policy=evaluator.publish if evaluator else None,
+    )
     task_of = _task_labeller(learner_cfg, detector_cfg)
     batch = session.current.batch
     t0 = time.monotonic()
     try:
         while not learner.done:
             batch = session.step(learner.on_batch(task_of(batch))).batch
+            if evaluator is not None:
+                evaluator.evaluate_queued(learner)
     finally:
         writer.close()
-    print(f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates in {time.monotonic() - t0:.0f} s; "
-          f"metrics in {out / METRICS_FILE}, anchors in {learner.store.folder}",
-          file=sys.stdout if progress else sys.stderr)  # quiet runs (benchmarks) keep stdout for JSON
+        tensorboard.close()
+        if evaluator is not None:
+            evaluator.close()
+    print(
+        f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates "
+        f"in {time.monotonic() - t0:.0f} s; "
+        f"metrics in {out / contract.METRICS_FILE}, anchors in {learner.store.folder}",
+        file=sys.stdout if progress else sys.stderr,
+    )  # quiet runs (benchmarks) keep stdout for JSON
     return 0

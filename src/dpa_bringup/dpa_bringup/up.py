@@ -27,10 +27,12 @@ import yaml
 from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
+from dpa_bringup.train import load_evaluator_config
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events
-from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
+from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
+from dpa_sim.config import SimConfig
 
 UP_SECTION = "dpa_up"
 
@@ -53,7 +55,7 @@ class RunFolders:
 
     @property
     def params(self) -> Path:
-        return self.root / "params.yaml"
+        return self.root / contract.PARAMS_FILE
 
     @property
     def logs(self) -> Path:
@@ -94,29 +96,45 @@ class Progress:
         updates = [group[-1].values for group in list(self.updates)]
         steps = updates[-1].get("env_steps", "0") if updates else "0"
         # Most updates finish no episode; show the last one that did.
-        ret = next((u["episode_return_mean"] for u in reversed(updates) if u.get("episode_return_mean")), None)
+        ret = next(
+            (u["episode_return_mean"] for u in reversed(updates) if u.get("episode_return_mean")), None
+        )
         per_method = Counter(e.name for group in list(self.changes) for e in group)
         flips = sum(e.name == "flip" for group in list(self.flips) for e in group)
         changes = " ".join(f"{m}:{n}" for m, n in sorted(per_method.items())) or "none"
-        return (f"{steps:>9}/{self.total} env-steps | task {self.task[-1] if self.task else '?'} "
-                f"| return {'n/a' if ret is None else f'{float(ret):.1f}'} | changes {changes} | flips {flips}")
+        return (
+            f"{steps:>9}/{self.total} env-steps | task {self.task[-1] if self.task else '?'} "
+            f"| return {'n/a' if ret is None else f'{float(ret):.1f}'} | changes {changes} | flips {flips}"
+        )
 
 
 def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
     up = load_params(UpConfig, path, UP_SECTION)
     up.validate()
-    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE_NAME)
+    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
     learner.validate()
+    sim = load_params(SimConfig, path, contract.SIM_NODE.name)
+    sim.validate()
+    load_evaluator_config(path, sim)  # refused here, before any node starts
     if learner.task_source == "detector" and not up.detector:
-        raise ConfigError(f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false")
+        raise ConfigError(
+            f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false"
+        )
     return up, learner
 
 
 def write_node_params(config: Path, folders: RunFolders) -> None:
-    """The experiment file, with the output paths of this run filled in."""
+    """The experiment file, with the output paths of this run filled in, and the evaluator's
+    bodies taken from the sim's section (every task of the experiment, as the sim builds it)."""
     doc = yaml.safe_load(config.read_text()) or {}
     doc.pop(UP_SECTION, None)  # not a node
-    for node, out in ((contract.LEARNER_NODE_NAME, folders.learner), ("dpa_recorder", folders.bag)):
+    evaluator = load_evaluator_config(config, load_params(SimConfig, config, contract.SIM_NODE.name))
+    doc[contract.EVALUATOR_NODE.name] = {"ros__parameters": nest(to_flat(evaluator))}
+    for node, out in (
+        (contract.LEARNER_NODE.name, folders.learner),
+        (contract.EVALUATOR_NODE.name, folders.learner),  # eval.jsonl beside metrics.jsonl
+        (contract.RECORDER_NODE.name, folders.bag),
+    ):
         doc.setdefault(node, {}).setdefault("ros__parameters", {})["out_dir"] = str(out)
     folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
 
@@ -129,7 +147,7 @@ def run_up(config: str | Path, out: str | Path) -> int:
     config, folders = Path(config), RunFolders(Path(out))
     try:
         up, learner_cfg = load_up_config(config)
-        read_params_file(config, "dpa_sim")  # a broken file fails here, not in a node
+        read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a node
     except (ConfigError, ValueError) as err:
         print(f"dpa up: {err}", file=sys.stderr)
         return 2
@@ -144,12 +162,18 @@ def run_up(config: str | Path, out: str | Path) -> int:
     with NodeGroup(folders.logs) as nodes:
         _say(f"ROS domain {nodes.domain_id} (localhost only); output in {folders.root}")
         if up.record:  # first, so it is last to stop and records everything
-            nodes.start("recorder_node", "dpa_bringup.recorder_node", args)
+            nodes.start(contract.RECORDER_NODE, args)
         if up.detector:
-            nodes.start("detector_node", "dpa_detector.detector_node", args)
-        learner = nodes.start("learner_node", "dpa_learner.learner_node", args)
-        nodes.start("sim_node", "dpa_sim.sim_node", args)
-        _say("started " + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes) + f"; logs in {folders.logs}")
+            nodes.start(contract.DETECTOR_NODE, args)
+        if learner_cfg.eval_every:  # before the learner: listening when the first policy goes out
+            nodes.start(contract.EVALUATOR_NODE, args)
+        learner = nodes.start(contract.LEARNER_NODE, args)
+        nodes.start(contract.SIM_NODE, args)
+        _say(
+            "started "
+            + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes)
+            + f"; logs in {folders.logs}"
+        )
         with GraphClient("dpa_up", domain_id=nodes.domain_id) as client:
             progress = Progress(client, learner_cfg.total_env_steps)
             try:
@@ -172,7 +196,7 @@ def run_up(config: str | Path, out: str | Path) -> int:
         _say("stopped: " + ", ".join(f"{name} ({rc})" for name, rc in stopped.items()))
     if up.record and up.analyse and folders.bag.exists():
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
-        code = code or analysed       # the first failure is the run's exit code
+        code = code or analysed  # the first failure is the run's exit code
     _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
     if (folders.report / "summary.md").exists():
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
@@ -181,8 +205,22 @@ def run_up(config: str | Path, out: str | Path) -> int:
 
 
 def _analyse(folders: RunFolders) -> int:
-    from dpa_bringup.analysis import main as analyse
+    """OUT/report from OUT/bag: 0 written, 1 no episode in it, 2 no readable bag."""
+    from dpa_analysis import NotABag, analyse_bags, write_report
+    from dpa_analysis.report import closing_lines
 
     if folders.report.exists():
         shutil.rmtree(folders.report)
-    return analyse([str(folders.bag), "--out", str(folders.report)])
+    try:
+        analysis = analyse_bags([folders.bag])
+    except NotABag as err:
+        _say(f"no report: {err}")
+        return 2
+    for warning in analysis.data[0].warnings:
+        _say(f"analysis warning: {warning}")
+    files = write_report(analysis, folders.report)
+    for line in closing_lines(analysis):
+        _say(line)
+    if files.eval_plot is not None:
+        _say(f"evaluation plot: {files.eval_plot}")
+    return 0 if analysis.data[0].episodes else 1

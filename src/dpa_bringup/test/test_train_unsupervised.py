@@ -23,8 +23,14 @@ SWITCH_EVERY = 24_576
 def test_in_process_batches_carry_the_detectors_labels(tmp_path):
     learner = from_flat(LearnerConfig, {"task_source": "detector", "detector_method": "dynamics"})
     detector = DetectorConfig(methods=["dynamics"])
-    detector.dynamics = dataclasses.replace(detector.dynamics, hidden_size=64, warmup_steps=16_000,
-                                            warmup_train_every=4, calibration_steps=4_096, confirm_steps=1_024)
+    detector.dynamics = dataclasses.replace(
+        detector.dynamics,
+        hidden_size=64,
+        warmup_steps=16_000,
+        warmup_train_every=4,
+        calibration_steps=4_096,
+        confirm_steps=1_024,
+    )
     label = _task_labeller(learner, detector)
     session = SimSession(SimConfig(num_envs=16, switch_every=SWITCH_EVERY, seed=4))
     rng = np.random.default_rng(4)
@@ -49,12 +55,18 @@ def test_a_run_files_detector_section_reaches_both_settings(tmp_path):
     from dpa_detector.config import load_detector_config
 
     run_file = tmp_path / "run.yaml"
-    run_file.write_text(yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"hidden_size": 32}}}}))
-    detector = load_detector_config(run_file)              # what in-process training uses
-    assert detector.dynamics.hidden_size == 32 and detector.dynamics.cusum_h == DetectorConfig().dynamics.cusum_h
-    params = tmp_path / "params.yaml"                        # what detector_node gets with --ros
+    run_file.write_text(
+        yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"hidden_size": 32}}}})
+    )
+    detector = load_detector_config(run_file)  # what in-process training uses
+    assert (
+        detector.dynamics.hidden_size == 32 and detector.dynamics.cusum_h == DetectorConfig().dynamics.cusum_h
+    )
+    params = tmp_path / "params.yaml"  # what detector_node gets with --ros
     write_params_file(params, SimConfig(), LearnerConfig(), tmp_path, detector)
-    assert yaml.safe_load(params.read_text())["dpa_detector"]["ros__parameters"]["dynamics"]["hidden_size"] == 32
+    assert (
+        yaml.safe_load(params.read_text())["dpa_detector"]["ros__parameters"]["dynamics"]["hidden_size"] == 32
+    )
     write_params_file(params, SimConfig(), LearnerConfig(), tmp_path)
     assert "dpa_detector" not in yaml.safe_load(params.read_text())
     bad = tmp_path / "bad.yaml"

@@ -25,11 +25,11 @@ from dpa_msgs_py.records import StepBatch, TaskChange, task_label
 class Transitions:
     """The transitions of one batch, one row per env that made one."""
 
-    obs: np.ndarray             # (M, obs_dim) s
-    action: np.ndarray          # (M, act_dim) a
-    next_obs: np.ndarray        # (M, obs_dim) s'
-    reward: np.ndarray          # (M,)
-    envs: np.ndarray            # (M,) which env each row came from
+    obs: np.ndarray  # (M, obs_dim) s
+    action: np.ndarray  # (M, act_dim) a
+    next_obs: np.ndarray  # (M, obs_dim) s'
+    reward: np.ndarray  # (M,)
+    envs: np.ndarray  # (M,) which env each row came from
 
 
 class TransitionTracker:
@@ -56,18 +56,21 @@ class ChangeDetector(ABC):
 
     def __init__(self) -> None:
         self._tasks_seen = 1
-        self.task = task_label(0)   # the detector's label of the current task
+        self.task = task_label(0)  # the detector's label of the current task
 
     @abstractmethod
-    def observe(self, batch: StepBatch) -> list[TaskChange]:
-        ...
+    def observe(self, batch: StepBatch) -> list[TaskChange]: ...
 
-    def _change(self, batch: StepBatch, score: float, threshold: float, to_task: str | None = None) -> TaskChange:
+    def _change(
+        self, batch: StepBatch, score: float, threshold: float, to_task: str | None = None
+    ) -> TaskChange:
         """Record a change to `to_task` (a new label when None) and return its event."""
         if to_task is None:
             to_task = task_label(self._tasks_seen)
         if to_task == task_label(self._tasks_seen):
             self._tasks_seen += 1
-        change = TaskChange(self.method, batch.env_steps, batch.step_id, self.task, to_task, float(score), float(threshold))
+        change = TaskChange(
+            self.method, batch.env_steps, batch.step_id, self.task, to_task, float(score), float(threshold)
+        )
         self.task = to_task
         return change

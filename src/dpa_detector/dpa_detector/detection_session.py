@@ -34,11 +34,11 @@ def make_detector(method: str, config: DetectorConfig) -> ChangeDetector:
 @dataclass
 class DetectionCounters:
     batches: int = 0
-    changes: Counter = field(default_factory=Counter)   # per method
+    changes: Counter = field(default_factory=Counter)  # per method
     flips: int = 0
     recoveries: int = 0
     malformed: int = 0
-    busy_s: float = 0.0                                 # time spent in the detectors
+    busy_s: float = 0.0  # time spent in the detectors
 
 
 class DetectionSession:

@@ -25,22 +25,26 @@ from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 
-NODE_NAME = "dpa_detector"
-
 
 class DetectorNode(Node):
     def __init__(self, **node_kwargs) -> None:
-        super().__init__(NODE_NAME, **node_kwargs)
+        super().__init__(contract.DETECTOR_NODE.name, **node_kwargs)
         self.session = DetectionSession(declare_parameters(self, DetectorConfig))
         cfg = self.session.config
         # The sim's step topic is latched with depth 1; a deeper queue of our own keeps every
         # batch while the detectors catch up (a lost batch only costs its transitions).
         q = contract.STEP.qos
-        step_qos = QoSProfile(history=q.history, depth=cfg.step_queue_depth, reliability=q.reliability, durability=q.durability)
+        step_qos = QoSProfile(
+            history=q.history, depth=cfg.step_queue_depth, reliability=q.reliability, durability=q.durability
+        )
         self.create_subscription(contract.STEP.msg_type, contract.STEP.name, self._on_step, step_qos)
-        self._pub_change = self.create_publisher(contract.TASK_CHANGE.msg_type, contract.TASK_CHANGE.name, contract.TASK_CHANGE.qos)
+        self._pub_change = self.create_publisher(
+            contract.TASK_CHANGE.msg_type, contract.TASK_CHANGE.name, contract.TASK_CHANGE.qos
+        )
         self._pub_flip = self.create_publisher(contract.FLIP.msg_type, contract.FLIP.name, contract.FLIP.qos)
-        self._pub_diag = self.create_publisher(contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos)
+        self._pub_diag = self.create_publisher(
+            contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
+        )
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         self.get_logger().info(f"watching {contract.STEP.name} with {cfg.methods} and the flip detector")
 
@@ -54,11 +58,15 @@ class DetectorNode(Node):
         changes, flips = self.session.observe(batch)
         stamp = self.get_clock().now().to_msg()
         if changes:
-            self._pub_change.publish(encode_events([task_change_event(c) for c in changes], NODE_NAME, stamp))
+            self._pub_change.publish(
+                encode_events([task_change_event(c) for c in changes], contract.DETECTOR_NODE.name, stamp)
+            )
             for c in changes:
                 self.get_logger().info(task_change_event(c).message)
         if flips:
-            self._pub_flip.publish(encode_events([flip_event(f) for f in flips], NODE_NAME, stamp))
+            self._pub_flip.publish(
+                encode_events([flip_event(f) for f in flips], contract.DETECTOR_NODE.name, stamp)
+            )
 
     def _publish_diagnostics(self) -> None:
         c = self.session.counters
@@ -72,7 +80,13 @@ class DetectorNode(Node):
             **{f"task.{m}": t for m, t in self.session.tasks().items()},
         }
         message = f"{c.batches} batches, {sum(c.changes.values())} task changes, {c.flips} flips"
-        self._pub_diag.publish(encode_events([Event(NODE_NAME, message, values)], NODE_NAME, self.get_clock().now().to_msg()))
+        self._pub_diag.publish(
+            encode_events(
+                [Event(contract.DETECTOR_NODE.name, message, values)],
+                contract.DETECTOR_NODE.name,
+                self.get_clock().now().to_msg(),
+            )
+        )
 
 
 def main(args: list[str] | None = None) -> int:

@@ -64,35 +64,76 @@ class DynamicsDetectorConfig:
     learning_rate: float = option(1e-3, "Adam's learning rate for the dynamics MLP")
     train_batch: int = option(512, "transitions per gradient step")
     buffer_size: int = option(100_000, "transitions of replay kept per task (oldest dropped first)")
-    holdout_every: int = option(5, "every k-th transition is kept from the mean head and teaches the variance head "
-                                   "the out-of-sample error")
+    holdout_every: int = option(
+        5,
+        "every k-th transition is kept from the mean head and teaches the variance head "
+        "the out-of-sample error",
+    )
     warmup_steps: int = option(48_000, "env-steps a new task's model learns before it is calibrated")
     warmup_train_every: int = option(16, "env-steps per gradient step during warm-up")
-    train_every: int = option(128, "env-steps per gradient step after warm-up (slow: absorbs drift, not a switch)")
-    rollback_steps: int = option(8_192, "a model leaving its task goes back to a checkpoint 1-2x this many env-steps "
-                                        "old, from before the change it kept learning on until its test fired")
-    calibration_steps: int = option(16_384, "env-steps whose scores set the error statistics before testing "
-                                            "(cover one episode of every env: the error varies along an episode)")
+    train_every: int = option(
+        128, "env-steps per gradient step after warm-up (slow: absorbs drift, not a switch)"
+    )
+    rollback_steps: int = option(
+        8_192,
+        "a model leaving its task goes back to a checkpoint 1-2x this many env-steps "
+        "old, from before the change it kept learning on until its test fired",
+    )
+    calibration_steps: int = option(
+        16_384,
+        "env-steps whose scores set the error statistics before testing "
+        "(cover one episode of every env: the error varies along an episode)",
+    )
     block_batches: int = option(8, "batches per block: the CUSUMs see one score per block and channel")
-    env_trim: float = option(0.25, "share of envs dropped at each end (per channel) before averaging a block over envs")
-    score_obs: list[str] = option(["v_rootx"], "observation names scored one by one, a channel each (empty: all)")
+    env_trim: float = option(
+        0.25, "share of envs dropped at each end (per channel) before averaging a block over envs"
+    )
+    score_obs: list[str] = option(
+        ["v_rootx"], "observation names scored one by one, a channel each (empty: all)"
+    )
     score_mean: bool = option(True, "one more channel: the mean score over all observation dimensions")
     error_floor: float = option(0.1, "added to the variance-normalised squared error before its log")
-    stats_half_life: int = option(50_000, "env-steps over which the running mean/sd of block scores halve their memory")
+    stats_half_life: int = option(
+        50_000, "env-steps over which the running mean/sd of block scores halve their memory"
+    )
     cusum_k: float = option(1.0, "CUSUM allowance: half the shift (in block sd) it is tuned to")
     cusum_h: float = option(12.0, "CUSUM threshold (in block sd), the same for every channel")
-    z_clip: float = option(5.0, "standardised block scores are clipped to +- this, so no single block decides")
+    z_clip: float = option(
+        5.0, "standardised block scores are clipped to +- this, so no single block decides"
+    )
     confirm_steps: int = option(1_024, "env-steps scored under every known task model after a CUSUM fires")
-    veto_z: float = option(1.0, "the alarm is dropped when the current task's model has a misfit below this on the "
-                                "confirm window and no other fits (misfit: the largest channel mean of its z scores)")
-    match_z: float = option(2.0, "another known task's model fits the confirm window when its misfit is below this")
+    veto_z: float = option(
+        1.0,
+        "the alarm is dropped when the current task's model has a misfit below this on the "
+        "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
+    )
+    match_z: float = option(
+        2.0, "another known task's model fits the confirm window when its misfit is below this"
+    )
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
     def validate(self) -> None:
-        for name in ("hidden_size", "learning_rate", "train_batch", "buffer_size", "holdout_every", "warmup_steps",
-                     "warmup_train_every", "train_every", "rollback_steps", "calibration_steps", "block_batches",
-                     "error_floor", "stats_half_life", "cusum_h", "z_clip", "confirm_steps",
-                     "veto_z", "match_z", "max_tasks"):
+        for name in (
+            "hidden_size",
+            "learning_rate",
+            "train_batch",
+            "buffer_size",
+            "holdout_every",
+            "warmup_steps",
+            "warmup_train_every",
+            "train_every",
+            "rollback_steps",
+            "calibration_steps",
+            "block_batches",
+            "error_floor",
+            "stats_half_life",
+            "cusum_h",
+            "z_clip",
+            "confirm_steps",
+            "veto_z",
+            "match_z",
+            "max_tasks",
+        ):
             value = getattr(self, name)
             if not value > 0:  # also refuses NaN
                 raise ValueError(f"dynamics detector: {name} must be > 0, got {value!r}")
@@ -102,17 +143,25 @@ class DynamicsDetectorConfig:
         if not self.cusum_k >= 0:
             raise ValueError(f"dynamics detector: cusum_k must be >= 0, got {self.cusum_k!r}")
         if self.holdout_every < 2:
-            raise ValueError(f"dynamics detector: holdout_every must be >= 2 (1 would hold out everything), "
-                             f"got {self.holdout_every}")
+            raise ValueError(
+                f"dynamics detector: holdout_every must be >= 2 (1 would hold out everything), "
+                f"got {self.holdout_every}"
+            )
         if self.buffer_size < self.train_batch:
-            raise ValueError(f"dynamics detector: buffer_size ({self.buffer_size}) must hold at least one "
-                             f"train_batch ({self.train_batch})")
+            raise ValueError(
+                f"dynamics detector: buffer_size ({self.buffer_size}) must hold at least one "
+                f"train_batch ({self.train_batch})"
+            )
         if not 0.0 <= self.env_trim < 0.5:
             raise ValueError(f"dynamics detector: env_trim must be in [0, 0.5), got {self.env_trim!r}")
         if self.max_tasks < 2:
-            raise ValueError(f"dynamics detector: max_tasks must be >= 2 to tell tasks apart, got {self.max_tasks}")
+            raise ValueError(
+                f"dynamics detector: max_tasks must be >= 2 to tell tasks apart, got {self.max_tasks}"
+            )
         if not all(isinstance(n, str) and n for n in self.score_obs):
-            raise ValueError(f"dynamics detector: score_obs must be observation names, got {self.score_obs!r}")
+            raise ValueError(
+                f"dynamics detector: score_obs must be observation names, got {self.score_obs!r}"
+            )
 
 
 class BlockScores:
@@ -127,10 +176,10 @@ class BlockScores:
         self.clear()
 
     def clear(self) -> None:
-        self._sums: np.ndarray | None = None   # (num_envs, channels)
+        self._sums: np.ndarray | None = None  # (num_envs, channels)
         self._counts = np.zeros(0)
         self._seen = 0
-        self.steps = 0                          # transitions in the block so far
+        self.steps = 0  # transitions in the block so far
 
     def add(self, scores: np.ndarray, envs: np.ndarray, num_envs: int) -> np.ndarray:
         """Add one batch's rows; returns the finished block's score, (1, channels), or (0, channels)."""
@@ -146,7 +195,7 @@ class BlockScores:
         present = self._counts > 0
         env_means = np.sort(self._sums[present] / self._counts[present, None], axis=0)
         cut = int(self.trim * len(env_means))
-        block = env_means[cut:len(env_means) - cut].mean(axis=0, keepdims=True)
+        block = env_means[cut : len(env_means) - cut].mean(axis=0, keepdims=True)
         self.clear()
         return block
 
@@ -195,7 +244,7 @@ class Replay:
         self.capacity, self.size, self._next = capacity, 0, 0
 
     def add(self, x: torch.Tensor, y: torch.Tensor) -> None:
-        x, y = x[-self.capacity:], y[-self.capacity:]
+        x, y = x[-self.capacity :], y[-self.capacity :]
         idx = (self._next + torch.arange(len(x))) % self.capacity
         self.x[idx], self.y[idx] = x, y
         self._next = (self._next + len(x)) % self.capacity
@@ -214,19 +263,29 @@ class DynamicsModel:
     with); a copy for a new task keeps its parent's scaling.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, score_dims: list[int], config: DynamicsDetectorConfig,
-                 generator: torch.Generator) -> None:
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        score_dims: list[int],
+        config: DynamicsDetectorConfig,
+        generator: torch.Generator,
+    ) -> None:
         self.obs_dim, self.act_dim, self.score_dims = obs_dim, act_dim, score_dims
         self.config = config
         self.generator = generator
         h, n_in = config.hidden_size, obs_dim + act_dim
-        self.net = nn.Sequential(nn.Linear(n_in, h), nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, 2 * obs_dim))
+        self.net = nn.Sequential(
+            nn.Linear(n_in, h), nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, 2 * obs_dim)
+        )
         for layer in self.net:
             if isinstance(layer, nn.Linear):  # a private generator: same seed, same weights
                 bound = 1.0 / math.sqrt(layer.in_features)
                 nn.init.uniform_(layer.weight, -bound, bound, generator=generator)
                 nn.init.uniform_(layer.bias, -bound, bound, generator=generator)
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.learning_rate, fused=True)  # fewer kernel calls
+        self.optimizer = torch.optim.Adam(
+            self.net.parameters(), lr=config.learning_rate, fused=True
+        )  # fewer kernel calls
         # The mean head learns from `fit`; the variance head from `held_out`, which the mean
         # head never sees, so it learns how wrong the mean head is on new data.
         self.fit = Replay(config.buffer_size, n_in, obs_dim)
@@ -318,7 +377,8 @@ class DynamicsModel:
 
     @torch.no_grad()
     def scores(self, x: torch.Tensor, y: torch.Tensor) -> np.ndarray:
-        """(rows, channels): log(squared error / expected + floor) per scored dim, then the mean over all dims."""
+        """(rows, channels): log(squared error / expected + floor) per scored dim, then the mean
+        over all dims."""
         sq_err, log_var = self._forward(x, y)
         per_dim = torch.log(sq_err * torch.exp(-log_var) + self.config.error_floor).double()
         channels = [per_dim[:, self.score_dims]]
@@ -346,18 +406,16 @@ class DynamicsResidualDetector(ChangeDetector):
         self._generator = torch.Generator().manual_seed(self.config.seed)
         self._tracker = TransitionTracker()
         self._blocks = BlockScores(self.config.block_batches, self.config.env_trim)
-        self._tests: list[Cusum] = []                   # one per channel, made with the first model
+        self._tests: list[Cusum] = []  # one per channel, made with the first model
         self._models: OrderedDict[str, DynamicsModel] = OrderedDict()  # least recently used first
         self.phase = WARMUP
-        self._phase_steps = 0                           # env-steps (transitions) in this phase
+        self._phase_steps = 0  # env-steps (transitions) in this phase
         self._calibration: list[np.ndarray] = []
         self._window: list[Rows] = []
         self._checkpoints: deque[Checkpoint] = deque(maxlen=2)  # of the current model, while testing
         self._since_checkpoint = 0
         self._fired_score = 0.0
-        self.fired_channel = -1                         # the channel whose CUSUM fired last
-        self.last_fit: dict[str, float] = {}            # the confirm window's misfit under each task model
-        self.false_alarms_vetoed = 0
+        self.last_fit: dict[str, float] = {}  # the confirm window's misfit under each task model
 
     @property
     def model(self) -> DynamicsModel | None:
@@ -400,8 +458,12 @@ class DynamicsResidualDetector(ChangeDetector):
         finite = np.isfinite(x).all(axis=1) & np.isfinite(y).all(axis=1)
         if not finite.any():
             return None
-        return Rows(torch.from_numpy(x[finite].astype(np.float32)), torch.from_numpy(y[finite].astype(np.float32)),
-                    t.envs[finite], batch.num_envs)
+        return Rows(
+            torch.from_numpy(x[finite].astype(np.float32)),
+            torch.from_numpy(y[finite].astype(np.float32)),
+            t.envs[finite],
+            batch.num_envs,
+        )
 
     def _start(self, batch: StepBatch, rows: Rows) -> None:
         obs_dim = rows.y.shape[1]
@@ -457,7 +519,7 @@ class DynamicsResidualDetector(ChangeDetector):
                 if test.update([value]) is not None:
                     fired.append((before + value - k, channel))
             if fired:
-                self._fired_score, self.fired_channel = max(fired)
+                self._fired_score = max(fired)[0]
                 self.phase, self._phase_steps = CONFIRM, 0  # (keeps the checkpoints)
                 self._blocks.clear()
                 return
@@ -484,8 +546,7 @@ class DynamicsResidualDetector(ChangeDetector):
         # A known task is taken only when it fits, and fits better than the current one.
         known = best != self.task and others[best] < min(self.config.match_z, self.last_fit[self.task])
         if self.last_fit[self.task] < self.config.veto_z and not known:
-            self.false_alarms_vetoed += 1  # the current model still explains the data, and no other does
-            change = None
+            change = None  # a false alarm: the current model still explains the data, and no other does
             self._enter(TEST)
         elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
             change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)

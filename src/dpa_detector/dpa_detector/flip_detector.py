@@ -29,7 +29,9 @@ from dpa_msgs_py.records import FLIP, RECOVERY, FlipEvent, StepBatch
 
 @dataclass
 class FlipDetectorConfig:
-    flip_angle: float = option(math.pi / 2, "rad: |torso pitch| past this counts as flipped (pi/2: upside down)")
+    flip_angle: float = option(
+        math.pi / 2, "rad: |torso pitch| past this counts as flipped (pi/2: upside down)"
+    )
     use_contact: bool = option(True, "head or torso touching the floor also counts as flipped")
     confirm_steps: int = option(10, "steps in a row the criterion must hold before a flip is reported")
     recover_steps: int = option(5, "steps in a row the criterion must be false before a recovery is reported")
@@ -38,8 +40,10 @@ class FlipDetectorConfig:
         if not 0.0 < self.flip_angle < math.pi:
             raise ValueError(f"flip_angle must be in (0, pi) rad, got {self.flip_angle}")
         if self.confirm_steps < 1 or self.recover_steps < 1:
-            raise ValueError(f"confirm_steps and recover_steps must be >= 1, got "
-                             f"{self.confirm_steps} and {self.recover_steps}")
+            raise ValueError(
+                f"confirm_steps and recover_steps must be >= 1, got "
+                f"{self.confirm_steps} and {self.recover_steps}"
+            )
 
 
 class FlipDetector:
@@ -50,10 +54,10 @@ class FlipDetector:
         self._clear(0)
 
     def _clear(self, num_envs: int) -> None:
-        self.flipped = np.zeros(num_envs, dtype=bool)   # confirmed flipped, per env
+        self.flipped = np.zeros(num_envs, dtype=bool)  # confirmed flipped, per env
         self._run = np.zeros(num_envs, dtype=np.int64)  # steps in a row the criterion held
         self._off = np.zeros(num_envs, dtype=np.int64)  # steps in a row it did not, while flipped
-        self._start = np.zeros(num_envs, dtype=np.int64)      # step id the flip began
+        self._start = np.zeros(num_envs, dtype=np.int64)  # step id the flip began
         self._last_held = np.zeros(num_envs, dtype=np.int64)  # step id the criterion last held
 
     def criterion(self, batch: StepBatch) -> np.ndarray:
@@ -90,4 +94,6 @@ class FlipDetector:
         return events
 
     def _event(self, kind: str, i: int, batch: StepBatch, steps: int) -> FlipEvent:
-        return FlipEvent(kind, int(i), batch.env_steps, batch.step_id, float(batch.pitch[i]), steps, batch.task)
+        return FlipEvent(
+            kind, int(i), batch.env_steps, batch.step_id, float(batch.pitch[i]), steps, batch.task
+        )

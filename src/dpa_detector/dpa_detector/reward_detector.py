@@ -40,13 +40,22 @@ from dpa_msgs_py.records import StepBatch, TaskChange
 
 @dataclass
 class RewardDetectorConfig:
-    min_episode_steps: int = option(1000, "a truncated episode shorter than this is not judged (cut short: a reset "
-                                          "or a switch); terminated episodes always are")
-    reference_episodes: int = option(32, "the last N judged returns give the level and spread a decline is judged by")
-    min_reference: int = option(32, "returns needed in the reference before the test runs (at the start, after a "
-                                    "detection)")
-    min_relative_spread: float = option(0.01, "the spread used is at least this fraction of |reference mean| "
-                                              "(a very steady policy must not fire on a 1% dip)")
+    min_episode_steps: int = option(
+        1000,
+        "a truncated episode shorter than this is not judged (cut short: a reset "
+        "or a switch); terminated episodes always are",
+    )
+    reference_episodes: int = option(
+        32, "the last N judged returns give the level and spread a decline is judged by"
+    )
+    min_reference: int = option(
+        32, "returns needed in the reference before the test runs (at the start, after a detection)"
+    )
+    min_relative_spread: float = option(
+        0.01,
+        "the spread used is at least this fraction of |reference mean| "
+        "(a very steady policy must not fire on a 1% dip)",
+    )
     cusum_k: float = option(1.0, "CUSUM slack, in reference sds: half the decline it is tuned to catch")
     cusum_h: float = option(24.0, "CUSUM threshold, in reference sds of accumulated decline")
 
@@ -54,8 +63,10 @@ class RewardDetectorConfig:
         if self.min_episode_steps < 1:
             raise ValueError(f"min_episode_steps must be >= 1, got {self.min_episode_steps}")
         if not 2 <= self.min_reference <= self.reference_episodes:
-            raise ValueError(f"need 2 <= min_reference <= reference_episodes, got {self.min_reference} "
-                             f"and {self.reference_episodes}")
+            raise ValueError(
+                f"need 2 <= min_reference <= reference_episodes, got {self.min_reference} "
+                f"and {self.reference_episodes}"
+            )
         if self.min_relative_spread < 0:
             raise ValueError(f"min_relative_spread must be >= 0, got {self.min_relative_spread}")
         if self.cusum_k < 0 or self.cusum_h <= 0:
@@ -71,9 +82,9 @@ class RewardDeclineDetector(ChangeDetector):
         self.config.validate()
         self.cusum = Cusum(self.config.cusum_k, self.config.cusum_h)
         self.reference: deque[float] = deque(maxlen=self.config.reference_episodes)
-        self._returns: np.ndarray | None = None   # running return of each env's episode
+        self._returns: np.ndarray | None = None  # running return of each env's episode
         self._lengths: np.ndarray | None = None
-        self._partial: np.ndarray | None = None   # episode began before what we saw: return unknown
+        self._partial: np.ndarray | None = None  # episode began before what we saw: return unknown
         self._last_step_id: int | None = None
 
     def observe(self, batch: StepBatch) -> list[TaskChange]:
@@ -109,7 +120,9 @@ class RewardDeclineDetector(ChangeDetector):
         mean = float(ref.mean())
         spread = max(float(ref.std(ddof=1)), cfg.min_relative_spread * abs(mean), 1e-6)
         z = (mean - episode_return) / spread
-        score = self.cusum.statistic + z - cfg.cusum_k  # the statistic after this value (the test restarts on firing)
+        score = (
+            self.cusum.statistic + z - cfg.cusum_k
+        )  # the statistic after this value (the test restarts on firing)
         if self.cusum.update([z]) is not None:
             self.reference.clear()
             return self._change(batch, score=score, threshold=cfg.cusum_h)

@@ -51,16 +51,23 @@ WARMUP, WATCH, PROBE = "warmup", "watch", "probe"
 
 @dataclass
 class StateGmmConfig:
-    warmup_steps: int = option(32_768, "env-steps of a new task's states gathered before its GMM is fitted "
-                                       "(blind meanwhile)")
-    holdout_fraction: float = option(0.25, "the last part of the warm-up, kept out of the fit to calibrate "
-                                           "the thresholds")
-    max_fit_states: int = option(8192, "states the GMM is fitted on at most (evenly thinned; bounds the fit's time)")
+    warmup_steps: int = option(
+        32_768, "env-steps of a new task's states gathered before its GMM is fitted (blind meanwhile)"
+    )
+    holdout_fraction: float = option(
+        0.25, "the last part of the warm-up, kept out of the fit to calibrate the thresholds"
+    )
+    max_fit_states: int = option(
+        8192, "states the GMM is fitted on at most (evenly thinned; bounds the fit's time)"
+    )
     n_components: int = option(8, "Gaussian components of each task's mixture")
-    covariance_type: str = option("full", f"covariance of each component: one of {', '.join(COVARIANCE_TYPES)}")
+    covariance_type: str = option(
+        "full", f"covariance of each component: one of {', '.join(COVARIANCE_TYPES)}"
+    )
     reg_covar: float = option(1e-3, "added to the covariances' diagonals (states are standardised first)")
-    state_quantile: float = option(0.99, "a state is OOD when its -log-likelihood passes this quantile of the "
-                                         "held-out ones")
+    state_quantile: float = option(
+        0.99, "a state is OOD when its -log-likelihood passes this quantile of the held-out ones"
+    )
     window_steps: int = option(4096, "env-steps of states the OOD rate is taken over")
     rate_margin: float = option(1.5, "alarm when the OOD rate passes this x the highest held-out window rate")
     probe_steps: int = option(1024, "env-steps of states gathered after an alarm to decide which task it is")
@@ -68,14 +75,20 @@ class StateGmmConfig:
 
     def validate(self) -> None:
         if self.warmup_steps < 2 or self.window_steps < 1 or self.probe_steps < 1 or self.max_fit_states < 2:
-            raise ValueError("warmup_steps and max_fit_states must be >= 2, window_steps and probe_steps >= 1")
+            raise ValueError(
+                "warmup_steps and max_fit_states must be >= 2, window_steps and probe_steps >= 1"
+            )
         if not 0.0 < self.holdout_fraction < 1.0 or not 0.0 < self.state_quantile < 1.0:
-            raise ValueError(f"holdout_fraction and state_quantile must be in (0, 1), got "
-                             f"{self.holdout_fraction} and {self.state_quantile}")
+            raise ValueError(
+                f"holdout_fraction and state_quantile must be in (0, 1), got "
+                f"{self.holdout_fraction} and {self.state_quantile}"
+            )
         if self.n_components < 1 or self.reg_covar <= 0 or self.rate_margin <= 0:
             raise ValueError("n_components must be >= 1, reg_covar and rate_margin > 0")
         if self.covariance_type not in COVARIANCE_TYPES:
-            raise ValueError(f"covariance_type must be one of {COVARIANCE_TYPES}, got {self.covariance_type!r}")
+            raise ValueError(
+                f"covariance_type must be one of {COVARIANCE_TYPES}, got {self.covariance_type!r}"
+            )
 
 
 class TaskModel:
@@ -88,8 +101,12 @@ class TaskModel:
         self.mean = fit.mean(axis=0)
         self.scale = fit.std(axis=0) + 1e-6
         every = max(1, len(fit) // config.max_fit_states)
-        gmm = GaussianMixture(config.n_components, covariance_type=config.covariance_type,
-                              reg_covar=config.reg_covar, random_state=config.seed)
+        gmm = GaussianMixture(
+            config.n_components,
+            covariance_type=config.covariance_type,
+            reg_covar=config.reg_covar,
+            random_state=config.seed,
+        )
         # One BLAS thread: on a busy machine, threads that wait for cores make the fit ~10x slower.
         with threadpool_limits(1):
             gmm.fit(self._standardise(fit[::every]))
@@ -108,8 +125,8 @@ class TaskModel:
         return (states - self.mean) / self.scale
 
     def _set_parameters(self, gmm: GaussianMixture, covariance_type: str) -> None:
-        self.means = gmm.means_                                  # (K, d)
-        chol = gmm.precisions_cholesky_                           # full: (K, d, d); diag: (K, d)
+        self.means = gmm.means_  # (K, d)
+        chol = gmm.precisions_cholesky_  # full: (K, d, d); diag: (K, d)
         if covariance_type == "diag":
             chol = np.stack([np.diag(c) for c in chol])
         self.precision_chol = chol
@@ -139,13 +156,13 @@ class StateGmmDetector(ChangeDetector):
         self.config = config or StateGmmConfig()
         self.config.validate()
         self.tracker = TransitionTracker()
-        self.models: dict[str, TaskModel] = {}   # every task it has fitted, by label
+        self.models: dict[str, TaskModel] = {}  # every task it has fitted, by label
         self.phase = WARMUP
-        self._gathered: list[np.ndarray] = []    # warm-up or probe states, batch by batch
+        self._gathered: list[np.ndarray] = []  # warm-up or probe states, batch by batch
         self._gathered_steps = 0
-        self._window: deque[tuple[int, int]] = deque()   # (OOD states, states) per batch
+        self._window: deque[tuple[int, int]] = deque()  # (OOD states, states) per batch
         self._window_ood = self._window_states = 0
-        self.alarm_rate = 0.0                    # the OOD rate that raised the last alarm
+        self.alarm_rate = 0.0  # the OOD rate that raised the last alarm
 
     @property
     def rate(self) -> float:
@@ -208,12 +225,12 @@ class StateGmmDetector(ChangeDetector):
         current = self.models[self.task]
         score, threshold = self.alarm_rate, current.rate_threshold
         if fits[best] <= 1.0 and best == self.task:
-            self._start(WATCH)   # the current task's GMM still fits: a passing disturbance
+            self._start(WATCH)  # the current task's GMM still fits: a passing disturbance
             return []
         if fits[best] <= 1.0:
             change = self._change(batch, score, threshold, to_task=best)
             self._start(WATCH)
             return [change]
-        change = self._change(batch, score, threshold)   # a new label
-        self._start(WARMUP, keep_gathered=True)          # the probe states begin its warm-up
+        change = self._change(batch, score, threshold)  # a new label
+        self._start(WARMUP, keep_gathered=True)  # the probe states begin its warm-up
         return [change]

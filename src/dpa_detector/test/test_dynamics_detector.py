@@ -16,9 +16,9 @@ from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
 
 NUM_ENVS = 16
-FIRST = 24_000            # env-steps on the first task: warm-up + calibration + 4k of testing
-SEGMENT = 28_000          # on the second: detection, warm-up, calibration and some testing
-TAIL = 6_000              # after the last switch
+FIRST = 24_000  # env-steps on the first task: warm-up + calibration + 4k of testing
+SEGMENT = 28_000  # on the second: detection, warm-up, calibration and some testing
+TAIL = 6_000  # after the last switch
 DELAY_GOAL = 5_000
 
 
@@ -33,8 +33,13 @@ def one_torch_thread():
 
 def small_config(**changes) -> DynamicsDetectorConfig:
     """Scaled down to the short streams (the defaults warm up for 48k env-steps)."""
-    config = DynamicsDetectorConfig(hidden_size=64, warmup_steps=16_000, warmup_train_every=4, calibration_steps=4_096,
-                                    confirm_steps=1_024)
+    config = DynamicsDetectorConfig(
+        hidden_size=64,
+        warmup_steps=16_000,
+        warmup_train_every=4,
+        calibration_steps=4_096,
+        confirm_steps=1_024,
+    )
     return dataclasses.replace(config, **changes)
 
 
@@ -101,8 +106,16 @@ def test_a_stream_without_a_switch_gives_no_event(switching):
 
 def tiny_config(**changes) -> DynamicsDetectorConfig:
     """Far too small to detect well; enough to run every phase quickly."""
-    config = DynamicsDetectorConfig(hidden_size=16, train_batch=64, buffer_size=4_096, warmup_steps=2_048,
-                                    calibration_steps=512, block_batches=2, confirm_steps=256, cusum_h=3.0)
+    config = DynamicsDetectorConfig(
+        hidden_size=16,
+        train_batch=64,
+        buffer_size=4_096,
+        warmup_steps=2_048,
+        calibration_steps=512,
+        block_batches=2,
+        confirm_steps=256,
+        cusum_h=3.0,
+    )
     return dataclasses.replace(config, **changes)
 
 
@@ -132,7 +145,7 @@ def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
     for _ in range(50):
         batch, _ = sim.step(rng.uniform(-1, 1, (3, 6)))
         odd.append(batch)
-    odd[20] = dataclasses.replace(odd[20], step_id=odd[20].step_id + 7)   # a lost message
+    odd[20] = dataclasses.replace(odd[20], step_id=odd[20].step_id + 7)  # a lost message
     reset, _ = sim.reset()
     odd.append(reset)
     for batch in odd:
@@ -144,26 +157,39 @@ def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
 
 
 def test_rows_with_nan_are_skipped(switching):
+    """Through warm-up, calibration and into testing with one env's transition broken in every
+    third batch (and a whole batch of NaN): the model learns from the other rows and stays finite."""
     batches, *_ = switching
     detector = DynamicsResidualDetector(tiny_config())
-    bad = dataclasses.replace(batches[2], final_obs=np.full_like(batches[2].final_obs, np.nan))
-    for batch in [batches[0], batches[1], bad, *batches[3:40]]:
-        assert detector.observe(batch) == []
+    poisoned = []
+    for k, batch in enumerate(batches[:300]):
+        final_obs = batch.final_obs.copy()
+        if k == 2:
+            final_obs[:] = np.nan
+        elif k % 3 == 0:
+            final_obs[k % NUM_ENVS] = np.nan
+        poisoned.append(dataclasses.replace(batch, final_obs=final_obs))
+    assert run(detector, poisoned) == []
+    assert detector.phase == "test" and np.isfinite(detector.statistic)
+    assert all(torch.isfinite(p).all() for p in detector.model.net.parameters())
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("hidden_size", 0, "hidden_size must be > 0"),
-    ("learning_rate", -1e-3, "learning_rate must be > 0"),
-    ("cusum_k", -0.5, "cusum_k must be >= 0"),
-    ("cusum_h", float("nan"), "cusum_h must be > 0"),
-    ("match_z", float("inf"), "match_z must be finite"),
-    ("buffer_size", 100, "buffer_size .* at least one train_batch"),
-    ("block_batches", 0, "block_batches must be > 0"),
-    ("env_trim", 0.5, r"env_trim must be in \[0, 0.5\)"),
-    ("holdout_every", 1, "holdout_every must be >= 2"),
-    ("max_tasks", 1, "max_tasks must be >= 2"),
-    ("score_obs", [""], "score_obs must be observation names"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("hidden_size", 0, "hidden_size must be > 0"),
+        ("learning_rate", -1e-3, "learning_rate must be > 0"),
+        ("cusum_k", -0.5, "cusum_k must be >= 0"),
+        ("cusum_h", float("nan"), "cusum_h must be > 0"),
+        ("match_z", float("inf"), "match_z must be finite"),
+        ("buffer_size", 100, "buffer_size .* at least one train_batch"),
+        ("block_batches", 0, "block_batches must be > 0"),
+        ("env_trim", 0.5, r"env_trim must be in \[0, 0.5\)"),
+        ("holdout_every", 1, "holdout_every must be >= 2"),
+        ("max_tasks", 1, "max_tasks must be >= 2"),
+        ("score_obs", [""], "score_obs must be observation names"),
+    ],
+)
 def test_bad_config_values_are_refused(field, value, message):
     config = dataclasses.replace(DynamicsDetectorConfig(), **{field: value})
     with pytest.raises(ValueError, match=message):

@@ -44,7 +44,7 @@ def test_an_upside_down_cheetah_is_reported_after_k_steps_and_a_running_one_neve
     for t in range(300):
         batch, _ = sim.step(gait(t, 2))
         events += [(batch.step_id, e) for e in detector.observe(batch)]
-    assert sim.data(0).qpos[0] - x0 > 2.0   # env 0 ran forward meanwhile
+    assert sim.data(0).qpos[0] - x0 > 2.0  # env 0 ran forward meanwhile
     assert len(events) == 1, events
     step_id, event = events[0]
     assert (event.kind, event.env, event.steps, step_id) == (FLIP, 1, k, k)  # steps 1..k held the criterion
@@ -83,7 +83,7 @@ def test_the_pitch_angle_is_configurable():
 
     found, pitch = flips(2.5)
     assert found == [0] and 2.5 < abs(pitch) < 3.1
-    assert flips(3.1)[0] == []   # on its back it lies at ~2.98 rad: past 2.5, short of 3.1
+    assert flips(3.1)[0] == []  # on its back it lies at ~2.98 rad: past 2.5, short of 3.1
 
 
 def test_an_episode_end_ends_a_flip_quietly_and_the_new_episode_starts_clean():
@@ -96,8 +96,8 @@ def test_an_episode_end_ends_a_flip_quietly_and_the_new_episode_starts_clean():
         batch, _ = sim.step(np.zeros((2, 6)))
         events += detector.observe(batch)
         if t == 19:
-            assert batch.done.all() and not detector.flipped.any()   # cleared with the episode's end
-    assert [(e.kind, e.env) for e in events] == [(FLIP, 0)]          # no recovery for the reset
+            assert batch.done.all() and not detector.flipped.any()  # cleared with the episode's end
+    assert [(e.kind, e.env) for e in events] == [(FLIP, 0)]  # no recovery for the reset
 
 
 def test_a_gap_in_step_ids_restarts_the_count():
@@ -113,10 +113,16 @@ def test_a_gap_in_step_ids_restarts_the_count():
     assert [e.kind for e in detector.observe(batches[7])] == [FLIP]
 
 
-@pytest.mark.parametrize("bad", [
-    dict(flip_angle=0.0), dict(flip_angle=-1.0), dict(flip_angle=4.0),
-    dict(confirm_steps=0), dict(recover_steps=0),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(flip_angle=0.0),
+        dict(flip_angle=-1.0),
+        dict(flip_angle=4.0),
+        dict(confirm_steps=0),
+        dict(recover_steps=0),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ValueError):
         FlipDetector(FlipDetectorConfig(**bad))

@@ -6,7 +6,7 @@ from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import PRESETS
 
-EPISODE = 50   # short episodes keep the test fast; the detector is told to judge episodes this long
+EPISODE = 50  # short episodes keep the test fast; the detector is told to judge episodes this long
 N = 16
 
 
@@ -36,14 +36,14 @@ def test_a_sustained_decline_of_the_returns_fires_soon_and_once():
     events = run(detector(), [0.3] * 4 + [1.0] * 6)
     assert len(events) == 1, events
     episode, change = events[0]
-    assert episode == 4   # the first round of worse episodes: ~10 reference sds each
+    assert episode == 4  # the first round of worse episodes: ~10 reference sds each
     assert (change.method, change.from_task, change.to_task) == ("reward", "task_0", "task_1")
     assert change.score > change.threshold == 24.0
 
 
 def test_rising_or_steady_returns_never_fire():
-    assert run(detector(), np.linspace(1.0, 0.2, 12)) == []   # a learning curve: returns improve
-    assert run(detector(), [0.6] * 12, seed=1) == []           # nothing changes
+    assert run(detector(), np.linspace(1.0, 0.2, 12)) == []  # a learning curve: returns improve
+    assert run(detector(), [0.6] * 12, seed=1) == []  # nothing changes
 
 
 def test_cut_episodes_are_not_judged_but_terminated_ones_are():
@@ -65,7 +65,7 @@ def test_cut_episodes_are_not_judged_but_terminated_ones_are():
     for _ in range(20):
         batch, _ = sim.step(np.zeros((2, 6)))
         det.observe(batch)
-    assert len(det.reference) >= 1   # the short terminated episode was judged
+    assert len(det.reference) >= 1  # the short terminated episode was judged
 
 
 def test_returns_are_summed_per_env_from_the_batches():
@@ -81,10 +81,17 @@ def test_returns_are_summed_per_env_from_the_batches():
     np.testing.assert_allclose(sorted(det.reference), sorted(total))
 
 
-@pytest.mark.parametrize("bad", [
-    dict(min_episode_steps=0), dict(min_reference=1), dict(min_reference=40, reference_episodes=32),
-    dict(min_relative_spread=-0.1), dict(cusum_k=-1.0), dict(cusum_h=0.0),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(min_episode_steps=0),
+        dict(min_reference=1),
+        dict(min_reference=40, reference_episodes=32),
+        dict(min_relative_spread=-0.1),
+        dict(cusum_k=-1.0),
+        dict(cusum_h=0.0),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ValueError):
         RewardDeclineDetector(RewardDetectorConfig(**bad))

@@ -13,7 +13,7 @@ def stream(n_before, n_after, shift, seed=0):
 def test_fires_soon_after_an_upward_shift_and_not_before(make):
     test = make()
     x = stream(20_000, 2_000, shift=1.5)
-    fired = [i for i in range(0, len(x), 16) if (j := test.update(x[i:i + 16])) is not None]
+    fired = [i for i in range(0, len(x), 16) if test.update(x[i : i + 16]) is not None]
     assert fired, "no detection"
     assert fired[0] >= 20_000 - 16 and fired[0] < 20_000 + 100
 
@@ -22,7 +22,7 @@ def test_fires_soon_after_an_upward_shift_and_not_before(make):
 def test_a_downward_shift_is_not_an_increase(make):
     test = make()
     x = stream(5_000, 5_000, shift=-2.0, seed=1)
-    assert all(test.update(x[i:i + 16]) is None for i in range(0, len(x), 16))
+    assert all(test.update(x[i : i + 16]) is None for i in range(0, len(x), 16))
 
 
 def test_update_returns_the_index_of_the_value_that_fired_and_restarts():

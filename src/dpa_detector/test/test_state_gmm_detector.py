@@ -10,16 +10,18 @@ from dpa_sim.morphology import PRESETS, Morphology, SegmentScale
 N = 16
 # Longer legs that really lift the body: its states differ clearly from vanilla's. (bigleg's
 # barely do under random actions; that weakness is the scoreboard's business, not a unit test's.)
-TALL = Morphology("tall", {s: SegmentScale(length=1.5) for s in ("bthigh", "bshin", "fthigh", "fshin")},
-                  move_children=True)
+TALL = Morphology(
+    "tall", {s: SegmentScale(length=1.5) for s in ("bthigh", "bshin", "fthigh", "fshin")}, move_children=True
+)
 # Short episodes put several episode starts into each small warm-up.
 SIM = dict(num_envs=N, seed=0, max_episode_steps=100)
 
 
 def small_config(**kwargs) -> StateGmmConfig:
     """A warm-up 8x shorter than the default; its noisier calibration gets a wider margin."""
-    return StateGmmConfig(**{"warmup_steps": 4096, "window_steps": 1024, "probe_steps": 1024, "rate_margin": 2.0,
-                             **kwargs})
+    return StateGmmConfig(
+        **{"warmup_steps": 4096, "window_steps": 1024, "probe_steps": 1024, "rate_margin": 2.0, **kwargs}
+    )
 
 
 def run(det, bodies, steps_each=500, seed=0, between=None):
@@ -29,7 +31,7 @@ def run(det, bodies, steps_each=500, seed=0, between=None):
     batch, _ = sim.reset()
     det.observe(batch)
     events = []
-    for k, body in enumerate(bodies):
+    for k in range(len(bodies)):
         for t in range(steps_each):
             if between is not None:
                 between(sim, k * steps_each + t)
@@ -77,7 +79,7 @@ def test_an_alarm_the_current_gmm_still_explains_is_dropped():
 
     det._start = spy
     assert run(det, [PRESETS["vanilla"]], steps_each=700, between=knock_over) == []
-    assert seen == ["watch", "probe", "watch"]   # fitted, alarmed, then let it go
+    assert seen == ["watch", "probe", "watch"]  # fitted, alarmed, then let it go
 
 
 def test_thresholds_are_calibrated_on_held_out_states():
@@ -87,11 +89,11 @@ def test_thresholds_are_calibrated_on_held_out_states():
     states = np.concatenate([sim.step(0.5 * rng.uniform(-1, 1, (N, 6)))[0].final_obs for _ in range(256)])
     cfg = small_config(state_quantile=0.95, rate_margin=1.5)
     model = TaskModel("task_0", states, cfg)
-    held_out = states[int(round(len(states) * 0.75)):]
+    held_out = states[int(round(len(states) * 0.75)) :]
     nll = model.nll(held_out)
     assert model.state_threshold == pytest.approx(np.quantile(nll, 0.95))
     ood = nll > model.state_threshold
-    worst = max(ood[i:i + 1024].mean() for i in range(len(ood) - 1024 + 1))
+    worst = max(ood[i : i + 1024].mean() for i in range(len(ood) - 1024 + 1))
     assert model.rate_threshold == pytest.approx(1.5 * max(worst, 0.05))
     # another body's states are out of distribution far more often than the threshold allows
     tall = CheetahBatch(TALL, **SIM)
@@ -113,10 +115,19 @@ def test_scoring_a_batch_is_cheap():
     assert np.median(times) < 2e-3
 
 
-@pytest.mark.parametrize("bad", [
-    dict(warmup_steps=1), dict(holdout_fraction=0.0), dict(holdout_fraction=1.0), dict(state_quantile=1.0),
-    dict(n_components=0), dict(covariance_type="spherical"), dict(rate_margin=0.0), dict(window_steps=0),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(warmup_steps=1),
+        dict(holdout_fraction=0.0),
+        dict(holdout_fraction=1.0),
+        dict(state_quantile=1.0),
+        dict(n_components=0),
+        dict(covariance_type="spherical"),
+        dict(rate_margin=0.0),
+        dict(window_steps=0),
+    ],
+)
 def test_bad_config_is_refused(bad):
     with pytest.raises(ValueError):
         StateGmmDetector(StateGmmConfig(**bad))

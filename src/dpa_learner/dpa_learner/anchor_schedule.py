@@ -16,7 +16,9 @@ class AnchorSchedule:
         if name not in ANCHOR_SCHEDULES:
             raise ValueError(f"unknown anchor schedule {name!r}; known: {', '.join(ANCHOR_SCHEDULES)}")
         if lam0 < 0 or horizon < 1 or half_life <= 0:
-            raise ValueError(f"need lam0 >= 0, horizon >= 1, half_life > 0; got {lam0}, {horizon}, {half_life}")
+            raise ValueError(
+                f"need lam0 >= 0, horizon >= 1, half_life > 0; got {lam0}, {horizon}, {half_life}"
+            )
         self.name, self.lam0, self.horizon, self.half_life = name, lam0, horizon, half_life
 
     @classmethod

@@ -51,10 +51,10 @@ class AnchorStoreError(RuntimeError):
 class AnchorEntry:
     id: str
     task: str
-    env_steps: int    # learner env-steps when the snapshot was taken
-    score: float      # what the anchor was judged by (e.g. mean return); higher is better
-    time: float       # Unix time it was added
-    file: str         # weight file name inside the store's folder
+    env_steps: int  # learner env-steps when the snapshot was taken
+    score: float  # what the anchor was judged by (e.g. mean return); higher is better
+    time: float  # Unix time it was added
+    file: str  # weight file name inside the store's folder
 
 
 class AnchorStore:
@@ -148,13 +148,6 @@ class AnchorStore:
             (self.folder / entry_gone.file).unlink(missing_ok=True)
         return entry
 
-    def remove(self, anchor_id: str) -> None:
-        entry = self._entries.pop(self._entry(anchor_id).id)
-        if self._pinned == anchor_id:
-            self._pinned = None
-        self._write_index()
-        (self.folder / entry.file).unlink(missing_ok=True)
-
     def pin(self, anchor_id: str) -> None:
         self._pinned = self._entry(anchor_id).id
         self._write_index()
@@ -191,8 +184,12 @@ class AnchorStore:
         except ValueError as err:
             aside = _unused_path(self.folder / f"{INDEX_FILE}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
             os.replace(path, aside)
-            log.warning("anchor index %s is unreadable (%s); moved it to %s and started an empty store",
-                        path, err, aside.name)
+            log.warning(
+                "anchor index %s is unreadable (%s); moved it to %s and started an empty store",
+                path,
+                err,
+                aside.name,
+            )
             self._entries, self._pinned, self._next_number = {}, None, 0
             self._write_index()
 
@@ -240,7 +237,9 @@ def _parse_entry(raw: object) -> AnchorEntry:
     # The file must be a plain name inside the folder: an index cannot point elsewhere.
     if Path(raw["file"]).name != raw["file"] or raw["file"].startswith("."):
         raise ValueError(f"anchor file {raw['file']!r} is not a plain file name")
-    return AnchorEntry(raw["id"], raw["task"], raw["env_steps"], float(raw["score"]), float(raw["time"]), raw["file"])
+    return AnchorEntry(
+        raw["id"], raw["task"], raw["env_steps"], float(raw["score"]), float(raw["time"]), raw["file"]
+    )
 
 
 def _is_int(value: object) -> bool:

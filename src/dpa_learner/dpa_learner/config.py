@@ -61,7 +61,9 @@ class AnchorConfig:
     combine: str = option("last", "'last': penalise the newest anchor only; 'sum': all anchors summed")
     tasks: list[str] = option(["vanilla", "bigleg"], "tasks with a good-policy threshold (parallel to tau)")
     tau: list[float] = option([1000.0, 1000.0], "threshold tau_i on the mean episode return, one per task")
-    default_tau: float = option(1000.0, "threshold of tasks not in `tasks`, e.g. a detector's labels task_0, task_1, ...")
+    default_tau: float = option(
+        1000.0, "threshold of tasks not in `tasks`, e.g. a detector's labels task_0, task_1, ..."
+    )
     good_window: int = option(10, "K: the mean return is taken over the last K episodes of a task")
     store_dir: str = option("anchors", "folder of the persistent anchor store")
     max_per_task: int = option(5, "anchors kept per task (the worst score is dropped)")
@@ -94,7 +96,9 @@ class FlipWarmStart:
     """The seed paper's fourth flip counter-measure: go back to the last policy before a flip."""
 
     enabled: bool = option(False, "on a rollout that flips too often, restore the last pre-flip policy")
-    rate_limit: float = option(0.5, "share of env-steps with head or torso on the floor that counts as flipping")
+    rate_limit: float = option(
+        0.5, "share of env-steps with head or torso on the floor that counts as flipping"
+    )
 
     def validate(self) -> None:
         if not 0.0 < self.rate_limit <= 1.0:
@@ -105,9 +109,20 @@ class FlipWarmStart:
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
-    task_source: str = option("oracle", "'oracle': the sim's ground-truth task in each batch; "
-                              "'detector': the labels of the detector's /dpa/task_change events (unsupervised)")
+    task_source: str = option(
+        "oracle",
+        "'oracle': the sim's ground-truth task in each batch; "
+        "'detector': the labels of the detector's /dpa/task_change events (unsupervised)",
+    )
     detector_method: str = option("dynamics", "with task_source 'detector': whose events to follow")
+    eval_every: int = option(
+        50_000,
+        "publish the policy for evaluation every K env-steps of training, and at the end (0: never); "
+        "with an evaluator, anchor candidates are scored by their own evaluation",
+    )
+    eval_wait_s: float = option(
+        120.0, "at a task switch, wait this long at most for the candidates' evaluations to come back"
+    )
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
     warm_start: FlipWarmStart = option(FlipWarmStart(), "warm start from before a flip")
@@ -115,6 +130,10 @@ class LearnerConfig:
     def validate(self) -> None:
         if self.total_env_steps < 1:
             raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
+        if self.eval_every < 0 or self.eval_wait_s < 0:
+            raise ValueError(
+                f"eval_every and eval_wait_s must be >= 0, got {self.eval_every}, {self.eval_wait_s}"
+            )
         if self.task_source not in TASK_SOURCES:
             raise ValueError(f"task_source must be one of {TASK_SOURCES}, got {self.task_source!r}")
         self.ppo.validate()

@@ -5,18 +5,24 @@ so both see the same sequence of batches and, with the same seed, give the same 
 
 One PPO update per `ppo.num_steps` batches. On the way it
 * keeps per-env episode returns and feeds finished episodes to IsGoodPolicy;
-* after each update, saves the policy as an anchor candidate of the current task when it
-  is good (the store keeps the best few per task);
-* on a task change (the batch's ground-truth task: the oracle setting), takes the best
-  candidate of the task it leaves as the anchor (or all tasks' best with combine = 'sum'),
-  and restarts lambda(t)'s clock.
+* keeps good policies as anchor candidates of the current task (the store keeps the best
+  few per task). With `eval_every` = 0, a candidate is the policy after any update whose
+  mean training return (IsGoodPolicy) reaches tau and differs from the last one stored.
+  With `eval_every` > 0, every `eval_every` env-steps (and at the end) the policy goes out
+  through `on_policy` for evaluation; when its deterministic evaluation on the task being
+  trained comes back (`on_eval`), that return is its score (the expected return of that very
+  policy). Only that task's evaluation is used: choosing anchors by another body's return
+  would use what continual learning must not see;
+* on a task change (the batch's ground-truth task: the oracle setting), restarts lambda(t)'s
+  clock and, at the next update (the first the anchor acts in), takes the best candidate of
+  the task it left as the anchor (or all tasks' best with combine = 'sum'). A driver whose
+  evaluations come back later (over DDS) asks `must_wait(batch)` before that update.
 """
 
 from __future__ import annotations
 
 import copy
 import logging
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,12 +40,9 @@ from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
-from dpa_msgs_py.records import StepBatch
+from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
 
 log = logging.getLogger(__name__)
-OBS_DIM, ACT_DIM = 17, 6
-# Fields of a metrics row that measure the machine, not the learning (left out when comparing runs).
-TIMING_FIELDS = ("env_steps_per_s", "wall_s")
 
 
 @dataclass
@@ -52,22 +55,37 @@ class _Pending:
     values: np.ndarray
 
 
+@dataclass
+class _Candidate:
+    """A published policy whose evaluation will decide whether it becomes an anchor candidate."""
+
+    snapshot: PolicySnapshot
+    task: str
+    env_steps: int
+
+
+# on_policy's answer: will this policy's evaluation come back through on_eval?
+PolicySink = Callable[[PolicyWeights], bool]
+
+
 class ContinualLearner:
     def __init__(
         self,
         config: LearnerConfig,
-        num_envs: int,
+        shape: BatchShape,
         store_dir: str | Path,
-        on_metrics: Callable[[dict], None] | None = None,
+        on_metrics: Callable[[UpdateStats], None] | None = None,
         checkpoint_path: str | Path | None = None,
+        on_policy: PolicySink | None = None,
     ) -> None:
         config.validate()
         self.config = config
-        self.num_envs = num_envs
+        self.shape = shape  # the sim's batches: N envs, obs and action widths (from their layout)
+        self.num_envs = num_envs = shape.num_envs
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
-        self.ppo = PPO(OBS_DIM, ACT_DIM, config.ppo)
-        self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, OBS_DIM, ACT_DIM)
+        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo)
+        self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, shape.obs_dim, shape.act_dim)
         self.generator = torch.Generator().manual_seed(config.ppo.seed)
         self.reward_scaler = RewardScaler(num_envs, config.ppo.gamma, config.ppo.reward_clip)
         self.store = AnchorStore(store_dir, max_per_task=config.anchor.max_per_task)
@@ -75,6 +93,7 @@ class ContinualLearner:
         self.schedule = AnchorSchedule.from_config(config.anchor)
         self.on_metrics = on_metrics or (lambda row: None)
         self.checkpoint_path = checkpoint_path  # written after every update (when given)
+        self.on_policy = on_policy or (lambda weights: False)
 
         self.task = ""
         self.anchors: list[PolicySnapshot] = []
@@ -84,13 +103,18 @@ class ContinualLearner:
         self.updates = 0
         self._pending: _Pending | None = None
         self._returns = np.zeros(num_envs)
-        self._finished: list[float] = []          # returns of episodes finished in this rollout
+        self._finished: list[float] = []  # returns of episodes finished in this rollout
         self._t_start = self._t_update = time.monotonic()
         self._steps_at_update = 0
         # Envs whose running episode began before a resume: its return is partial, not counted.
         self._partial = np.zeros(num_envs, dtype=bool)
-        self._flip_steps = 0                      # env-steps flipped in this rollout
-        self._pre_flip: dict | None = None        # policy and optimiser after the last flip-free rollout
+        self._flip_steps = 0  # env-steps flipped in this rollout
+        self._pre_flip: dict | None = None  # policy and optimiser after the last flip-free rollout
+        self.eval_index = 0  # policies published for evaluation so far
+        self._next_eval_at = config.eval_every
+        self._candidates: dict[int, _Candidate] = {}  # by eval index, until their evaluation is back
+        self._anchors_due: str | None = None  # the task left at a switch: its anchor is chosen next update
+        self._last_scores: dict[str, float] = {}  # per task, the score of the last candidate stored
 
     @property
     def done(self) -> bool:
@@ -99,9 +123,9 @@ class ContinualLearner:
     # --- the one entry point ---------------------------------------------------------------
 
     def on_batch(self, batch: StepBatch) -> np.ndarray:
-        """Digest one batch from the sim; return the actions (N, 6) to answer it with."""
-        if batch.num_envs != self.num_envs:
-            raise ValueError(f"batch has {batch.num_envs} envs, the learner was built for {self.num_envs}")
+        """Digest one batch from the sim; return the actions (N, act_dim) to answer it with."""
+        if batch.shape != self.shape:
+            raise ValueError(f"batch has shape {batch.shape}, the learner was built for {self.shape}")
         if batch.is_reset:
             self._cut_last_row()
         elif self._pending is not None:
@@ -128,8 +152,9 @@ class ContinualLearner:
         rewards = batch.reward
         if self.config.ppo.reward_scaling:
             rewards = self.reward_scaler.scale(batch.reward, batch.done)
-        self.buffer.add(p.obs, p.actions, p.log_probs, p.values, rewards, batch.terminated,
-                        batch.truncated, final_values)
+        self.buffer.add(
+            p.obs, p.actions, p.log_probs, p.values, rewards, batch.terminated, batch.truncated, final_values
+        )
         self.env_steps += self.num_envs
         self.steps_since_switch += self.num_envs
         self._flip_steps += int(batch.flipped.sum())
@@ -161,10 +186,47 @@ class ContinualLearner:
     def _switch_task(self, new_task: str) -> None:
         previous, self.task = self.task, new_task
         self.steps_since_switch = 0
-        if not previous:
-            return
+        if previous:
+            self._anchors_due = previous  # chosen at the next update, when the anchor starts to act
+
+    def must_wait(self, batch: StepBatch) -> bool:
+        """True when this batch would start an update that must choose an anchor while some
+        candidates of the task left are still being evaluated: hand it over after `on_eval`
+        (or `stop_waiting`)."""
+        if self._anchors_due is None or not any(
+            c.task == self._anchors_due for c in self._candidates.values()
+        ):
+            return False
+        fills = self._pending is not None and not batch.is_reset
+        return self.buffer.step + fills >= self.buffer.num_steps
+
+    def stop_waiting(self) -> list[int]:
+        """Give up on the evaluations not back yet (an evaluator that died); their eval indices."""
+        gone, self._candidates = sorted(self._candidates), {}
+        return gone
+
+    def on_eval(self, result: EvalResult) -> str:
+        """An evaluation came back: a published policy's own return on the task it was trained on
+        makes it an anchor candidate when it reaches tau. Says what happened."""
+        candidate = self._candidates.get(result.eval_index)
+        if candidate is None or not result.deterministic or result.task != candidate.task:
+            return ""  # another body, the stochastic policy, or a policy not waited for
+        del self._candidates[result.eval_index]
+        return self._offer(candidate.snapshot, candidate.task, candidate.env_steps, result.return_mean)
+
+    def _offer(self, snapshot: PolicySnapshot, task: str, env_steps: int, score: float) -> str:
+        """Store a candidate that is good (score >= tau) and not scored as the last one stored."""
+        if score < self.good.threshold(task) or self._last_scores.get(task) == score:
+            return ""
+        entry = self.store.add(snapshot, task, env_steps, score)
+        if entry is None:
+            return ""
+        self._last_scores[task] = score
+        return entry.id
+
+    def _choose_anchors(self, previous: str) -> None:
         if self.config.anchor.combine == "sum":
-            entries = [self.store.best(t) for t in {e.task for e in self.store.list()} if t != new_task]
+            entries = [self.store.best(t) for t in {e.task for e in self.store.list()} if t != self.task]
         else:
             entries = [self.store.best(previous)]
         pinned = self.store.pinned
@@ -186,66 +248,92 @@ class ContinualLearner:
         """Save the current policy as an anchor candidate of the current task; says what happened."""
         score = self.good.mean_return(self.task)
         if score is None:
-            raise ValueError(f"no return estimate on {self.task or 'any task'} yet (fewer than "
-                             f"{self.config.anchor.good_window} episodes); nothing saved")
+            raise ValueError(
+                f"no return estimate on {self.task or 'any task'} yet (fewer than "
+                f"{self.config.anchor.good_window} episodes); nothing saved"
+            )
         entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, score)
         if entry is None:
             return f"not saved: {self.task} keeps {self.config.anchor.max_per_task} better anchors"
         return f"saved {entry.id} (task {entry.task}, score {entry.score:.1f}, env-step {entry.env_steps})"
 
+    def _publish(self) -> bool | None:
+        """The policy out for evaluation, every `eval_every` env-steps and at the end. None: not
+        at this update; True: its evaluation will come back to score it as a candidate (oracle
+        task labels only: the evaluator knows the bodies by the sim's names); False: it will not."""
+        every = self.config.eval_every
+        if not every or (self.env_steps < self._next_eval_at and not self.done):
+            return None
+        tensors = {k: v.detach().numpy().copy() for k, v in self.ppo.policy.state_dict().items()}
+        weights = PolicyWeights(
+            self.eval_index, self.env_steps, self.updates, self.task, self.config.ppo.seed, tensors
+        )
+        evaluated = self.on_policy(weights) and self.config.task_source == "oracle"
+        if evaluated:
+            self._candidates[self.eval_index] = _Candidate(self.ppo.snapshot(), self.task, self.env_steps)
+        self.eval_index += 1
+        self._next_eval_at = (self.env_steps // every + 1) * every
+        return evaluated
+
     def _update(self, next_obs: np.ndarray) -> None:
-        self.buffer.compute_advantages(self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda)
+        if self._anchors_due is not None:
+            self._choose_anchors(self._anchors_due)
+            self._anchors_due = None
+        self.buffer.compute_advantages(
+            self._value(next_obs), self.config.ppo.gamma, self.config.ppo.gae_lambda
+        )
         self.ppo.set_progress(self.env_steps / self.config.total_env_steps)
         lam = self.schedule(self.steps_since_switch) if self.anchors else 0.0
         flip_rate = self._flip_steps / (self.buffer.num_steps * self.num_envs)
         warm_started = False
-        if self.config.warm_start.enabled and flip_rate > self.config.warm_start.rate_limit and self._pre_flip:
+        if (
+            self.config.warm_start.enabled
+            and flip_rate > self.config.warm_start.rate_limit
+            and self._pre_flip
+        ):
             # This rollout flipped: forget it and go on from the last policy that did not.
             self.ppo.policy.load_state_dict(self._pre_flip["policy"])
             self.ppo.optimizer.load_state_dict(self._pre_flip["optimizer"])
             warm_started = True
-        stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else self._skipped_stats(lam)
+        stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else PPOStats.skipped()
         if self.config.warm_start.enabled and flip_rate <= self.config.warm_start.rate_limit:
-            self._pre_flip = {"policy": copy.deepcopy(self.ppo.policy.state_dict()),
-                              "optimizer": copy.deepcopy(self.ppo.optimizer.state_dict())}
+            self._pre_flip = {
+                "policy": copy.deepcopy(self.ppo.policy.state_dict()),
+                "optimizer": copy.deepcopy(self.ppo.optimizer.state_dict()),
+            }
         self._flip_steps = 0
         self.buffer.clear()
         self.updates += 1
         saved = ""
-        if self.good.is_good(self.task):
-            entry = self.store.add(self.ppo.snapshot(), self.task, self.env_steps, self.good.mean_return(self.task))
-            saved = entry.id if entry is not None else ""
+        published = self._publish()
+        # Without evaluation every update offers a candidate; with it, every published policy
+        # does, and is scored by its training return only when no evaluation will come back.
+        if not self.config.eval_every or published is False:
+            score = self.good.mean_return(self.task)
+            if score is not None:
+                saved = self._offer(self.ppo.snapshot(), self.task, self.env_steps, score)
         now = time.monotonic()
-        row = {
-            "update": self.updates,
-            "env_steps": self.env_steps,
-            "task": self.task,
-            "episode_return_mean": float(np.mean(self._finished)) if self._finished else None,
-            "episodes": len(self._finished),
-            "good_return_mean": self.good.mean_return(self.task),
-            "anchors": ",".join(self.anchor_ids),
-            "saved_anchor": saved,
-            "flip_rate": flip_rate,
-            "warm_started": warm_started,
-            **stats,
-            "env_steps_per_s": (self.env_steps - self._steps_at_update) / max(now - self._t_update, 1e-9),
-            "wall_s": now - self._t_start,
-        }
-        # Strict JSON has no NaN: what could not be measured is null.
-        row = {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()}
+        row = UpdateStats(
+            **vars(stats),
+            update=self.updates,
+            env_steps=self.env_steps,
+            task=self.task,
+            episode_return_mean=float(np.mean(self._finished)) if self._finished else None,
+            episodes=len(self._finished),
+            good_return_mean=self.good.mean_return(self.task),
+            anchors=",".join(self.anchor_ids),
+            saved_anchor=saved,
+            flip_rate=flip_rate,
+            warm_started=warm_started,
+            anchor_lambda=lam,
+            env_steps_per_s=(self.env_steps - self._steps_at_update) / max(now - self._t_update, 1e-9),
+            wall_s=now - self._t_start,
+        )
         self._finished = []
         self._t_update, self._steps_at_update = now, self.env_steps
         self.on_metrics(row)
         if self.checkpoint_path is not None:
             self.checkpoint(self.checkpoint_path)
-
-    @staticmethod
-    def _skipped_stats(lam: float) -> dict[str, float]:
-        """The stats row of an update that was not made (NaN losses: nothing was optimised)."""
-        nan = float("nan")
-        return {"policy_loss": nan, "value_loss": nan, "entropy": nan, "kl_anchor": nan, "approx_kl": nan,
-                "clip_fraction": nan, "kl_anchor_before": nan, "kl_anchor_after": nan, "lambda": lam,
-                "num_anchors": nan, "learning_rate": nan, "explained_variance": nan}
 
     # --- checkpoints ------------------------------------------------------------------------
 
@@ -261,6 +349,8 @@ class ContinualLearner:
             "task": self.task,
             "anchor_ids": list(self.anchor_ids),
             "counters": torch.tensor([self.env_steps, self.steps_since_switch, self.updates]),
+            "eval_counters": torch.tensor([self.eval_index, self._next_eval_at]),
+            "anchors_due": self._anchors_due or "",
             "good_returns": {task: list(r) for task, r in self.good._returns.items()},
         }
         write_atomic(Path(path), lambda f: torch.save(state, f))
@@ -269,7 +359,9 @@ class ContinualLearner:
         """Go on from a checkpoint (loaded as tensors and plain data only, never code)."""
         state = torch.load(path, map_location="cpu", weights_only=True)
         if state["num_envs"] != self.num_envs:
-            raise ValueError(f"checkpoint {path} is for {state['num_envs']} envs, the sim has {self.num_envs}")
+            raise ValueError(
+                f"checkpoint {path} is for {state['num_envs']} envs, the sim has {self.num_envs}"
+            )
         self.ppo.policy.load_state_dict(state["policy"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
@@ -278,6 +370,8 @@ class ContinualLearner:
         self.task = state["task"]
         self._load_anchors(list(state["anchor_ids"]))
         self.env_steps, self.steps_since_switch, self.updates = (int(v) for v in state["counters"])
+        self.eval_index, self._next_eval_at = (int(v) for v in state["eval_counters"])
+        self._anchors_due = state["anchors_due"] or None  # candidates still in evaluation are lost
         for task, returns in state["good_returns"].items():
             for r in returns:
                 self.good.update(task, r)

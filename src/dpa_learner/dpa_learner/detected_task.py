@@ -16,7 +16,7 @@ from dpa_msgs_py.records import StepBatch, TaskChange, task_label
 class DetectedTask:
     def __init__(self, method: str, task: str = "") -> None:
         self.method = method
-        self.task = task or task_label(0)   # detectors start by calling the first task task_0
+        self.task = task or task_label(0)  # detectors start by calling the first task task_0
         self.changes = 0
 
     def on_change(self, change: TaskChange) -> bool:

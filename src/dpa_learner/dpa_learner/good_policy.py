@@ -34,6 +34,9 @@ class IsGoodPolicy:
         returns = self._returns.get(task, ())
         return sum(returns) / len(returns) if len(returns) == self.window else None
 
+    def threshold(self, task: str) -> float:
+        return self.thresholds.get(task, self.default)
+
     def is_good(self, task: str) -> bool:
         mean = self.mean_return(task)
-        return mean is not None and mean >= self.thresholds.get(task, self.default)
+        return mean is not None and mean >= self.threshold(task)

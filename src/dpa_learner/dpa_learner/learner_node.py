@@ -11,6 +11,12 @@ paper's setting) or from the detector's /dpa/task_change events of `detector_met
 (task_source:=detector, unsupervised: the learner is never told the task).
 After every update it checkpoints to OUT_DIR/checkpoint.pt; started again on the same
 OUT_DIR (after a crash or a SIGKILL) it goes on from there, with its anchor store.
+
+Every `eval_every` env-steps the policy goes out on /dpa/policy. When an evaluator listens,
+each published policy's evaluation on /dpa/eval scores it as an anchor candidate, and the
+first update after a task switch waits (at most `eval_wait_s`) for the evaluations of the
+task left, so the anchor is chosen from the same candidates as in-process. TensorBoard
+scalars go to OUT_DIR/tensorboard/learner.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import json
 import sys
 import threading
+import time
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -27,48 +34,98 @@ from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
-from dpa_learner.metrics_log import METRICS_FILE, MetricsLog
+from dpa_learner.metrics_log import MetricsLog
+from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
-from dpa_msgs_py.event_codec import decode_events, encode_events, task_change_from_event
+from dpa_msgs_py.event_codec import (
+    decode_events,
+    encode_events,
+    eval_result_from_event,
+    task_change_from_event,
+    update_stats_event,
+)
 from dpa_msgs_py.lockstep import LockstepEndpoint
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
-from dpa_msgs_py.records import ActionBatch, Event, MalformedRecord
-
-
-CHECKPOINT_FILE = "checkpoint.pt"
+from dpa_msgs_py.policy_codec import encode_policy
+from dpa_msgs_py.records import (
+    ActionBatch,
+    BatchShape,
+    MalformedRecord,
+    PolicyWeights,
+    StepBatch,
+    UpdateStats,
+)
 
 
 class LearnerNode(Node):
     def __init__(self, **node_kwargs) -> None:
-        super().__init__(contract.LEARNER_NODE_NAME, **node_kwargs)
+        super().__init__(contract.LEARNER_NODE.name, **node_kwargs)
         self.config = declare_parameters(self, LearnerConfig)
-        self.out_dir = Path(self.declare_parameter(
-            "out_dir", "runs/learner", ParameterDescriptor(description="metrics.jsonl and the anchor store go here", read_only=True),
-        ).value)
-        self.declare_parameter(contract.ANCHOR_PIN_PARAMETER, "", ParameterDescriptor(
-            description="id of the anchor to use after every task switch ('' = the best of the previous task)"))
+        self.out_dir = Path(
+            self.declare_parameter(
+                "out_dir",
+                "runs/learner",
+                ParameterDescriptor(description="metrics.jsonl and the anchor store go here", read_only=True),
+            ).value
+        )
+        self.declare_parameter(
+            contract.ANCHOR_PIN_PARAMETER,
+            "",
+            ParameterDescriptor(
+                description="id of the anchor to use after every task switch "
+                "('' = the best of the previous task)"
+            ),
+        )
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._metrics = MetricsLog(self.out_dir / METRICS_FILE)
+        self._metrics = MetricsLog(self.out_dir / contract.METRICS_FILE)
         self._lock = threading.Lock()
         self.learner: ContinualLearner | None = None  # built on the first batch: it fixes N
         self._last_step_id: int | None = None
         self.finished = False
-        self._pub_stats = self.create_publisher(contract.LEARNER_STATS.msg_type, contract.LEARNER_STATS.name, contract.LEARNER_STATS.qos)
-        self.lockstep = LockstepEndpoint(f"{contract.LEARNER_NODE_NAME}_lockstep", contract.STEP, contract.ACTION, self._on_step, self.context)
-        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_LIST_SERVICE, self._on_list)
-        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_SAVE_SERVICE, self._on_save)
-        self.create_service(contract.SERVICE_TYPE, contract.ANCHORS_UNPIN_SERVICE, self._on_unpin)
+        self._pub_stats = self.create_publisher(
+            contract.LEARNER_STATS.msg_type, contract.LEARNER_STATS.name, contract.LEARNER_STATS.qos
+        )
+        self._pub_policy = self.create_publisher(
+            contract.POLICY.msg_type, contract.POLICY.name, contract.POLICY.qos
+        )
+        self.create_subscription(contract.EVAL.msg_type, contract.EVAL.name, self._on_eval, contract.EVAL.qos)
+        self._held: StepBatch | None = None  # a batch waiting for evaluations (see must_wait)
+        self._held_since = 0.0
+        self._awaited = -1  # the last policy published to a listening evaluator (its eval index)
+        self._evaluated = -1  # the last policy whose evaluation came back
+        self._done_at: float | None = None
+        self.create_timer(1.0, self._check_held)
+        self._tensorboard = TensorBoardLog(self.out_dir / contract.TENSORBOARD_DIR / "learner")
+        self.lockstep = LockstepEndpoint(
+            f"{contract.LEARNER_NODE.name}_lockstep",
+            contract.STEP,
+            contract.ACTION,
+            self._on_step,
+            self.context,
+        )
+        self.create_service(contract.service_type(), contract.ANCHORS_LIST_SERVICE, self._on_list)
+        self.create_service(contract.service_type(), contract.ANCHORS_SAVE_SERVICE, self._on_save)
+        self.create_service(contract.service_type(), contract.ANCHORS_UNPIN_SERVICE, self._on_unpin)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.detected: DetectedTask | None = None
         if self.config.task_source == "detector":
             self.detected = DetectedTask(self.config.detector_method)
-            self.create_subscription(contract.TASK_CHANGE.msg_type, contract.TASK_CHANGE.name,
-                                     self._on_task_change, contract.TASK_CHANGE.qos)
-        source = (f"{contract.TASK_CHANGE.name} ({self.config.detector_method})" if self.detected
-                  else "the sim's ground truth")
-        self.get_logger().info(f"waiting for {contract.STEP.name}; tasks from {source}; writing to {self.out_dir}")
+            self.create_subscription(
+                contract.TASK_CHANGE.msg_type,
+                contract.TASK_CHANGE.name,
+                self._on_task_change,
+                contract.TASK_CHANGE.qos,
+            )
+        source = (
+            f"{contract.TASK_CHANGE.name} ({self.config.detector_method})"
+            if self.detected
+            else "the sim's ground truth"
+        )
+        self.get_logger().info(
+            f"waiting for {contract.STEP.name}; tasks from {source}; writing to {self.out_dir}"
+        )
 
     # --- lockstep -------------------------------------------------------------------------
 
@@ -83,24 +140,92 @@ class LearnerNode(Node):
                 return  # done, or the same latched batch seen twice
             self._last_step_id = batch.step_id
             if self.learner is None:
-                self.learner = self._start_learner(batch.num_envs)
+                self.learner = self._start_learner(batch.shape)
             if self.learner.done:
-                self.finished = True
+                self._finish()
                 return
             if self.detected is not None:
                 batch = self.detected.relabel(batch)
-            actions = self.learner.on_batch(batch)
+            if self.learner.must_wait(batch):
+                self._held, self._held_since = batch, time.monotonic()
+                self.get_logger().info("task switch: waiting for the evaluations of the anchor candidates")
+                return
+            self._answer(batch)
+
+    def _finish(self) -> None:
+        """Done once the last policy's evaluation is back (at most `eval_wait_s` later), so that a
+        driver that stops the evaluator when the learner exits loses none (the caller holds the lock)."""
+        self._done_at = self._done_at or time.monotonic()
+        waited = time.monotonic() - self._done_at
+        if self._evaluated >= self._awaited or waited > self.config.eval_wait_s:
+            self.finished = True
+
+    def _answer(self, batch: StepBatch) -> None:
+        """Hand a batch to the learner and its actions to the sim (the caller holds the lock)."""
+        actions = self.learner.on_batch(batch)
         self.lockstep.publisher.publish(encode_action(ActionBatch(batch.step_id, actions)))
 
-    def _start_learner(self, num_envs: int) -> ContinualLearner:
+    def _release_held(self) -> None:
+        batch, self._held = self._held, None
+        self._answer(batch)
+
+    def _check_held(self) -> None:
+        with self._lock:
+            if self._done_at is not None:
+                self._finish()
+            if self._held is not None and time.monotonic() - self._held_since > self.config.eval_wait_s:
+                gone = self.learner.stop_waiting()
+                self.get_logger().warning(
+                    f"no evaluation of policies {gone} within {self.config.eval_wait_s:.0f} s "
+                    "(is evaluator_node running?): going on without them"
+                )
+                self._release_held()
+
+    def _on_policy(self, weights: PolicyWeights) -> bool:
+        """Publish a policy; True when an evaluator listens (its results will come back)."""
+        self._pub_policy.publish(encode_policy(weights))
+        if self._pub_policy.get_subscription_count() == 0:
+            return False
+        self._awaited = weights.eval_index
+        return True
+
+    def _on_eval(self, msg) -> None:
+        for event in decode_events(msg):
+            try:
+                result = eval_result_from_event(event)
+            except MalformedRecord as err:
+                self.get_logger().warning(f"ignored a malformed evaluation: {err}")
+                continue
+            with self._lock:
+                if self.learner is None:
+                    continue
+                self._evaluated = max(self._evaluated, result.eval_index)
+                saved = self.learner.on_eval(result)
+                if saved:
+                    self.get_logger().info(
+                        f"anchor candidate {saved}: evaluated {result.return_mean:.1f} "
+                        f"on {result.task} at {result.env_steps} env-steps"
+                    )
+                if self._held is not None and not self.learner.must_wait(self._held):
+                    self._release_held()
+
+    def _start_learner(self, shape: BatchShape) -> ContinualLearner:
         """A new learner, or the one of the last checkpoint in out_dir (after a crash or a kill)."""
-        checkpoint = self.out_dir / CHECKPOINT_FILE
-        learner = ContinualLearner(self.config, num_envs, self.out_dir / self.config.anchor.store_dir,
-                                   on_metrics=self._on_metrics, checkpoint_path=checkpoint)
+        checkpoint = self.out_dir / contract.CHECKPOINT_FILE
+        learner = ContinualLearner(
+            self.config,
+            shape,
+            self.out_dir / self.config.anchor.store_dir,
+            on_metrics=self._on_metrics,
+            checkpoint_path=checkpoint,
+            on_policy=self._on_policy,
+        )
         if checkpoint.exists():
             learner.resume(checkpoint)
-            self.get_logger().info(f"resumed from {checkpoint}: update {learner.updates}, "
-                                   f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}")
+            self.get_logger().info(
+                f"resumed from {checkpoint}: update {learner.updates}, "
+                f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}"
+            )
             if self.detected is not None and learner.task and not self.detected.changes:
                 self.detected.task = learner.task  # no newer event yet: go on where it stopped
         return learner
@@ -114,22 +239,29 @@ class LearnerNode(Node):
                 continue
             with self._lock:
                 if self.detected.on_change(change):
-                    self.get_logger().info(f"task change from {change.method}: {change.from_task} -> "
-                                           f"{change.to_task} at env-step {change.env_steps}")
+                    self.get_logger().info(
+                        f"task change from {change.method}: {change.from_task} -> "
+                        f"{change.to_task} at env-step {change.env_steps}"
+                    )
 
-    def _on_metrics(self, row: dict) -> None:
-        self._metrics.write(row)
-        values = {k: "" if v is None else str(v) for k, v in row.items()}
-        message = f"update {row['update']} at {row['env_steps']} env-steps on {row['task']}"
-        self._pub_stats.publish(encode_events([Event("ppo_update", message, values)], contract.LEARNER_NODE_NAME,
-                                              self.get_clock().now().to_msg()))
+    def _on_metrics(self, stats: UpdateStats) -> None:
+        self._metrics.write(stats)
+        self._tensorboard.update(stats)
+        self._pub_stats.publish(
+            encode_events(
+                [update_stats_event(stats)], contract.LEARNER_NODE.name, self.get_clock().now().to_msg()
+            )
+        )
 
     # --- the anchor store -------------------------------------------------------------------
 
     def _store_reply(self, response, action):
         with self._lock:
             if self.learner is None:
-                response.success, response.message = False, "no batch received yet: the learner has not started"
+                response.success, response.message = (
+                    False,
+                    "no batch received yet: the learner has not started",
+                )
                 return response
             try:
                 response.message = action(self.learner)
@@ -141,7 +273,13 @@ class LearnerNode(Node):
     def _on_list(self, request, response):
         def listing(learner: ContinualLearner) -> str:
             pinned = learner.store.pinned
-            return json.dumps([{**e.__dict__, "pinned": pinned is not None and e.id == pinned.id} for e in learner.store.list()])
+            return json.dumps(
+                [
+                    {**e.__dict__, "pinned": pinned is not None and e.id == pinned.id}
+                    for e in learner.store.list()
+                ]
+            )
+
         return self._store_reply(response, listing)
 
     def _on_save(self, request, response):
@@ -151,6 +289,7 @@ class LearnerNode(Node):
         def unpin(learner: ContinualLearner) -> str:
             learner.store.unpin()
             return "no anchor pinned: the best of the previous task is used"
+
         return self._store_reply(response, unpin)
 
     def _on_set_parameters(self, params) -> SetParametersResult:
@@ -167,6 +306,7 @@ class LearnerNode(Node):
 
     def destroy_node(self) -> None:
         self._metrics.close()
+        self._tensorboard.close()
         self.lockstep.destroy()
         super().destroy_node()
 

@@ -34,7 +34,11 @@ class ObsNormalizer(nn.Module):
         total = self.count + batch_count
         delta = batch_mean - self.mean
         # Sum of squared deviations of both parts, plus the part from their means differing.
-        m2 = self.var * self.count + batch_var * batch_count + delta.square() * self.count * batch_count / total
+        m2 = (
+            self.var * self.count
+            + batch_var * batch_count
+            + delta.square() * self.count * batch_count / total
+        )
         self.mean += delta * batch_count / total
         self.var.copy_(m2 / total)
         self.count.copy_(total)

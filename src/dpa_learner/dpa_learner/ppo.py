@@ -21,7 +21,7 @@ from dpa_learner.config import PPOConfig
 from dpa_learner.policy import ActorCritic
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot, kl_anchor_to_policy
-
+from dpa_msgs_py.records import PPOStats
 
 # The loss terms reported per update (each the mean over all its minibatches).
 STAT_TERMS = ("policy_loss", "value_loss", "entropy", "kl_anchor", "approx_kl", "clip_fraction")
@@ -32,14 +32,20 @@ class PPO:
         config.validate()
         self.config = config
         self.policy = ActorCritic(
-            obs_dim, act_dim, [config.hidden_size] * config.hidden_layers,
-            init_log_std=config.init_log_std, obs_clip=config.obs_clip, seed=config.seed,
+            obs_dim,
+            act_dim,
+            [config.hidden_size] * config.hidden_layers,
+            init_log_std=config.init_log_std,
+            obs_clip=config.obs_clip,
+            seed=config.seed,
         )
         # eps 1e-5 as in CleanRL (PyTorch's default is 1e-8).
         # fused: one kernel per step for all tensors (the default per-tensor loop was a third
         # of the update time for these small nets on a CPU; fused is another ~10 % faster
         # than foreach here).
-        self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate, eps=1e-5, fused=True)
+        self.optimizer = torch.optim.Adam(
+            self.policy.parameters(), lr=config.learning_rate, eps=1e-5, fused=True
+        )
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
 
@@ -52,7 +58,7 @@ class PPO:
     def snapshot(self) -> PolicySnapshot:
         return PolicySnapshot(self.policy)
 
-    def update(self, buffer: RolloutBuffer, anchors: list[PolicySnapshot], lam: float) -> dict[str, float]:
+    def update(self, buffer: RolloutBuffer, anchors: list[PolicySnapshot], lam: float) -> PPOStats:
         """`update_epochs` passes of minibatch gradient steps over a full rollout with advantages."""
         if lam < 0:
             raise ValueError(f"lam must be >= 0, got {lam}")
@@ -75,8 +81,9 @@ class PPO:
             order = torch.randperm(n, generator=self.shuffle_generator)
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
             for idx in order.tensor_split(cfg.num_minibatches):
-                log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(normalised_obs[idx],
-                                                                                      data.actions[idx])
+                log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(
+                    normalised_obs[idx], data.actions[idx]
+                )
                 log_ratio = log_prob - data.log_probs[idx]
                 ratio = log_ratio.exp()
                 with torch.no_grad():
@@ -97,13 +104,18 @@ class PPO:
                 returns, old_values = data.returns[idx], data.values[idx]
                 if cfg.clip_value_loss:
                     value_clipped = old_values + (value - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
-                    value_loss = 0.5 * torch.max((value - returns).square(), (value_clipped - returns).square()).mean()
+                    value_loss = (
+                        0.5 * torch.max((value - returns).square(), (value_clipped - returns).square()).mean()
+                    )
                 else:
                     value_loss = 0.5 * (value - returns).square().mean()
 
                 entropy_mean = entropy.mean()
                 kl_anchor = sum(
-                    (kl_anchor_to_policy(m[idx], s[idx], mean, std) for m, s in zip(anchor_means, anchor_stds)),
+                    (
+                        kl_anchor_to_policy(m[idx], s[idx], mean, std)
+                        for m, s in zip(anchor_means, anchor_stds)
+                    ),
                     start=torch.zeros(()),
                 )
 
@@ -114,8 +126,9 @@ class PPO:
                 nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
 
-                for name, term in zip(STAT_TERMS, (policy_loss, value_loss, entropy_mean, kl_anchor,
-                                                   approx_kl, clip_fraction)):
+                for name, term in zip(
+                    STAT_TERMS, (policy_loss, value_loss, entropy_mean, kl_anchor, approx_kl, clip_fraction)
+                ):
                     terms[name].append(term.detach())
 
         kl_anchor_after = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
@@ -124,23 +137,27 @@ class PPO:
 
         # Every loss term is the mean over all minibatches of all epochs; in particular
         # kl_anchor is the (anchor-summed) penalty the optimiser saw, averaged over minibatches.
-        stats = {name: torch.stack(values).double().mean().item() for name, values in terms.items()}
-        return stats | {
-            "kl_anchor_before": kl_anchor_before,  # on the whole rollout, before the first step
-            "kl_anchor_after": kl_anchor_after,    # on the whole rollout, after the last step
-            "lambda": float(lam),
-            "num_anchors": float(len(anchors)),
-            "learning_rate": float(self.optimizer.param_groups[0]["lr"]),
-            "explained_variance": _explained_variance(data.values, data.returns),
-        }
+        means = {name: torch.stack(values).double().mean().item() for name, values in terms.items()}
+        return PPOStats(
+            **means,
+            kl_anchor_before=kl_anchor_before,
+            kl_anchor_after=kl_anchor_after,
+            num_anchors=len(anchors),
+            learning_rate=float(self.optimizer.param_groups[0]["lr"]),
+            explained_variance=_explained_variance(data.values, data.returns),
+        )
 
     @torch.no_grad()
-    def _kl_to_anchors(self, obs: torch.Tensor, anchor_means: list[torch.Tensor], anchor_stds: list[torch.Tensor]) -> float:
+    def _kl_to_anchors(
+        self, obs: torch.Tensor, anchor_means: list[torch.Tensor], anchor_stds: list[torch.Tensor]
+    ) -> float:
         dist = self.policy.distribution(obs)
-        return float(sum(kl_anchor_to_policy(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds)))
+        return float(
+            sum(kl_anchor_to_policy(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds))
+        )
 
 
-def _explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float:
+def _explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float | None:
     """1 - Var(returns - values) / Var(returns): 1 is a perfect critic, <= 0 a useless one."""
     var_returns = returns.var()
-    return float("nan") if var_returns == 0 else float(1 - (returns - values).var() / var_returns)
+    return None if var_returns == 0 else float(1 - (returns - values).var() / var_returns)

@@ -70,7 +70,9 @@ class RolloutBuffer:
     ) -> None:
         """Store one step of all N envs (each argument has N rows)."""
         if self.full:
-            raise IndexError(f"rollout buffer is full ({self.num_steps} steps); compute_advantages, then clear")
+            raise IndexError(
+                f"rollout buffer is full ({self.num_steps} steps); compute_advantages, then clear"
+            )
         t = self.step
         self.obs[t] = torch.as_tensor(obs, dtype=torch.float32)
         self.actions[t] = torch.as_tensor(actions, dtype=torch.float32)
@@ -107,6 +109,10 @@ class RolloutBuffer:
             return x.reshape((-1,) + x.shape[2:])
 
         return Transitions(
-            obs=flat(self.obs), actions=flat(self.actions), log_probs=flat(self.log_probs),
-            values=flat(self.values), advantages=flat(self.advantages), returns=flat(self.returns),
+            obs=flat(self.obs),
+            actions=flat(self.actions),
+            log_probs=flat(self.log_probs),
+            values=flat(self.values),
+            advantages=flat(self.advantages),
+            returns=flat(self.returns),
         )

@@ -29,16 +29,18 @@ def test_parameter_file_overrides_nested_fields(tmp_path):
     assert config.anchor.thresholds() == {"vanilla": 1500.0}
 
 
-@pytest.mark.parametrize("change, message", [
-    (dict(tau=[1.0]), "same length"),
-    (dict(schedule="cosine"), "schedule must be one of"),
-    (dict(combine="mean"), "combine must be one of"),
-    (dict(lam=-1.0), "lam must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(tau=[1.0]), "same length"),
+        (dict(schedule="cosine"), "schedule must be one of"),
+        (dict(combine="mean"), "combine must be one of"),
+        (dict(lam=-1.0), "lam must be >= 0"),
+    ],
+)
 def test_validate_names_the_problem(change, message):
     config = LearnerConfig()
     for name, value in change.items():
         setattr(config.anchor, name, value)
     with pytest.raises(ValueError, match=message):
         config.validate()
-

@@ -3,27 +3,35 @@
 import shutil
 
 import numpy as np
-import torch
 import pytest
+import torch
 
 from dpa_learner.config import AnchorConfig, LearnerConfig, PPOConfig
-from dpa_learner.continual_learner import TIMING_FIELDS, ContinualLearner
+from dpa_learner.continual_learner import ContinualLearner
+from dpa_msgs_py.records import TIMING_FIELDS, BatchShape
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
 
-def config(total=1536, lam=1.0, tau=-1e9) -> LearnerConfig:
+def config(total=1536, lam=1.0, tau=-1e9, eval_every=0) -> LearnerConfig:
+    """eval_every 0: candidates scored by their training returns (the evaluated path is below)."""
     return LearnerConfig(
         total_env_steps=total,
+        eval_every=eval_every,
         ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
         anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2),
     )
 
 
+def shape(num_envs: int) -> BatchShape:
+    """The shape of the sim's batches of `num_envs` cheetahs (obs and action widths from the sim)."""
+    return SimSession(SimConfig(num_envs=num_envs)).current.batch.shape
+
+
 def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None):
     rows = []
     sim = SimSession(SimConfig(num_envs=4, seed=seed, max_episode_steps=50, switch_every=768))
-    learner = ContinualLearner(config(lam=lam, tau=tau), 4, tmp_path / name, on_metrics=rows.append)
+    learner = ContinualLearner(config(lam=lam, tau=tau), shape(4), tmp_path / name, on_metrics=rows.append)
     batch, k = sim.current.batch, 0
     while not learner.done:
         actions = learner.on_batch(batch)
@@ -33,7 +41,7 @@ def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None):
 
 
 def strip(rows):
-    return [{k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in rows]
+    return [{k: v for k, v in r.as_row().items() if k not in TIMING_FIELDS} for r in rows]
 
 
 def test_same_seed_same_metrics_other_seed_other_metrics(tmp_path):
@@ -46,38 +54,43 @@ def test_same_seed_same_metrics_other_seed_other_metrics(tmp_path):
 
 def test_anchor_of_the_previous_task_penalises_after_the_switch(tmp_path):
     rows, learner = run(tmp_path, "dpa")
-    assert [r["task"] for r in rows] == ["vanilla"] * 3 + ["bigleg"] * 3
+    assert [r.task for r in rows] == ["vanilla"] * 3 + ["bigleg"] * 3
     before, after = rows[:3], rows[3:]
-    assert all(r["lambda"] == 0.0 and r["anchors"] == "" for r in before)  # nothing to anchor to yet
-    assert any(r["saved_anchor"] for r in before)                          # good (tau very low): saved
-    assert all(r["lambda"] == 1.0 and r["anchors"].startswith("vanilla") for r in after)
-    assert all(r["kl_anchor"] > 0 for r in after)
+    assert all(r.anchor_lambda == 0.0 and r.anchors == "" for r in before)  # nothing to anchor to yet
+    assert any(r.saved_anchor for r in before)  # good (tau very low): saved
+    assert all(r.anchor_lambda == 1.0 and r.anchors.startswith("vanilla") for r in after)
+    assert all(r.kl_anchor > 0 for r in after)
     assert learner.store.best("vanilla") is not None
 
 
 def test_lambda_zero_is_plain_ppo_and_a_high_tau_saves_nothing(tmp_path):
     rows, learner = run(tmp_path, "ppo", lam=0.0, tau=1e9)
-    assert all(r["lambda"] == 0.0 and r["saved_anchor"] == "" for r in rows)
+    assert all(r.anchor_lambda == 0.0 and r.saved_anchor == "" for r in rows)
     assert learner.store.list() == []
 
 
 def test_a_reset_batch_is_not_taken_for_a_transition(tmp_path):
     rows, learner = run(tmp_path, "reset", reset_at=10)
     assert learner.env_steps == 1536 and len(rows) == 6
-    assert all(np.isfinite(r["value_loss"]) for r in rows)
+    assert all(np.isfinite(r.value_loss) for r in rows)
 
 
 def test_wrong_batch_size_is_refused(tmp_path):
-    learner = ContinualLearner(config(), 3, tmp_path / "x")
-    with pytest.raises(ValueError, match="4 envs"):
+    learner = ContinualLearner(config(), shape(3), tmp_path / "x")
+    with pytest.raises(ValueError, match="num_envs=4"):
         learner.on_batch(SimSession(SimConfig(num_envs=4)).current.batch)
 
 
 def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
     """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on."""
     losses = {"orig": [], "resumed": []}
-    original = ContinualLearner(config(), 4, tmp_path / "store", checkpoint_path=tmp_path / "ckpt.pt",
-                                on_metrics=lambda r: losses["orig"].append((r["update"], r["policy_loss"])))
+    original = ContinualLearner(
+        config(),
+        shape(4),
+        tmp_path / "store",
+        checkpoint_path=tmp_path / "ckpt.pt",
+        on_metrics=lambda r: losses["orig"].append((r.update, r.policy_loss)),
+    )
     sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
     batch = sim.current.batch
     while original.updates < 3:
@@ -87,8 +100,12 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
     # The checkpoint was written right before `original` acted on `batch`; the copy starts there,
     # with the anchor store as it was on disk then (as a node restarted after a kill finds it).
     shutil.copytree(tmp_path / "store", tmp_path / "store_at_kill")
-    resumed = ContinualLearner(config(), 4, tmp_path / "store_at_kill",
-                               on_metrics=lambda r: losses["resumed"].append((r["update"], r["policy_loss"])))
+    resumed = ContinualLearner(
+        config(),
+        shape(4),
+        tmp_path / "store_at_kill",
+        on_metrics=lambda r: losses["resumed"].append((r.update, r.policy_loss)),
+    )
     resumed.resume(tmp_path / "ckpt.pt")
     assert (resumed.updates, resumed.env_steps, resumed.task) == (3, 768, "vanilla")
     np.testing.assert_array_equal(resumed.on_batch(batch), actions)
@@ -100,9 +117,9 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
 
 
 def test_a_checkpoint_for_other_envs_is_refused(tmp_path):
-    learner = ContinualLearner(config(), 4, tmp_path / "a", checkpoint_path=tmp_path / "ckpt.pt")
+    learner = ContinualLearner(config(), shape(4), tmp_path / "a", checkpoint_path=tmp_path / "ckpt.pt")
     learner.checkpoint(tmp_path / "ckpt.pt")
-    other = ContinualLearner(config(), 2, tmp_path / "b")
+    other = ContinualLearner(config(), shape(2), tmp_path / "b")
     with pytest.raises(ValueError, match="for 4 envs"):
         other.resume(tmp_path / "ckpt.pt")
 
@@ -111,7 +128,7 @@ def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
     cfg = config(total=256 * 4)
     cfg.warm_start.enabled, cfg.warm_start.rate_limit = True, 0.2
     rows = []
-    learner = ContinualLearner(cfg, 4, tmp_path / "w", on_metrics=rows.append)
+    learner = ContinualLearner(cfg, shape(4), tmp_path / "w", on_metrics=rows.append)
     sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=1000))
     batch, k = sim.current.batch, 0
     while not learner.done:
@@ -124,9 +141,9 @@ def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
                 q[1], q[2] = -0.6, np.pi
                 sim.core.set_state(i, q, np.zeros(9))
         batch = sim.step(actions).batch
-    assert [r["warm_started"] for r in rows[:2]] == [False, False] and rows[1]["flip_rate"] <= 0.2
-    assert rows[2]["flip_rate"] > 0.2 and rows[2]["warm_started"] and rows[2]["policy_loss"] is None
-    assert rows[3]["flip_rate"] > 0.2 and rows[3]["warm_started"]  # still on its back: still flipping
+    assert [r.warm_started for r in rows[:2]] == [False, False] and rows[1].flip_rate <= 0.2
+    assert rows[2].flip_rate > 0.2 and rows[2].warm_started and rows[2].policy_loss is None
+    assert rows[3].flip_rate > 0.2 and rows[3].warm_started  # still on its back: still flipping
     restored = learner.ppo.policy.state_dict()
     for name, value in kept.items():
         if name.startswith(("actor", "critic")):
@@ -136,7 +153,7 @@ def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
 def test_a_corrupt_anchor_file_is_skipped_and_learning_goes_on(tmp_path, caplog):
     store = tmp_path / "store"
     rows = []
-    learner = ContinualLearner(config(), 4, store, on_metrics=rows.append)
+    learner = ContinualLearner(config(), shape(4), store, on_metrics=rows.append)
     sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
     batch = sim.current.batch
     while learner.env_steps < 768 - 4:  # the next batch the learner sees is the switch
@@ -148,5 +165,86 @@ def test_a_corrupt_anchor_file_is_skipped_and_learning_goes_on(tmp_path, caplog)
         while not learner.done:
             batch = sim.step(learner.on_batch(batch)).batch
     assert "cannot be used" in caplog.text
-    after = [r for r in rows if r["task"] == "bigleg"]
-    assert after and all(r["anchors"] == "" and r["lambda"] == 0.0 for r in after)
+    after = [r for r in rows if r.task == "bigleg"]
+    assert after and all(r.anchors == "" and r.anchor_lambda == 0.0 for r in after)
+
+
+def test_published_policies_are_scored_by_their_own_evaluation_on_the_trained_task(tmp_path):
+    """Policies go out every eval_every env-steps and at the end; a candidate is stored only
+    when its deterministic evaluation on the task being trained comes back and reaches tau,
+    and the switch's anchor is chosen after those evaluations (must_wait until then)."""
+    from dpa_msgs_py.records import EvalResult
+
+    published, rows = [], []
+    learner = ContinualLearner(
+        config(tau=100.0, eval_every=256),
+        shape(4),
+        tmp_path / "ev",
+        on_metrics=rows.append,
+        on_policy=lambda w: published.append(w) or True,
+    )
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
+    batch = sim.current.batch
+
+    def result(w, task, ret, deterministic=True):
+        return EvalResult(
+            w.eval_index,
+            w.env_steps,
+            w.update,
+            w.task,
+            task,
+            deterministic,
+            8,
+            ret,
+            1.0,
+            ret - 1,
+            ret + 1,
+            ret,
+            0.0,
+        )
+
+    waited = False
+    while not learner.done:
+        if learner.must_wait(batch):
+            waited = True
+            for w in published:  # the evaluations come back: other body and stochastic ignored
+                assert learner.on_eval(result(w, "bigleg", 1e6)) == ""
+                assert learner.on_eval(result(w, w.task, 1e6, deterministic=False)) == ""
+                learner.on_eval(result(w, w.task, 50.0 + w.eval_index * 100))
+            published.clear()
+            assert not learner.must_wait(batch)
+        batch = sim.step(learner.on_batch(batch)).batch
+    # published after every update (256, 512, ...); vanilla's three were evaluated at the switch
+    assert [w.env_steps for w in published] == [
+        1024,
+        1280,
+        1536,
+    ] and waited  # the first update on bigleg needed vanilla's evaluations
+    assert all(r.saved_anchor == "" for r in rows)  # no training-scored candidates
+    stored = sorted((e.score, e.task, e.id) for e in learner.store.list())
+    assert [(score, task) for score, task, _ in stored] == [
+        (150.0, "vanilla"),
+        (250.0, "vanilla"),
+    ]  # 50 < tau
+    assert all(r.anchors == stored[-1][2] for r in rows if r.task == "bigleg")  # the best one
+
+
+def test_without_evaluation_an_unchanged_score_is_not_stored_again(tmp_path):
+    rows = []
+    learner = ContinualLearner(config(tau=-1e9), shape(4), tmp_path / "same", on_metrics=rows.append)
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=1000))  # no episode ends
+    batch = sim.current.batch
+    while not learner.done:
+        batch = sim.step(learner.on_batch(batch)).batch
+    assert learner.store.list() == []  # no return estimate at all: nothing to score
+
+    rows.clear()
+    learner = ContinualLearner(config(tau=-1e9), shape(4), tmp_path / "few", on_metrics=rows.append)
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=200))  # ends once per 800 env-steps
+    batch = sim.current.batch
+    while not learner.done:
+        batch = sim.step(learner.on_batch(batch)).batch
+    scores = [r.good_return_mean for r in rows]
+    saved = [r.saved_anchor for r in rows]
+    assert len(set(s for s in scores if s is not None)) < len([s for s in scores if s is not None])  # repeats
+    assert sum(bool(x) for x in saved) == len({s for s in scores if s is not None})

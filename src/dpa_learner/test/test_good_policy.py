@@ -29,7 +29,9 @@ def test_task_without_threshold_is_never_good_and_config_gives_thresholds():
 
 
 def test_tasks_without_a_threshold_of_their_own_use_the_default_tau():
-    judge = IsGoodPolicy.from_config(AnchorConfig(tasks=["vanilla"], tau=[10.0], default_tau=500.0, good_window=1))
+    judge = IsGoodPolicy.from_config(
+        AnchorConfig(tasks=["vanilla"], tau=[10.0], default_tau=500.0, good_window=1)
+    )
     judge.update("task_1", 499.0)
     assert not judge.is_good("task_1")
     judge.update("task_1", 500.0)

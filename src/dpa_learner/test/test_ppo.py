@@ -47,16 +47,26 @@ def parameters(ppo: PPO) -> dict[str, torch.Tensor]:
 def test_update_returns_the_promised_stats():
     ppo = PPO(OBS_DIM, ACT_DIM, small_config())
     stats = ppo.update(rollout(ppo), [an_anchor()], lam=0.5)
-    for name in ("policy_loss", "value_loss", "entropy", "kl_anchor", "kl_anchor_before", "kl_anchor_after",
-                 "approx_kl", "clip_fraction", "lambda", "learning_rate", "explained_variance"):
-        assert np.isfinite(stats[name]), name
-    assert stats["lambda"] == 0.5 and stats["kl_anchor"] > 0 and stats["num_anchors"] == 1
+    for name in (
+        "policy_loss",
+        "value_loss",
+        "entropy",
+        "kl_anchor",
+        "kl_anchor_before",
+        "kl_anchor_after",
+        "approx_kl",
+        "clip_fraction",
+        "learning_rate",
+        "explained_variance",
+    ):
+        assert np.isfinite(getattr(stats, name)), name
+    assert stats.kl_anchor > 0 and stats.num_anchors == 1
 
 
 def test_uneven_minibatches_use_every_sample_and_too_few_samples_are_refused():
     ppo = PPO(OBS_DIM, ACT_DIM, small_config(num_minibatches=3))  # 128 samples: 43 + 43 + 42
     stats = ppo.update(rollout(ppo), [], lam=0.0)
-    assert np.isfinite(stats["policy_loss"])
+    assert np.isfinite(stats.policy_loss)
     greedy = PPO(OBS_DIM, ACT_DIM, small_config(num_minibatches=100))
     with pytest.raises(ValueError, match="too few"):
         greedy.update(rollout(greedy), [], lam=0.0)
@@ -71,7 +81,7 @@ def test_same_seed_gives_identical_update_stats_and_parameters():
     (stats_a, params_a), (stats_b, params_b), (stats_c, _) = run(0), run(0), run(1)
     assert stats_a == stats_b
     assert all(torch.equal(params_a[k], params_b[k]) for k in params_a)
-    assert stats_a["policy_loss"] != stats_c["policy_loss"]  # the seed does matter
+    assert stats_a.policy_loss != stats_c.policy_loss  # the seed does matter
 
 
 def test_lambda_zero_is_plain_ppo_whether_or_not_anchors_are_passed():
@@ -84,8 +94,8 @@ def test_lambda_zero_is_plain_ppo_whether_or_not_anchors_are_passed():
     p_plain, p_anchor, p_penalised = parameters(plain), parameters(with_anchor), parameters(penalised)
     assert all(torch.equal(p_plain[k], p_anchor[k]) for k in p_plain)
     for name in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction"):
-        assert stats_plain[name] == stats_anchor[name], name
-    assert stats_anchor["kl_anchor"] > 0 and stats_plain["kl_anchor"] == 0  # measured, not applied
+        assert getattr(stats_plain, name) == getattr(stats_anchor, name), name
+    assert stats_anchor.kl_anchor > 0 and stats_plain.kl_anchor == 0  # measured, not applied
     assert not torch.equal(p_plain["actor_mean.4.bias"], p_penalised["actor_mean.4.bias"])  # lam > 0 acts
 
 
@@ -97,17 +107,17 @@ def test_a_large_lambda_pulls_the_policy_to_the_anchor():
     buffer = rollout(plain)
     stats_plain = plain.update(buffer, [anchor], lam=0.0)
     stats_anchored = anchored.update(buffer, [anchor], lam=20.0)
-    assert stats_anchored["kl_anchor_before"] == stats_plain["kl_anchor_before"]
-    assert stats_anchored["kl_anchor_after"] < 0.5 * stats_anchored["kl_anchor_before"]
-    assert stats_anchored["kl_anchor_after"] < stats_plain["kl_anchor_after"]
+    assert stats_anchored.kl_anchor_before == stats_plain.kl_anchor_before
+    assert stats_anchored.kl_anchor_after < 0.5 * stats_anchored.kl_anchor_before
+    assert stats_anchored.kl_anchor_after < stats_plain.kl_anchor_after
 
 
 def test_anchor_penalties_are_summed():
     ppo = PPO(OBS_DIM, ACT_DIM, small_config())
     buffer = rollout(ppo)
     anchor = an_anchor()
-    one = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor], lam=0.0)["kl_anchor_before"]
-    two = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor, anchor], lam=0.0)["kl_anchor_before"]
+    one = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor], lam=0.0).kl_anchor_before
+    two = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor, anchor], lam=0.0).kl_anchor_before
     assert two == pytest.approx(2 * one, rel=1e-6) and one > 0
 
 

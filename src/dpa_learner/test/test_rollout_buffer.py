@@ -16,8 +16,16 @@ def hand_example() -> RolloutBuffer:
     # V(final_obs): read only where truncated; the 99 of the terminated env must be ignored.
     final_values = [[0.0, 99.0], [10.0, 0.0], [0.0, 0.0]]
     for t in range(3):
-        buffer.add(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), np.array(values[t]), np.array(rewards[t]),
-                   np.array(terminated[t]), np.array(truncated[t]), np.array(final_values[t]))
+        buffer.add(
+            np.zeros((2, 1)),
+            np.zeros((2, 1)),
+            np.zeros(2),
+            np.array(values[t]),
+            np.array(rewards[t]),
+            np.array(terminated[t]),
+            np.array(truncated[t]),
+            np.array(final_values[t]),
+        )
     buffer.compute_advantages(last_values=np.array([0.8, 5.0]), gamma=GAMMA, gae_lambda=LAMBDA)
     return buffer
 
@@ -48,7 +56,14 @@ def test_buffer_refuses_overfilling_and_early_gae():
     buffer = RolloutBuffer(num_steps=1, num_envs=1, obs_dim=1, act_dim=1)
     with pytest.raises(ValueError, match="0 of 1 steps"):
         buffer.compute_advantages(np.zeros(1), GAMMA, LAMBDA)
-    row = (np.zeros((1, 1)), np.zeros((1, 1)), *[np.zeros(1)] * 3, np.zeros(1, bool), np.zeros(1, bool), np.zeros(1))
+    row = (
+        np.zeros((1, 1)),
+        np.zeros((1, 1)),
+        *[np.zeros(1)] * 3,
+        np.zeros(1, bool),
+        np.zeros(1, bool),
+        np.zeros(1),
+    )
     buffer.add(*row)
     with pytest.raises(IndexError, match="full"):
         buffer.add(*row)

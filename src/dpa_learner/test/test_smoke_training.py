@@ -25,7 +25,9 @@ def collect(core, batch, ppo, buffer, generator, switch_at=None):
         episodes += ended
         with torch.no_grad():
             final_values = ppo.policy.value(torch.as_tensor(batch.final_obs, dtype=torch.float32)).numpy()
-        buffer.add(obs, actions, log_probs, values, batch.reward, batch.terminated, batch.truncated, final_values)
+        buffer.add(
+            obs, actions, log_probs, values, batch.reward, batch.terminated, batch.truncated, final_values
+        )
     with torch.no_grad():
         last_values = ppo.policy.value(torch.as_tensor(batch.obs, dtype=torch.float32)).numpy()
     buffer.compute_advantages(last_values, ppo.config.gamma, ppo.config.gae_lambda)
@@ -44,7 +46,9 @@ def test_a_few_updates_on_the_cheetah(tmp_path):
     batch, episodes = collect(core, batch, ppo, buffer, generator)
     assert [e.length for e in episodes] == [200] * NUM_ENVS  # time limit: truncations were bootstrapped
     first = ppo.update(buffer, [], lam=0.0)
-    entry = store.add(ppo.snapshot(), "vanilla", core.env_steps, score=float(np.mean([e.episode_return for e in episodes])))
+    entry = store.add(
+        ppo.snapshot(), "vanilla", core.env_steps, score=float(np.mean([e.episode_return for e in episodes]))
+    )
 
     anchors = [store.get(entry.id)]
     batch, _ = collect(core, batch, ppo, buffer, generator, switch_at=100)
@@ -54,7 +58,7 @@ def test_a_few_updates_on_the_cheetah(tmp_path):
     third = ppo.update(buffer, anchors, lam=1.0)
 
     for stats in (first, second, third):
-        assert all(np.isfinite(v) for v in stats.values()), stats
-    assert second["kl_anchor"] > 0 and third["kl_anchor_before"] > 0
+        assert all(np.isfinite(v) for v in vars(stats).values()), stats
+    assert second.kl_anchor > 0 and third.kl_anchor_before > 0
     changed = [k for k, v in ppo.policy.state_dict().items() if not torch.equal(v, start[k])]
     assert "actor_log_std" in changed and "critic.4.weight" in changed and "obs_normalizer.mean" in changed

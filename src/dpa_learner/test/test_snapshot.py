@@ -21,7 +21,9 @@ def test_kl_matches_a_monte_carlo_estimate_under_the_anchor():
     mean, std = torch.tensor([[0.4, 0.0, -0.5]]), torch.tensor([[1.0, 0.7, 0.6]])
     # KL(anchor || theta) = E_{x ~ anchor}[log anchor(x) - log theta(x)]
     anchor, theta = Normal(anchor_mean, anchor_std), Normal(mean, std)
-    x = anchor_mean + anchor_std * torch.randn(400_000, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    x = anchor_mean + anchor_std * torch.randn(
+        400_000, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64
+    )
     monte_carlo = (anchor.log_prob(x) - theta.log_prob(x)).sum(-1).mean()
     closed_form = kl_anchor_to_policy(anchor_mean, anchor_std, mean, std)
     assert abs(closed_form.item() - monte_carlo.item()) < 0.01
@@ -32,8 +34,8 @@ def test_kl_is_asymmetric_in_the_anchors_direction():
     # A narrow anchor inside a wide policy is cheap (the policy covers it); the reverse is not.
     narrow = (torch.zeros(1, 1), torch.full((1, 1), 0.1))
     wide = (torch.zeros(1, 1), torch.full((1, 1), 1.0))
-    kl_narrow_anchor = kl_anchor_to_policy(*narrow, *wide)   # log 10 + 0.01/2 - 0.5 = 1.81
-    kl_wide_anchor = kl_anchor_to_policy(*wide, *narrow)     # log 0.1 + 1/0.02 - 0.5 = 47.2
+    kl_narrow_anchor = kl_anchor_to_policy(*narrow, *wide)  # log 10 + 0.01/2 - 0.5 = 1.81
+    kl_wide_anchor = kl_anchor_to_policy(*wide, *narrow)  # log 0.1 + 1/0.02 - 0.5 = 47.2
     assert abs(kl_narrow_anchor.item() - (np.log(10) + 0.005 - 0.5)) < 1e-5
     assert abs(kl_wide_anchor.item() - (np.log(0.1) + 50 - 0.5)) < 1e-4
 

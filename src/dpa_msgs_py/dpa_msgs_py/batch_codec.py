@@ -81,7 +81,7 @@ def decode_table(msg: Float64MultiArray) -> tuple[tuple[str, ...], np.ndarray, s
     dims = msg.layout.dim
     task = ""
     if len(dims) == 3 and dims[2].label.startswith(TASK_LABEL_PREFIX) and dims[2].size == 1:
-        task = dims[2].label[len(TASK_LABEL_PREFIX):]
+        task = dims[2].label[len(TASK_LABEL_PREFIX) :]
         dims = dims[:2]
     if len(dims) != 2 or dims[0].label != ENV_DIM_LABEL:
         raise MalformedMessage(
@@ -94,9 +94,7 @@ def decode_table(msg: Float64MultiArray) -> tuple[tuple[str, ...], np.ndarray, s
         raise MalformedMessage(f"layout names {len(columns)} columns but says size {cols}")
     offset = msg.layout.data_offset
     if len(msg.data) != offset + rows * cols:
-        raise MalformedMessage(
-            f"data has {len(msg.data)} values, layout needs {offset} + {rows} x {cols}"
-        )
+        raise MalformedMessage(f"data has {len(msg.data)} values, layout needs {offset} + {rows} x {cols}")
     table = np.frombuffer(msg.data, dtype=np.float64, count=rows * cols, offset=8 * offset)
     return columns, table.reshape(rows, cols), task
 
@@ -106,7 +104,7 @@ def _block(columns: tuple[str, ...], prefix: str) -> tuple[slice, tuple[str, ...
     idx = [i for i, c in enumerate(columns) if c.startswith(prefix + ".")]
     if not idx or idx != list(range(idx[0], idx[0] + len(idx))):
         raise MalformedMessage(f"columns '{prefix}.*' are missing or not contiguous")
-    return slice(idx[0], idx[-1] + 1), tuple(columns[i][len(prefix) + 1:] for i in idx)
+    return slice(idx[0], idx[-1] + 1), tuple(columns[i][len(prefix) + 1 :] for i in idx)
 
 
 def _count(values: np.ndarray, name: str) -> int:
@@ -131,6 +129,7 @@ def _uniform_flag(values: np.ndarray, name: str) -> bool:
 
 # --- StepBatch ------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class _StepLayout:
     obs: slice
@@ -149,10 +148,16 @@ def _step_layout(columns: tuple[str, ...]) -> _StepLayout:
     obs_cols, obs_names = _block(columns, "obs")
     final_cols, final_names = _block(columns, "final_obs")
     act_cols, action_names = _block(columns, "action")
-    if (final_names != obs_names or obs_cols.start != ns or final_cols.start != obs_cols.stop
-            or act_cols.start != final_cols.stop or act_cols.stop != len(columns)):
+    if (
+        final_names != obs_names
+        or obs_cols.start != ns
+        or final_cols.start != obs_cols.stop
+        or act_cols.start != final_cols.stop
+        or act_cols.stop != len(columns)
+    ):
         raise MalformedMessage(
-            "step columns must be the scalars, then obs.*, final_obs.* (same names), then action.*")
+            "step columns must be the scalars, then obs.*, final_obs.* (same names), then action.*"
+        )
     return _StepLayout(obs_cols, final_cols, act_cols, obs_names, action_names)
 
 
@@ -172,9 +177,9 @@ def encode_step(batch: StepBatch) -> Float64MultiArray:
     table[:, _PARTS] = batch.reward_parts
     for name in ("terminated", "truncated", "flipped", "pitch"):
         table[:, _COL[name]] = getattr(batch, name)
-    table[:, ns:ns + d] = batch.obs
-    table[:, ns + d:ns + 2 * d] = batch.final_obs
-    table[:, ns + 2 * d:] = batch.action
+    table[:, ns : ns + d] = batch.obs
+    table[:, ns + d : ns + 2 * d] = batch.final_obs
+    table[:, ns + 2 * d :] = batch.action
     action_names = batch.action_names or tuple(str(i) for i in range(a))
     return encode_table(step_columns(batch.obs_names, action_names), table, batch.task)
 
@@ -208,6 +213,7 @@ def decode_step(msg: Float64MultiArray) -> StepBatch:
 
 # --- ActionBatch ----------------------------------------------------------------------------
 
+
 def encode_action(batch: ActionBatch) -> Float64MultiArray:
     n, act_dim = batch.actions.shape
     names = batch.action_names or tuple(str(i) for i in range(act_dim))
@@ -221,9 +227,7 @@ def decode_action(msg: Float64MultiArray, num_envs: int, act_dim: int) -> Action
     Raises MalformedRecord (MalformedMessage for layout errors) with the reason."""
     columns, table, _ = decode_table(msg)
     act_cols, names = _action_layout(columns)
-    batch = ActionBatch(
-        step_id=_step_id(table[:, 0]), actions=table[:, act_cols].copy(), action_names=names
-    )
+    batch = ActionBatch(step_id=_step_id(table[:, 0]), actions=table[:, act_cols].copy(), action_names=names)
     batch.validate(num_envs, act_dim)
     return batch
 

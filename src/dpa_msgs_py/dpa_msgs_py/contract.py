@@ -13,6 +13,8 @@ Foxglove understand everything without a custom message package.
 | /dpa/flip                   | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /diagnostics                | diagnostic_msgs/DiagnosticArray| reliable, depth 10        |
 | /dpa/learner/stats          | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
+| /dpa/policy                 | std_msgs/UInt8MultiArray       | reliable, transient local |
+| /dpa/eval                   | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /dpa_sim/set_task/<task>    | std_srvs/Trigger (service)     |                           |
 | /dpa_sim/reset              | std_srvs/Trigger (service)     |                           |
 | /dpa_learner/anchors/list   | std_srvs/Trigger (service)     | reply: JSON list          |
@@ -22,76 +24,142 @@ Foxglove understand everything without a custom message package.
 /dpa/step and /dpa/action are tables (see `batch_codec`): one row per env, column names in
 the layout. The sim publishes a StepBatch, the learner answers with the ActionBatch for the
 same step id, the sim steps all envs once and publishes the next StepBatch (lockstep).
+
+This module is also the one place for the nodes' names and the files a run writes. It is
+plain data: importing it imports neither rclpy nor a message package (the ROS-free cores and
+the offline analysis use it); a Topic's message class and QoS profile are made on first use.
 """
 
 from __future__ import annotations
 
+import importlib
 import re
 from dataclasses import dataclass
-
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, String
-from std_srvs.srv import Trigger
+from typing import Any
 
 
 @dataclass(frozen=True)
 class Topic:
     name: str
-    msg_type: type
-    qos: QoSProfile
+    type_name: str  # the ROS type name, as rosbag2 and `ros2 topic info` write it
+    depth: int
+    latched: bool  # transient local: a late subscriber still gets the last message
     description: str
 
+    @property
+    def msg_type(self) -> type:
+        """The message class (imports its message package)."""
+        package, _, message = self.type_name.split("/")
+        return getattr(importlib.import_module(f"{package}.msg"), message)
 
-def _qos(depth: int, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+    @property
+    def qos(self) -> Any:
+        """The rclpy QoSProfile: reliable, keep last `depth`, transient local when latched."""
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self.depth,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if self.latched else DurabilityPolicy.VOLATILE,
+        )
+
+
+TABLE_TYPE = "std_msgs/msg/Float64MultiArray"
+BYTES_TYPE = "std_msgs/msg/UInt8MultiArray"
+STRING_TYPE = "std_msgs/msg/String"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 # Lockstep keeps one batch in flight. The step topic is latched so that a learner that
 # starts after the sim still receives the batch the sim is waiting on.
-STEP = Topic("/dpa/step", Float64MultiArray, _qos(1, latched=True),
-             "per-step batch from the sim: one row per env (see batch_codec)")
-ACTION = Topic("/dpa/action", Float64MultiArray, _qos(1),
-               "action batch from the learner, answering the step id it repeats")
-TASK = Topic("/dpa/task", String, _qos(1, latched=True),
-             "the sim's current (ground-truth) task name")
-EPISODE = Topic("/dpa/episode", DiagnosticArray, _qos(100),
-                "one status per finished episode: return, length, task, flips")
-TASK_CHANGE = Topic("/dpa/task_change", DiagnosticArray, _qos(100),
-                    "detected task changes, one status per event")
-FLIP = Topic("/dpa/flip", DiagnosticArray, _qos(100), "flip and recovery events")
-DIAGNOSTICS = Topic("/diagnostics", DiagnosticArray, _qos(10),
-                    "node health: counters, rates, current task")
-LEARNER_STATS = Topic("/dpa/learner/stats", DiagnosticArray, _qos(100),
-                      "one status per PPO update: returns, losses, KL to the anchor, lambda, env-steps/s")
+STEP = Topic(
+    "/dpa/step", TABLE_TYPE, 1, True, "per-step batch from the sim: one row per env (see batch_codec)"
+)
+ACTION = Topic(
+    "/dpa/action", TABLE_TYPE, 1, False, "action batch from the learner, answering the step id it repeats"
+)
+TASK = Topic("/dpa/task", STRING_TYPE, 1, True, "the sim's current (ground-truth) task name")
+EPISODE = Topic(
+    "/dpa/episode",
+    DIAGNOSTICS_TYPE,
+    100,
+    False,
+    "one status per finished episode: return, length, task, flips",
+)
+TASK_CHANGE = Topic(
+    "/dpa/task_change", DIAGNOSTICS_TYPE, 100, False, "detected task changes, one status per event"
+)
+FLIP = Topic("/dpa/flip", DIAGNOSTICS_TYPE, 100, False, "flip and recovery events")
+DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTICS_TYPE, 10, False, "node health: counters, rates, current task")
+LEARNER_STATS = Topic(
+    "/dpa/learner/stats",
+    DIAGNOSTICS_TYPE,
+    100,
+    False,
+    "one status per PPO update (UpdateStats): returns, losses, KL to the anchor, lambda",
+)
+# The learner's policy every `eval_every` env-steps, as safetensors bytes (see policy_codec).
+# Latched with a few kept, so an evaluator that starts late, or is busy, misses none of them.
+POLICY = Topic("/dpa/policy", BYTES_TYPE, 4, True, "the learner's policy for evaluation (safetensors bytes)")
+EVAL = Topic(
+    "/dpa/eval", DIAGNOSTICS_TYPE, 100, False, "one status per evaluated task of a policy (EvalResult)"
+)
 
-SIM_NODE_NAME = "dpa_sim"
-SIM_RESET_SERVICE = f"/{SIM_NODE_NAME}/reset"
-LEARNER_NODE_NAME = "dpa_learner"
+
+# --- nodes ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NodeInfo:
+    name: str  # the ROS node name, also the node's section in a parameter file
+    package: str
+    executable: str  # `ros2 run <package> <executable>`
+
+    @property
+    def module(self) -> str:
+        """The Python module whose main() runs the node (`python -m <module>`)."""
+        return f"{self.package}.{self.executable}"
+
+
+SIM_NODE = NodeInfo("dpa_sim", "dpa_sim", "sim_node")
+LEARNER_NODE = NodeInfo("dpa_learner", "dpa_learner", "learner_node")
+DETECTOR_NODE = NodeInfo("dpa_detector", "dpa_detector", "detector_node")
+RECORDER_NODE = NodeInfo("dpa_recorder", "dpa_recorder", "recorder_node")
+EVALUATOR_NODE = NodeInfo("dpa_evaluator", "dpa_evaluator", "evaluator_node")
+
+SIM_RESET_SERVICE = f"/{SIM_NODE.name}/reset"
 # The anchor store (std_srvs/Trigger; the reply's message is one line of JSON or a summary).
-ANCHORS_LIST_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/list"
-ANCHORS_SAVE_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/save"
-ANCHORS_UNPIN_SERVICE = f"/{LEARNER_NODE_NAME}/anchors/unpin"
+ANCHORS_LIST_SERVICE = f"/{LEARNER_NODE.name}/anchors/list"
+ANCHORS_SAVE_SERVICE = f"/{LEARNER_NODE.name}/anchors/save"
+ANCHORS_UNPIN_SERVICE = f"/{LEARNER_NODE.name}/anchors/unpin"
 ANCHOR_PIN_PARAMETER = "anchor_pin"  # `ros2 param set /dpa_learner anchor_pin <id>` pins an anchor
-SERVICE_TYPE = Trigger
+
+
+def service_type() -> type:
+    """std_srvs/srv/Trigger, the type of every DPA service (imports std_srvs)."""
+    from std_srvs.srv import Trigger
+
+    return Trigger
+
+
+# --- files: what a run folder holds ----------------------------------------------------------
+PARAMS_FILE = "params.yaml"  # every node's ROS parameters for one run
+METRICS_FILE = "metrics.jsonl"  # the learner: one JSON object (UpdateStats) per PPO update
+CHECKPOINT_FILE = "checkpoint.pt"  # the learner: everything needed to go on after a crash
+EVAL_FILE = "eval.jsonl"  # `dpa train`: one JSON object (EvalResult) per evaluated task and policy
+TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)
+SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each
+BAG_METADATA_FILE = "metadata.yaml"  # rosbag2's file in every complete bag folder
 
 _TASK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
 def check_task_name(task: str) -> str:
-    """Task names become service names, so they must be ROS name tokens."""
+    """Task names become service and file names, so they must be ROS name tokens."""
     if not _TASK_NAME.match(task):
         raise ValueError(
-            f"task name {task!r} is not valid: use lower-case letters, digits and '_', "
-            "starting with a letter"
+            f"task name {task!r} is not valid: use lower-case letters, digits and '_', starting with a letter"
         )
     return task
 
 
 def set_task_service(task: str) -> str:
-    return f"/{SIM_NODE_NAME}/set_task/{check_task_name(task)}"
+    return f"/{SIM_NODE.name}/set_task/{check_task_name(task)}"

@@ -3,23 +3,41 @@
 `name` is the method or kind of event, `message` a one-line human summary, `values` the
 machine-readable key/values. Typed records (EpisodeSummary, and the detectors' events) map
 their dataclass fields to values with `record_values` / `record_from_values`.
+
+Importing this module imports no ROS package: `encode_events` imports diagnostic_msgs when
+called, and `decode_events` reads any object of the same shape (an rclpy message, or one that
+rosbags deserialised from a bag), so the offline analysis decodes bags without ROS.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, TypeVar, get_type_hints
+import types
+from typing import TYPE_CHECKING, Any, TypeVar, get_args, get_type_hints
 
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from dpa_msgs_py.records import (
+    FLIP,
+    RECOVERY,
+    EpisodeSummary,
+    EvalResult,
+    Event,
+    FlipEvent,
+    MalformedRecord,
+    TaskChange,
+    UpdateStats,
+)
 
-from dpa_msgs_py.records import FLIP, RECOVERY, EpisodeSummary, Event, FlipEvent, MalformedRecord, TaskChange
+if TYPE_CHECKING:
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray
 
 R = TypeVar("R")
 
 
 def encode_events(events: list[Event], hardware_id: str, stamp: Time | None = None) -> DiagnosticArray:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
     msg = DiagnosticArray()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -36,7 +54,8 @@ def encode_events(events: list[Event], hardware_id: str, stamp: Time | None = No
     return msg
 
 
-def decode_events(msg: DiagnosticArray) -> list[Event]:
+def decode_events(msg: Any) -> list[Event]:
+    """The events of a DiagnosticArray (any object with its fields: rclpy's, or rosbags')."""
     return [
         Event(name=s.name, message=s.message, values={kv.key: kv.value for kv in s.values})
         for s in msg.status
@@ -44,6 +63,8 @@ def decode_events(msg: DiagnosticArray) -> list[Event]:
 
 
 def _format(value: Any) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""  # not measured (only Optional fields decode it)
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -51,7 +72,11 @@ def _format(value: Any) -> str:
     return str(value)
 
 
-def _parse(text: str, kind: type, key: str) -> Any:
+def _parse(text: str, kind: Any, key: str) -> Any:
+    if isinstance(kind, types.UnionType):  # `float | None`: "" is None
+        if text == "" and type(None) in get_args(kind):
+            return None
+        kind = next(k for k in get_args(kind) if k is not type(None))
     try:
         if kind is bool:
             if text not in ("true", "false"):
@@ -114,7 +139,10 @@ def task_change_from_event(event: Event) -> TaskChange:
 
 def flip_event(flip: FlipEvent) -> Event:
     if flip.kind == FLIP:
-        message = f"env {flip.env} flipped at env-step {flip.env_steps} on {flip.task} (pitch {flip.pitch:+.2f} rad)"
+        message = (
+            f"env {flip.env} flipped at env-step {flip.env_steps} on {flip.task} "
+            f"(pitch {flip.pitch:+.2f} rad)"
+        )
     else:
         message = f"env {flip.env} recovered at env-step {flip.env_steps} after {flip.steps} steps flipped"
     return Event(name=flip.kind, message=message, values=record_values(flip))
@@ -124,3 +152,36 @@ def flip_from_event(event: Event) -> FlipEvent:
     if event.name not in (FLIP, RECOVERY):
         raise MalformedRecord(f"status '{event.name}' is not a flip or recovery event")
     return record_from_values(FlipEvent, event.values)
+
+
+UPDATE_STATS_EVENT = "ppo_update"
+
+
+def update_stats_event(stats: UpdateStats) -> Event:
+    message = f"update {stats.update} at {stats.env_steps} env-steps on {stats.task}"
+    return Event(name=UPDATE_STATS_EVENT, message=message, values=record_values(stats))
+
+
+def update_stats_from_event(event: Event) -> UpdateStats:
+    if event.name != UPDATE_STATS_EVENT:
+        raise MalformedRecord(f"status '{event.name}' is not a {UPDATE_STATS_EVENT}")
+    return record_from_values(UpdateStats, event.values)
+
+
+EVAL_EVENT = "eval"
+
+
+def eval_result_event(result: EvalResult) -> Event:
+    mode = "deterministic" if result.deterministic else "stochastic"
+    message = (
+        f"policy {result.eval_index} ({result.env_steps} env-steps on {result.trained_task}) on "
+        f"{result.task}, {mode}: return {result.return_mean:.1f} +- {result.return_std:.1f} "
+        f"over {result.episodes} episodes, {result.flipped_share:.0%} flipped"
+    )
+    return Event(name=EVAL_EVENT, message=message, values=record_values(result))
+
+
+def eval_result_from_event(event: Event) -> EvalResult:
+    if event.name != EVAL_EVENT:
+        raise MalformedRecord(f"status '{event.name}' is not an {EVAL_EVENT} result")
+    return record_from_values(EvalResult, event.values)

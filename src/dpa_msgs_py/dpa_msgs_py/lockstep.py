@@ -16,8 +16,8 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.task import Future
 from rclpy.node import Node
+from rclpy.task import Future
 
 from dpa_msgs_py.contract import Topic
 

@@ -31,8 +31,12 @@ def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
         executor.shutdown(timeout_sec=1.0)  # before the node is destroyed
 
 
-def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None = None,
-             until: Callable[[Any], bool] | None = None) -> int:
+def run_node(
+    program: str,
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    until: Callable[[Any], bool] | None = None,
+) -> int:
     """Run the node `make_node()` builds until Ctrl-C, shutdown or `until(node)`; returns the exit code."""
     rclpy.init(args=args)
     node = None
@@ -49,6 +53,12 @@ def run_node(program: str, make_node: Callable[[], Node], args: list[str] | None
             _spin_plain(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # rclpy 7.1: a subscription's take that races with the SIGINT shutdown of the context
+        # raises "Unable to convert call argument '0' to Python object" from take_message.
+        # The node is stopping anyway; anything raised while the context is still up is a bug.
+        if node is None or node.context.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()  # a lockstep node destroys its endpoint too

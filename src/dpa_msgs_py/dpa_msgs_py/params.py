@@ -32,8 +32,8 @@ def option(default: Any, help: str) -> Any:
 
 @dataclasses.dataclass(frozen=True)
 class Param:
-    name: str          # dotted name, e.g. "flip.terminate_on_flip"
-    kind: Any          # int, float, bool, str, or list[str] / list[float] / list[int]
+    name: str  # dotted name, e.g. "flip.terminate_on_flip"
+    kind: Any  # int, float, bool, str, or list[str] / list[float] / list[int]
     help: str
 
 

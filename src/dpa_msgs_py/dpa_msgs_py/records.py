@@ -6,7 +6,10 @@ standard ROS messages and back.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +34,15 @@ def _require_shape(name: str, values: np.ndarray, shape: tuple[int, ...]) -> Non
         raise MalformedRecord(f"{name} has shape {values.shape}, expected {shape}")
 
 
+@dataclass(frozen=True)
+class BatchShape:
+    """What a learner must be built for: the number of envs and the widths of obs and action."""
+
+    num_envs: int
+    obs_dim: int
+    act_dim: int
+
+
 @dataclass
 class StepBatch:
     """What the sim reports after stepping all N envs once (or after resetting them).
@@ -39,26 +51,30 @@ class StepBatch:
     then the first observation of the new episode and `final_obs` the last of the old one.
     """
 
-    step_id: int                # increases by one with every batch the sim publishes
-    obs: np.ndarray             # (N, obs_dim) observation to act on
-    final_obs: np.ndarray       # (N, obs_dim) observation the transition ended in
-    action: np.ndarray          # (N, act_dim) the action that made the transition (0 in a reset)
-    reward: np.ndarray          # (N,) reward of the transition: the sum of reward_parts
-    reward_parts: np.ndarray    # (N, len(REWARD_PARTS))
-    terminated: np.ndarray      # (N,) bool
-    truncated: np.ndarray       # (N,) bool: time limit, task switch or reset
-    flipped: np.ndarray         # (N,) bool: head or torso touches the floor
-    pitch: np.ndarray           # (N,) torso pitch (rad), 0 upright
+    step_id: int  # increases by one with every batch the sim publishes
+    obs: np.ndarray  # (N, obs_dim) observation to act on
+    final_obs: np.ndarray  # (N, obs_dim) observation the transition ended in
+    action: np.ndarray  # (N, act_dim) the action that made the transition (0 in a reset)
+    reward: np.ndarray  # (N,) reward of the transition: the sum of reward_parts
+    reward_parts: np.ndarray  # (N, len(REWARD_PARTS))
+    terminated: np.ndarray  # (N,) bool
+    truncated: np.ndarray  # (N,) bool: time limit, task switch or reset
+    flipped: np.ndarray  # (N,) bool: head or torso touches the floor
+    pitch: np.ndarray  # (N,) torso pitch (rad), 0 upright
     # True when no transition happened: every env starts a fresh episode at `obs`.
     is_reset: bool = False
-    task: str = ""              # the task `obs` belong to (the next action acts there)
-    env_steps: int = 0          # the sim's env-step count after this batch (N per stepped batch)
+    task: str = ""  # the task `obs` belong to (the next action acts there)
+    env_steps: int = 0  # the sim's env-step count after this batch (N per stepped batch)
     obs_names: tuple[str, ...] = field(default_factory=tuple)
     action_names: tuple[str, ...] = field(default_factory=tuple)
 
     @property
     def num_envs(self) -> int:
         return int(self.obs.shape[0])
+
+    @property
+    def shape(self) -> BatchShape:
+        return BatchShape(self.num_envs, int(self.obs.shape[1]), int(self.action.shape[1]))
 
     @property
     def done(self) -> np.ndarray:
@@ -82,7 +98,9 @@ class StepBatch:
         if self.obs_names and len(self.obs_names) != d:
             raise MalformedRecord(f"{len(self.obs_names)} obs names for {d} obs columns")
         if self.action_names and len(self.action_names) != self.action.shape[1]:
-            raise MalformedRecord(f"{len(self.action_names)} action names for {self.action.shape[1]} action columns")
+            raise MalformedRecord(
+                f"{len(self.action_names)} action names for {self.action.shape[1]} action columns"
+            )
 
 
 @dataclass
@@ -90,7 +108,7 @@ class ActionBatch:
     """The learner's answer to StepBatch `step_id`: one action row per env."""
 
     step_id: int
-    actions: np.ndarray         # (N, act_dim)
+    actions: np.ndarray  # (N, act_dim)
     action_names: tuple[str, ...] = field(default_factory=tuple)
 
     def validate(self, num_envs: int, act_dim: int) -> None:
@@ -104,12 +122,12 @@ class EpisodeSummary:
 
     env: int
     task: str
-    episode_return: float       # sum of the (possibly shaped) reward the learner sees
-    unshaped_return: float      # Gymnasium's HalfCheetah return: run + ctrl only
+    episode_return: float  # sum of the (possibly shaped) reward the learner sees
+    unshaped_return: float  # Gymnasium's HalfCheetah return: run + ctrl only
     length: int
-    flip_steps: int             # steps with head or torso on the floor
-    terminated: bool            # ended by termination (flip), not by truncation
-    env_steps: int              # sim-wide env-step count when the episode ended
+    flip_steps: int  # steps with head or torso on the floor
+    terminated: bool  # ended by termination (flip), not by truncation
+    env_steps: int  # sim-wide env-step count when the episode ended
 
     @property
     def flipped(self) -> bool:
@@ -120,7 +138,7 @@ class EpisodeSummary:
 class Event:
     """A named event with a one-line summary and machine-readable values (one status)."""
 
-    name: str                   # e.g. the detector method, or "episode"
+    name: str  # e.g. the detector method, or "episode"
     message: str
     values: dict[str, str] = field(default_factory=dict)
 
@@ -134,13 +152,13 @@ def task_label(index: int) -> str:
 class TaskChange:
     """A detected task change: one status on /dpa/task_change, named after its method."""
 
-    method: str                 # the detector that fired: "dynamics", "reward", "state_gmm", ...
-    env_steps: int              # the sim's env-step count of the batch that made it fire
-    step_id: int                # that batch's step id
-    from_task: str              # the detector's label of the task it left ("task_0", ...)
-    to_task: str                # its label of the new task: a new one, or one it recognises
-    score: float                # the test statistic when it fired
-    threshold: float            # what the statistic had to exceed
+    method: str  # the detector that fired: "dynamics", "reward", "state_gmm", ...
+    env_steps: int  # the sim's env-step count of the batch that made it fire
+    step_id: int  # that batch's step id
+    from_task: str  # the detector's label of the task it left ("task_0", ...)
+    to_task: str  # its label of the new task: a new one, or one it recognises
+    score: float  # the test statistic when it fired
+    threshold: float  # what the statistic had to exceed
 
 
 FLIP = "flip"
@@ -151,10 +169,102 @@ RECOVERY = "recovery"
 class FlipEvent:
     """One env fell onto its head or back (kind "flip") or got up again ("recovery")."""
 
-    kind: str                   # FLIP or RECOVERY
+    kind: str  # FLIP or RECOVERY
     env: int
-    env_steps: int              # the sim's env-step count of the batch that confirmed it
+    env_steps: int  # the sim's env-step count of the batch that confirmed it
     step_id: int
-    pitch: float                # torso pitch (rad) at that batch
-    steps: int                  # flip: steps the criterion held; recovery: steps spent flipped
-    task: str                   # the sim's task in that batch
+    pitch: float  # torso pitch (rad) at that batch
+    steps: int  # flip: steps the criterion held; recovery: steps spent flipped
+    task: str  # the sim's task in that batch
+
+
+@dataclass
+class PPOStats:
+    """What one PPO update optimised and measured (None: not measured, e.g. an update skipped)."""
+
+    policy_loss: float | None  # every loss term: the mean over all minibatches of all epochs
+    value_loss: float | None
+    entropy: float | None
+    kl_anchor: float | None  # the (anchor-summed) penalty the optimiser saw
+    approx_kl: float | None  # KL(old || new), Schulman's k3 estimator
+    clip_fraction: float | None
+    kl_anchor_before: float | None  # on the whole rollout, before the first gradient step
+    kl_anchor_after: float | None  # on the whole rollout, after the last one
+    num_anchors: int | None
+    learning_rate: float | None
+    explained_variance: float | None
+
+    @classmethod
+    def skipped(cls) -> PPOStats:
+        """The stats of an update that was not made: nothing was optimised or measured."""
+        return cls(**{f.name: None for f in dataclasses.fields(cls)})
+
+
+@dataclass
+class UpdateStats(PPOStats):
+    """One PPO update of the learner: a row of metrics.jsonl and a status on /dpa/learner/stats."""
+
+    update: int = 0
+    env_steps: int = 0  # env-steps of training when the update was made
+    task: str = ""  # the task the rollout was gathered on (the learner's label)
+    episode_return_mean: float | None = None  # training episodes finished in this rollout
+    episodes: int = 0
+    good_return_mean: float | None = None  # IsGoodPolicy's estimate for the task
+    anchors: str = ""  # ids of the anchors penalised, comma-separated
+    saved_anchor: str = ""  # the id this update was stored under as a candidate ("" none)
+    flip_rate: float = 0.0  # share of the rollout's env-steps with head or torso down
+    warm_started: bool = False  # the rollout flipped and was dropped (warm start)
+    anchor_lambda: float = 0.0  # lambda(t) of this update
+    env_steps_per_s: float = 0.0  # since the last update (a machine measure, not learning)
+    wall_s: float = 0.0  # since the learner started (idem)
+
+    def as_row(self) -> dict:
+        """The metrics.jsonl row."""
+        return record_row(self)
+
+
+def record_row(record: Any) -> dict:
+    """A flat record as one JSON object: strict JSON has no NaN, so what is not finite is null."""
+    return {
+        k: None if isinstance(v, float) and not math.isfinite(v) else v
+        for k, v in dataclasses.asdict(record).items()
+    }
+
+
+# Fields of UpdateStats that measure the machine, not the learning (left out when comparing runs).
+TIMING_FIELDS = ("env_steps_per_s", "wall_s")
+
+
+@dataclass
+class PolicyWeights:
+    """A policy as the learner publishes it for evaluation: its tensors and where it stood.
+
+    `tensors` are the actor-critic's state dict (weights and observation-normaliser
+    statistics) as NumPy arrays; the rest says which policy this is, and seeds its evaluation.
+    """
+
+    eval_index: int  # 0, 1, 2, ...: the learner's count of policies published
+    env_steps: int  # training env-steps when it was published
+    update: int  # the PPO update it came from
+    task: str  # the task being trained (the learner's label)
+    seed: int  # the run's seed
+    tensors: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class EvalResult:
+    """One evaluation of one policy on one task's body: a status on /dpa/eval."""
+
+    eval_index: int  # of the policy (PolicyWeights.eval_index)
+    env_steps: int  # training env-steps of the policy
+    update: int
+    trained_task: str  # the task being trained when the policy was published
+    task: str  # the body it was evaluated on
+    deterministic: bool  # the mean action (True) or sampled actions
+    episodes: int
+    return_mean: float  # the episode return with the sim's reward (shaped when it is)
+    return_std: float  # population std over the episodes
+    return_min: float
+    return_max: float
+    unshaped_return_mean: float  # Gymnasium's HalfCheetah return: run + ctrl
+    flipped_share: float  # episodes with any step on head or back / episodes

@@ -3,7 +3,12 @@ import pytest
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from dpa_msgs_py.batch_codec import (
-    MalformedMessage, decode_action, decode_step, decode_table, encode_action, encode_step,
+    MalformedMessage,
+    decode_action,
+    decode_step,
+    decode_table,
+    encode_action,
+    encode_step,
     encode_table,
 )
 from dpa_msgs_py.records import REWARD_PARTS, ActionBatch, MalformedRecord, StepBatch
@@ -14,11 +19,21 @@ OBS_NAMES = ("a", "b", "c")
 def make_step(n=4, seed=0, task="bigleg", is_reset=False) -> StepBatch:
     rng = np.random.default_rng(seed)
     return StepBatch(
-        step_id=41, obs=rng.normal(size=(n, 3)), final_obs=rng.normal(size=(n, 3)),
-        action=rng.uniform(-1, 1, size=(n, 2)), env_steps=4096, action_names=("x", "y"),
-        reward=rng.normal(size=n), reward_parts=rng.normal(size=(n, len(REWARD_PARTS))),
-        terminated=rng.random(n) < 0.5, truncated=rng.random(n) < 0.5, flipped=rng.random(n) < 0.5,
-        pitch=rng.uniform(-3, 3, size=n), is_reset=is_reset, task=task, obs_names=OBS_NAMES,
+        step_id=41,
+        obs=rng.normal(size=(n, 3)),
+        final_obs=rng.normal(size=(n, 3)),
+        action=rng.uniform(-1, 1, size=(n, 2)),
+        env_steps=4096,
+        action_names=("x", "y"),
+        reward=rng.normal(size=n),
+        reward_parts=rng.normal(size=(n, len(REWARD_PARTS))),
+        terminated=rng.random(n) < 0.5,
+        truncated=rng.random(n) < 0.5,
+        flipped=rng.random(n) < 0.5,
+        pitch=rng.uniform(-3, 3, size=n),
+        is_reset=is_reset,
+        task=task,
+        obs_names=OBS_NAMES,
     )
 
 
@@ -28,7 +43,17 @@ def test_step_round_trip_is_exact(is_reset):
     back = decode_step(encode_step(batch))
     assert back.step_id == 41 and back.task == "bigleg" and back.is_reset is is_reset
     assert back.obs_names == OBS_NAMES and back.action_names == ("x", "y") and back.env_steps == 4096
-    for name in ("obs", "final_obs", "action", "reward", "reward_parts", "terminated", "truncated", "flipped", "pitch"):
+    for name in (
+        "obs",
+        "final_obs",
+        "action",
+        "reward",
+        "reward_parts",
+        "terminated",
+        "truncated",
+        "flipped",
+        "pitch",
+    ):
         np.testing.assert_array_equal(getattr(back, name), getattr(batch, name), err_msg=name)
 
 

@@ -7,7 +7,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from dpa_msgs_py.params import (
-    ConfigError, declare_parameters, from_flat, load_params, option, params_of, to_flat,
+    ConfigError,
+    declare_parameters,
+    from_flat,
+    load_params,
+    option,
+    params_of,
+    to_flat,
 )
 
 
@@ -46,19 +52,24 @@ def test_yaml_overrides_defaults_and_coerces_ints_to_floats(tmp_path):
 
 
 def test_wildcard_section_applies(tmp_path):
-    path = write(tmp_path, "/**:\n  ros__parameters:\n    label: y\nnode:\n  ros__parameters:\n    count: 1\n")
+    path = write(
+        tmp_path, "/**:\n  ros__parameters:\n    label: y\nnode:\n  ros__parameters:\n    count: 1\n"
+    )
     cfg = load_params(Outer, path, "node")
     assert (cfg.label, cfg.count) == ("y", 1)
 
 
-@pytest.mark.parametrize("text,match", [
-    ("node:\n  ros__parameters:\n    cuont: 7\n", "unknown parameters.*cuont"),
-    ("node:\n  ros__parameters:\n    count: 7.5\n", "'count' must be int"),
-    ("node:\n  ros__parameters:\n    inner: {enabled: 1}\n", "'inner.enabled' must be bool"),
-    ("node:\n  ros__parameters:\n    names: [a, 3]\n", r"'names\[1\]' must be str"),
-    ("node:\n  count: 7\n", "needs a 'ros__parameters' mapping"),
-    ("node: [\n", "cannot read parameter file"),
-])
+@pytest.mark.parametrize(
+    "text,match",
+    [
+        ("node:\n  ros__parameters:\n    cuont: 7\n", "unknown parameters.*cuont"),
+        ("node:\n  ros__parameters:\n    count: 7.5\n", "'count' must be int"),
+        ("node:\n  ros__parameters:\n    inner: {enabled: 1}\n", "'inner.enabled' must be bool"),
+        ("node:\n  ros__parameters:\n    names: [a, 3]\n", r"'names\[1\]' must be str"),
+        ("node:\n  count: 7\n", "needs a 'ros__parameters' mapping"),
+        ("node: [\n", "cannot read parameter file"),
+    ],
+)
 def test_bad_files_give_clear_errors(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
         load_params(Outer, write(tmp_path, text), "node")
@@ -75,8 +86,11 @@ def test_declare_parameters_on_a_real_node_reads_overrides():
     context = Context()
     rclpy.init(context=context)
     try:
-        node = Node("params_test", context=context,
-                    parameter_overrides=[Parameter("count", value=11), Parameter("inner.enabled", value=True)])
+        node = Node(
+            "params_test",
+            context=context,
+            parameter_overrides=[Parameter("count", value=11), Parameter("inner.enabled", value=True)],
+        )
         cfg = declare_parameters(node, Outer)
         assert cfg == from_flat(Outer, {"count": 11, "inner.enabled": True})
         descriptor = node.describe_parameter("inner.gain")

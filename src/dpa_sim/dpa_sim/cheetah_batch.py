@@ -14,7 +14,13 @@ import mujoco
 import numpy as np
 from gymnasium.utils import seeding
 
-from dpa_msgs_py.records import REWARD_PARTS, UNSHAPED_REWARD_PARTS, EpisodeSummary, MalformedRecord, StepBatch
+from dpa_msgs_py.records import (
+    REWARD_PARTS,
+    UNSHAPED_REWARD_PARTS,
+    EpisodeSummary,
+    MalformedRecord,
+    StepBatch,
+)
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import Morphology, build_model
 
@@ -89,7 +95,7 @@ class CheetahBatch:
         self._init_qpos = m.qpos0.copy()
         self._init_qvel = np.zeros(m.nv)
         n = self.num_envs
-        self._qpos_all = np.zeros((n, m.nq))          # every env's state after its last step
+        self._qpos_all = np.zeros((n, m.nq))  # every env's state after its last step
         self._qvel_all = np.zeros((n, m.nv))
         self._episode_return = np.zeros(n)
         self._unshaped_return = np.zeros(n)
@@ -141,10 +147,20 @@ class CheetahBatch:
         zeros, false = np.zeros(n), np.zeros(n, dtype=bool)
         obs = self._observe()
         return StepBatch(
-            step_id=self.step_id, obs=obs, final_obs=obs.copy(), action=np.zeros((n, self.act_dim)),
-            reward=zeros, reward_parts=np.zeros((n, len(REWARD_PARTS))), terminated=false,
-            truncated=false.copy(), flipped=false.copy(), pitch=self._pitch(), is_reset=True,
-            task=self.morphology.name, env_steps=self.env_steps, obs_names=self.obs_names,
+            step_id=self.step_id,
+            obs=obs,
+            final_obs=obs.copy(),
+            action=np.zeros((n, self.act_dim)),
+            reward=zeros,
+            reward_parts=np.zeros((n, len(REWARD_PARTS))),
+            terminated=false,
+            truncated=false.copy(),
+            flipped=false.copy(),
+            pitch=self._pitch(),
+            is_reset=True,
+            task=self.morphology.name,
+            env_steps=self.env_steps,
+            obs_names=self.obs_names,
             action_names=self.action_names,
         )
 
@@ -228,10 +244,20 @@ class CheetahBatch:
             obs = self._observe()
         self.step_id += 1
         batch = StepBatch(
-            step_id=self.step_id, obs=obs, final_obs=final_obs, action=actions.astype(np.float64), reward=reward,
-            reward_parts=parts, terminated=terminated, truncated=truncated, flipped=flipped,
-            pitch=pitch, task=self.morphology.name, env_steps=self.env_steps,
-            obs_names=self.obs_names, action_names=self.action_names,
+            step_id=self.step_id,
+            obs=obs,
+            final_obs=final_obs,
+            action=actions.astype(np.float64),
+            reward=reward,
+            reward_parts=parts,
+            terminated=terminated,
+            truncated=truncated,
+            flipped=flipped,
+            pitch=pitch,
+            task=self.morphology.name,
+            env_steps=self.env_steps,
+            obs_names=self.obs_names,
+            action_names=self.action_names,
         )
         return batch, ended
 
@@ -267,8 +293,12 @@ class CheetahBatch:
 
     def _summary(self, i: int, terminated: bool) -> EpisodeSummary:
         return EpisodeSummary(
-            env=i, task=self.morphology.name, episode_return=float(self._episode_return[i]),
-            unshaped_return=float(self._unshaped_return[i]), length=int(self._length[i]),
-            flip_steps=int(self._flip_steps[i]), terminated=terminated, env_steps=self.env_steps,
+            env=i,
+            task=self.morphology.name,
+            episode_return=float(self._episode_return[i]),
+            unshaped_return=float(self._unshaped_return[i]),
+            length=int(self._length[i]),
+            flip_steps=int(self._flip_steps[i]),
+            terminated=terminated,
+            env_steps=self.env_steps,
         )
-

@@ -16,7 +16,9 @@ class FlipOptions:
     """
 
     head_contact_penalty: float = option(0.0, "reward subtracted on every step the head touches the floor")
-    terminate_on_flip: bool = option(False, "end the episode (terminated) when head or torso touches the floor")
+    terminate_on_flip: bool = option(
+        False, "end the episode (terminated) when head or torso touches the floor"
+    )
     head_height_bonus: float = option(0.0, "reward added per step: this factor x head height (m)")
 
 
@@ -29,9 +31,14 @@ class SimConfig:
     seed: int = option(0, "env i is seeded with seed + i, as Gymnasium's vector envs do")
     switch_every: int = option(0, "switch to the next task every K env-steps (0: only on a service call)")
     max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
-    physics_threads: int = option(1, "threads stepping the envs' physics (MuJoCo releases the GIL); 2 puts both "
-                                     "cores to work while the learner waits; the results are the same")
-    autostep_hz: float = option(0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s")
+    physics_threads: int = option(
+        1,
+        "threads stepping the envs' physics (MuJoCo releases the GIL); 2 puts both "
+        "cores to work while the learner waits; the results are the same",
+    )
+    autostep_hz: float = option(
+        0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s"
+    )
     idle_action: str = option("zero", "action when free-running: 'zero' or 'random' (seeded)")
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
     flip: FlipOptions = option(FlipOptions(), "flip counter-measures")

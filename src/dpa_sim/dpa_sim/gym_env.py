@@ -38,7 +38,9 @@ class CheetahEnv(gymnasium.Env):
         if isinstance(flip, dict):
             flip = FlipOptions(**flip)
         # The time limit is Gymnasium's TimeLimit wrapper (max_episode_steps at registration).
-        self._core = CheetahBatch(morphology, num_envs=1, seed=None, flip=flip, max_episode_steps=0, autoreset=False)
+        self._core = CheetahBatch(
+            morphology, num_envs=1, seed=None, flip=flip, max_episode_steps=0, autoreset=False
+        )
         self.model = self._core.model
         self.data = self._core.data(0)
         self.frame_skip = 5
@@ -47,7 +49,9 @@ class CheetahEnv(gymnasium.Env):
         self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float64)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         obs = self._core.reset_one(0, rng=self.np_random)
         return obs, {"x_position": float(self.data.qpos[0])}
@@ -55,7 +59,9 @@ class CheetahEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         action = np.asarray(action)
         if action.shape != self.action_space.shape:
-            raise ValueError(f"Action dimension mismatch. Expected {self.action_space.shape}, found {action.shape}")
+            raise ValueError(
+                f"Action dimension mismatch. Expected {self.action_space.shape}, found {action.shape}"
+            )
         batch, _ = self._core.step(action[None, :])
         info = {f"reward_{p}": float(batch.reward_parts[0, k]) for k, p in enumerate(REWARD_PARTS)}
         info.update(

@@ -35,12 +35,16 @@ class SimNode(Node):
     session between the two threads that spin them."""
 
     def __init__(self, **node_kwargs) -> None:
-        super().__init__(contract.SIM_NODE_NAME, **node_kwargs)
+        super().__init__(contract.SIM_NODE.name, **node_kwargs)
         self.session = SimSession(declare_parameters(self, SimConfig))
         cfg = self.session.config
         self._lock = threading.Lock()
         self.lockstep = LockstepEndpoint(
-            f"{contract.SIM_NODE_NAME}_lockstep", contract.ACTION, contract.STEP, self._on_action, self.context
+            f"{contract.SIM_NODE.name}_lockstep",
+            contract.ACTION,
+            contract.STEP,
+            self._on_action,
+            self.context,
         )
         self._pub_step = self.lockstep.publisher
         self._pub_task = self._publisher(contract.TASK)
@@ -49,12 +53,18 @@ class SimNode(Node):
         if cfg.autostep_hz > 0:
             self.create_timer(1.0 / cfg.autostep_hz, self._on_autostep)
         for task in cfg.tasks:
-            self.create_service(contract.SERVICE_TYPE, contract.set_task_service(task), self._set_task_handler(task))
-        self.create_service(contract.SERVICE_TYPE, contract.SIM_RESET_SERVICE, self._on_reset)
+            self.create_service(
+                contract.service_type(), contract.set_task_service(task), self._set_task_handler(task)
+            )
+        self.create_service(contract.service_type(), contract.SIM_RESET_SERVICE, self._on_reset)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         self._rate_mark = (time.monotonic(), self.session.env_steps)
         self._publish(self.session.current, task_changed=True)
-        mode = f"free-running at {cfg.autostep_hz:g} Hz ({cfg.idle_action} actions)" if cfg.autostep_hz > 0 else "lockstep"
+        mode = (
+            f"free-running at {cfg.autostep_hz:g} Hz ({cfg.idle_action} actions)"
+            if cfg.autostep_hz > 0
+            else "lockstep"
+        )
         self.get_logger().info(
             f"{cfg.num_envs} envs on {self.session.task}, tasks {cfg.tasks}, {mode}, seed {cfg.seed}"
             + (f", switching every {cfg.switch_every} env-steps" if cfg.switch_every else "")
@@ -68,7 +78,9 @@ class SimNode(Node):
     def _publish(self, out: SimOutput, task_changed: bool = False) -> None:
         if out.episodes:
             events = [episode_event(e) for e in out.episodes]
-            self._pub_episode.publish(encode_events(events, contract.SIM_NODE_NAME, self.get_clock().now().to_msg()))
+            self._pub_episode.publish(
+                encode_events(events, contract.SIM_NODE.name, self.get_clock().now().to_msg())
+            )
         if task_changed or out.task_changed:
             self._pub_task.publish(String(data=self.session.task))
         self._pub_step.publish(encode_step(out.batch))
@@ -94,8 +106,10 @@ class SimNode(Node):
             "last_rejection": c.last_rejection,
         }
         message = f"{self.session.task}, {steps} env-steps, {c.rejected_actions} actions rejected"
-        event = Event(name=contract.SIM_NODE_NAME, message=message, values=values)
-        self._pub_diag.publish(encode_events([event], contract.SIM_NODE_NAME, self.get_clock().now().to_msg()))
+        event = Event(name=contract.SIM_NODE.name, message=message, values=values)
+        self._pub_diag.publish(
+            encode_events([event], contract.SIM_NODE.name, self.get_clock().now().to_msg())
+        )
 
     # --- callbacks ------------------------------------------------------------------------
 
@@ -114,7 +128,8 @@ class SimNode(Node):
             session.reject(str(err))
             self.get_logger().warning(
                 f"rejected action batch: {err} ({session.counters.rejected_actions} rejected so far); "
-                "physics not stepped", throttle_duration_sec=1.0,
+                "physics not stepped",
+                throttle_duration_sec=1.0,
             )
             return
         try:

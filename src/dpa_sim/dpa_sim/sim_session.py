@@ -31,8 +31,8 @@ class SimOutput:
 
 @dataclass
 class SimCounters:
-    rejected_actions: int = 0      # malformed: wrong size, NaN/Inf, bad layout
-    stale_actions: int = 0         # well-formed but answering an old step id
+    rejected_actions: int = 0  # malformed: wrong size, NaN/Inf, bad layout
+    stale_actions: int = 0  # well-formed but answering an old step id
     last_rejection: str = ""
     task_switches: int = 0
     episodes: int = 0
@@ -64,7 +64,9 @@ class SimSession:
     def env_steps(self) -> int:
         return self.core.env_steps
 
-    def _record(self, batch: StepBatch, episodes: list[EpisodeSummary], task_changed: bool = False) -> SimOutput:
+    def _record(
+        self, batch: StepBatch, episodes: list[EpisodeSummary], task_changed: bool = False
+    ) -> SimOutput:
         self.current = SimOutput(batch, episodes, task_changed)
         self.counters.episodes += len(episodes)
         self.counters.task_switches += int(task_changed)
@@ -90,7 +92,9 @@ class SimSession:
             raise
         if action.step_id != self.current.batch.step_id:
             self.counters.stale_actions += 1
-            raise StaleAction(f"action answers step {action.step_id}, sim is at step {self.current.batch.step_id}")
+            raise StaleAction(
+                f"action answers step {action.step_id}, sim is at step {self.current.batch.step_id}"
+            )
         return self.step(action.actions)
 
     def reject(self, reason: str) -> None:
@@ -126,4 +130,8 @@ class SimSession:
     def reset(self) -> tuple[SimOutput, str]:
         batch, cut = self.core.reset()
         out = self._record(batch, cut)
-        return out, f"reset {self.config.num_envs} envs on {self.task} at env-step {self.env_steps}: {len(cut)} episodes cut"
+        return (
+            out,
+            f"reset {self.config.num_envs} envs on {self.task} at env-step {self.env_steps}: "
+            f"{len(cut)} episodes cut",
+        )

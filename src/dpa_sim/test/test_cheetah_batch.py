@@ -41,14 +41,18 @@ def test_physics_threads_give_the_same_numbers_as_one():
     actions = np.random.default_rng(4).uniform(-1, 1, size=(300, 5, 6))
 
     def rollout(threads):
-        b = CheetahBatch(PRESETS["vanilla"], num_envs=5, seed=2, physics_threads=threads, max_episode_steps=120)
+        b = CheetahBatch(
+            PRESETS["vanilla"], num_envs=5, seed=2, physics_threads=threads, max_episode_steps=120
+        )
         b.reset()
         batches = [b.step(a)[0] for a in actions]  # random actions flip some; episodes end and reset
-        return np.stack([np.hstack([x.obs, x.final_obs, x.reward[:, None], x.flipped[:, None]]) for x in batches])
+        return np.stack(
+            [np.hstack([x.obs, x.final_obs, x.reward[:, None], x.flipped[:, None]]) for x in batches]
+        )
 
     one = rollout(1)
     np.testing.assert_array_equal(rollout(2), one)
-    np.testing.assert_array_equal(rollout(3), one)   # uneven chunks (1 + 2 + 2 envs)
+    np.testing.assert_array_equal(rollout(3), one)  # uneven chunks (1 + 2 + 2 envs)
     with pytest.raises(ValueError, match="physics_threads"):
         CheetahBatch(PRESETS["vanilla"], num_envs=2, physics_threads=0)
 
@@ -65,7 +69,7 @@ def test_flip_ground_truth_on_its_back_not_when_standing():
 def test_time_limit_truncates_and_autoresets_with_final_obs():
     b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0, max_episode_steps=5)
     b.reset()
-    for t in range(4):
+    for _ in range(4):
         out, ended = b.step(np.full((3, 6), 0.3))
         assert not out.truncated.any() and not ended
     out, ended = b.step(np.full((3, 6), 0.3))
@@ -88,8 +92,12 @@ def test_terminate_on_flip_ends_the_episode_and_counts_flip_steps():
 
 def test_counter_measures_are_separate_reward_parts_and_unshaped_is_recoverable():
     plain = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
-    shaped = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0,
-                          flip=FlipOptions(head_contact_penalty=100.0, head_height_bonus=2.0))
+    shaped = CheetahBatch(
+        PRESETS["vanilla"],
+        num_envs=2,
+        seed=0,
+        flip=FlipOptions(head_contact_penalty=100.0, head_height_bonus=2.0),
+    )
     for b in (plain, shaped):
         b.reset()
         upside_down(b, 1)
@@ -111,12 +119,15 @@ def test_head_contact_penalty_applies_when_the_head_is_down():
     assert -50.0 in penalties and set(penalties) <= {0.0, -50.0}
 
 
-@pytest.mark.parametrize("actions,match", [
-    (np.zeros((2, 6)), "shape"),
-    (np.zeros((3, 5)), "shape"),
-    (np.full((3, 6), np.nan), "NaN or Inf"),
-    (np.full((3, 6), np.inf), "NaN or Inf"),
-])
+@pytest.mark.parametrize(
+    "actions,match",
+    [
+        (np.zeros((2, 6)), "shape"),
+        (np.zeros((3, 5)), "shape"),
+        (np.full((3, 6), np.nan), "NaN or Inf"),
+        (np.full((3, 6), np.inf), "NaN or Inf"),
+    ],
+)
 def test_bad_actions_are_refused_before_any_physics(actions, match):
     b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0)
     first, _ = b.reset()

@@ -2,12 +2,19 @@ import numpy as np
 import pytest
 
 from dpa_sim.morphology import (
-    PRESETS, Morphology, SegmentScale, build_model, load_morphologies, resolve_morphologies,
+    PRESETS,
+    Morphology,
+    SegmentScale,
+    build_model,
+    load_morphologies,
+    resolve_morphologies,
 )
 
 
 def geom_table(model):
-    return {model.geom(i).name: (model.geom_size[i].copy(), model.geom_pos[i].copy()) for i in range(model.ngeom)}
+    return {
+        model.geom(i).name: (model.geom_size[i].copy(), model.geom_pos[i].copy()) for i in range(model.ngeom)
+    }
 
 
 def test_bigleg_scales_only_the_shins_and_moves_nothing():

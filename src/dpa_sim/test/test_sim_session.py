@@ -45,7 +45,17 @@ def test_schedule_switches_every_k_env_steps_and_back():
         if out.task_changed:
             assert out.batch.truncated.all()
     # 2 envs: every 3rd batch crosses a multiple of 6 env-steps
-    assert tasks == ["vanilla", "vanilla", "bigleg", "bigleg", "bigleg", "vanilla", "vanilla", "vanilla", "bigleg"]
+    assert tasks == [
+        "vanilla",
+        "vanilla",
+        "bigleg",
+        "bigleg",
+        "bigleg",
+        "vanilla",
+        "vanilla",
+        "vanilla",
+        "bigleg",
+    ]
     assert s.counters.task_switches == 3
 
 
@@ -68,12 +78,15 @@ def test_idle_actions_are_seeded():
     assert not session().idle_actions().any()
 
 
-@pytest.mark.parametrize("kw,match", [
-    ({"initial_task": "bigleg", "tasks": ["vanilla"]}, "initial_task"),
-    ({"tasks": ["vanilla", "nope"]}, "unknown task"),
-    ({"num_envs": 0}, "num_envs"),
-    ({"idle_action": "wild"}, "idle_action"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"initial_task": "bigleg", "tasks": ["vanilla"]}, "initial_task"),
+        ({"tasks": ["vanilla", "nope"]}, "unknown task"),
+        ({"num_envs": 0}, "num_envs"),
+        ({"idle_action": "wild"}, "idle_action"),
+    ],
+)
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         SimSession(SimConfig(**kw))

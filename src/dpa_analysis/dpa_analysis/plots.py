@@ -25,11 +25,22 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
-from dpa_bringup.analysis import Block, RunData, RunSummary, complete_episode, group_blocks
+from dpa_analysis.bag_reading import RunData
+from dpa_analysis.metrics import Analysis, Block, RunSummary, complete_episode, group_blocks
 from dpa_msgs_py.records import FLIP
 
-RUN_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple",
-               "tab:brown", "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+RUN_COLOURS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:gray",
+    "tab:olive",
+    "tab:cyan",
+)
 TASK_COLOURS = ("#9ecae1", "#fdae6b", "#a1d99b", "#bcbddc", "#fdd0a2", "#c7e9c0")
 METHOD_STYLES = ("--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 3)), (0, (8, 2)))
 DPI = 120
@@ -47,8 +58,11 @@ def _task_colours(summaries: Sequence[RunSummary]) -> dict[str, str]:
 def _shading_blocks(summaries: Sequence[RunSummary]) -> tuple[list[Block], str]:
     """The blocks to shade: the first run's; a note when the runs switched at other points."""
     shaded = next((s.blocks for s in summaries if s.blocks), [])
-    same = all([(b.task, b.start_env_steps) for b in s.blocks] == [(b.task, b.start_env_steps) for b in shaded]
-               for s in summaries if s.blocks)
+    same = all(
+        [(b.task, b.start_env_steps) for b in s.blocks] == [(b.task, b.start_env_steps) for b in shaded]
+        for s in summaries
+        if s.blocks
+    )
     return shaded, "" if same else f" (blocks shaded: {summaries[0].name}; the runs switched elsewhere)"
 
 
@@ -62,11 +76,11 @@ def rolling_mean_by_block(values: np.ndarray, block_sizes: Sequence[int], window
     out = np.empty(len(values))
     start = 0
     for size in block_sizes:
-        part = values[start:start + size]
+        part = values[start : start + size]
         csum = np.concatenate([[0.0], np.cumsum(part)])
         idx = np.arange(1, size + 1)
         lo = np.maximum(idx - window, 0)
-        out[start:start + size] = (csum[idx] - csum[lo]) / (idx - lo)
+        out[start : start + size] = (csum[idx] - csum[lo]) / (idx - lo)
         start += size
     return out
 
@@ -75,7 +89,9 @@ def _no_data(ax, what: str) -> None:
     ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, color="gray")
 
 
-def plot_returns(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: Path, rolling: int = 20) -> Path:
+def plot_returns(
+    runs: Sequence[RunData], summaries: Sequence[RunSummary], path: Path, rolling: int = 20
+) -> Path:
     with_stats = any(r.stats for r in runs)
     fig = Figure(figsize=(12, 7.5 if with_stats else 5.5), layout="constrained")
     if with_stats:
@@ -95,9 +111,21 @@ def plot_returns(runs: Sequence[RunData], summaries: Sequence[RunSummary], path:
         cut = [e for e in run.episodes if not complete_episode(e, longest)]
         any_cut |= bool(cut)
         if cut:  # shown, but not in the mean: a partial return is not comparable
-            ax.scatter([e.env_steps for e in cut], [e.unshaped_return for e in cut], s=12, marker="x",
-                       color=colour, alpha=0.35, lw=0.8, zorder=2)
-        groups = [g for g in ([e for e in g if complete_episode(e, longest)] for g in group_blocks(run.episodes)) if g]
+            ax.scatter(
+                [e.env_steps for e in cut],
+                [e.unshaped_return for e in cut],
+                s=12,
+                marker="x",
+                color=colour,
+                alpha=0.35,
+                lw=0.8,
+                zorder=2,
+            )
+        groups = [
+            g
+            for g in ([e for e in g if complete_episode(e, longest)] for g in group_blocks(run.episodes))
+            if g
+        ]
         episodes = [e for g in groups for e in g]
         if episodes:
             x = np.array([e.env_steps for e in episodes], dtype=float)
@@ -106,7 +134,9 @@ def plot_returns(runs: Sequence[RunData], summaries: Sequence[RunSummary], path:
             smooth = rolling_mean_by_block(y, [len(g) for g in groups], rolling)
             start = 0
             for g in groups:  # one line per block: no line drawn across a switch
-                ax.plot(x[start:start + len(g)], smooth[start:start + len(g)], color=colour, lw=1.8, zorder=3)
+                ax.plot(
+                    x[start : start + len(g)], smooth[start : start + len(g)], color=colour, lw=1.8, zorder=3
+                )
                 start += len(g)
         for change in run.changes:
             ax.axvline(change.env_steps, color=colour, ls=styles[change.method], lw=1.2, alpha=0.9, zorder=4)
@@ -126,8 +156,8 @@ def plot_returns(runs: Sequence[RunData], summaries: Sequence[RunSummary], path:
         _shade(ax_kl, blocks, colours)
         ax_lam = ax_kl.twinx()
         for i, run in enumerate(runs):
-            for axis, key, ls in ((ax_kl, "kl_anchor", "-"), (ax_lam, "lambda", "--")):
-                points = [(r.env_steps, v) for r in run.stats if (v := r.values.get(key)) is not None]
+            for axis, key, ls in ((ax_kl, "kl_anchor", "-"), (ax_lam, "anchor_lambda", "--")):
+                points = [(r.env_steps, v) for r in run.stats if (v := getattr(r, key)) is not None]
                 if points:
                     axis.plot(*zip(*points), color=run_colour(i), ls=ls, lw=1.2)
         ax_kl.set_ylabel("KL to anchor (—)")
@@ -156,11 +186,20 @@ def plot_flips(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: P
             events = [f for f in run.flips if f.kind == kind]
             shift = (i - (len(runs) - 1) / 2) * offset
             if events:
-                ax_events.scatter([f.env_steps for f in events], [f.env + shift for f in events],
-                                  marker=marker, s=28, color=colour, alpha=0.8 if kind == FLIP else 0.5, zorder=3)
+                ax_events.scatter(
+                    [f.env_steps for f in events],
+                    [f.env + shift for f in events],
+                    marker=marker,
+                    s=28,
+                    color=colour,
+                    alpha=0.8 if kind == FLIP else 0.5,
+                    zorder=3,
+                )
         handles.append(Patch(color=colour, label=run.name))
-    handles += [Line2D([], [], ls="", marker="v", color="black", label="flip"),
-                Line2D([], [], ls="", marker="^", color="black", label="recovery")]
+    handles += [
+        Line2D([], [], ls="", marker="v", color="black", label="flip"),
+        Line2D([], [], ls="", marker="^", color="black", label="recovery"),
+    ]
     if not any(r.flips for r in runs):
         _no_data(ax_events, "no flip events recorded")
     ax_events.set_ylabel("env")
@@ -178,14 +217,75 @@ def plot_flips(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: P
         n = len(summaries)
         for b in summary.blocks:
             width = (b.end_env_steps - b.start_env_steps) / n
-            ax_share.bar(b.start_env_steps + (i + 0.5) * width, 100 * b.flipped_share, width=0.9 * width,
-                         color=run_colour(i), alpha=0.85, zorder=3)
+            ax_share.bar(
+                b.start_env_steps + (i + 0.5) * width,
+                100 * b.flipped_share,
+                width=0.9 * width,
+                color=run_colour(i),
+                alpha=0.85,
+                zorder=3,
+            )
     if not any(s.blocks for s in summaries):
         _no_data(ax_share, "no episode summaries recorded")
     ax_share.set_ylabel("flipped episodes (%)")
     ax_share.set_xlabel("env-steps")
     ax_share.grid(alpha=0.3, axis="y")
-    ax_share.legend(handles=[Patch(color=c, alpha=0.35, label=f"task {t}") for t, c in colours.items()],
-                    loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    ax_share.legend(
+        handles=[Patch(color=c, alpha=0.35, label=f"task {t}") for t, c in colours.items()],
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        fontsize="small",
+    )
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+EVAL_STYLES = ("-", "--", ":", "-.")
+
+
+def plot_evaluation(analysis: Analysis, path: Path) -> Path:
+    """eval.png: p_i(t) of every task over training env-steps, task blocks shaded. One run:
+    a line per task; several: the mean over runs with its 95 % bootstrap CI as a band."""
+    fig = Figure(figsize=(12, 5.5), layout="constrained")
+    ax = fig.subplots(1, 1)
+    colours = _task_colours(analysis.runs)
+    blocks, note = _shading_blocks(analysis.runs)
+    _shade(ax, blocks, colours)
+    tasks = list(dict.fromkeys(t for r in analysis.evaluation for t in r.curves))
+    handles = [
+        Patch(color=colours[b], alpha=0.35, label=f"training {b}")
+        for b in dict.fromkeys(b.task for b in blocks)
+    ]
+    band = analysis.evaluation_across_runs
+    for k, task in enumerate(tasks):
+        style = EVAL_STYLES[k % len(EVAL_STYLES)]
+        if band is None:
+            (run,) = analysis.evaluation
+            t, p = zip(*run.curves[task])
+            ax.plot(t, p, ls=style, marker="o", ms=3, color="black", lw=1.6)
+        else:
+            points = [(t, e) for t, e in band.curves[task] if e is not None]
+            t = [x for x, _ in points]
+            ax.plot(t, [e.mean for _, e in points], ls=style, color="black", lw=1.6)
+            if all(e.ci_low is not None for _, e in points):
+                ax.fill_between(
+                    t,
+                    [e.ci_low for _, e in points],
+                    [e.ci_high for _, e in points],
+                    color="black",
+                    alpha=0.15,
+                    lw=0,
+                )
+        handles.append(Line2D([], [], ls=style, color="black", label=f"evaluated on {task}"))
+    runs = (
+        f"{len(analysis.evaluation)} runs, mean and 95 % bootstrap CI"
+        if band
+        else analysis.evaluation[0].name
+    )
+    ax.set_title(f"Evaluated return of every task (deterministic policy), task blocks shaded ({runs}){note}")
+    ax.set_xlabel("training env-steps")
+    ax.set_ylabel("evaluated return (unshaped)")
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    ax.grid(alpha=0.3)
     fig.savefig(path, dpi=DPI)
     return path

@@ -1,6 +1,6 @@
 """recorder_node: the DPA topics -> rosbag2 bags (MCAP by default), one complete bag per split.
 
-    ros2 run dpa_bringup recorder_node --ros-args --params-file config/recorder.yaml -p out_dir:=bags/run1
+    ros2 run dpa_recorder recorder_node --ros-args --params-file config/recorder.yaml -p out_dir:=bags/run1
     ros2 bag info bags/run1/split_0000
 
 Every `discovery_period_s` it looks for the configured topics in the graph. A topic is
@@ -22,10 +22,11 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from dpa_bringup.bag_writer import SplitBagWriter, SplitInfo, UnknownMessageType, bag_qos
-from dpa_bringup.recorder_config import RECORDER_NODE_NAME, RecorderConfig
+from dpa_msgs_py import contract
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
+from dpa_recorder.bag_writer import SplitBagWriter, SplitInfo, UnknownMessageType, bag_qos
+from dpa_recorder.recorder_config import RecorderConfig
 
 MIN_DEPTH = 100  # the recorder's queue: room for bursts (an episode batch, a latched backlog)
 
@@ -56,12 +57,18 @@ def subscription_qos(offered: list[Any]) -> QoSProfile:
 
 class RecorderNode(Node):
     def __init__(self, **node_kwargs) -> None:
-        super().__init__(RECORDER_NODE_NAME, **node_kwargs)
+        super().__init__(contract.RECORDER_NODE.name, **node_kwargs)
         self.config = declare_parameters(self, RecorderConfig)
         cfg = self.config
         cfg.validate()
-        self.writer = SplitBagWriter(cfg.run_dir(), cfg.storage, cfg.split_bytes, cfg.split_seconds,
-                                     cfg.repeat_latched, on_split_closed=self._on_split_closed)
+        self.writer = SplitBagWriter(
+            cfg.run_dir(),
+            cfg.storage,
+            cfg.split_bytes,
+            cfg.split_seconds,
+            cfg.repeat_latched,
+            on_split_closed=self._on_split_closed,
+        )
         self._recorded: dict[str, Any] = {}
         self._skipped: set[str] = set()
         self._closed = False
@@ -69,10 +76,18 @@ class RecorderNode(Node):
         # Ctrl-C shuts the context down first: the bag is closed right then, before any teardown.
         self.context.on_shutdown(self.close_bag)
         self.create_timer(cfg.discovery_period_s, self._discover)
-        limits = [text for text, on in ((f"{cfg.split_bytes} bytes", cfg.split_bytes),
-                                         (f"{cfg.split_seconds:g} s", cfg.split_seconds)) if on]
-        self.get_logger().info(f"recording {cfg.topics} to {self.writer.out_dir} ({cfg.storage}, "
-                               f"new split after {' or '.join(limits) or 'never'})")
+        limits = [
+            text
+            for text, on in (
+                (f"{cfg.split_bytes} bytes", cfg.split_bytes),
+                (f"{cfg.split_seconds:g} s", cfg.split_seconds),
+            )
+            if on
+        ]
+        self.get_logger().info(
+            f"recording {cfg.topics} to {self.writer.out_dir} ({cfg.storage}, "
+            f"new split after {' or '.join(limits) or 'never'})"
+        )
         self._discover()
 
     def _discover(self) -> None:
@@ -117,7 +132,11 @@ class RecorderNode(Node):
     def _log(self):
         # After Ctrl-C rclpy has shut the context down before we close the bag: the node's
         # logger would fail to publish to /rosout, so the last words go to the console only.
-        return self.get_logger() if self.context.ok() else rclpy.logging.get_logger(f"{RECORDER_NODE_NAME}.shutdown")
+        return (
+            self.get_logger()
+            if self.context.ok()
+            else rclpy.logging.get_logger(f"{contract.RECORDER_NODE.name}.shutdown")
+        )
 
     def _on_split_closed(self, split: SplitInfo) -> None:
         self._log().info(f"{split.path.name} complete: {split.messages} messages, {split.bytes} bytes")

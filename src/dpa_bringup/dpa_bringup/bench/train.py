@@ -14,32 +14,55 @@ elsewhere on a shared machine hits one round, not one mode.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import statistics
 import tempfile
 import time
 from pathlib import Path
 
 from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+from dpa_learner.metrics_log import read_metrics
+from dpa_msgs_py import contract
 
 PAPER_STEPS = 20_000_000
-DEFAULT_CONFIG = "config/experiments/paper_halfcheetah.yaml"
 
 
-def run(config: str | Path = DEFAULT_CONFIG, total_steps: int = 65_536, rounds: int = 2) -> dict:
-    sim, learner = load_run_config(config, TrainOverrides(total_steps=total_steps, switch_every=total_steps // 2))
+def steady_rates(run_dir: Path) -> tuple[float, float]:
+    """(median per-update rate, env-steps / wall time from the first update to the last): the
+    second counts every pause between updates too, such as the evaluator taking a core."""
+    rows = read_metrics(run_dir / contract.METRICS_FILE)
+    median = statistics.median([r.env_steps_per_s for r in rows][1:] or [r.env_steps_per_s for r in rows])
+    first, last = rows[0], rows[-1]
+    mean = (
+        (last.env_steps - first.env_steps) / max(last.wall_s - first.wall_s, 1e-9)
+        if len(rows) > 1
+        else median
+    )
+    return median, mean
+
+
+def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_every: int = 50_000) -> dict:
+    """In-process and ROS without evaluation, and ROS with the evaluator at `eval_every`."""
+    sim, learner = load_run_config(
+        config, TrainOverrides(total_steps=total_steps, switch_every=total_steps // 2)
+    )
+    plain = dataclasses.replace(learner, eval_every=0)
+    evaluated = dataclasses.replace(learner, eval_every=eval_every)
+    modes = (
+        ("inprocess", train_in_process, plain),
+        ("ros", train_with_ros, plain),
+        ("ros_eval", train_with_ros, evaluated),
+    )
     out = Path(tempfile.mkdtemp(prefix="dpa-bench-train-"))
     best: dict[str, float] = {}
     for round_ in range(rounds):
-        for name, train in (("inprocess", train_in_process), ("ros", train_with_ros)):
+        for name, train, learner_cfg in modes:
             run_dir = out / f"{name}-{round_}"
             t0 = time.monotonic()
-            if train(sim, learner, run_dir, progress=False) != 0:
+            if train(sim, learner_cfg, run_dir, progress=False) != 0:
                 raise RuntimeError(f"the {name} run failed; see {run_dir}")
             rates = {name: total_steps / (time.monotonic() - t0)}
-            rows = (run_dir / "metrics.jsonl").read_text().splitlines()
-            per_update = [json.loads(line)["env_steps_per_s"] for line in rows]
-            rates[f"steady_{name}"] = statistics.median(per_update[1:] or per_update)
+            rates[f"steady_{name}"], rates[f"mean_{name}"] = steady_rates(run_dir)
             for key, rate in rates.items():
                 best[key] = max(best.get(key, 0.0), rate)
     return {
@@ -54,10 +77,17 @@ def run(config: str | Path = DEFAULT_CONFIG, total_steps: int = 65_536, rounds: 
         "inprocess_env_steps_per_s": round(best["steady_inprocess"], 1),
         "ros_vs_inprocess": best["steady_ros"] / best["steady_inprocess"],
         "paper_protocol_hours_ros": PAPER_STEPS / best["steady_ros"] / 3600,
+        # The evaluator's cost: the first-to-last-update rates, which include its pauses.
+        "evaluation": {
+            "eval_every": eval_every,
+            "ros_env_steps_per_s": round(best["mean_ros"], 1),
+            "ros_eval_env_steps_per_s": round(best["mean_ros_eval"], 1),
+            "slowdown": 1.0 - best["mean_ros_eval"] / best["mean_ros"],
+        },
         "with_startup": {
             "ros_env_steps_per_s": round(best["ros"], 1),
             "inprocess_env_steps_per_s": round(best["inprocess"], 1),
             "ros_vs_inprocess": best["ros"] / best["inprocess"],
         },
-        "goals": {"ros_vs_inprocess": 0.8, "paper_protocol_hours_ros": 1.0},
+        "goals": {"ros_vs_inprocess": 0.8, "paper_protocol_hours_ros": 1.0, "evaluation_slowdown": 0.2},
     }

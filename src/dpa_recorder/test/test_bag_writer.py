@@ -16,15 +16,19 @@ from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosDurability, QosReliability
 from std_msgs.msg import Float64MultiArray, String
 
-from dpa_bringup.bag_writer import SplitBagWriter, UnknownMessageType, bag_qos, completed_splits
-from dpa_bringup.recorder_config import DEFAULT_TOPICS, RecorderConfig
-from dpa_bringup.recorder_node import import_message_type, subscription_qos
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, encode_events
 from dpa_msgs_py.records import Event
+from dpa_recorder.bag_writer import SplitBagWriter, UnknownMessageType, bag_qos, completed_splits
+from dpa_recorder.recorder_config import DEFAULT_TOPICS, RecorderConfig
+from dpa_recorder.recorder_node import import_message_type, subscription_qos
 
 T0 = 1_700_000_000 * 10**9  # receive times: ns since the epoch
-FLOAT_TYPE, STRING_TYPE, DIAG_TYPE = "std_msgs/msg/Float64MultiArray", "std_msgs/msg/String", "diagnostic_msgs/msg/DiagnosticArray"
+FLOAT_TYPE, STRING_TYPE, DIAG_TYPE = (
+    "std_msgs/msg/Float64MultiArray",
+    "std_msgs/msg/String",
+    "diagnostic_msgs/msg/DiagnosticArray",
+)
 
 
 def new_writer(path, **kw) -> SplitBagWriter:
@@ -54,7 +58,9 @@ def read_mcap(split):
     (path,) = split.glob("*.mcap")
     with open(path, "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        messages = [(ch.topic, m.log_time, msg) for _, ch, m, msg in reader.iter_decoded_messages(log_time_order=True)]
+        messages = [
+            (ch.topic, m.log_time, msg) for _, ch, m, msg in reader.iter_decoded_messages(log_time_order=True)
+        ]
         channels = {ch.topic: ch for ch in reader.get_summary().channels.values()}
     return messages, channels
 
@@ -96,7 +102,9 @@ def test_split_by_bytes_gives_complete_bags_that_both_readers_decode(tmp_path):
 
 
 def test_offered_qos_is_in_the_metadata_as_rosbag2_writes_it(tmp_path):
-    best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+    best_effort = QoSProfile(
+        depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE
+    )
     with SplitBagWriter(tmp_path / "run") as writer:
         writer.add_topic("/dpa/task", STRING_TYPE, [bag_qos(contract.TASK.qos)])
         writer.add_topic("/scan", FLOAT_TYPE, [bag_qos(best_effort), bag_qos(contract.ACTION.qos)])
@@ -107,11 +115,19 @@ def test_offered_qos_is_in_the_metadata_as_rosbag2_writes_it(tmp_path):
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     assert topics["/scan"]["message_count"] == 0  # every recorded topic is listed, as rosbag2 does
     task_qos = topics["/dpa/task"]["topic_metadata"]["offered_qos_profiles"]
-    assert task_qos == [{
-        "history": "keep_last", "depth": 1, "reliability": "reliable", "durability": "transient_local",
-        "deadline": {"sec": 0, "nsec": 0}, "lifespan": {"sec": 0, "nsec": 0}, "liveliness": "system_default",
-        "liveliness_lease_duration": {"sec": 0, "nsec": 0}, "avoid_ros_namespace_conventions": False,
-    }]
+    assert task_qos == [
+        {
+            "history": "keep_last",
+            "depth": 1,
+            "reliability": "reliable",
+            "durability": "transient_local",
+            "deadline": {"sec": 0, "nsec": 0},
+            "lifespan": {"sec": 0, "nsec": 0},
+            "liveliness": "system_default",
+            "liveliness_lease_duration": {"sec": 0, "nsec": 0},
+            "avoid_ros_namespace_conventions": False,
+        }
+    ]
     scan_qos = topics["/scan"]["topic_metadata"]["offered_qos_profiles"]
     assert [q["reliability"] for q in scan_qos] == ["best_effort", "reliable"] and scan_qos[0]["depth"] == 5
     with AnyReader([split]) as reader:
@@ -158,7 +174,9 @@ def test_sqlite3_storage(tmp_path):
     info = yaml.safe_load((splits[0] / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["storage_identifier"] == "sqlite3"
     with AnyReader(splits) as reader:  # a whole run at once, in time order
-        diags = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic == "/diagnostics"]
+        diags = [
+            reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages() if c.topic == "/diagnostics"
+        ]
         raw_diag = next(raw for c, _, raw in reader.messages() if c.topic == "/diagnostics")
     assert len(diags) == 6 and diags[0].status[0].values[0].key == "task"
     # The bytes in the bag are the CDR rclpy sent: the project's own codec reads them back.
@@ -176,12 +194,15 @@ def test_an_unfinished_split_is_not_a_completed_one(tmp_path):
     assert [int(m.data[0]) for s in completed_splits(out) for _, _, m in read_any(s)] == list(range(8))
 
 
-@pytest.mark.parametrize("kw,match", [
-    ({"storage": "zip"}, "storage must be one of"),
-    ({"split_bytes": -1}, "split_bytes and split_seconds must be >= 0"),
-    ({"split_seconds": math.nan}, "split_seconds must be >= 0"),
-    ({"split_seconds": math.inf}, "split_seconds must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"storage": "zip"}, "storage must be one of"),
+        ({"split_bytes": -1}, "split_bytes and split_seconds must be >= 0"),
+        ({"split_seconds": math.nan}, "split_seconds must be >= 0"),
+        ({"split_seconds": math.inf}, "split_seconds must be >= 0"),
+    ],
+)
 def test_bad_writer_arguments_are_refused(tmp_path, kw, match):
     with pytest.raises(ValueError, match=match):
         SplitBagWriter(tmp_path / "run", **kw)
@@ -196,7 +217,9 @@ def test_writer_refuses_a_used_folder_unknown_types_and_unknown_topics(tmp_path)
     with pytest.raises(UnknownMessageType, match="nope_msgs/msg/Nope"):
         writer.add_topic("/x", "nope_msgs/msg/Nope")
     with pytest.raises(UnknownMessageType, match="is not Jazzy's"):
-        writer.add_topic("/dpa/task", STRING_TYPE, type_hash="RIHS01_" + "ab" * 32)  # another String definition
+        writer.add_topic(
+            "/dpa/task", STRING_TYPE, type_hash="RIHS01_" + "ab" * 32
+        )  # another String definition
     writer.add_topic("/dpa/task", STRING_TYPE, type_hash="RIHS01_" + "0" * 64)  # rmw's "no hash": accepted
     writer.add_topic("/s", STRING_TYPE, type_hash=writer.typestore.hash_rihs01(STRING_TYPE))
     with pytest.raises(ValueError, match="already recorded"):
@@ -220,10 +243,20 @@ def test_message_types_are_imported_by_name():
 
 def test_subscription_qos_asks_only_what_every_publisher_offers():
     latched = subscription_qos([contract.TASK.qos])
-    assert latched.durability == DurabilityPolicy.TRANSIENT_LOCAL and latched.reliability == ReliabilityPolicy.RELIABLE
-    mixed = subscription_qos([contract.TASK.qos, contract.ACTION.qos,
-                              QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)])
-    assert mixed.durability == DurabilityPolicy.VOLATILE and mixed.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert (
+        latched.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        and latched.reliability == ReliabilityPolicy.RELIABLE
+    )
+    mixed = subscription_qos(
+        [
+            contract.TASK.qos,
+            contract.ACTION.qos,
+            QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT),
+        ]
+    )
+    assert (
+        mixed.durability == DurabilityPolicy.VOLATILE and mixed.reliability == ReliabilityPolicy.BEST_EFFORT
+    )
     assert mixed.depth == 500
 
 
@@ -238,17 +271,20 @@ def test_default_topics_are_the_low_rate_dpa_topics():
     assert cfg.run_dir().startswith("dpa_bag_") and RecorderConfig(out_dir="bags/a").run_dir() == "bags/a"
 
 
-@pytest.mark.parametrize("kw,match", [
-    ({"topics": []}, "at least one topic"),
-    ({"topics": ["dpa/task"]}, "not an absolute ROS topic name"),
-    ({"topics": ["/dpa//task"]}, "not an absolute ROS topic name"),
-    ({"topics": ["/dpa/task", "/dpa/task"]}, "twice"),
-    ({"storage": "bag"}, "storage must be one of"),
-    ({"split_bytes": -5}, "split_bytes must be >= 0"),
-    ({"split_seconds": -1.0}, "split_seconds must be"),
-    ({"split_seconds": math.inf}, "split_seconds must be"),
-    ({"discovery_period_s": 0.0}, "discovery_period_s must be"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"topics": []}, "at least one topic"),
+        ({"topics": ["dpa/task"]}, "not an absolute ROS topic name"),
+        ({"topics": ["/dpa//task"]}, "not an absolute ROS topic name"),
+        ({"topics": ["/dpa/task", "/dpa/task"]}, "twice"),
+        ({"storage": "bag"}, "storage must be one of"),
+        ({"split_bytes": -5}, "split_bytes must be >= 0"),
+        ({"split_seconds": -1.0}, "split_seconds must be"),
+        ({"split_seconds": math.inf}, "split_seconds must be"),
+        ({"discovery_period_s": 0.0}, "discovery_period_s must be"),
+    ],
+)
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         RecorderConfig(**kw).validate()

@@ -42,10 +42,10 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
+from dpa_msgs_py.contract import BAG_METADATA_FILE, SPLIT_PREFIX
+
 BAG_VERSION = 9  # rosbag2's metadata version in Jazzy
-SPLIT_PREFIX = "split_"
 STORAGE_PLUGINS = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
-METADATA_FILE = "metadata.yaml"
 
 
 class UnknownMessageType(ValueError):
@@ -101,7 +101,7 @@ def is_latched(offered: Sequence[Qos]) -> bool:
 
 def completed_splits(out_dir: str | Path) -> list[Path]:
     """The split folders of a run that are complete bags (have metadata.yaml), in order."""
-    return sorted(p for p in Path(out_dir).glob(f"{SPLIT_PREFIX}*") if (p / METADATA_FILE).is_file())
+    return sorted(p for p in Path(out_dir).glob(f"{SPLIT_PREFIX}*") if (p / BAG_METADATA_FILE).is_file())
 
 
 class SplitBagWriter:
@@ -117,10 +117,15 @@ class SplitBagWriter:
         if storage not in STORAGE_PLUGINS:
             raise ValueError(f"storage must be one of {list(STORAGE_PLUGINS)}, got {storage!r}")
         if split_bytes < 0 or not (math.isfinite(split_seconds) and split_seconds >= 0):
-            raise ValueError(f"split_bytes and split_seconds must be >= 0 (0: no limit), got {split_bytes}, {split_seconds}")
+            raise ValueError(
+                f"split_bytes and split_seconds must be >= 0 (0: no limit), got {split_bytes}, "
+                f"{split_seconds}"
+            )
         self.out_dir = Path(out_dir)
         if self.out_dir.exists() and (not self.out_dir.is_dir() or any(self.out_dir.iterdir())):
-            raise ValueError(f"out_dir {self.out_dir} exists and is not an empty folder; a run is never overwritten")
+            raise ValueError(
+                f"out_dir {self.out_dir} exists and is not an empty folder; a run is never overwritten"
+            )
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.plugin = STORAGE_PLUGINS[storage]
         self.split_bytes = split_bytes
@@ -139,7 +144,9 @@ class SplitBagWriter:
 
     # --- topics ---------------------------------------------------------------------------
 
-    def add_topic(self, name: str, msgtype: str, offered_qos: Sequence[Qos] = (), type_hash: str = "") -> None:
+    def add_topic(
+        self, name: str, msgtype: str, offered_qos: Sequence[Qos] = (), type_hash: str = ""
+    ) -> None:
         """Register a topic ('pkg/msg/Name' type) with its publishers' offered QoS profiles.
 
         `type_hash` is the publisher's RIHS01 hash of the type, if it told us: a type whose
@@ -149,11 +156,17 @@ class SplitBagWriter:
         if name in self.topics:
             raise ValueError(f"topic {name} is already recorded")
         if msgtype not in self.typestore.types:
-            raise UnknownMessageType(f"{name}: type {msgtype!r} is not in the ROS 2 Jazzy typestore; not recorded")
+            raise UnknownMessageType(
+                f"{name}: type {msgtype!r} is not in the ROS 2 Jazzy typestore; not recorded"
+            )
         known = self.typestore.hash_rihs01(msgtype)
-        told = type_hash.startswith("RIHS01_") and type_hash.removeprefix("RIHS01_").strip("0")  # not rmw's "no hash"
+        told = type_hash.startswith("RIHS01_") and type_hash.removeprefix("RIHS01_").strip(
+            "0"
+        )  # not rmw's "no hash"
         if told and type_hash != known:
-            raise UnknownMessageType(f"{name}: the publisher's {msgtype} (hash {type_hash}) is not Jazzy's ({known}); not recorded")
+            raise UnknownMessageType(
+                f"{name}: the publisher's {msgtype} (hash {type_hash}) is not Jazzy's ({known}); not recorded"
+            )
         topic = _Topic(name, msgtype, list(offered_qos), is_latched(offered_qos))
         self.topics[name] = topic
         if self._writer is not None:
@@ -162,7 +175,10 @@ class SplitBagWriter:
     def _connect(self, topic: _Topic) -> None:
         assert self._writer is not None
         self._connections[topic.name] = self._writer.add_connection(
-            topic.name, topic.msgtype, typestore=self.typestore, offered_qos_profiles=topic.qos,
+            topic.name,
+            topic.msgtype,
+            typestore=self.typestore,
+            offered_qos_profiles=topic.qos,
         )
 
     # --- writing --------------------------------------------------------------------------

@@ -1,11 +1,20 @@
+"""The detectors' scoreboard: its scoring arithmetic, its streams, and `dpa detect-eval`."""
+
 import json
 
 import pytest
 import torch
 
-
-from dpa_bringup.detect_eval import METHODS, TrueFlip, detector_factories, main, score_changes, score_flips
+from dpa_bringup.cli import main as dpa
+from dpa_bringup.scoreboard.evaluate import detector_factories
+from dpa_bringup.scoreboard.ground_truth import TrueFlip
+from dpa_bringup.scoreboard.scoring import score_changes, score_flips
+from dpa_detector.config import METHODS
 from dpa_msgs_py.records import FLIP, RECOVERY, FlipEvent
+
+
+def main(argv: list[str]) -> int:
+    return dpa(["detect-eval", *argv])
 
 
 def flip(kind, env, step):
@@ -33,7 +42,9 @@ def test_a_switch_window_ends_at_the_next_switch_and_excludes_the_switch_batch_i
     assert s.delays == [5] and s.false_alarms == 1
     assert s.summary()["recall"] == 0.5
     nothing = score_changes([], [100], env_steps=1000, max_delay=50).summary()
-    assert nothing["recall"] == 0.0 and nothing["median_delay"] is None and nothing["false_alarms_per_1m"] == 0.0
+    assert (
+        nothing["recall"] == 0.0 and nothing["median_delay"] is None and nothing["false_alarms_per_1m"] == 0.0
+    )
 
 
 def test_pooling_adds_counts():
@@ -45,25 +56,40 @@ def test_pooling_adds_counts():
 
 
 def test_flip_scoring_matches_per_env_with_tolerance_and_ignores_blips():
-    truth = [TrueFlip(0, 100, 200, recovered=True), TrueFlip(1, 100, 150, recovered=False),
-             TrueFlip(2, 500, 600, recovered=True)]
+    truth = [
+        TrueFlip(0, 100, 200, recovered=True),
+        TrueFlip(1, 100, 150, recovered=False),
+        TrueFlip(2, 500, 600, recovered=True),
+    ]
     blips = [TrueFlip(3, 50, 55, recovered=True)]
     events = [
-        flip(FLIP, 0, 109), flip(FLIP, 0, 150),         # a match, then a duplicate (false)
-        flip(FLIP, 1, 95),                              # within the tolerance before the start
-        flip(FLIP, 2, 300),                             # env 2's flip is later: false
-        flip(FLIP, 3, 60),                              # on a blip: not judged
-        flip(RECOVERY, 0, 205), flip(RECOVERY, 1, 160),  # env 1 ended with its episode: false
+        flip(FLIP, 0, 109),
+        flip(FLIP, 0, 150),  # a match, then a duplicate (false)
+        flip(FLIP, 1, 95),  # within the tolerance before the start
+        flip(FLIP, 2, 300),  # env 2's flip is later: false
+        flip(FLIP, 3, 60),  # on a blip: not judged
+        flip(RECOVERY, 0, 205),
+        flip(RECOVERY, 1, 160),  # env 1 ended with its episode: false
     ]
     s = score_flips(events, truth, recover_steps=5, ignore=blips).summary()
     assert (s["flip_events"], s["true_flips"]) == (4, 3)
     assert s["precision"] == pytest.approx(2 / 4) and s["recall"] == pytest.approx(2 / 3)
-    assert s["median_delay_steps"] == 2           # delays 9 and -5
+    assert s["median_delay_steps"] == 2  # delays 9 and -5
     assert s["recovery_precision"] == pytest.approx(1 / 2) and s["recovery_recall"] == pytest.approx(1 / 2)
 
 
-TINY = ["--switch-every", "1600", "--switches", "2", "--num-envs", "4", "--flip-steps", "150",
-        "--methods", "reward,state_gmm"]
+TINY = [
+    "--switch-every",
+    "1600",
+    "--switches",
+    "2",
+    "--num-envs",
+    "4",
+    "--flip-steps",
+    "150",
+    "--methods",
+    "reward,state_gmm",
+]
 
 
 def test_a_tiny_real_run_prints_a_table_then_the_json_line(capsys):
@@ -90,7 +116,7 @@ def test_same_seed_same_numbers(capsys):
     def numbers(seed):
         assert main([*TINY, "--quiet", "--seed", str(seed)]) == 0
         out = capsys.readouterr().out.strip().splitlines()
-        assert len(out) == 1   # --quiet: the JSON line only
+        assert len(out) == 1  # --quiet: the JSON line only
         return without_timings(json.loads(out[0]))
 
     first = numbers(3)
@@ -99,15 +125,17 @@ def test_same_seed_same_numbers(capsys):
 
 
 def test_bad_arguments_are_refused(capsys, tmp_path):
-    with pytest.raises(SystemExit):
-        main(["--switch-every", "1000", "--num-envs", "16"])   # not a multiple of the batch
-    with pytest.raises(SystemExit):
-        main(["--methods", "reward,psychic"])
-    with pytest.raises(SystemExit):
-        main(["--anchors", str(tmp_path / "nowhere")])
+    assert main(["--switch-every", "1000", "--num-envs", "16"]) == 2  # not a multiple of the batch
+    assert "must be a multiple of num_envs" in capsys.readouterr().err
+    assert main(["--methods", "reward,psychic"]) == 2
+    assert "unknown methods ['psychic']" in capsys.readouterr().err
+    assert main(["--anchors", str(tmp_path / "nowhere")]) == 2
+    assert "not an anchor store" in capsys.readouterr().err
     empty = tmp_path / "store"
     empty.mkdir()
-    (empty / "index.json").write_text(json.dumps({"version": 1, "next_number": 0, "pinned": None, "anchors": []}))
+    (empty / "index.json").write_text(
+        json.dumps({"version": 1, "next_number": 0, "pinned": None, "anchors": []})
+    )
     assert main([*TINY, "--anchors", str(empty)]) == 2
     assert "holds no anchors" in capsys.readouterr().err
 
@@ -124,7 +152,7 @@ def test_detectors_are_configured_from_the_detector_config():
 
 
 def test_the_learning_stream_trains_its_actor_on_what_it_acts_in(tmp_path):
-    from dpa_bringup.detect_eval import fresh_learner, switch_stream
+    from dpa_bringup.scoreboard.streams import fresh_learner, switch_stream
 
     learner = fresh_learner(0, 4, 4800, tmp_path)
     before = {k: v.clone() for k, v in learner.ppo.policy.state_dict().items()}

@@ -9,19 +9,21 @@ read from the last row of its metrics.jsonl. Seeds run two at a time, one per co
 
 from __future__ import annotations
 
-import json
 import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from dpa_learner.metrics_log import read_metrics
+from dpa_msgs_py import contract
+
 CLEANRL_HALFCHEETAH_1M = 1442.0  # ppo_continuous_action, HalfCheetah-v4, +- 46
 
 
 def score(run_dir: Path) -> float:
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    scored = [r["good_return_mean"] for r in rows if r.get("good_return_mean") is not None]
+    rows = read_metrics(run_dir / contract.METRICS_FILE)
+    scored = [r.good_return_mean for r in rows if r.good_return_mean is not None]
     if not scored:
         raise RuntimeError(f"{run_dir}: no episode finished")
     return float(scored[-1])
@@ -47,9 +49,28 @@ def run(config: str | Path, seeds: list[int], total_steps: int = 1_000_000, para
     pending = list(seeds)
     while pending:
         group, pending = pending[:parallel], pending[parallel:]
-        procs = [subprocess.Popen([sys.executable, "-m", "dpa_bringup.cli", "train", "--config", str(config),
-                                   "--seed", str(s), "--total-steps", str(total_steps), "--switch-every", "0",
-                                   "--out", str(dirs[s]), "--quiet"]) for s in group]
+        procs = [
+            subprocess.Popen(
+                [
+                    sys.executable,
+                    "-m",
+                    "dpa_bringup.cli",
+                    "train",
+                    "--config",
+                    str(config),
+                    "--seed",
+                    str(s),
+                    "--total-steps",
+                    str(total_steps),
+                    "--switch-every",
+                    "0",
+                    "--out",
+                    str(dirs[s]),
+                    "--quiet",
+                ]
+            )
+            for s in group
+        ]
         for p in procs:
             if p.wait() != 0:
                 raise RuntimeError(f"a training run failed; see {out}")

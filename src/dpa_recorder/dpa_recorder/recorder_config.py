@@ -15,23 +15,45 @@ from dataclasses import dataclass
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import option
 
-RECORDER_NODE_NAME = "dpa_recorder"
 STORAGES = ("mcap", "sqlite3")
-DEFAULT_TOPICS = [t.name for t in (contract.TASK, contract.EPISODE, contract.TASK_CHANGE, contract.FLIP,
-                                   contract.LEARNER_STATS, contract.DIAGNOSTICS)]
+DEFAULT_TOPICS = [
+    t.name
+    for t in (
+        contract.TASK,
+        contract.EPISODE,
+        contract.TASK_CHANGE,
+        contract.FLIP,
+        contract.LEARNER_STATS,
+        contract.EVAL,
+        contract.DIAGNOSTICS,
+    )
+]
 
 _TOPIC_NAME = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 
 
 @dataclass
 class RecorderConfig:
-    topics: list[str] = option(DEFAULT_TOPICS, "absolute names of the topics to record (subscribed once a publisher appears)")
-    out_dir: str = option("", "run folder, one bag per split inside ('' = dpa_bag_<date>-<time> in the working directory)")
+    topics: list[str] = option(
+        DEFAULT_TOPICS, "absolute names of the topics to record (subscribed once a publisher appears)"
+    )
+    out_dir: str = option(
+        "", "run folder, one bag per split inside ('' = dpa_bag_<date>-<time> in the working directory)"
+    )
     storage: str = option("mcap", "storage plugin of every split: 'mcap' or 'sqlite3'")
-    split_bytes: int = option(256 * 2**20, "start a new split after this many bytes of messages (0: no limit)")
-    split_seconds: float = option(600.0, "start a new split after this many seconds of receive time (0: no limit)")
-    repeat_latched: bool = option(True, "re-write the last message of each transient-local topic (/dpa/task) at the start of every split")
-    discovery_period_s: float = option(1.0, "how often to look for the topics in the graph (s); also closes a split that is due")
+    split_bytes: int = option(
+        256 * 2**20, "start a new split after this many bytes of messages (0: no limit)"
+    )
+    split_seconds: float = option(
+        600.0, "start a new split after this many seconds of receive time (0: no limit)"
+    )
+    repeat_latched: bool = option(
+        True,
+        "re-write the last message of each transient-local topic (/dpa/task) at the start of every split",
+    )
+    discovery_period_s: float = option(
+        1.0, "how often to look for the topics in the graph (s); also closes a split that is due"
+    )
 
     def validate(self) -> None:
         if not self.topics:
@@ -46,7 +68,9 @@ class RecorderConfig:
         if self.split_bytes < 0:
             raise ValueError(f"split_bytes must be >= 0 (0: no limit), got {self.split_bytes}")
         if not (math.isfinite(self.split_seconds) and self.split_seconds >= 0):
-            raise ValueError(f"split_seconds must be a finite number >= 0 (0: no limit), got {self.split_seconds}")
+            raise ValueError(
+                f"split_seconds must be a finite number >= 0 (0: no limit), got {self.split_seconds}"
+            )
         if not (math.isfinite(self.discovery_period_s) and self.discovery_period_s > 0):
             raise ValueError(f"discovery_period_s must be a finite number > 0, got {self.discovery_period_s}")
 

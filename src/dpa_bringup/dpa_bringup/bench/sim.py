@@ -20,6 +20,7 @@ import numpy as np
 
 import dpa_sim  # noqa: F401  (registers the Gymnasium envs)
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
+from dpa_msgs_py.contract import SIM_NODE
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
 
@@ -65,10 +66,13 @@ def core_rate(num_envs: int, seconds: float) -> float:
 def ros_rate(num_envs: int, batches: int, log_dir: str) -> float:
     """sim_node (lockstep) + lockstep_driver, each its own process, on a fresh domain."""
     domain = pick_domain_id(salt=num_envs)
-    sim = NodeProcess("dpa_sim.sim_node", domain, ros_args({"num_envs": num_envs}), log_dir, f"sim_n{num_envs}")
+    sim = NodeProcess(SIM_NODE.module, domain, ros_args({"num_envs": num_envs}), log_dir, f"sim_n{num_envs}")
     driver = NodeProcess(
-        "dpa_bringup.lockstep_driver", domain, ros_args({"max_batches": batches, "action": "random"}),
-        log_dir, f"driver_n{num_envs}",
+        "dpa_bringup.lockstep_driver",
+        domain,
+        ros_args({"max_batches": batches, "action": "random"}),
+        log_dir,
+        f"driver_n{num_envs}",
     )
     try:
         driver.proc.wait(timeout=120)
@@ -90,7 +94,12 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
         for _ in range(rounds):
             figures = {"gymnasium": gymnasium_rate(seconds)}
             figures.update({f"core_n{n}": core_rate(n, seconds) for n in SIZES})
-            figures.update({f"ros_n{n}": ros_rate(n, ros_batches if n < 64 else ros_batches // 3, log_dir) for n in SIZES})
+            figures.update(
+                {
+                    f"ros_n{n}": ros_rate(n, ros_batches if n < 64 else ros_batches // 3, log_dir)
+                    for n in SIZES
+                }
+            )
             for key, value in figures.items():
                 best[key] = max(best.get(key, 0.0), value)
     finally:

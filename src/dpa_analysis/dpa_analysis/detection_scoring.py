@@ -12,8 +12,9 @@ import math
 from collections.abc import Sequence
 
 
-def match_switches(event_steps: Sequence[int], switches: Sequence[int],
-                   max_delay: float = math.inf) -> tuple[list[int | None], list[int]]:
+def match_switches(
+    event_steps: Sequence[int], switches: Sequence[int], max_delay: float = math.inf
+) -> tuple[list[int | None], list[int]]:
     """Per switch (in order) its delay or None when missed; and the false alarms' env-steps."""
     events = sorted(event_steps)
     switches = sorted(switches)

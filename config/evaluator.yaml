@@ -1,0 +1,17 @@
+# evaluator_node: every policy the learner publishes on /dpa/policy, evaluated on every task's body.
+#   ros2 run dpa_evaluator evaluator_node --ros-args --params-file config/evaluator.yaml
+# `dpa up` and `dpa train` take tasks, morphology_file, max_episode_steps and flip from the sim's
+# section of the experiment file, so the evaluated bodies are the trained ones.
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 8          # episodes per task and policy, side by side
+    stochastic: false         # also the sampled policy (the deterministic one always)
+    tasks: [vanilla, bigleg]
+    morphology_file: ''
+    max_episode_steps: 1000
+    flip:
+      head_contact_penalty: 0.0
+      terminate_on_flip: false
+      head_height_bonus: 0.0
+    out_dir: ''               # eval.jsonl and TensorBoard scalars here ('' = none)
+    torch_threads: 1

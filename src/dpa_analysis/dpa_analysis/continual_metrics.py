@@ -1,0 +1,272 @@
+"""Continual-learning metrics from the evaluations (/dpa/eval): every task measured all along.
+
+p_i(t) is the evaluated return of task i over training env-steps t: the deterministic
+policy's mean unshaped return over the evaluation episodes (Gymnasium's HalfCheetah return).
+Block k of the run (ground truth from the episodes, see `metrics`) owns the evaluations with
+s_k < t <= s_(k+1) (the last block: every t > s_k; block 0 from t = 0); "p_i at the end of a
+block" is its last evaluation. With alternating tasks (Continual World's definitions applied
+at every return):
+
+* **forgetting** of task i, for every block b that trains another task after a block of i:
+  F = p_i(end of the last block of i before b) - p_i(end of b); positive is forgotten,
+  negative is backward transfer. Its **worst case** uses the lowest p_i during b instead.
+* **retention** = p_i(end of b) / p_i(end of that block of i), and its worst case with the
+  lowest p_i during b (None when the denominator is not > 0).
+* **average performance** = the mean over tasks of p_i at the last evaluation of the run.
+* **forward transfer** of task i (Continual World's AUC formula) over the first block of i,
+  against a single-task reference run of i (`dpa train --switch-every 0` on i): with
+  p~ = p_i / p_ref(end), the reference's return at the end of the same span of env-steps,
+  AUC = the trapezoid mean of p~ over the span (t measured from the block's start), and
+  FT_i = (AUC - AUC_ref) / (1 - AUC_ref) (None without a reference, or when p_ref(end) <= 0
+  or AUC_ref = 1). 0: no transfer; > 0: the continual run learned i faster.
+* **across runs**: the mean and a 95 % bootstrap CI over runs (scipy.stats.bootstrap,
+  percentile method, 10,000 resamples, seeded: the same runs give the same interval).
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dpa_msgs_py.records import EvalResult
+
+CI_LEVEL = 0.95
+CI_RESAMPLES = 10_000
+CI_SEED = 0
+
+Curve = list[tuple[int, float]]  # (training env-steps, p_i)
+
+
+def curves(evaluations: Sequence[EvalResult]) -> dict[str, Curve]:
+    """p_i(t) per task: deterministic evaluations only, in env-step order (repeats dropped)."""
+    out: dict[str, dict[int, float]] = {}
+    for e in evaluations:
+        if e.deterministic:
+            out.setdefault(e.task, {})[e.env_steps] = e.unshaped_return_mean
+    return {task: sorted(points.items()) for task, points in out.items()}
+
+
+@dataclass
+class TaskForgetting:
+    """Task i while block `block` trained another task, after block `since` of i."""
+
+    task: str
+    block: int
+    trained: str  # the task block `block` trained
+    since: int  # the last block of `task` before it
+    before: float  # p_i at the end of block `since`
+    after: float  # p_i at the end of block `block`
+    lowest: float  # the lowest p_i during block `block`
+    forgetting: float  # before - after
+    worst_forgetting: float  # before - lowest
+    retention: float | None  # after / before
+    worst_retention: float | None  # lowest / before
+
+
+@dataclass
+class RunEvaluation:
+    name: str
+    evaluations: int  # evaluated policies (deterministic)
+    curves: dict[str, Curve]
+    final: dict[str, float]  # p_i at the last evaluation
+    flipped_share: dict[str, float]  # mean over the deterministic evaluations of each task
+    average_performance: float | None
+    forgetting: list[TaskForgetting]
+    forgetting_per_task: dict[str, float]  # means over the task's entries of `forgetting`
+    worst_forgetting_per_task: dict[str, float]
+    retention_per_task: dict[str, float]
+    worst_retention_per_task: dict[str, float]
+    forward_transfer: dict[str, float | None]
+
+
+def _owner(t: int, starts: Sequence[int]) -> int:
+    """The block an evaluation at env-step t belongs to (see the module docstring)."""
+    k = 0
+    for i, s in enumerate(starts):
+        if i == 0 or t > s:
+            k = i
+    return k
+
+
+def _mean(values: Sequence[float | None]) -> float | None:
+    xs = [v for v in values if v is not None]
+    return float(statistics.fmean(xs)) if xs else None
+
+
+def _ratio(a: float, b: float) -> float | None:
+    return a / b if b > 0 else None
+
+
+def auc(curve: Curve, start: int, span: int, scale: float) -> float | None:
+    """The trapezoid mean of p / scale over [start, start + span] (points inside it only)."""
+    points = [((t - start) / span, p / scale) for t, p in curve if start < t <= start + span]
+    if not points:
+        return None
+    if len(points) == 1:
+        return points[0][1]
+    x, y = np.array(points).T
+    return float(np.trapezoid(y, x) / (x[-1] - x[0])) if x[-1] > x[0] else float(y.mean())
+
+
+def forward_transfer(curve: Curve, start: int, span: int, reference: Curve | None) -> float | None:
+    if not reference or span <= 0:
+        return None
+    ref_points = [p for t, p in reference if t <= span]
+    if not ref_points or ref_points[-1] <= 0:
+        return None
+    scale = ref_points[-1]
+    mine, ref = auc(curve, start, span, scale), auc(reference, 0, span, scale)
+    if mine is None or ref is None or ref >= 1.0:
+        return None
+    return (mine - ref) / (1.0 - ref)
+
+
+def evaluate_run(
+    name: str,
+    evaluations: Sequence[EvalResult],
+    blocks: Sequence[tuple[str, int]],
+    references: dict[str, Curve] | None = None,
+) -> RunEvaluation:
+    """`blocks`: (task, start env-step) of the run's ground-truth blocks, in order."""
+    per_task = curves(evaluations)
+    starts = [s for _, s in blocks]
+    by_block: dict[tuple[str, int], list[float]] = {}
+    for task, curve in per_task.items():
+        for t, p in curve:
+            by_block.setdefault((task, _owner(t, starts)), []).append(p)
+    end = {key: values[-1] for key, values in by_block.items()}
+    lowest = {key: min(values) for key, values in by_block.items()}
+
+    entries = []
+    for b, (trained, _) in enumerate(blocks):
+        for task in per_task:
+            since = next((k for k in range(b - 1, -1, -1) if blocks[k][0] == task), None)
+            if task == trained or since is None or (task, since) not in end or (task, b) not in end:
+                continue
+            before, after, low = end[(task, since)], end[(task, b)], lowest[(task, b)]
+            entries.append(
+                TaskForgetting(
+                    task,
+                    b,
+                    trained,
+                    since,
+                    before,
+                    after,
+                    low,
+                    before - after,
+                    before - low,
+                    _ratio(after, before),
+                    _ratio(low, before),
+                )
+            )
+
+    def per(attr: str) -> dict[str, float]:
+        return {
+            t: m
+            for t in per_task
+            if (m := _mean([getattr(e, attr) for e in entries if e.task == t])) is not None
+        }
+
+    final = {task: curve[-1][1] for task, curve in per_task.items() if curve}
+    transfer = {}
+    for task, curve in per_task.items():
+        first = next((k for k, (t, _) in enumerate(blocks) if t == task), None)
+        if first is None:
+            transfer[task] = None
+            continue
+        span_end = starts[first + 1] if first + 1 < len(starts) else (curve[-1][0] if curve else 0)
+        transfer[task] = forward_transfer(
+            curve, starts[first], span_end - starts[first], (references or {}).get(task)
+        )
+    flipped = {}
+    for task in per_task:
+        shares = [e.flipped_share for e in evaluations if e.deterministic and e.task == task]
+        flipped[task] = float(statistics.fmean(shares))
+    return RunEvaluation(
+        name=name,
+        evaluations=len({e.eval_index for e in evaluations if e.deterministic}),
+        curves=per_task,
+        final=final,
+        flipped_share=flipped,
+        average_performance=_mean(list(final.values())),
+        forgetting=entries,
+        forgetting_per_task=per("forgetting"),
+        worst_forgetting_per_task=per("worst_forgetting"),
+        retention_per_task=per("retention"),
+        worst_retention_per_task=per("worst_retention"),
+        forward_transfer=transfer,
+    )
+
+
+@dataclass
+class Estimate:
+    """One metric over runs: its mean and a 95 % bootstrap CI (None with fewer than 2 runs)."""
+
+    runs: int
+    mean: float
+    ci_low: float | None = None
+    ci_high: float | None = None
+    values: list[float] = field(default_factory=list)
+
+
+def estimate(values: Sequence[float | None]) -> Estimate | None:
+    xs = [float(v) for v in values if v is not None]
+    if not xs:
+        return None
+    result = Estimate(len(xs), float(np.mean(xs)), values=xs)
+    if len(xs) > 1:
+        if len(set(xs)) == 1:
+            result.ci_low = result.ci_high = xs[0]  # no spread: the bootstrap has nothing to resample
+        else:
+            from scipy.stats import bootstrap
+
+            ci = bootstrap(
+                (np.array(xs),),
+                np.mean,
+                confidence_level=CI_LEVEL,
+                n_resamples=CI_RESAMPLES,
+                method="percentile",
+                rng=np.random.default_rng(CI_SEED),
+            ).confidence_interval
+            result.ci_low, result.ci_high = float(ci.low), float(ci.high)
+    return result
+
+
+PER_TASK_METRICS = (
+    "final",
+    "forgetting_per_task",
+    "worst_forgetting_per_task",
+    "retention_per_task",
+    "worst_retention_per_task",
+    "forward_transfer",
+    "flipped_share",
+)
+
+
+@dataclass
+class EvaluationAcrossRuns:
+    runs: list[str]
+    per_task: dict[str, dict[str, Estimate]]  # metric -> task -> estimate
+    average_performance: Estimate | None
+    curves: dict[str, list[tuple[int, Estimate]]]  # task -> per env-step the runs have in common
+
+
+def across_runs(runs: Sequence[RunEvaluation]) -> EvaluationAcrossRuns:
+    tasks = list(dict.fromkeys(t for r in runs for t in r.curves))
+    per_task = {
+        m: {t: e for t in tasks if (e := estimate([getattr(r, m).get(t) for r in runs])) is not None}
+        for m in PER_TASK_METRICS
+    }
+    bands: dict[str, list[tuple[int, Estimate]]] = {}
+    for task in tasks:
+        points: dict[int, list[float]] = {}
+        for r in runs:
+            for t, p in r.curves.get(task, []):
+                points.setdefault(t, []).append(p)
+        bands[task] = [(t, estimate(ps)) for t, ps in sorted(points.items()) if len(ps) == len(runs)]
+    return EvaluationAcrossRuns(
+        [r.name for r in runs], per_task, estimate([r.average_performance for r in runs]), bands
+    )

@@ -1,0 +1,240 @@
+"""The scoreboard run: every stream, every detector, one result (the JSON line of `dpa detect-eval`)."""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from dpa_bringup.scoreboard.ground_truth import FlipTruth, TrueFlip
+from dpa_bringup.scoreboard.scoring import ChangeScore, FlipScore, score_changes, score_flips
+from dpa_bringup.scoreboard.streams import Actor, FlipStream, fresh_learner, random_actor, switch_stream
+from dpa_detector.change_detector import ChangeDetector
+from dpa_detector.config import METHODS, DetectorConfig
+from dpa_detector.detection_session import make_detector
+from dpa_detector.flip_detector import FlipDetector, FlipDetectorConfig
+from dpa_msgs_py.records import FlipEvent, StepBatch
+
+
+@dataclass
+class ScoreboardConfig:
+    """What `dpa detect-eval` runs (its flags, typed)."""
+
+    seed: int = 0  # seeds the sims, the actions and the scripted flips
+    switch_every: int = 100_000  # env-steps between task switches
+    switches: int = 5  # task switches per stream (vanilla <-> bigleg)
+    num_envs: int = 16  # cheetahs stepped together
+    max_delay: int = 50_000  # env-steps after a switch within which an event detects it
+    learning: bool = False  # add a stream acted by a PPO learner training from scratch on it
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    flip_steps: int = 2000  # batches of the flip stream (0: none)
+    torch_threads: int = 1  # the policy and the dynamics detector; one each keeps runs comparable
+
+    def validate(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ValueError(f"unknown methods {unknown}; known: {list(METHODS)}")
+        if self.num_envs < 1 or self.switches < 0 or self.switch_every < self.num_envs or self.max_delay < 1:
+            raise ValueError("need num_envs >= 1, switches >= 0, switch_every >= num_envs and max_delay >= 1")
+        if self.switch_every % self.num_envs:
+            raise ValueError(
+                f"switch_every ({self.switch_every}) must be a multiple of num_envs ({self.num_envs})"
+            )
+        if self.flip_steps < 0:
+            raise ValueError(f"flip_steps must be >= 0, got {self.flip_steps}")
+
+
+def detector_factories(methods: list[str], config: DetectorConfig) -> dict[str, Callable[[], ChangeDetector]]:
+    """A fresh-detector maker per method, configured as detector_node would be."""
+    return {m: (lambda m=m: make_detector(m, config)) for m in methods}
+
+
+@dataclass
+class StreamResult:
+    name: str
+    env_steps: int
+    switches: list[int]
+    changes: dict[str, list[int]]  # method -> env-steps of its events
+    labels: dict[str, set[str]]  # method -> task labels it reported
+    busy_s: dict[str, float]  # method -> time spent in observe()
+    batches: int
+    flip_events: list[FlipEvent]
+    natural_flips: list[TrueFlip]  # true flips by the sim's pitch and contact flags
+
+
+def run_stream(
+    name: str,
+    batches: Iterator[StepBatch],
+    switches: list[int],
+    detectors: dict[str, ChangeDetector],
+    flip_config: FlipDetectorConfig,
+) -> StreamResult:
+    """Feed every batch to every detector (and the flip detector), in order; collect events."""
+    flip_detector, truth = FlipDetector(flip_config), FlipTruth()
+    changes: dict[str, list[int]] = {m: [] for m in detectors}
+    labels: dict[str, set[str]] = {m: {d.task} for m, d in detectors.items()}
+    busy = dict.fromkeys(detectors, 0.0)
+    flip_events: list[FlipEvent] = []
+    count, env_steps = 0, 0
+    for batch in batches:
+        for method, detector in detectors.items():
+            t0 = time.perf_counter()
+            found = detector.observe(batch)
+            busy[method] += time.perf_counter() - t0
+            changes[method] += [c.env_steps for c in found]
+            labels[method].update(c.to_task for c in found)
+        flip_events += flip_detector.observe(batch)
+        truth.observe(batch)
+        count, env_steps = count + 1, batch.env_steps
+    return StreamResult(name, env_steps, switches, changes, labels, busy, count, flip_events, truth.finish())
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.2f}" if abs(value) < 100 else f"{value:,.0f}"
+    return f"{value:,}" if isinstance(value, int) else str(value)
+
+
+def method_row(score: ChangeScore, busy_s: float, batches: int, labels: int) -> dict:
+    return {**score.summary(), "ms_per_batch": 1000 * busy_s / max(batches, 1), "labels": labels}
+
+
+def print_table(result: dict, out=None) -> None:
+    out = out or sys.stdout
+    columns = (
+        "recall",
+        "detected",
+        "switches",
+        "false_alarms",
+        "false_alarms_per_1m",
+        "median_delay",
+        "max_delay",
+        "labels",
+        "ms_per_batch",
+    )
+    header = ("stream", "method") + columns
+    rows = [
+        (stream, method, *(_fmt(r[c]) for c in columns))
+        for stream, per_method in [*result["streams"].items(), ("all", result["methods"])]
+        for method, r in per_method.items()
+    ]
+    widths = [max(len(h), *(len(r[k]) for r in rows)) if rows else len(h) for k, h in enumerate(header)]
+    print(
+        "task changes (delays in env-steps; a switch is detected by the first event within "
+        f"{result['max_delay']:,} env-steps, before the next switch)",
+        file=out,
+    )
+    for r in [header, *rows]:
+        print(
+            "  ".join(c.rjust(w) if k > 1 else c.ljust(w) for k, (c, w) in enumerate(zip(r, widths))),
+            file=out,
+        )
+    for title, key in (
+        ("scripted flips (flip stream)", "flip"),
+        ("natural flips (switch streams)", "flip_natural"),
+    ):
+        f = result[key]
+        print(
+            f"{title}: {f['flip_events']} flip events for {f['true_flips']} true flips: precision "
+            f"{_fmt(f['precision'])}, recall {_fmt(f['recall'])}, median delay "
+            f"{_fmt(f['median_delay_steps'])} "
+            f"steps; {f['recovery_events']} recovery events for {f['true_recoveries']} true recoveries: "
+            f"precision {_fmt(f['recovery_precision'])}, recall {_fmt(f['recovery_recall'])}",
+            file=out,
+        )
+
+
+def evaluate(
+    args: ScoreboardConfig,
+    policy: tuple[Actor, str] | None = None,
+    note: Callable[[str], None] = lambda text: None,
+) -> dict:
+    """Run every stream, score every detector; `policy` (an actor and its anchor id) adds that stream."""
+    import torch
+
+    args.validate()
+    torch.set_num_threads(args.torch_threads)
+    t_start = time.monotonic()
+    makers = detector_factories(args.methods, args.detector)
+    switches = [args.switch_every * (j + 1) for j in range(args.switches)]
+    streams: list[tuple[str, Callable[[], Iterator[StepBatch]]]] = [
+        (
+            "random",
+            lambda: switch_stream(
+                random_actor(args.seed), args.seed, args.num_envs, args.switch_every, args.switches
+            ),
+        )
+    ]
+    anchor_id = None
+    if policy is not None:
+        actor, anchor_id = policy
+        streams.append(
+            (
+                "policy",
+                lambda: switch_stream(actor, args.seed + 1, args.num_envs, args.switch_every, args.switches),
+            )
+        )
+    if args.learning:
+        store = Path(tempfile.mkdtemp(prefix="dpa-detect-eval-anchors-"))
+        total = args.switch_every * (args.switches + 1)
+        learner = fresh_learner(args.seed + 3, args.num_envs, total, store)
+        streams.append(
+            (
+                "learning",
+                lambda: switch_stream(
+                    learner.on_batch, args.seed + 3, args.num_envs, args.switch_every, args.switches
+                ),
+            )
+        )
+    flip_config = args.detector.flip
+    results = []
+    for name, make_stream in streams:
+        detectors = {m: make() for m, make in makers.items()}
+        results.append(run_stream(name, make_stream(), switches, detectors, flip_config))
+        note(
+            f"detect-eval: {name} stream done ({results[-1].env_steps:,} env-steps, "
+            f"{time.monotonic() - t_start:.0f} s)"
+        )
+
+    per_stream, pooled = {}, {}
+    for method in makers:
+        total, busy, batches, labels = ChangeScore(), 0.0, 0, 0
+        for r in results:
+            s = score_changes(r.changes[method], r.switches, r.env_steps, args.max_delay)
+            row = method_row(s, r.busy_s[method], r.batches, len(r.labels[method]))
+            per_stream.setdefault(r.name, {})[method] = row
+            total, busy, batches = total.add(s), busy + r.busy_s[method], batches + r.batches
+            labels = max(labels, len(r.labels[method]))
+        pooled[method] = method_row(total, busy, batches, labels)
+    natural = FlipScore()
+    for r in results:
+        natural = natural.add(score_flips(r.flip_events, r.natural_flips, flip_config.recover_steps))
+
+    scripted, flip_env_steps = FlipScore(), 0
+    if args.flip_steps > 0:
+        stream = FlipStream(args.seed + 2, args.num_envs, args.flip_steps)
+        r = run_stream("flip", stream.batches(), [], {}, flip_config)
+        scripted = score_flips(r.flip_events, stream.flips, flip_config.recover_steps, stream.blips)
+        flip_env_steps = r.env_steps
+    return {
+        "bench": "detect",
+        "methods": pooled,
+        "flip": scripted.summary(),
+        "env_steps": sum(r.env_steps for r in results),
+        "switches": len(switches) * len(results),
+        "switch_every": args.switch_every,
+        "max_delay": args.max_delay,
+        "num_envs": args.num_envs,
+        "seed": args.seed,
+        "anchor": anchor_id,
+        "streams": per_stream,
+        "flip_natural": natural.summary(),
+        "flip_stream_env_steps": flip_env_steps,
+        "wall_s": round(time.monotonic() - t_start, 1),
+    }

@@ -1,0 +1,33 @@
+"""The evaluator's typed configuration (the `dpa_evaluator` section of a parameter file)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dpa_msgs_py.params import option
+from dpa_sim.config import FlipOptions
+
+
+@dataclass
+class EvaluatorConfig:
+    eval_episodes: int = option(8, "episodes per task and policy (run side by side, one env each)")
+    stochastic: bool = option(False, "also evaluate the sampled policy (the deterministic one always)")
+    tasks: list[str] = option(["vanilla", "bigleg"], "every task of the experiment: each body is evaluated")
+    morphology_file: str = option("", "YAML file with more morphologies, as the sim's")
+    max_episode_steps: int = option(1000, "episode length, as the sim's")
+    flip: FlipOptions = option(FlipOptions(), "the sim's flip counter-measures (they shape the return)")
+    out_dir: str = option("", "TensorBoard scalars go to OUT_DIR/tensorboard ('' = none)")
+    torch_threads: int = option(1, "torch intra-op threads")
+
+    def validate(self) -> None:
+        from dpa_sim.morphology import resolve_morphologies
+
+        if self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+        if not self.tasks:
+            raise ValueError("tasks must name at least one task")
+        if self.max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {self.max_episode_steps}")
+        if self.torch_threads < 1:
+            raise ValueError(f"torch_threads must be >= 1, got {self.torch_threads}")
+        resolve_morphologies(self.tasks, self.morphology_file)  # an unknown task is refused here

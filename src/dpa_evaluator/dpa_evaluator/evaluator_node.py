@@ -1,0 +1,111 @@
+"""evaluator_node: every policy on /dpa/policy, evaluated on every task's body, on /dpa/eval.
+
+    ros2 run dpa_evaluator evaluator_node --ros-args -p eval_episodes:=8 -p "tasks:=[vanilla,bigleg]"
+    ros2 topic echo /dpa/eval
+
+It never touches the training sim: it steps bodies of its own (see the package docstring).
+A policy message that cannot be decoded, or whose tensors are no actor-critic's, is logged,
+counted (`skipped` on /diagnostics) and skipped. A policy seen twice (the topic is latched)
+is evaluated once. With `out_dir`, the results also go to OUT_DIR/eval.jsonl and
+OUT_DIR/tensorboard/evaluator.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import torch
+from rclpy.node import Node
+
+from dpa_evaluator.config import EvaluatorConfig
+from dpa_evaluator.evaluation import evaluate_policy
+from dpa_learner.metrics_log import MetricsLog
+from dpa_learner.tensorboard_log import TensorBoardLog
+from dpa_msgs_py import contract
+from dpa_msgs_py.event_codec import encode_events, eval_result_event
+from dpa_msgs_py.node_main import run_node
+from dpa_msgs_py.params import declare_parameters
+from dpa_msgs_py.policy_codec import decode_policy
+from dpa_msgs_py.records import Event, MalformedRecord
+
+NAME = contract.EVALUATOR_NODE.name
+
+
+class EvaluatorNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(NAME, **node_kwargs)
+        self.config = declare_parameters(self, EvaluatorConfig)
+        self.config.validate()
+        torch.set_num_threads(self.config.torch_threads)
+        self.evaluated = self.skipped = 0
+        self.busy_s = 0.0
+        self._seen: set[tuple[int, int, int]] = set()
+        self._log = self._tensorboard = None
+        if self.config.out_dir:  # eval.jsonl and TensorBoard scalars, as `dpa train` writes them
+            out = Path(self.config.out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+            self._log = MetricsLog(out / contract.EVAL_FILE)
+            self._tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator")
+        self._pub_eval = self.create_publisher(contract.EVAL.msg_type, contract.EVAL.name, contract.EVAL.qos)
+        self._pub_diag = self.create_publisher(
+            contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
+        )
+        self.create_subscription(
+            contract.POLICY.msg_type, contract.POLICY.name, self._on_policy, contract.POLICY.qos
+        )
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(
+            f"evaluating every policy on {contract.POLICY.name} on {self.config.tasks}, "
+            f"{self.config.eval_episodes} episodes each"
+        )
+
+    def _on_policy(self, msg) -> None:
+        t0 = time.perf_counter()
+        try:
+            weights = decode_policy(msg)
+            key = (weights.seed, weights.eval_index, weights.env_steps)
+            if key in self._seen:
+                return
+            results = evaluate_policy(weights, self.config)
+        except (MalformedRecord, ValueError) as err:
+            self.skipped += 1
+            self.get_logger().error(f"skipped a policy that cannot be evaluated: {err}")
+            return
+        self._seen.add(key)
+        self.evaluated += 1
+        self.busy_s += time.perf_counter() - t0
+        self._pub_eval.publish(
+            encode_events([eval_result_event(r) for r in results], NAME, self.get_clock().now().to_msg())
+        )
+        if self._log is not None:
+            for result in results:
+                self._log.write(result)
+            self._tensorboard.evaluation(results)
+        self.get_logger().info("; ".join(eval_result_event(r).message for r in results))
+
+    def _publish_diagnostics(self) -> None:
+        values = {
+            "evaluated": str(self.evaluated),
+            "skipped": str(self.skipped),
+            "s_per_policy": f"{self.busy_s / max(self.evaluated, 1):.3f}",
+        }
+        message = f"{self.evaluated} policies evaluated, {self.skipped} skipped"
+        self._pub_diag.publish(
+            encode_events([Event(NAME, message, values)], NAME, self.get_clock().now().to_msg())
+        )
+
+    def destroy_node(self) -> None:
+        if self._log is not None:
+            self._log.close()
+            self._tensorboard.close()
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(contract.EVALUATOR_NODE.executable, EvaluatorNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>dpa_evaluator</name>
+  <version>0.1.0</version>
+  <description>Continual evaluation: evaluator_node runs every published policy on every task's body.</description>
+  <maintainer email="dpa-ros@example.com">DPA-ROS developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>dpa_sim</exec_depend>
+  <exec_depend>dpa_learner</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <!-- safetensors and tensorboard: pip (requirements.txt) -->
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

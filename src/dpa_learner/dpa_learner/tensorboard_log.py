@@ -1,0 +1,60 @@
+"""TensorBoard scalars of a run (`tensorboard --logdir runs`): PPO updates and evaluations.
+
+The learner writes `train/...` per update and the evaluator `eval/<task>/...` per evaluated
+task, both over training env-steps, each into a folder of its own under OUT/tensorboard.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from dpa_msgs_py.records import EvalResult, UpdateStats
+
+UPDATE_SCALARS = (
+    "episode_return_mean",
+    "good_return_mean",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "kl_anchor",
+    "kl_anchor_before",
+    "kl_anchor_after",
+    "approx_kl",
+    "clip_fraction",
+    "explained_variance",
+    "learning_rate",
+    "anchor_lambda",
+    "flip_rate",
+    "env_steps_per_s",
+)
+EVAL_SCALARS = (
+    "return_mean",
+    "return_std",
+    "return_min",
+    "return_max",
+    "unshaped_return_mean",
+    "flipped_share",
+)
+
+
+class TensorBoardLog:
+    def __init__(self, folder: str | Path) -> None:
+        from torch.utils.tensorboard import SummaryWriter  # tensorboard only when a run writes here
+
+        self.writer = SummaryWriter(str(folder))
+
+    def update(self, stats: UpdateStats) -> None:
+        for name in UPDATE_SCALARS:
+            if (value := getattr(stats, name)) is not None:
+                self.writer.add_scalar(f"train/{name}", value, stats.env_steps)
+        self.writer.flush()
+
+    def evaluation(self, results: list[EvalResult]) -> None:
+        for r in results:
+            mode = "deterministic" if r.deterministic else "stochastic"
+            for name in EVAL_SCALARS:
+                self.writer.add_scalar(f"eval/{r.task}/{mode}/{name}", getattr(r, name), r.env_steps)
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.close()

@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>dpa_recorder</name>
+  <version>0.1.0</version>
+  <description>The DPA recorder: recorder_node and its ROS-free split rosbag2 writer (MCAP or sqlite3).</description>
+  <maintainer email="dpa-ros@example.com">DPA-ROS developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- rosbags and mcap: pip (requirements.txt); no rosdep keys -->
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
