@@ -15,3 +15,4 @@ dpa_evaluator:
       head_height_bonus: 0.0
     out_dir: ''               # eval.jsonl and TensorBoard scalars here ('' = none)
     torch_threads: 1
+    nice: 10                  # below training's CPU priority: evaluates in what training leaves idle

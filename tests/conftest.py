@@ -5,11 +5,13 @@ from __future__ import annotations
 import itertools
 import os
 import signal
+import subprocess
+import sys
 
 import pytest
 
 from dpa_bringup.graph_client import GraphClient
-from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, pick_domain_id, ros_args
+from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, isolated_env, pick_domain_id, ros_args
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never talk beyond this machine
 _domains = itertools.count(pick_domain_id())
@@ -53,3 +55,23 @@ def start_node(domain_id, tmp_path):
 def client(domain_id):
     with GraphClient("dpa_test_client", domain_id=domain_id) as c:
         yield c
+
+
+@pytest.fixture
+def refuses_configuration(domain_id):
+    """refuses_configuration(module, ros_args, reason): the node exits 1 at start, saying why."""
+
+    def check(module: str, args: list[str], reason: str) -> None:
+        proc = subprocess.run(
+            [sys.executable, "-m", module, "--ros-args", *args],
+            env=isolated_env(domain_id),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert proc.returncode == 1, proc.stderr
+        assert (
+            "configuration error" in proc.stderr and reason in proc.stderr and "Traceback" not in proc.stderr
+        )
+
+    return check

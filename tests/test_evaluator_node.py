@@ -3,13 +3,9 @@ a policy message that cannot be decoded is counted and skipped; bad parameters a
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 from std_msgs.msg import UInt8MultiArray
 
-from dpa_bringup.node_process import isolated_env
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_learner.policy import ActorCritic
@@ -64,13 +60,5 @@ def test_results_match_in_process_and_a_broken_policy_is_skipped(start_node, cli
         (["-p", "tasks:=[vanilla,unicorn]"], "unknown task"),
     ],
 )
-def test_bad_configuration_is_refused_at_start(domain_id, args, match):
-    proc = subprocess.run(
-        [sys.executable, "-m", EVALUATOR, "--ros-args", *args],
-        env=isolated_env(domain_id),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert proc.returncode == 1
-    assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr
+def test_bad_configuration_is_refused_at_start(refuses_configuration, args, match):
+    refuses_configuration(EVALUATOR, args, match)

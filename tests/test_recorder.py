@@ -3,8 +3,6 @@ domain; the bags are read back with rosbags' AnyReader and with the independent 
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -16,7 +14,6 @@ from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 
-from dpa_bringup.node_process import isolated_env
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import decode_events, episode_from_event
@@ -162,13 +159,5 @@ def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path
         (["-p", "topics:=[dpa/task]"], "not an absolute ROS topic name"),
     ],
 )
-def test_bad_configuration_exits_with_a_clear_reason(domain_id, tmp_path, args, match):
-    proc = subprocess.run(
-        [sys.executable, "-m", RECORDER, "--ros-args", "-p", f"out_dir:={tmp_path / 'bag'}", *args],
-        env=isolated_env(domain_id),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert proc.returncode == 1
-    assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr
+def test_bad_configuration_exits_with_a_clear_reason(refuses_configuration, tmp_path, args, match):
+    refuses_configuration(RECORDER, ["-p", f"out_dir:={tmp_path / 'bag'}", *args], match)

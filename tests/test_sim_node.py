@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import threading
 import time
 
@@ -155,16 +154,8 @@ def test_console_script_with_the_shipped_params_file(repo_root, domain_id, clien
         (["-p", "num_envs:=0"], "num_envs must be >= 1"),
     ],
 )
-def test_bad_configuration_exits_with_a_clear_reason(domain_id, args, match):
-    proc = subprocess.run(
-        [sys.executable, "-m", SIM, "--ros-args", *args],
-        env=isolated_env(domain_id),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
-    assert proc.returncode == 1
-    assert "configuration error" in proc.stderr and match in proc.stderr and "Traceback" not in proc.stderr
+def test_bad_configuration_exits_with_a_clear_reason(refuses_configuration, args, match):
+    refuses_configuration(SIM, args, match)
 
 
 def test_killed_sim_comes_back_and_serves_again(start_node, client):

@@ -1,7 +1,7 @@
-# The default experiment of `make run` / `dpa run` (about 6 minutes on 2 cores, all nodes and
+# The default experiment of `make run` / `dpa run` (about 8 minutes on 2 cores, all nodes and
 # the evaluator running): the tuned PPO of config/learner_tuned.yaml (initial action std 0.37,
 # 64 envs x 32 steps, 4 minibatches) learns to run on vanilla, then on BigLeg, twice:
-# 4 blocks of 300,000 env-steps, vanilla -> bigleg -> vanilla -> bigleg. Every 50,000
+# 4 blocks of 250,000 env-steps, vanilla -> bigleg -> vanilla -> bigleg. Every 50,000
 # env-steps the evaluator runs the policy on BOTH bodies (8 deterministic episodes each), so
 # the report shows what training one body does to the other (eval.png, forgetting and
 # retention per task). The anchor penalty is on at lambda = 0.1 (lambda = 1 holds the policy so
@@ -20,10 +20,10 @@ dpa_sim:
     tasks: [vanilla, bigleg]
     initial_task: vanilla
     seed: 0
-    switch_every: 300000
+    switch_every: 250000
 dpa_learner:
   ros__parameters:
-    total_env_steps: 1200000
+    total_env_steps: 1000000
     task_source: oracle
     eval_every: 50000
     ppo:
@@ -43,7 +43,7 @@ dpa_detector:
   ros__parameters:
     methods: [dynamics]
     # The default warm-up of a new body's dynamics model (48k env-steps + 16k of calibration)
-    # fits blocks of 300k; a return to a known body is recognised within ~16k.
+    # fits blocks of 250k; a return to a known body is recognised within ~16k.
 dpa_recorder:
   ros__parameters:
     storage: mcap

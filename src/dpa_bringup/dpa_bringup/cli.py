@@ -108,6 +108,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                 switch_every=args.switch_every,
                 anchor_lambda=args.anchor_lambda,
                 anchor_tau=args.anchor_tau,
+                task=args.task,
             ),
         )
         # The file's dpa_detector section configures the detector an unsupervised run follows.
@@ -282,6 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--total-steps", type=int, default=None)
     p.add_argument(
         "--switch-every", type=int, default=None, help="env-steps between task switches (0: never)"
+    )
+    p.add_argument(
+        "--task",
+        default=None,
+        help="the task to start on (with --switch-every 0: a single-task "
+        "reference run for `dpa analyse --reference`)",
     )
     p.add_argument("--anchor-lambda", type=float, default=None)
     p.add_argument("--anchor-tau", type=float, default=None, help="good-policy threshold for every task")

@@ -24,8 +24,6 @@ from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters, option
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
 
-ACT_DIM = 6
-
 
 @dataclass
 class DriverConfig:
@@ -57,10 +55,11 @@ class LockstepDriver(Node):
             self.get_logger().warning(f"ignored malformed step batch: {err}", throttle_duration_sec=1.0)
             return
         n = batch.num_envs
+        shape = (n, batch.shape.act_dim)  # from the batch's layout
         if self.config.action == "random":
-            actions = self._rng.uniform(-1.0, 1.0, size=(n, ACT_DIM))
+            actions = self._rng.uniform(-1.0, 1.0, size=shape)
         else:
-            actions = np.zeros((n, ACT_DIM))
+            actions = np.zeros(shape)
         self._pub.publish(encode_action(ActionBatch(batch.step_id, actions)))
         self.answered += 1
         if self.answered == self.config.warmup_batches:

@@ -46,6 +46,7 @@ class TrainOverrides:
     switch_every: int | None = None
     anchor_lambda: float | None = None
     anchor_tau: float | None = None
+    task: str | None = None  # the task the sim starts on (a single-task reference run: with switch_every 0)
 
 
 def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConfig, LearnerConfig]:
@@ -60,6 +61,8 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
         learner_over["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
         sim_over["switch_every"] = o.switch_every
+    if o.task is not None:
+        sim_over["initial_task"] = o.task
     if o.anchor_lambda is not None:
         learner_over["anchor.lam"] = o.anchor_lambda
     if o.anchor_tau is not None:

@@ -30,8 +30,9 @@ from dpa_bringup.node_process import ros_args
 from dpa_bringup.train import load_evaluator_config
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
-from dpa_msgs_py.event_codec import decode_events
+from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
+from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_sim.config import SimConfig
 
 UP_SECTION = "dpa_up"
@@ -74,13 +75,21 @@ class RunFolders:
         return self.root / "report"
 
 
+def _update_stats(msg) -> UpdateStats | None:
+    """The last update of a /dpa/learner/stats message (None when it does not decode)."""
+    try:
+        return update_stats_from_event(decode_events(msg)[-1])
+    except (MalformedRecord, IndexError):
+        return None
+
+
 class Progress:
     """The live line: env-steps, the sim's task, the last mean return, events so far."""
 
     def __init__(self, client: GraphClient, total_steps: int) -> None:
         self.total = total_steps
         self.task = client.collect(contract.TASK, lambda m: m.data)
-        self.updates = client.collect(contract.LEARNER_STATS, decode_events)
+        self.updates = client.collect(contract.LEARNER_STATS, _update_stats)
         self.changes = client.collect(contract.TASK_CHANGE, decode_events)
         self.flips = client.collect(contract.FLIP, decode_events)
         self._shown = ""
@@ -93,11 +102,11 @@ class Progress:
             self._shown = line
 
     def line(self) -> str:
-        updates = [group[-1].values for group in list(self.updates)]
-        steps = updates[-1].get("env_steps", "0") if updates else "0"
+        updates = [u for u in list(self.updates) if u is not None]
+        steps = updates[-1].env_steps if updates else 0
         # Most updates finish no episode; show the last one that did.
         ret = next(
-            (u["episode_return_mean"] for u in reversed(updates) if u.get("episode_return_mean")), None
+            (u.episode_return_mean for u in reversed(updates) if u.episode_return_mean is not None), None
         )
         per_method = Counter(e.name for group in list(self.changes) for e in group)
         flips = sum(e.name == "flip" for group in list(self.flips) for e in group)

@@ -18,6 +18,9 @@ class EvaluatorConfig:
     flip: FlipOptions = option(FlipOptions(), "the sim's flip counter-measures (they shape the return)")
     out_dir: str = option("", "TensorBoard scalars go to OUT_DIR/tensorboard ('' = none)")
     torch_threads: int = option(1, "torch intra-op threads")
+    nice: int = option(
+        10, "CPU priority below training's (os.nice): it evaluates in what training leaves idle; 0: equal"
+    )
 
     def validate(self) -> None:
         from dpa_sim.morphology import resolve_morphologies
@@ -28,6 +31,8 @@ class EvaluatorConfig:
             raise ValueError("tasks must name at least one task")
         if self.max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {self.max_episode_steps}")
+        if not 0 <= self.nice <= 19:
+            raise ValueError(f"nice must be in [0, 19], got {self.nice}")
         if self.torch_threads < 1:
             raise ValueError(f"torch_threads must be >= 1, got {self.torch_threads}")
         resolve_morphologies(self.tasks, self.morphology_file)  # an unknown task is refused here

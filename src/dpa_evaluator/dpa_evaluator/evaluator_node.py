@@ -12,6 +12,7 @@ OUT_DIR/tensorboard/evaluator.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -39,6 +40,7 @@ class EvaluatorNode(Node):
         self.config = declare_parameters(self, EvaluatorConfig)
         self.config.validate()
         torch.set_num_threads(self.config.torch_threads)
+        os.nice(self.config.nice)  # training first: an evaluation may come back a little later
         self.evaluated = self.skipped = 0
         self.busy_s = 0.0
         self._seen: set[tuple[int, int, int]] = set()

@@ -262,7 +262,10 @@ class ContinualLearner:
         at this update; True: its evaluation will come back to score it as a candidate (oracle
         task labels only: the evaluator knows the bodies by the sim's names); False: it will not."""
         every = self.config.eval_every
-        if not every or (self.env_steps < self._next_eval_at and not self.done):
+        # The run stops mid-rollout once it has its env-steps: the last update is the one after
+        # which a whole rollout no longer fits.
+        last = self.env_steps + self.buffer.num_steps * self.num_envs > self.config.total_env_steps
+        if not every or (self.env_steps < self._next_eval_at and not last):
             return None
         tensors = {k: v.detach().numpy().copy() for k, v in self.ppo.policy.state_dict().items()}
         weights = PolicyWeights(

@@ -41,20 +41,18 @@ class TensorBoardLog:
     def __init__(self, folder: str | Path) -> None:
         from torch.utils.tensorboard import SummaryWriter  # tensorboard only when a run writes here
 
-        self.writer = SummaryWriter(str(folder))
+        self.writer = SummaryWriter(str(folder), flush_secs=10)  # its own thread writes the file
 
     def update(self, stats: UpdateStats) -> None:
         for name in UPDATE_SCALARS:
             if (value := getattr(stats, name)) is not None:
                 self.writer.add_scalar(f"train/{name}", value, stats.env_steps)
-        self.writer.flush()
 
     def evaluation(self, results: list[EvalResult]) -> None:
         for r in results:
             mode = "deterministic" if r.deterministic else "stochastic"
             for name in EVAL_SCALARS:
                 self.writer.add_scalar(f"eval/{r.task}/{mode}/{name}", getattr(r, name), r.env_steps)
-        self.writer.flush()
 
     def close(self) -> None:
         self.writer.close()
