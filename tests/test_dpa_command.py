@@ -2,6 +2,9 @@
 
 import subprocess
 
+import pytest
+
+from dpa_bringup.cli import main
 from dpa_bringup.node_process import isolated_env
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
@@ -26,14 +29,15 @@ SUBCOMMANDS = (
 )
 
 
-def test_every_subcommand_is_listed_and_has_its_own_help():
-    out = dpa("--help")
+def test_every_subcommand_is_listed_and_has_its_own_help(capsys):
+    out = dpa("--help")  # the installed command, once
     assert out.returncode == 0
     listed = out.stdout.split("{", 1)[1].split("}", 1)[0].split(",")  # usage: dpa [-h] {run,up,...} ...
     assert listed == list(SUBCOMMANDS)
-    for command in SUBCOMMANDS:
-        sub = dpa(command, "--help")
-        assert sub.returncode == 0 and sub.stdout.startswith(f"usage: dpa {command} "), command
+    for command in SUBCOMMANDS:  # in-process: each start of `dpa` imports torch (~6 s here)
+        with pytest.raises(SystemExit) as exit_:
+            main([command, "--help"])
+        assert exit_.value.code == 0 and capsys.readouterr().out.startswith(f"usage: dpa {command} "), command
 
 
 def test_dpa_task_switches_a_running_sim(start_node, client, domain_id):
