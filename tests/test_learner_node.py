@@ -9,10 +9,10 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
-from dpa_learner.metrics_log import read_evaluations
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat
+from dpa_msgs_py.record_log import read_evaluations
 from dpa_msgs_py.records import TIMING_FIELDS
 
 SHORT_RUN = {

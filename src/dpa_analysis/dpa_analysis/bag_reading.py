@@ -18,7 +18,6 @@ the first few reasons kept, and the reading goes on without it.
 
 from __future__ import annotations
 
-import json
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,7 @@ from dpa_msgs_py.event_codec import (
     task_change_from_event,
     update_stats_from_event,
 )
+from dpa_msgs_py.record_log import read_evaluations
 from dpa_msgs_py.records import (
     EpisodeSummary,
     EvalResult,
@@ -222,24 +222,15 @@ def read_run(path: str | Path, name: str | None = None) -> RunData:
     return run
 
 
-def read_evaluations_file(path: str | Path) -> list[EvalResult]:
-    """The EvalResults of an eval.jsonl (as `dpa train` and evaluator_node write it)."""
-    path = Path(path)
-    results = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        try:
-            results.append(EvalResult(**json.loads(line)))
-        except (ValueError, TypeError) as err:
-            raise NotABag(f"{path}:{n}: not an evaluation row ({err})") from None
-    return results
-
-
 def read_reference(path: str | Path) -> list[EvalResult]:
     """The evaluations of a reference run: a run folder with eval.jsonl (`dpa train`), or a BAG."""
     path = Path(path)
-    for candidate in (path / contract.EVAL_FILE, path / "learner" / contract.EVAL_FILE):
+    candidates = [path] if path.is_file() and path.name.endswith(".jsonl") else []
+    candidates += [path / contract.EVAL_FILE, path / "learner" / contract.EVAL_FILE]
+    for candidate in candidates:
         if candidate.is_file():
-            return read_evaluations_file(candidate)
-    if path.is_file() and path.name.endswith(".jsonl"):
-        return read_evaluations_file(path)
+            try:
+                return read_evaluations(candidate)
+            except (ValueError, TypeError) as err:  # not JSON, or not an EvalResult's fields
+                raise NotABag(f"{candidate}: not a file of evaluations ({err})") from None
     return read_run(path).evaluations

@@ -447,3 +447,14 @@ def test_evaluation_metrics_forgetting_retention_average_and_forward_transfer(ba
     assert files.eval_plot == out / "eval.png" and imread(files.eval_plot).shape[1] > 1000
     md = files.summary_md.read_text()
     assert "## Evaluation (every task, all along)" in md and "95 % bootstrap CI" in md
+
+
+def test_a_reference_that_is_not_evaluations_is_refused(tmp_path):
+    reference = tmp_path / "ref"
+    reference.mkdir()
+    (reference / "eval.jsonl").write_text('{"eval_index": 0, "task": "vanilla"}\n')  # fields missing
+    with pytest.raises(NotABag, match="not a file of evaluations"):
+        analyse_bags([tmp_path / "nowhere"], references=[reference])
+    (reference / "eval.jsonl").write_text("{not json\n")
+    with pytest.raises(NotABag, match="not a file of evaluations"):
+        analyse_bags([tmp_path / "nowhere"], references=[reference])

@@ -22,13 +22,14 @@ from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
+from dpa_evaluator.evaluation_log import EvaluationLog
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
-from dpa_learner.metrics_log import MetricsFollower, MetricsLog
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog
 from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
@@ -225,8 +226,7 @@ class InProcessEvaluator:
 
     def __init__(self, config: EvaluatorConfig, out: Path) -> None:
         self.config = config
-        self.log = MetricsLog(out / contract.EVAL_FILE)
-        self.tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator")
+        self.log = EvaluationLog(out)
         self.queue: list[PolicyWeights] = []
 
     def publish(self, weights: PolicyWeights) -> bool:
@@ -236,14 +236,12 @@ class InProcessEvaluator:
     def evaluate_queued(self, learner: ContinualLearner) -> None:
         while self.queue:
             results = evaluate_policy(self.queue.pop(0), self.config)
+            self.log.write(results)
             for result in results:
-                self.log.write(result)
                 learner.on_eval(result)
-            self.tensorboard.evaluation(results)
 
     def close(self) -> None:
         self.log.close()
-        self.tensorboard.close()
 
 
 def train_in_process(

@@ -15,15 +15,13 @@ from __future__ import annotations
 import os
 import sys
 import time
-from pathlib import Path
 
 import torch
 from rclpy.node import Node
 
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
-from dpa_learner.metrics_log import MetricsLog
-from dpa_learner.tensorboard_log import TensorBoardLog
+from dpa_evaluator.evaluation_log import EvaluationLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
 from dpa_msgs_py.node_main import run_node
@@ -44,12 +42,8 @@ class EvaluatorNode(Node):
         self.evaluated = self.skipped = 0
         self.busy_s = 0.0
         self._seen: set[tuple[int, int, int]] = set()
-        self._log = self._tensorboard = None
-        if self.config.out_dir:  # eval.jsonl and TensorBoard scalars, as `dpa train` writes them
-            out = Path(self.config.out_dir)
-            out.mkdir(parents=True, exist_ok=True)
-            self._log = MetricsLog(out / contract.EVAL_FILE)
-            self._tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator")
+        # eval.jsonl and TensorBoard scalars, as `dpa train` writes them
+        self._log = EvaluationLog(self.config.out_dir) if self.config.out_dir else None
         self._pub_eval = self.create_publisher(contract.EVAL.msg_type, contract.EVAL.name, contract.EVAL.qos)
         self._pub_diag = self.create_publisher(
             contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
@@ -82,9 +76,7 @@ class EvaluatorNode(Node):
             encode_events([eval_result_event(r) for r in results], NAME, self.get_clock().now().to_msg())
         )
         if self._log is not None:
-            for result in results:
-                self._log.write(result)
-            self._tensorboard.evaluation(results)
+            self._log.write(results)
         self.get_logger().info("; ".join(eval_result_event(r).message for r in results))
 
     def _publish_diagnostics(self) -> None:
@@ -101,7 +93,6 @@ class EvaluatorNode(Node):
     def destroy_node(self) -> None:
         if self._log is not None:
             self._log.close()
-            self._tensorboard.close()
         super().destroy_node()
 
 

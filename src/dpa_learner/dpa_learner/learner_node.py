@@ -34,7 +34,6 @@ from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
-from dpa_learner.metrics_log import MetricsLog
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
@@ -49,6 +48,7 @@ from dpa_msgs_py.lockstep import LockstepEndpoint
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.policy_codec import encode_policy
+from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import (
     ActionBatch,
     BatchShape,

@@ -15,8 +15,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from dpa_learner.metrics_log import read_metrics
 from dpa_msgs_py import contract
+from dpa_msgs_py.record_log import read_metrics
 
 CLEANRL_HALFCHEETAH_1M = 1442.0  # ppo_continuous_action, HalfCheetah-v4, +- 46
 

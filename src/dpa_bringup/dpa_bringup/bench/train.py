@@ -21,8 +21,8 @@ import time
 from pathlib import Path
 
 from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
-from dpa_learner.metrics_log import read_metrics
 from dpa_msgs_py import contract
+from dpa_msgs_py.record_log import read_metrics
 
 PAPER_STEPS = 20_000_000
 

@@ -1,6 +1,6 @@
 import json
 
-from dpa_learner.metrics_log import MetricsFollower, MetricsLog, read_metrics
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, read_metrics
 from dpa_msgs_py.records import PPOStats, UpdateStats
 
 
