@@ -129,8 +129,10 @@ def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path
     done = completed_splits(out)
     folders = sorted(out.glob("split_*"))
     assert len(done) >= 3 and folders[: len(done)] == done and len(folders) - len(done) <= 1
-    if len(folders) > len(done):  # killed while writing: that split has data but no metadata
-        assert not (folders[-1] / "metadata.yaml").exists() and list(folders[-1].glob("*.mcap"))
+    if len(folders) > len(done):  # killed while writing: that split has no metadata, so readers skip it
+        # (its .mcap may not exist yet: rosbags makes the folder first, then the file)
+        assert not (folders[-1] / "metadata.yaml").exists()
+        assert {p.suffix for p in folders[-1].iterdir()} <= {".mcap"}
 
     step_ids, seen, boundaries = [], set(), []
     for split in done:

@@ -2,7 +2,7 @@
 
     OUT/split_0000/metadata.yaml  OUT/split_0000/split_0000.mcap
     OUT/split_0001/metadata.yaml  OUT/split_0001/split_0001.mcap
-    OUT/split_0002/               OUT/split_0002/split_0002.mcap    <- being written
+    OUT/split_0002/               OUT/split_0002/split_0002.mcap    <- being written (no metadata.yaml)
 
 Why a folder of bags and not rosbag2's own splitting (one bag, many files, one metadata.yaml):
 rosbag2 writes that metadata.yaml when the bag is closed, so a run that is SIGKILLed (the OOM
