@@ -287,7 +287,8 @@ def train_in_process(
     t0 = time.monotonic()
     try:
         while not learner.done:
-            batch = session.step(learner.on_batch(task_of(batch))).batch
+            # The learner's bookkeeping runs while the physics threads step.
+            batch = session.step(learner.act(task_of(batch)), during=learner.digest).batch
             if evaluator is not None:
                 evaluator.evaluate_queued(learner)
     finally:

@@ -2,6 +2,8 @@
 
 `on_batch` is all a driver calls, in-process (`dpa train`) or from learner_node over DDS,
 so both see the same sequence of batches and, with the same seed, give the same numbers.
+(learner_node calls its two halves, `act` and `digest`, with the publishing of the actions
+in between.)
 
 One PPO update per `ppo.num_steps` batches. On the way it
 * keeps per-env episode returns and feeds finished episodes to IsGoodPolicy;
@@ -36,6 +38,7 @@ from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.atomic_file import write_atomic
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
+from dpa_learner.policy import ActionSample
 from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
@@ -101,7 +104,9 @@ class ContinualLearner:
         self.env_steps = 0
         self.steps_since_switch = 0
         self.updates = 0
-        self._pending: _Pending | None = None
+        self._pending: _Pending | None = None  # the last actions sent, waiting for their outcome
+        self._completing: StepBatch | None = None  # a batch whose bookkeeping `digest` does
+        self._sent: tuple[np.ndarray, ActionSample] | None = None  # the observations and actions sent for it
         self._returns = np.zeros(num_envs)
         self._finished: list[float] = []  # returns of episodes finished in this rollout
         self._t_start = self._t_update = time.monotonic()
@@ -120,25 +125,53 @@ class ContinualLearner:
     def done(self) -> bool:
         return self.env_steps >= self.config.total_env_steps
 
-    # --- the one entry point ---------------------------------------------------------------
+    # --- the entry points ---------------------------------------------------------------------
 
     def on_batch(self, batch: StepBatch) -> np.ndarray:
         """Digest one batch from the sim; return the actions (N, act_dim) to answer it with."""
+        actions = self.act(batch)
+        self.digest()
+        return actions
+
+    def act(self, batch: StepBatch) -> np.ndarray:
+        """The actions (N, act_dim) that answer `batch`, with only the work they depend on.
+
+        The rest (their log-probs and values, the transition `batch` completes, a task
+        switch) waits for `digest`, which a driver calls once the actions are on their way,
+        so that it overlaps the sim's physics. Whatever a driver leaves undigested is digested
+        here first: calling `act` alone gives the same numbers."""
+        self.digest()
         if batch.shape != self.shape:
             raise ValueError(f"batch has shape {batch.shape}, the learner was built for {self.shape}")
         if batch.is_reset:
             self._cut_last_row()
-        elif self._pending is not None:
-            self._record(batch)
-        if self.buffer.full:  # before any switch: this rollout was gathered on the old task
-            self._update(batch.obs)
-        if batch.task != self.task:
-            self._switch_task(batch.task)
-        actions, log_probs, values = self.ppo.policy.act(batch.obs, self.generator)
-        self._pending = _Pending(batch.obs.copy(), actions, log_probs, values)
+        self._completing = batch
+        if self._pending is None or batch.is_reset or self.buffer.step + 1 == self.buffer.num_steps:
+            # This batch ends the rollout: its actions are the updated policy's. (And with
+            # nothing to record, a task switch costs nothing to do now.)
+            self.digest()
+        sample = self.ppo.policy.sample(batch.obs, self.generator)
+        self._sent = (batch.obs.copy(), sample)
         # float64, as they travel in an action message: the sim's control cost is taken in
         # the actions' own precision, so in-process and ROS runs must hand over the same type.
-        return np.clip(actions, -1.0, 1.0).astype(np.float64)
+        return np.clip(sample.actions.numpy(), -1.0, 1.0).astype(np.float64)
+
+    def digest(self) -> None:
+        """The bookkeeping of the last `act`: record the transition its batch completed, update
+        when that filled the rollout, switch task when the batch is on another; then the
+        log-probs and values of the actions just sent."""
+        batch, self._completing = self._completing, None
+        if batch is not None:
+            if self._pending is not None and not batch.is_reset:
+                self._record(batch)
+            if self.buffer.full:  # before any switch: this rollout was gathered on the old task
+                self._update(batch.obs)
+            if batch.task != self.task:
+                self._switch_task(batch.task)
+        sent, self._sent = self._sent, None
+        if sent is not None:
+            obs, sample = sent
+            self._pending = _Pending(obs, sample.actions.numpy(), *self.ppo.policy.log_prob_and_value(sample))
 
     # --- transitions ------------------------------------------------------------------------
 
@@ -379,6 +412,6 @@ class ContinualLearner:
             for r in returns:
                 self.good.update(task, r)
         self.buffer.clear()
-        self._pending = None
+        self._pending, self._completing, self._sent = None, None, None
         self._partial[:] = True
         self._steps_at_update = self.env_steps

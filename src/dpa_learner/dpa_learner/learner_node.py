@@ -161,9 +161,11 @@ class LearnerNode(Node):
             self.finished = True
 
     def _answer(self, batch: StepBatch) -> None:
-        """Hand a batch to the learner and its actions to the sim (the caller holds the lock)."""
-        actions = self.learner.on_batch(batch)
+        """Hand a batch to the learner and its actions to the sim (the caller holds the lock).
+        The learner's bookkeeping comes after the publish: it runs while the sim steps."""
+        actions = self.learner.act(batch)
         self.lockstep.publisher.publish(encode_action(ActionBatch(batch.step_id, actions)))
+        self.learner.digest()
 
     def _release_held(self) -> None:
         batch, self._held = self._held, None

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -36,6 +37,16 @@ def _mlp(sizes: Sequence[int], out_gain: float, generator: torch.Generator) -> n
         if not is_output:
             layers.append(nn.Tanh())
     return nn.Sequential(*layers)
+
+
+@dataclass
+class ActionSample:
+    """Actions drawn at some observations, with the distribution and the normalised
+    observations they were drawn from (all their log-probs and values need)."""
+
+    actions: torch.Tensor
+    dist: Normal
+    normalised_obs: torch.Tensor
 
 
 class ActorCritic(nn.Module):
@@ -93,20 +104,27 @@ class ActorCritic(nn.Module):
         return self.critic(self.obs_normalizer(obs)).squeeze(-1)
 
     @torch.no_grad()
-    def act(self, obs: np.ndarray, generator: torch.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Sample one action per env row of `obs` (N, obs_dim).
-
-        Returns (actions (N, act_dim), log_probs (N,), values (N,)). The actions are the raw
-        Gaussian samples; clip them to the action bounds before stepping the env, and keep
-        the unclipped ones for the update (their log-probs are the ones returned).
-        """
-        obs_t = torch.as_tensor(obs, dtype=torch.float32)
-        dist = self.distribution(obs_t)
+    def sample(self, obs: np.ndarray, generator: torch.Generator) -> ActionSample:
+        """Draw one action per env row of `obs` (N, obs_dim): the raw Gaussian samples (clip
+        them to the action bounds before stepping the env, and keep the unclipped ones for
+        the update). Their log-probs and values come from `log_prob_and_value`, which a
+        driver may call after the actions are on their way."""
+        normalised = self.obs_normalizer(torch.as_tensor(obs, dtype=torch.float32))
+        dist = self._distribution(normalised)
         # Normal.sample takes no generator; this is the same draw with ours.
         noise = torch.randn(dist.mean.shape, generator=generator)
-        actions = dist.mean + dist.stddev * noise
-        log_probs = dist.log_prob(actions).sum(-1)
-        return actions.numpy(), log_probs.numpy(), self.value(obs_t).numpy()
+        return ActionSample(dist.mean + dist.stddev * noise, dist, normalised)
+
+    @torch.no_grad()
+    def log_prob_and_value(self, sample: ActionSample) -> tuple[np.ndarray, np.ndarray]:
+        """(log_probs (N,), values (N,)) of a sample's actions and observations."""
+        log_probs = sample.dist.log_prob(sample.actions).sum(-1)
+        return log_probs.numpy(), self.critic(sample.normalised_obs).squeeze(-1).numpy()
+
+    def act(self, obs: np.ndarray, generator: torch.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`sample` and `log_prob_and_value` in one: (actions (N, act_dim), log_probs, values)."""
+        sample = self.sample(obs, generator)
+        return (sample.actions.numpy(), *self.log_prob_and_value(sample))
 
     def evaluate(
         self, obs: torch.Tensor, actions: torch.Tensor

@@ -76,22 +76,29 @@ class PPO:
         # The normaliser is fixed until the end of the update: normalise the rollout once.
         normalised_obs = self.policy.obs_normalizer(data.obs)
 
+        # Every per-sample tensor side by side in one table: a minibatch is one gather, and
+        # its fields are column views of it.
+        fields = [normalised_obs, data.actions, data.log_probs, data.advantages, data.returns, data.values]
+        fields += anchor_means + anchor_stds
+        table, columns = _side_by_side(fields)
+
         terms: dict[str, list[torch.Tensor]] = {name: [] for name in STAT_TERMS}
         for _epoch in range(cfg.update_epochs):
             order = torch.randperm(n, generator=self.shuffle_generator)
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
             for idx in order.tensor_split(cfg.num_minibatches):
-                log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(
-                    normalised_obs[idx], data.actions[idx]
+                rows = table[idx]
+                obs, actions, old_log_probs, advantages, returns, old_values, *anchor_parts = (
+                    rows[:, c].contiguous() for c in columns
                 )
-                log_ratio = log_prob - data.log_probs[idx]
+                log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(obs, actions)
+                log_ratio = log_prob - old_log_probs
                 ratio = log_ratio.exp()
                 with torch.no_grad():
                     # The low-variance estimator of KL(old || new) (Schulman's "k3").
                     approx_kl = ((ratio - 1) - log_ratio).mean()
                     clip_fraction = ((ratio - 1.0).abs() > cfg.clip_coef).float().mean()
 
-                advantages = data.advantages[idx]
                 if cfg.norm_adv:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
@@ -101,7 +108,6 @@ class PPO:
                     -advantages * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
                 ).mean()
 
-                returns, old_values = data.returns[idx], data.values[idx]
                 if cfg.clip_value_loss:
                     value_clipped = old_values + (value - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
                     value_loss = (
@@ -111,10 +117,11 @@ class PPO:
                     value_loss = 0.5 * (value - returns).square().mean()
 
                 entropy_mean = entropy.mean()
+                half = len(anchor_parts) // 2  # the anchors' means, then their stds
                 kl_anchor = sum(
                     (
-                        kl_anchor_to_policy(m[idx], s[idx], mean, std)
-                        for m, s in zip(anchor_means, anchor_stds)
+                        kl_anchor_to_policy(m, s, mean, std)
+                        for m, s in zip(anchor_parts[:half], anchor_parts[half:])
                     ),
                     start=torch.zeros(()),
                 )
@@ -155,6 +162,18 @@ class PPO:
         return float(
             sum(kl_anchor_to_policy(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds))
         )
+
+
+def _side_by_side(fields: list[torch.Tensor]) -> tuple[torch.Tensor, list[slice | int]]:
+    """(N, ...) tensors as one (N, C) table, and where each lies in it (a slice of columns for
+    a 2-D field, a column index for a 1-D one, so that `table[:, c]` has the field's shape)."""
+    columns: list[slice | int] = []
+    start = 0
+    for f in fields:
+        width = f.shape[1] if f.dim() == 2 else 1
+        columns.append(slice(start, start + width) if f.dim() == 2 else start)
+        start += width
+    return torch.cat([f if f.dim() == 2 else f.unsqueeze(1) for f in fields], dim=1), columns
 
 
 def _explained_variance(values: torch.Tensor, returns: torch.Tensor) -> float | None:

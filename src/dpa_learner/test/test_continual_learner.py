@@ -28,13 +28,17 @@ def shape(num_envs: int) -> BatchShape:
     return SimSession(SimConfig(num_envs=num_envs)).current.batch.shape
 
 
-def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None):
+def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None, drive="on_batch"):
+    """drive: 'on_batch', 'act+digest' (learner_node's way: digest after the actions are out)
+    or 'act' (digest left to the next act)."""
     rows = []
     sim = SimSession(SimConfig(num_envs=4, seed=seed, max_episode_steps=50, switch_every=768))
     learner = ContinualLearner(config(lam=lam, tau=tau), shape(4), tmp_path / name, on_metrics=rows.append)
     batch, k = sim.current.batch, 0
     while not learner.done:
-        actions = learner.on_batch(batch)
+        actions = learner.on_batch(batch) if drive == "on_batch" else learner.act(batch)
+        if drive == "act+digest":
+            learner.digest()
         k += 1
         batch = sim.reset()[0].batch if k == reset_at else sim.step(actions).batch
     return rows, learner
@@ -50,6 +54,17 @@ def test_same_seed_same_metrics_other_seed_other_metrics(tmp_path):
     c, _ = run(tmp_path, "c", seed=1)
     assert strip(a) == strip(b)
     assert strip(a) != strip(c)
+
+
+@pytest.mark.parametrize("drive", ["act+digest", "act"])
+def test_digesting_after_the_actions_are_out_gives_the_same_numbers(tmp_path, drive):
+    # Switch at 768, reset at batch 100: the deferred bookkeeping meets both kinds of cut.
+    expected, a = run(tmp_path, "whole", reset_at=100)
+    rows, b = run(tmp_path, drive, reset_at=100, drive=drive)
+    assert strip(rows) == strip(expected) and len(rows) == 6
+    assert [r.task for r in rows] == ["vanilla"] * 3 + ["bigleg"] * 3
+    assert b.env_steps == a.env_steps and b.task == a.task
+    assert [e.id for e in b.store.list()] == [e.id for e in a.store.list()]
 
 
 def test_anchor_of_the_previous_task_penalises_after_the_switch(tmp_path):

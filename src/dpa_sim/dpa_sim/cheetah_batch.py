@@ -8,6 +8,7 @@ episode ends is reset in the same call (its last observation is kept in `final_o
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -171,12 +172,17 @@ class CheetahBatch:
     # --- step -----------------------------------------------------------------------------
 
     def step(
-        self, actions: np.ndarray, switch_to: Morphology | None = None
+        self,
+        actions: np.ndarray,
+        switch_to: Morphology | None = None,
+        during: Callable[[], None] | None = None,
     ) -> tuple[StepBatch, list[EpisodeSummary]]:
         """Apply one action row per env; returns the batch and the episodes that ended.
 
         With `switch_to`, the body is swapped right after this step: every episode ends
         (truncated unless it terminated) and `obs` are the new body's first observations.
+        `during` is called while the physics threads step (after them with one thread): work
+        of the caller's that does not depend on this step, done in the meantime.
         """
         actions = np.asarray(actions)
         if not np.issubdtype(actions.dtype, np.floating):
@@ -191,24 +197,19 @@ class CheetahBatch:
 
         head_contact = np.zeros(n, dtype=bool)
         flipped = np.zeros(n, dtype=bool)
-        head, torso = self._head, self._torso
-        qpos_all, qvel_all = self._qpos_all, self._qvel_all
-        x_before = qpos_all[:, 0].copy()
-        for (_, ctrl, _, _), action in zip(self._envs, actions):
-            ctrl[:] = action
+        x_before = self._qpos_all[:, 0].copy()
+        work = (actions, head_contact, flipped)
         if self._pool is None:
-            self._advance(0, n)
+            self._advance(0, n, *work)
+            if during is not None:
+                during()
         else:
-            for done in [self._pool.submit(self._advance, lo, hi) for lo, hi in self._chunks]:
+            chunks = [self._pool.submit(self._advance, lo, hi, *work) for lo, hi in self._chunks]
+            if during is not None:
+                during()  # mj_step releases the GIL: this runs beside the physics
+            for done in chunks:
                 done.result()  # re-raises a worker's error here
-        # Everything else is done for all envs at once, or in one light loop.
-        for i, (d, _, qpos, qvel) in enumerate(self._envs):
-            qpos_all[i] = qpos
-            qvel_all[i] = qvel
-            if d.ncon:  # every contact is with the floor: the only geom others collide with
-                geoms = d.contact.geom.ravel().tolist()
-                head_contact[i] = head in geoms
-                flipped[i] = head_contact[i] or torso in geoms
+        qpos_all = self._qpos_all
         obs = self._observe()
         head_z = self._head_height() if self.flip.head_height_bonus else np.zeros(n)
 
@@ -261,11 +262,24 @@ class CheetahBatch:
         )
         return batch, ended
 
-    def _advance(self, lo: int, hi: int) -> None:
-        """The hot loop: one mj_step (of FRAME_SKIP substeps) for envs lo..hi-1."""
-        m = self.model
-        for d in self._datas[lo:hi]:
+    def _advance(
+        self, lo: int, hi: int, actions: np.ndarray, head_contact: np.ndarray, flipped: np.ndarray
+    ) -> None:
+        """The hot loop, for envs lo..hi-1: the action in, one mj_step (of FRAME_SKIP substeps),
+        the state and the flip ground truth out. In a worker thread the Python around each
+        mj_step overlaps the other workers' physics (mj_step releases the GIL)."""
+        m, head, torso = self.model, self._head, self._torso
+        qpos_all, qvel_all = self._qpos_all, self._qvel_all
+        for i in range(lo, hi):
+            d, ctrl, qpos, qvel = self._envs[i]
+            ctrl[:] = actions[i]
             mujoco.mj_step(m, d, nstep=FRAME_SKIP)
+            qpos_all[i] = qpos
+            qvel_all[i] = qvel
+            if d.ncon:  # every contact is with the floor: the only geom others collide with
+                geoms = d.contact.geom.ravel().tolist()
+                head_contact[i] = head in geoms
+                flipped[i] = head_contact[i] or torso in geoms
 
     def _observe(self) -> np.ndarray:
         """HalfCheetah-v5's observation of every env: qpos[1:] then qvel."""

@@ -6,6 +6,7 @@ the behaviour (and every check on bad input) is testable without a ROS graph.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,13 +75,14 @@ class SimSession:
 
     # --- stepping -------------------------------------------------------------------------
 
-    def step(self, actions: np.ndarray) -> SimOutput:
-        """Step all envs once (then switch task if the schedule says so)."""
+    def step(self, actions: np.ndarray, during: Callable[[], None] | None = None) -> SimOutput:
+        """Step all envs once (then switch task if the schedule says so); `during`: see
+        CheetahBatch.step."""
         switch_to = None
         if self._next_switch is not None and self.env_steps + self.config.num_envs >= self._next_switch:
             self._next_switch += self.config.switch_every
             switch_to = self.morphologies[self._following_task()]
-        batch, episodes = self.core.step(actions, switch_to=switch_to)
+        batch, episodes = self.core.step(actions, switch_to=switch_to, during=during)
         return self._record(batch, episodes, task_changed=switch_to is not None)
 
     def act(self, action: ActionBatch) -> SimOutput:

@@ -57,6 +57,21 @@ def test_physics_threads_give_the_same_numbers_as_one():
         CheetahBatch(PRESETS["vanilla"], num_envs=2, physics_threads=0)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+def test_work_done_during_a_step_runs_once_and_changes_nothing(threads):
+    actions = np.random.default_rng(5).uniform(-1, 1, size=(40, 4, 6))
+    plain = CheetahBatch(PRESETS["vanilla"], num_envs=4, seed=1, physics_threads=threads)
+    busy = CheetahBatch(PRESETS["vanilla"], num_envs=4, seed=1, physics_threads=threads)
+    plain.reset(), busy.reset()
+    calls = []
+    for a in actions:
+        expected = plain.step(a)[0]
+        got = busy.step(a, during=lambda: calls.append(np.square(np.arange(1000.0)).sum()))[0]
+        np.testing.assert_array_equal(got.obs, expected.obs)
+        np.testing.assert_array_equal(got.reward, expected.reward)
+    assert len(calls) == len(actions)
+
+
 def test_flip_ground_truth_on_its_back_not_when_standing():
     b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
     b.reset()

@@ -2,9 +2,11 @@
 
 All figures are measured side by side in one run and reported as ratios as well as
 absolute rates (the machines are noisy; ratios drift less). Each rate is the best of
-`rounds` interleaved measurements.
+`rounds` interleaved measurements. The yardstick is `bare`: `mj_step(m, d, nstep=5)` over
+64 MjData in a plain loop on one core, the physics limit per core of any machine. At 64 envs
+the core and sim_node are also measured with one physics thread per core (`_all_cores`).
 
-    {"bench": "sim", "core_vs_gymnasium": .., "ros_vs_core_n16": .., ...}
+    {"bench": "sim", "core_n64_all_cores_vs_bare": .., "ros_vs_core_n64_all_cores": .., ...}
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ import time
 from collections.abc import Callable
 
 import gymnasium
+import mujoco
 import numpy as np
 
 import dpa_sim  # noqa: F401  (registers the Gymnasium envs)
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py.contract import SIM_NODE
-from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS
+from dpa_sim.cheetah_batch import FRAME_SKIP, CheetahBatch
+from dpa_sim.morphology import PRESETS, build_model
 
 SIZES = (1, 16, 64)
 
@@ -50,8 +53,30 @@ def gymnasium_rate(seconds: float) -> float:
     return _rate(run, seconds)
 
 
-def core_rate(num_envs: int, seconds: float) -> float:
-    core = CheetahBatch(PRESETS["vanilla"], num_envs=num_envs, seed=0)
+def bare_rate(seconds: float, num_envs: int = 64) -> float:
+    """The physics alone: one HalfCheetah env-step (mj_step of FRAME_SKIP substeps) per MjData
+    in a plain loop, one thread, no observations, rewards or resets. Every other rate of the
+    benchmarks is also given as a share of this one."""
+    model = build_model(PRESETS["vanilla"])
+    datas = [mujoco.MjData(model) for _ in range(num_envs)]
+    rng = np.random.default_rng(0)
+    for d in datas:
+        d.ctrl[:] = rng.uniform(-1, 1, model.nu)  # a running gait's worth of contacts
+
+    def run() -> int:
+        for d in datas:
+            mujoco.mj_step(model, d, nstep=FRAME_SKIP)
+        return num_envs
+
+    return _rate(run, seconds)
+
+
+def all_cores() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def core_rate(num_envs: int, seconds: float, physics_threads: int = 1) -> float:
+    core = CheetahBatch(PRESETS["vanilla"], num_envs=num_envs, seed=0, physics_threads=physics_threads)
     core.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, size=(16, num_envs, 6))
 
@@ -63,10 +88,13 @@ def core_rate(num_envs: int, seconds: float) -> float:
     return _rate(run, seconds)
 
 
-def ros_rate(num_envs: int, batches: int, log_dir: str) -> float:
+def ros_rate(num_envs: int, batches: int, log_dir: str, physics_threads: int = 1) -> float:
     """sim_node (lockstep) + lockstep_driver, each its own process, on a fresh domain."""
-    domain = pick_domain_id(salt=num_envs)
-    sim = NodeProcess(SIM_NODE.module, domain, ros_args({"num_envs": num_envs}), log_dir, f"sim_n{num_envs}")
+    domain = pick_domain_id(salt=num_envs + 100 * physics_threads)
+    params = {"num_envs": num_envs, "physics_threads": physics_threads}
+    sim = NodeProcess(
+        SIM_NODE.module, domain, ros_args(params), log_dir, f"sim_n{num_envs}_t{physics_threads}"
+    )
     driver = NodeProcess(
         "dpa_bringup.lockstep_driver",
         domain,
@@ -91,15 +119,18 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     os.chdir(log_dir)  # Gymnasium's XML makes MuJoCo write MUJOCO_LOG.TXT into the cwd
     try:
         best: dict[str, float] = {}
+        cores = all_cores()
         for _ in range(rounds):
-            figures = {"gymnasium": gymnasium_rate(seconds)}
+            figures = {"bare": bare_rate(seconds), "gymnasium": gymnasium_rate(seconds)}
             figures.update({f"core_n{n}": core_rate(n, seconds) for n in SIZES})
+            figures["core_n64_all_cores"] = core_rate(64, seconds, cores)
             figures.update(
                 {
                     f"ros_n{n}": ros_rate(n, ros_batches if n < 64 else ros_batches // 3, log_dir)
                     for n in SIZES
                 }
             )
+            figures["ros_n64_all_cores"] = ros_rate(64, ros_batches // 3, log_dir, cores)
             for key, value in figures.items():
                 best[key] = max(best.get(key, 0.0), value)
     finally:
@@ -107,6 +138,14 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     result: dict = {"bench": "sim", "core_vs_gymnasium": best["core_n16"] / best["gymnasium"]}
     result.update({f"ros_vs_core_n{n}": best[f"ros_n{n}"] / best[f"core_n{n}"] for n in SIZES})
     result.update({f"core_n{n}_vs_gymnasium": best[f"core_n{n}"] / best["gymnasium"] for n in SIZES})
+    result["core_n64_all_cores_vs_bare"] = best["core_n64_all_cores"] / best["bare"]
+    result["ros_vs_core_n64_all_cores"] = best["ros_n64_all_cores"] / best["core_n64_all_cores"]
+    result["cores"] = cores
     result["env_steps_per_s"] = {k: round(v, 1) for k, v in best.items()}
-    result["goals"] = {"core_vs_gymnasium": 2.0, "ros_vs_core_n16": 0.7}
+    result["goals"] = {
+        "core_vs_gymnasium": 2.0,
+        "ros_vs_core_n16": 0.7,
+        "core_n64_all_cores_vs_bare": 1.7,
+        "ros_vs_core_n64_all_cores": 0.85,
+    }
     return result

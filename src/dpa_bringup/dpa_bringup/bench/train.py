@@ -9,7 +9,9 @@ processes importing torch and rclpy, DDS discovery) that is nothing in an hour-l
 a large share of a benchmark-sized one, so the whole-run rates (env-steps over wall time,
 start-up included) are reported beside them, under `with_startup`. The two modes
 alternate for `rounds` rounds and each keeps its best round, so a burst of load from
-elsewhere on a shared machine hits one round, not one mode.
+elsewhere on a shared machine hits one round, not one mode. Each round also times the bare
+physics of one core (`bench.sim.bare_rate`): `ros_vs_bare` is the ROS rate as a share of
+it, a figure that carries over between machines of different speeds.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
+from dpa_bringup.bench.sim import bare_rate
 from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_metrics
@@ -56,6 +59,7 @@ def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_eve
     out = Path(tempfile.mkdtemp(prefix="dpa-bench-train-"))
     best: dict[str, float] = {}
     for round_ in range(rounds):
+        best["bare"] = max(best.get("bare", 0.0), bare_rate(seconds=3.0))
         for name, train, learner_cfg in modes:
             run_dir = out / f"{name}-{round_}"
             t0 = time.monotonic()
@@ -76,6 +80,8 @@ def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_eve
         "ros_env_steps_per_s": round(best["steady_ros"], 1),
         "inprocess_env_steps_per_s": round(best["steady_inprocess"], 1),
         "ros_vs_inprocess": best["steady_ros"] / best["steady_inprocess"],
+        "bare_env_steps_per_s": round(best["bare"], 1),
+        "ros_vs_bare": best["steady_ros"] / best["bare"],
         "paper_protocol_hours_ros": PAPER_STEPS / best["steady_ros"] / 3600,
         # The evaluator's cost: the first-to-last-update rates, which include its pauses.
         "evaluation": {
@@ -89,5 +95,10 @@ def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_eve
             "inprocess_env_steps_per_s": round(best["inprocess"], 1),
             "ros_vs_inprocess": best["ros"] / best["inprocess"],
         },
-        "goals": {"ros_vs_inprocess": 0.8, "paper_protocol_hours_ros": 1.0, "evaluation_slowdown": 0.2},
+        "goals": {
+            "ros_vs_inprocess": 0.9,
+            "ros_vs_bare": 0.35,
+            "ros_env_steps_per_s": 11_000,  # on the machine of issue 12 (bare ~31,000 a core)
+            "ros_eval_env_steps_per_s": 9_500,
+        },
     }
