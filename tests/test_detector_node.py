@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpa_detector.dynamics_detector import DynamicsDetectorConfig
+from dpa_detector.config import DynamicsDetectorConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_step, encode_table
 from dpa_msgs_py.event_codec import decode_events, flip_from_event, task_change_from_event

@@ -14,11 +14,12 @@ from dpa_msgs_py.records import TaskChange
 
 TINY = {
     "dpa_up": {"ros__parameters": {"timeout_s": 240.0}},
-    "dpa_sim": {"ros__parameters": {"num_envs": 4, "switch_every": 4096, "max_episode_steps": 256}},
+    # 16 envs a batch: the same env-steps in a quarter of the lockstep round trips of 4 envs.
+    "dpa_sim": {"ros__parameters": {"num_envs": 16, "switch_every": 4096, "max_episode_steps": 256}},
     "dpa_learner": {
         "ros__parameters": {
             "total_env_steps": 12288,
-            "ppo": {"num_steps": 256, "update_epochs": 1, "num_minibatches": 4},
+            "ppo": {"num_steps": 64, "update_epochs": 1, "num_minibatches": 4},
             "anchor": {"tau": [-1e9, -1e9]},
         }
     },
@@ -46,7 +47,7 @@ def test_dpa_up_runs_every_node_and_leaves_a_bag_and_a_report(tmp_path):
     (run,) = summary["runs"]
     assert [b["task"] for b in run["blocks"]] == ["vanilla", "bigleg", "vanilla"]
     assert run["switch_points"] == [4096, 8192]
-    assert run["ppo_updates"] == 12288 // (4 * 256)
+    assert run["ppo_updates"] == 12288 // (16 * 64)
     assert (out / "report" / "returns.png").stat().st_size > 10_000
     assert (out / "learner" / "metrics.jsonl").exists() and list((out / "logs").glob("*.log"))
     stopped = result.stdout.split("stopped: ")[1].splitlines()[0]
@@ -111,7 +112,7 @@ def test_dpa_events_prints_task_changes_as_they_come(client, domain_id):
 
 def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
-    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 4096  # one block: what a sweep summarises
     doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1, 2], "lambdas": [0.0, 1.0]}}
     out = tmp_path / "sweep"
     result = dpa(

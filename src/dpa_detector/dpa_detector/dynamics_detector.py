@@ -46,8 +46,8 @@ import torch
 from torch import nn
 
 from dpa_detector.change_detector import ChangeDetector, TransitionTracker
+from dpa_detector.config import DynamicsDetectorConfig
 from dpa_detector.sequential_test import Cusum
-from dpa_msgs_py.params import option
 from dpa_msgs_py.records import StepBatch, TaskChange
 
 WARMUP, CALIBRATE, TEST, CONFIRM = "warmup", "calibrate", "test", "confirm"
@@ -55,113 +55,6 @@ WARMUP, CALIBRATE, TEST, CONFIRM = "warmup", "calibrate", "test", "confirm"
 # The predicted log-variance is kept in a sane range, so a few perfect fits cannot make
 # later errors look infinitely surprising.
 _LOG_VAR_MIN, _LOG_VAR_MAX = -8.0, 6.0
-
-
-@dataclass
-class DynamicsDetectorConfig:
-    seed: int = option(0, "seeds the models' initial weights and the replay sampling")
-    hidden_size: int = option(128, "units in each of the 2 hidden layers of the dynamics MLP")
-    learning_rate: float = option(1e-3, "Adam's learning rate for the dynamics MLP")
-    train_batch: int = option(512, "transitions per gradient step")
-    buffer_size: int = option(100_000, "transitions of replay kept per task (oldest dropped first)")
-    holdout_every: int = option(
-        5,
-        "every k-th transition is kept from the mean head and teaches the variance head "
-        "the out-of-sample error",
-    )
-    warmup_steps: int = option(48_000, "env-steps a new task's model learns before it is calibrated")
-    warmup_train_every: int = option(16, "env-steps per gradient step during warm-up")
-    train_every: int = option(
-        128, "env-steps per gradient step after warm-up (slow: absorbs drift, not a switch)"
-    )
-    rollback_steps: int = option(
-        8_192,
-        "a model leaving its task goes back to a checkpoint 1-2x this many env-steps "
-        "old, from before the change it kept learning on until its test fired",
-    )
-    calibration_steps: int = option(
-        16_384,
-        "env-steps whose scores set the error statistics before testing "
-        "(cover one episode of every env: the error varies along an episode)",
-    )
-    block_batches: int = option(8, "batches per block: the CUSUMs see one score per block and channel")
-    env_trim: float = option(
-        0.25, "share of envs dropped at each end (per channel) before averaging a block over envs"
-    )
-    score_obs: list[str] = option(
-        ["v_rootx"], "observation names scored one by one, a channel each (empty: all)"
-    )
-    score_mean: bool = option(True, "one more channel: the mean score over all observation dimensions")
-    error_floor: float = option(0.1, "added to the variance-normalised squared error before its log")
-    stats_half_life: int = option(
-        50_000, "env-steps over which the running mean/sd of block scores halve their memory"
-    )
-    cusum_k: float = option(1.0, "CUSUM allowance: half the shift (in block sd) it is tuned to")
-    cusum_h: float = option(12.0, "CUSUM threshold (in block sd), the same for every channel")
-    z_clip: float = option(
-        5.0, "standardised block scores are clipped to +- this, so no single block decides"
-    )
-    confirm_steps: int = option(1_024, "env-steps scored under every known task model after a CUSUM fires")
-    veto_z: float = option(
-        1.0,
-        "the alarm is dropped when the current task's model has a misfit below this on the "
-        "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
-    )
-    match_z: float = option(
-        2.0, "another known task's model fits the confirm window when its misfit is below this"
-    )
-    max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
-
-    def validate(self) -> None:
-        for name in (
-            "hidden_size",
-            "learning_rate",
-            "train_batch",
-            "buffer_size",
-            "holdout_every",
-            "warmup_steps",
-            "warmup_train_every",
-            "train_every",
-            "rollback_steps",
-            "calibration_steps",
-            "block_batches",
-            "error_floor",
-            "stats_half_life",
-            "cusum_h",
-            "z_clip",
-            "confirm_steps",
-            "veto_z",
-            "match_z",
-            "max_tasks",
-        ):
-            value = getattr(self, name)
-            if not value > 0:  # also refuses NaN
-                raise ValueError(f"dynamics detector: {name} must be > 0, got {value!r}")
-        for name in ("learning_rate", "error_floor", "cusum_k", "cusum_h", "z_clip", "veto_z", "match_z"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"dynamics detector: {name} must be finite, got {getattr(self, name)!r}")
-        if not self.cusum_k >= 0:
-            raise ValueError(f"dynamics detector: cusum_k must be >= 0, got {self.cusum_k!r}")
-        if self.holdout_every < 2:
-            raise ValueError(
-                f"dynamics detector: holdout_every must be >= 2 (1 would hold out everything), "
-                f"got {self.holdout_every}"
-            )
-        if self.buffer_size < self.train_batch:
-            raise ValueError(
-                f"dynamics detector: buffer_size ({self.buffer_size}) must hold at least one "
-                f"train_batch ({self.train_batch})"
-            )
-        if not 0.0 <= self.env_trim < 0.5:
-            raise ValueError(f"dynamics detector: env_trim must be in [0, 0.5), got {self.env_trim!r}")
-        if self.max_tasks < 2:
-            raise ValueError(
-                f"dynamics detector: max_tasks must be >= 2 to tell tasks apart, got {self.max_tasks}"
-            )
-        if not all(isinstance(n, str) and n for n in self.score_obs):
-            raise ValueError(
-                f"dynamics detector: score_obs must be observation names, got {self.score_obs!r}"
-            )
 
 
 class BlockScores:

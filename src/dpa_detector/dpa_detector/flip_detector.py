@@ -18,32 +18,10 @@ step ids (consecutive steps can no longer be counted), clears every env the same
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
-
 import numpy as np
 
-from dpa_msgs_py.params import option
+from dpa_detector.config import FlipDetectorConfig
 from dpa_msgs_py.records import FLIP, RECOVERY, FlipEvent, StepBatch
-
-
-@dataclass
-class FlipDetectorConfig:
-    flip_angle: float = option(
-        math.pi / 2, "rad: |torso pitch| past this counts as flipped (pi/2: upside down)"
-    )
-    use_contact: bool = option(True, "head or torso touching the floor also counts as flipped")
-    confirm_steps: int = option(10, "steps in a row the criterion must hold before a flip is reported")
-    recover_steps: int = option(5, "steps in a row the criterion must be false before a recovery is reported")
-
-    def validate(self) -> None:
-        if not 0.0 < self.flip_angle < math.pi:
-            raise ValueError(f"flip_angle must be in (0, pi) rad, got {self.flip_angle}")
-        if self.confirm_steps < 1 or self.recover_steps < 1:
-            raise ValueError(
-                f"confirm_steps and recover_steps must be >= 1, got "
-                f"{self.confirm_steps} and {self.recover_steps}"
-            )
 
 
 class FlipDetector:

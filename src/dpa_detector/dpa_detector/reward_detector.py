@@ -28,49 +28,13 @@ round, or a smaller one held longer.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 
 from dpa_detector.change_detector import ChangeDetector
+from dpa_detector.config import RewardDetectorConfig
 from dpa_detector.sequential_test import Cusum
-from dpa_msgs_py.params import option
 from dpa_msgs_py.records import StepBatch, TaskChange
-
-
-@dataclass
-class RewardDetectorConfig:
-    min_episode_steps: int = option(
-        1000,
-        "a truncated episode shorter than this is not judged (cut short: a reset "
-        "or a switch); terminated episodes always are",
-    )
-    reference_episodes: int = option(
-        32, "the last N judged returns give the level and spread a decline is judged by"
-    )
-    min_reference: int = option(
-        32, "returns needed in the reference before the test runs (at the start, after a detection)"
-    )
-    min_relative_spread: float = option(
-        0.01,
-        "the spread used is at least this fraction of |reference mean| "
-        "(a very steady policy must not fire on a 1% dip)",
-    )
-    cusum_k: float = option(1.0, "CUSUM slack, in reference sds: half the decline it is tuned to catch")
-    cusum_h: float = option(24.0, "CUSUM threshold, in reference sds of accumulated decline")
-
-    def validate(self) -> None:
-        if self.min_episode_steps < 1:
-            raise ValueError(f"min_episode_steps must be >= 1, got {self.min_episode_steps}")
-        if not 2 <= self.min_reference <= self.reference_episodes:
-            raise ValueError(
-                f"need 2 <= min_reference <= reference_episodes, got {self.min_reference} "
-                f"and {self.reference_episodes}"
-            )
-        if self.min_relative_spread < 0:
-            raise ValueError(f"min_relative_spread must be >= 0, got {self.min_relative_spread}")
-        if self.cusum_k < 0 or self.cusum_h <= 0:
-            raise ValueError(f"need cusum_k >= 0 and cusum_h > 0, got {self.cusum_k} and {self.cusum_h}")
 
 
 class RewardDeclineDetector(ChangeDetector):

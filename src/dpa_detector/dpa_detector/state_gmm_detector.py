@@ -35,60 +35,16 @@ episodes (every env restarts at a switch, and a body falls differently from the 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import numpy as np
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from dpa_detector.change_detector import ChangeDetector, TransitionTracker
-from dpa_msgs_py.params import option
+from dpa_detector.config import StateGmmConfig
 from dpa_msgs_py.records import StepBatch, TaskChange
 
-COVARIANCE_TYPES = ("full", "diag")
 WARMUP, WATCH, PROBE = "warmup", "watch", "probe"
-
-
-@dataclass
-class StateGmmConfig:
-    warmup_steps: int = option(
-        32_768, "env-steps of a new task's states gathered before its GMM is fitted (blind meanwhile)"
-    )
-    holdout_fraction: float = option(
-        0.25, "the last part of the warm-up, kept out of the fit to calibrate the thresholds"
-    )
-    max_fit_states: int = option(
-        8192, "states the GMM is fitted on at most (evenly thinned; bounds the fit's time)"
-    )
-    n_components: int = option(8, "Gaussian components of each task's mixture")
-    covariance_type: str = option(
-        "full", f"covariance of each component: one of {', '.join(COVARIANCE_TYPES)}"
-    )
-    reg_covar: float = option(1e-3, "added to the covariances' diagonals (states are standardised first)")
-    state_quantile: float = option(
-        0.99, "a state is OOD when its -log-likelihood passes this quantile of the held-out ones"
-    )
-    window_steps: int = option(4096, "env-steps of states the OOD rate is taken over")
-    rate_margin: float = option(1.5, "alarm when the OOD rate passes this x the highest held-out window rate")
-    probe_steps: int = option(1024, "env-steps of states gathered after an alarm to decide which task it is")
-    seed: int = option(0, "seeds the GMM fits")
-
-    def validate(self) -> None:
-        if self.warmup_steps < 2 or self.window_steps < 1 or self.probe_steps < 1 or self.max_fit_states < 2:
-            raise ValueError(
-                "warmup_steps and max_fit_states must be >= 2, window_steps and probe_steps >= 1"
-            )
-        if not 0.0 < self.holdout_fraction < 1.0 or not 0.0 < self.state_quantile < 1.0:
-            raise ValueError(
-                f"holdout_fraction and state_quantile must be in (0, 1), got "
-                f"{self.holdout_fraction} and {self.state_quantile}"
-            )
-        if self.n_components < 1 or self.reg_covar <= 0 or self.rate_margin <= 0:
-            raise ValueError("n_components must be >= 1, reg_covar and rate_margin > 0")
-        if self.covariance_type not in COVARIANCE_TYPES:
-            raise ValueError(
-                f"covariance_type must be one of {COVARIANCE_TYPES}, got {self.covariance_type!r}"
-            )
 
 
 class TaskModel:

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import torch
 
-from dpa_detector.dynamics_detector import DynamicsDetectorConfig, DynamicsResidualDetector
+from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS
 

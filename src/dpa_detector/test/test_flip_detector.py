@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from dpa_detector.flip_detector import FlipDetector, FlipDetectorConfig
+from dpa_detector.config import FlipDetectorConfig
+from dpa_detector.flip_detector import FlipDetector
 from dpa_msgs_py.records import FLIP, RECOVERY
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS

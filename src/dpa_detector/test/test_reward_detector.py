@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from dpa_detector.reward_detector import RewardDeclineDetector, RewardDetectorConfig
+from dpa_detector.config import RewardDetectorConfig
+from dpa_detector.reward_detector import RewardDeclineDetector
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import PRESETS

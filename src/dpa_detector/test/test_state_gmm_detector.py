@@ -3,7 +3,8 @@ import time
 import numpy as np
 import pytest
 
-from dpa_detector.state_gmm_detector import StateGmmConfig, StateGmmDetector, TaskModel
+from dpa_detector.config import StateGmmConfig
+from dpa_detector.state_gmm_detector import StateGmmDetector, TaskModel
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import PRESETS, Morphology, SegmentScale
 

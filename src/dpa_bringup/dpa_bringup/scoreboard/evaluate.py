@@ -13,9 +13,9 @@ from dpa_bringup.scoreboard.ground_truth import FlipTruth, TrueFlip
 from dpa_bringup.scoreboard.scoring import ChangeScore, FlipScore, score_changes, score_flips
 from dpa_bringup.scoreboard.streams import Actor, FlipStream, fresh_learner, random_actor, switch_stream
 from dpa_detector.change_detector import ChangeDetector
-from dpa_detector.config import METHODS, DetectorConfig
+from dpa_detector.config import METHODS, DetectorConfig, FlipDetectorConfig
 from dpa_detector.detection_session import make_detector
-from dpa_detector.flip_detector import FlipDetector, FlipDetectorConfig
+from dpa_detector.flip_detector import FlipDetector
 from dpa_msgs_py.records import FlipEvent, StepBatch
 
 
