@@ -75,16 +75,28 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
     client.wait_for(lambda: detector_values(diags).get("batches") == "9", WAIT, "the batch after it")
 
 
-def test_a_service_switch_of_a_free_running_sim_is_detected_within_seconds(start_node, client):
-    start_node(DETECTOR, {"methods": ["dynamics"], "diagnostics_period_s": 0.2})
-    start_node("dpa_sim.sim_node", {"num_envs": 16, "autostep_hz": 150.0, "idle_action": "random"})
+def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps(start_node, client):
+    # A free-running sim does not wait: a detector slower than the sim falls behind, its queue
+    # overflows and it misses batches (seen on a busy 2-core machine with the default model at
+    # 2,400 env-steps/s). A smaller model with a shorter warm-up keeps up at 1,600.
+    model = DynamicsDetectorConfig(hidden_size=64, warmup_steps=24_000, calibration_steps=8_192)
+    start_node(
+        DETECTOR,
+        {
+            "methods": ["dynamics"],
+            "diagnostics_period_s": 0.2,
+            "dynamics.hidden_size": model.hidden_size,
+            "dynamics.warmup_steps": model.warmup_steps,
+            "dynamics.calibration_steps": model.calibration_steps,
+        },
+    )
+    start_node("dpa_sim.sim_node", {"num_envs": 16, "autostep_hz": 100.0, "idle_action": "random"})
     changes = client.collect(
         contract.TASK_CHANGE, lambda m: [task_change_from_event(e) for e in decode_events(m)]
     )
     diags = client.collect(contract.DIAGNOSTICS)
     batches = client.collect(contract.STEP, decode_step)
     # The detector learns the vanilla body first (its warm-up and calibration), then is tested.
-    model = DynamicsDetectorConfig()
     warm = model.warmup_steps + model.calibration_steps + 4_096
     client.wait_for(
         lambda: 16 * int(detector_values(diags).get("batches", "0")) > warm,
@@ -95,7 +107,21 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_seconds(start
     reply = client.call_trigger(contract.set_task_service("bigleg"))
     assert reply.success
     switch_at = next(b.env_steps for b in reversed(list(batches)) if b.task == "vanilla")
-    client.wait_for(lambda: [c for g in changes for c in g], 60, "a task change event")
+    # The sim does not wait for the detector: on a busy machine the detector works through a
+    # backlog, so the wait is for the detector to have seen 20k env-steps past the switch.
+    client.wait_for(
+        lambda: (
+            [c for g in changes for c in g]
+            or int(detector_values(diags).get("env_steps", "0")) > switch_at + 20_000
+        ),
+        180,
+        "the detector to see 20k env-steps past the switch",
+    )
+    client.wait_for(
+        lambda: [c for g in changes for c in g],
+        5,
+        f"a task change event (switch at {switch_at}; detector: {detector_values(diags)})",
+    )
     (change,) = [c for g in changes for c in g]
     assert change.method == "dynamics" and (change.from_task, change.to_task) == ("task_0", "task_1")
     assert 0 < change.env_steps - switch_at <= 20_000

@@ -34,6 +34,7 @@ def make_detector(method: str, config: DetectorConfig) -> ChangeDetector:
 @dataclass
 class DetectionCounters:
     batches: int = 0
+    env_steps: int = 0  # of the last batch seen: how far the detectors are (behind the sim, if they lag)
     changes: Counter = field(default_factory=Counter)  # per method
     flips: int = 0
     recoveries: int = 0
@@ -57,6 +58,7 @@ class DetectionSession:
         c = self.counters
         c.busy_s += time.perf_counter() - t0
         c.batches += 1
+        c.env_steps = batch.env_steps
         c.changes.update(ch.method for ch in changes)
         c.flips += sum(f.kind == "flip" for f in flips)
         c.recoveries += sum(f.kind == "recovery" for f in flips)

@@ -72,6 +72,7 @@ class DetectorNode(Node):
         c = self.session.counters
         values = {
             "batches": str(c.batches),
+            "env_steps": str(c.env_steps),
             "malformed": str(c.malformed),
             "flips": str(c.flips),
             "recoveries": str(c.recoveries),
