@@ -8,7 +8,8 @@ import json
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_bringup.train import train_in_process, train_with_ros
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat

@@ -95,7 +95,8 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+    from dpa_bringup.run_config import TrainOverrides, load_run_config
+    from dpa_bringup.train import train_in_process, train_with_ros
     from dpa_detector.config import load_detector_config
     from dpa_msgs_py.params import ConfigError
 

@@ -12,7 +12,6 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -20,6 +19,7 @@ import yaml
 
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
+from dpa_bringup.run_config import load_evaluator_config
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
@@ -28,7 +28,7 @@ from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import from_flat, load_params, nest, to_flat
+from dpa_msgs_py.params import nest, to_flat
 from dpa_msgs_py.record_log import MetricsFollower, MetricsLog
 from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
 from dpa_sim.config import SimConfig
@@ -36,54 +36,6 @@ from dpa_sim.sim_session import SimSession
 
 if TYPE_CHECKING:  # dpa_detector (torch, scikit-learn) is imported only by runs that use it
     from dpa_detector.config import DetectorConfig
-
-
-@dataclass
-class TrainOverrides:
-    """The command line's overrides of the config file (None: keep the file's value)."""
-
-    seed: int | None = None
-    total_steps: int | None = None
-    switch_every: int | None = None
-    anchor_lambda: float | None = None
-    anchor_tau: float | None = None
-    task: str | None = None  # the task the sim starts on (a single-task reference run: with switch_every 0)
-
-
-def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConfig, LearnerConfig]:
-    sim = load_params(SimConfig, path, contract.SIM_NODE.name)
-    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
-    sim_over: dict = {}
-    learner_over: dict = {}
-    if o.seed is not None:
-        sim_over["seed"] = o.seed
-        learner_over["ppo.seed"] = o.seed
-    if o.total_steps is not None:
-        learner_over["total_env_steps"] = o.total_steps
-    if o.switch_every is not None:
-        sim_over["switch_every"] = o.switch_every
-    if o.task is not None:
-        sim_over["initial_task"] = o.task
-    if o.anchor_lambda is not None:
-        learner_over["anchor.lam"] = o.anchor_lambda
-    if o.anchor_tau is not None:
-        learner_over["anchor.tau"] = [o.anchor_tau] * len(learner.anchor.tasks)
-        learner_over["anchor.default_tau"] = o.anchor_tau
-    sim = from_flat(SimConfig, sim_over, base=sim)
-    learner = from_flat(LearnerConfig, learner_over, base=learner)
-    sim.validate()
-    learner.validate()
-    return sim, learner
-
-
-def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:
-    """The file's `dpa_evaluator` section, with the bodies the sim has: every task of the
-    experiment, its morphology file, episode length and flip counter-measures."""
-    config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
-    config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
-    config.max_episode_steps, config.flip = sim.max_episode_steps, sim.flip
-    config.validate()
-    return config
 
 
 def print_progress(stats: UpdateStats, total_steps: int) -> None:

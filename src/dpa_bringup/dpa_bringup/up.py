@@ -27,7 +27,7 @@ import yaml
 from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
-from dpa_bringup.train import load_evaluator_config
+from dpa_bringup.run_config import load_evaluator_config
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event

@@ -23,7 +23,8 @@ import time
 from pathlib import Path
 
 from dpa_bringup.bench.sim import bare_rate
-from dpa_bringup.train import TrainOverrides, load_run_config, train_in_process, train_with_ros
+from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_bringup.train import train_in_process, train_with_ros
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_metrics
 

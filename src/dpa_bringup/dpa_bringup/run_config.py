@@ -1,0 +1,64 @@
+"""The typed configs of a run, from an experiment file and the command line's overrides.
+
+`dpa train`, `dpa up`, `dpa sweep` and the benches read their run files here. It imports no
+torch, MuJoCo or rclpy, so a bad file is refused before anything heavy loads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from dpa_evaluator.config import EvaluatorConfig
+from dpa_learner.config import LearnerConfig
+from dpa_msgs_py import contract
+from dpa_msgs_py.params import from_flat, load_params
+from dpa_sim.config import SimConfig
+
+
+@dataclass
+class TrainOverrides:
+    """The command line's overrides of the config file (None: keep the file's value)."""
+
+    seed: int | None = None
+    total_steps: int | None = None
+    switch_every: int | None = None
+    anchor_lambda: float | None = None
+    anchor_tau: float | None = None
+    task: str | None = None  # the task the sim starts on (a single-task reference run: with switch_every 0)
+
+
+def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConfig, LearnerConfig]:
+    sim = load_params(SimConfig, path, contract.SIM_NODE.name)
+    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
+    sim_over: dict = {}
+    learner_over: dict = {}
+    if o.seed is not None:
+        sim_over["seed"] = o.seed
+        learner_over["ppo.seed"] = o.seed
+    if o.total_steps is not None:
+        learner_over["total_env_steps"] = o.total_steps
+    if o.switch_every is not None:
+        sim_over["switch_every"] = o.switch_every
+    if o.task is not None:
+        sim_over["initial_task"] = o.task
+    if o.anchor_lambda is not None:
+        learner_over["anchor.lam"] = o.anchor_lambda
+    if o.anchor_tau is not None:
+        learner_over["anchor.tau"] = [o.anchor_tau] * len(learner.anchor.tasks)
+        learner_over["anchor.default_tau"] = o.anchor_tau
+    sim = from_flat(SimConfig, sim_over, base=sim)
+    learner = from_flat(LearnerConfig, learner_over, base=learner)
+    sim.validate()
+    learner.validate()
+    return sim, learner
+
+
+def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:
+    """The file's `dpa_evaluator` section, with the bodies the sim has: every task of the
+    experiment, its morphology file, episode length and flip counter-measures."""
+    config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
+    config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
+    config.max_episode_steps, config.flip = sim.max_episode_steps, sim.flip
+    config.validate()
+    return config
