@@ -113,6 +113,10 @@ def test_dpa_events_prints_task_changes_as_they_come(client, domain_id):
 def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 4096  # one block: what a sweep summarises
+    # What the sweep adds is the runs and their summary: each run without the detector and the
+    # evaluator (dpa up's own test runs them) starts two processes fewer on the two cores.
+    doc["dpa_learner"]["ros__parameters"]["eval_every"] = 0
+    doc["dpa_up"]["ros__parameters"]["detector"] = False
     doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1, 2], "lambdas": [0.0, 1.0]}}
     out = tmp_path / "sweep"
     result = dpa(
