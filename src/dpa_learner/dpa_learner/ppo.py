@@ -76,8 +76,8 @@ class PPO:
         # The normaliser is fixed until the end of the update: normalise the rollout once.
         normalised_obs = self.policy.obs_normalizer(data.obs)
 
-        # Every per-sample tensor side by side in one table: a minibatch is one gather, and
-        # its fields are column views of it.
+        # Every per-sample tensor side by side in one table: a minibatch is one gather, and its
+        # fields are contiguous copies of its columns (strided views gave other last bits).
         fields = [normalised_obs, data.actions, data.log_probs, data.advantages, data.returns, data.values]
         fields += anchor_means + anchor_stds
         table, columns = _side_by_side(fields)
