@@ -45,7 +45,7 @@ def run_episodes(
         if generator is None:
             actions = policy.distribution(torch.as_tensor(batch.obs, dtype=torch.float32)).mean.numpy()
         else:
-            actions = policy.policy.act(batch.obs, generator)[0]
+            actions = policy.policy.sample(batch.obs, generator).actions.numpy()  # no values needed
         batch, ended = sim.step(np.clip(actions, -1.0, 1.0).astype(np.float64))
         for episode in ended:
             first.setdefault(episode.env, episode)

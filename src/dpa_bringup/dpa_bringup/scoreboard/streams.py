@@ -39,7 +39,11 @@ def policy_actor(anchors: Path, seed: int) -> tuple[Actor, str]:
         raise ValueError(f"anchor store {anchors} holds no anchors")
     policy = store.get(best.id).policy
     generator = torch.Generator().manual_seed(seed)
-    return (lambda batch: np.clip(policy.act(batch.obs, generator)[0], -1.0, 1.0).astype(np.float64)), best.id
+
+    def act(batch):
+        return np.clip(policy.sample(batch.obs, generator).actions.numpy(), -1.0, 1.0).astype(np.float64)
+
+    return act, best.id
 
 
 def fresh_learner(seed: int, num_envs: int, total_env_steps: int, store_dir: Path):
