@@ -95,7 +95,7 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from dpa_bringup.run_config import TrainOverrides, load_run_config
+    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
     from dpa_bringup.train import train_in_process, train_with_ros
     from dpa_detector.config import load_detector_config
     from dpa_msgs_py.params import ConfigError
@@ -114,10 +114,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
         # The file's dpa_detector section configures the detector an unsupervised run follows.
         detector_cfg = load_detector_config(args.config) if learner_cfg.task_source == "detector" else None
+        evaluator_cfg = load_evaluator_config(args.config, sim_cfg)
     except (ConfigError, ValueError) as err:
         return _error("train", err)
-    run = train_with_ros if args.ros else train_in_process
-    return run(sim_cfg, learner_cfg, Path(args.out), progress=not args.quiet, detector_cfg=detector_cfg)
+    common = {"progress": not args.quiet, "detector_cfg": detector_cfg, "evaluator_cfg": evaluator_cfg}
+    if args.ros:
+        if args.resume:
+            return _error("train", "--resume goes on with in-process runs only (not --ros)")
+        return train_with_ros(sim_cfg, learner_cfg, Path(args.out), **common)
+    return train_in_process(sim_cfg, learner_cfg, Path(args.out), resume=args.resume, **common)
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -296,6 +301,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/train", help="output folder")
     p.add_argument(
         "--ros", action="store_true", help="through sim_node + learner_node processes on their own domain"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on with the interrupted run in --out from its last checkpoint (same numbers as unbroken)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=_cmd_train)

@@ -19,7 +19,9 @@ import yaml
 
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
+from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, save_run_checkpoint
 from dpa_bringup.run_config import load_evaluator_config
+from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
@@ -29,13 +31,18 @@ from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import nest, to_flat
-from dpa_msgs_py.record_log import MetricsFollower, MetricsLog
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, keep_rows
 from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
 if TYPE_CHECKING:  # dpa_detector (torch, scikit-learn) is imported only by runs that use it
     from dpa_detector.config import DetectorConfig
+
+
+CHECKPOINT_EVERY_S = (
+    60.0  # an in-process run's checkpoint, taken after the first update this long since the last
+)
 
 
 def print_progress(stats: UpdateStats, total_steps: int) -> None:
@@ -176,9 +183,9 @@ class InProcessEvaluator:
     batch are evaluated, logged to eval.jsonl and TensorBoard, and handed back to the learner
     before it sees the next batch (so it never waits)."""
 
-    def __init__(self, config: EvaluatorConfig, out: Path) -> None:
+    def __init__(self, config: EvaluatorConfig, out: Path, purge_step: int | None = None) -> None:
         self.config = config
-        self.log = EvaluationLog(out)
+        self.log = EvaluationLog(out, purge_step)
         self.queue: list[PolicyWeights] = []
 
     def publish(self, weights: PolicyWeights) -> bool:
@@ -196,6 +203,22 @@ class InProcessEvaluator:
         self.log.close()
 
 
+class RunRefused(ValueError):
+    """An output folder or a resume that `dpa train` will not take; the message says why."""
+
+
+def _check_out(out: Path, config_doc: dict, resume: bool) -> None:
+    """Refuse an output folder that holds another experiment's run (nothing is overwritten),
+    and a resume of a folder that holds no run."""
+    status, config_file = read_status(out), out / "config.json"
+    if status is not None and config_file.exists() and json.loads(config_file.read_text()) != config_doc:
+        raise RunRefused(
+            f"{out} holds a run of another experiment (its config.json differs); choose another --out"
+        )
+    if resume and status is None:
+        raise RunRefused(f"{out} holds no run to resume (no {contract.RUN_FILE})")
+
+
 def train_in_process(
     sim_cfg: SimConfig,
     learner_cfg: LearnerConfig,
@@ -203,51 +226,102 @@ def train_in_process(
     progress: bool = True,
     detector_cfg: DetectorConfig | None = None,
     evaluator_cfg: EvaluatorConfig | None = None,
+    resume: bool = False,
+    checkpoint_every_s: float = CHECKPOINT_EVERY_S,
 ) -> int:
     """`detector_cfg` configures the detector a `task_source: detector` run follows (default:
     its defaults); `evaluator_cfg` the evaluation of a run with `eval_every` > 0 (default: its
-    defaults on the sim's bodies)."""
+    defaults on the sim's bodies). With `resume`, an interrupted run in `out` goes on from its
+    last checkpoint (taken at the first update `checkpoint_every_s` after the one before) with
+    the numbers it would have had."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.json").write_text(
-        json.dumps(
-            {contract.SIM_NODE.name: to_flat(sim_cfg), contract.LEARNER_NODE.name: to_flat(learner_cfg)},
-            indent=2,
+    config_doc = {contract.SIM_NODE.name: to_flat(sim_cfg), contract.LEARNER_NODE.name: to_flat(learner_cfg)}
+    checkpoint_file = out / contract.RUN_CHECKPOINT_FILE
+    try:
+        _check_out(out, json.loads(json.dumps(config_doc)), resume)
+        if resume and learner_cfg.task_source == "detector":
+            raise RunRefused(
+                "an in-process run that follows the detector cannot resume: its models are not checkpointed"
+            )
+    except RunRefused as err:
+        print(f"dpa train: {err}", file=sys.stderr)
+        return 2
+    status = read_status(out) if resume else None
+    if status is not None and status.state == FINISHED:
+        print(
+            f"dpa train: {out} is finished ({status.env_steps} env-steps); nothing to resume", file=sys.stderr
         )
-    )
-    for stale in (out / contract.METRICS_FILE, out / contract.EVAL_FILE):
-        stale.unlink(missing_ok=True)
-    writer = MetricsWriter(out / contract.METRICS_FILE, learner_cfg.total_env_steps, progress)
-    tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "learner")
-    evaluator = None
-    if learner_cfg.eval_every:
-        evaluator = InProcessEvaluator(evaluator_cfg or load_evaluator_config(None, sim_cfg), out)
-
-    def on_metrics(stats: UpdateStats) -> None:
-        writer(stats)
-        tensorboard.update(stats)
+        return 0
+    resuming = status is not None and checkpoint_file.exists()
+    if not resuming:
+        for stale in (out / contract.METRICS_FILE, out / contract.EVAL_FILE, checkpoint_file):
+            stale.unlink(missing_ok=True)
+        (out / "config.json").write_text(json.dumps(config_doc, indent=2))
+        status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
 
     session = SimSession(sim_cfg)
     learner = ContinualLearner(
         learner_cfg,
         session.current.batch.shape,
         out / learner_cfg.anchor.store_dir,
-        on_metrics=on_metrics,
-        on_policy=evaluator.publish if evaluator else None,
+        on_metrics=lambda row: None,
     )
+    if resuming:
+        try:
+            load_run_checkpoint(checkpoint_file, session, learner)
+        except RunCheckpointError as err:
+            print(f"dpa train: cannot resume: {err}", file=sys.stderr)
+            return 2
+        keep_rows(out / contract.METRICS_FILE, lambda row: row["update"] <= learner.updates)
+        keep_rows(out / contract.EVAL_FILE, lambda row: row["eval_index"] < learner.eval_index)
+        status.resumes += 1
+        print(
+            f"dpa train: resuming {out} at env-step {learner.env_steps} (update {learner.updates})",
+            file=sys.stderr,
+        )
+    purge = learner.env_steps + 1 if resuming else None  # TensorBoard drops what came after
+    status.commit = status.commit or source_commit()
+    write_status(out, status)
+
+    writer = MetricsWriter(out / contract.METRICS_FILE, learner_cfg.total_env_steps, progress)
+    tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "learner", purge)
+    evaluator = None
+    if learner_cfg.eval_every:
+        evaluator = InProcessEvaluator(evaluator_cfg or load_evaluator_config(None, sim_cfg), out, purge)
+        learner.on_policy = evaluator.publish
+
+    def on_metrics(stats: UpdateStats) -> None:
+        writer(stats)
+        tensorboard.update(stats)
+
+    learner.on_metrics = on_metrics  # the logs open once the run knows where it starts
     task_of = _task_labeller(learner_cfg, detector_cfg)
     batch = session.current.batch
     t0 = time.monotonic()
+    wall_before = status.wall_s
+    updates_seen, last_checkpoint = learner.updates, t0
     try:
         while not learner.done:
             # The learner's bookkeeping runs while the physics threads step.
             batch = session.step(learner.act(task_of(batch)), during=learner.digest).batch
             if evaluator is not None:
                 evaluator.evaluate_queued(learner)
+            if learner.updates != updates_seen:  # an update, and this step's bookkeeping, are done
+                updates_seen = learner.updates
+                if time.monotonic() - last_checkpoint >= checkpoint_every_s and not learner.done:
+                    save_run_checkpoint(checkpoint_file, session, learner)
+                    status.env_steps, status.wall_s = learner.env_steps, wall_before + time.monotonic() - t0
+                    write_status(out, status)
+                    last_checkpoint = time.monotonic()
     finally:
         writer.close()
         tensorboard.close()
         if evaluator is not None:
             evaluator.close()
+    status.state, status.env_steps = FINISHED, learner.env_steps
+    status.wall_s = wall_before + time.monotonic() - t0
+    write_status(out, status)
+    checkpoint_file.unlink(missing_ok=True)
     print(
         f"dpa train: {learner.env_steps} env-steps, {learner.updates} updates "
         f"in {time.monotonic() - t0:.0f} s; "

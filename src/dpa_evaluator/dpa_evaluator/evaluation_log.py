@@ -15,11 +15,11 @@ from dpa_msgs_py.records import EvalResult
 
 
 class EvaluationLog:
-    def __init__(self, out: str | Path) -> None:
+    def __init__(self, out: str | Path, purge_step: int | None = None) -> None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         self._jsonl = MetricsLog(out / contract.EVAL_FILE)
-        self._tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator")
+        self._tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "evaluator", purge_step)
 
     def write(self, results: list[EvalResult]) -> None:
         for result in results:

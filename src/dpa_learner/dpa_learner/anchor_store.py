@@ -156,6 +156,33 @@ class AnchorStore:
         self._pinned = None
         self._write_index()
 
+    # --- a run's checkpoint ---------------------------------------------------------------
+
+    def export(self) -> dict:
+        """The whole store as plain data and tensors: its index and every weight file that loads."""
+        weights = {}
+        for entry in self.list():
+            try:
+                weights[entry.id] = self.get(entry.id).state_dict()
+            except AnchorStoreError as err:
+                log.error("anchor %s is left out of the export: %s", entry.id, err)
+        return {"index": json.dumps(self._index_doc()), "weights": weights}
+
+    def restore(self, exported: dict) -> None:
+        """Make the folder hold exactly an `export()`: its anchors are written back, the ones
+        added since are removed. ValueError (nothing changed) on an export that is not one."""
+        entries, pinned, next_number = _parse_index(exported["index"].encode("utf-8"))
+        weights = exported["weights"]
+        for entry in entries.values():
+            if entry.id in weights:
+                state = PolicySnapshot.from_state_dict(weights[entry.id]).state_dict()
+                write_atomic(self.folder / entry.file, lambda f, state=state: torch.save(state, f))
+        gone = [e for e in self._entries.values() if e.id not in entries]
+        self._entries, self._pinned, self._next_number = entries, pinned, next_number
+        self._write_index()
+        for entry in gone:
+            (self.folder / entry.file).unlink(missing_ok=True)
+
     # --- helpers --------------------------------------------------------------------------
 
     def _entry(self, anchor_id: str) -> AnchorEntry:
@@ -193,14 +220,16 @@ class AnchorStore:
             self._entries, self._pinned, self._next_number = {}, None, 0
             self._write_index()
 
-    def _write_index(self) -> None:
-        doc = {
+    def _index_doc(self) -> dict:
+        return {
             "version": INDEX_VERSION,
             "next_number": self._next_number,
             "pinned": self._pinned,
             "anchors": [asdict(e) for e in self._entries.values()],
         }
-        text = json.dumps(doc, indent=2).encode("utf-8")
+
+    def _write_index(self) -> None:
+        text = json.dumps(self._index_doc(), indent=2).encode("utf-8")
         write_atomic(self.folder / INDEX_FILE, lambda f: f.write(text))
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 from dpa_msgs_py.params import option
 
-ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step")
+ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step", "kl_target")
 ANCHOR_COMBINES = ("last", "sum")
 TASK_SOURCES = ("oracle", "detector")
 
@@ -58,6 +58,10 @@ class AnchorConfig:
     schedule: str = option("constant", f"lambda(t) after a switch: one of {', '.join(ANCHOR_SCHEDULES)}")
     horizon: int = option(1_000_000, "env-steps: 'linear' reaches 0 here, 'step' drops to 0 here")
     half_life: float = option(250_000.0, "env-steps for 'exponential' to halve lambda")
+    kl_target: float = option(0.1, "'kl_target': the KL(anchor || policy) budget lambda is adapted to hold")
+    kl_step: float = option(
+        1.0, "'kl_target': dual-ascent step, lambda change per unit of KL excess per update"
+    )
     combine: str = option("last", "'last': penalise the newest anchor only; 'sum': all anchors summed")
     tasks: list[str] = option(["vanilla", "bigleg"], "tasks with a good-policy threshold (parallel to tau)")
     tau: list[float] = option([1000.0, 1000.0], "threshold tau_i on the mean episode return, one per task")
@@ -81,6 +85,8 @@ class AnchorConfig:
             raise ValueError(f"tasks must not repeat, got {self.tasks}")
         if self.horizon < 1 or self.half_life <= 0:
             raise ValueError("horizon must be >= 1 and half_life > 0")
+        if self.kl_target <= 0 or self.kl_step <= 0:
+            raise ValueError(f"kl_target and kl_step must be > 0, got {self.kl_target}, {self.kl_step}")
         if self.good_window < 1 or self.max_per_task < 1:
             raise ValueError("good_window and max_per_task must be >= 1")
 

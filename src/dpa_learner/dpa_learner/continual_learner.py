@@ -10,9 +10,11 @@ One PPO update per `ppo.num_steps` batches. On the way it
 * keeps good policies as anchor candidates of the current task (the store keeps the best
   few per task). With `eval_every` = 0, a candidate is the policy after any update whose
   mean training return (IsGoodPolicy) reaches tau and differs from the last one stored.
-  With `eval_every` > 0, every `eval_every` env-steps (and at the end) the policy goes out
-  through `on_policy` for evaluation; when its deterministic evaluation on the task being
-  trained comes back (`on_eval`), that return is its score (the expected return of that very
+  With `eval_every` > 0, every `eval_every` env-steps, at a task switch (the policy that
+  ends the block: what continual-learning metrics call the end of that task's training) and
+  at the end, the policy goes out through `on_policy` for evaluation; when its
+  deterministic evaluation on the task being trained comes back (`on_eval`), that return is
+  its score (the expected return of that very
   policy). Only that task's evaluation is used: choosing anchors by another body's return
   would use what continual learning must not see;
 * on a task change (the batch's ground-truth task: the oracle setting), restarts lambda(t)'s
@@ -117,6 +119,7 @@ class ContinualLearner:
         self._pre_flip: dict | None = None  # policy and optimiser after the last flip-free rollout
         self.eval_index = 0  # policies published for evaluation so far
         self._next_eval_at = config.eval_every
+        self._published_update = -1  # the update whose policy went out last (never twice)
         self._candidates: dict[int, _Candidate] = {}  # by eval index, until their evaluation is back
         self._anchors_due: str | None = None  # the task left at a switch: its anchor is chosen next update
         self._last_scores: dict[str, float] = {}  # per task, the score of the last candidate stored
@@ -219,8 +222,11 @@ class ContinualLearner:
     def _switch_task(self, new_task: str) -> None:
         previous, self.task = self.task, new_task
         self.steps_since_switch = 0
+        self.schedule.restart()
         if previous:
             self._anchors_due = previous  # chosen at the next update, when the anchor starts to act
+            if self.config.eval_every and self._published_update != self.updates:
+                self._publish_for(previous)  # trained on `previous` only: the end of its block
 
     def must_wait(self, batch: StepBatch) -> bool:
         """True when this batch would start an update that must choose an anchor while some
@@ -300,15 +306,20 @@ class ContinualLearner:
         last = self.env_steps + self.buffer.num_steps * self.num_envs > self.config.total_env_steps
         if not every or (self.env_steps < self._next_eval_at and not last):
             return None
+        self._next_eval_at = (self.env_steps // every + 1) * every
+        return self._publish_for(self.task)
+
+    def _publish_for(self, task: str) -> bool:
+        """Publish the current policy as trained on `task`; True if its evaluation will come back."""
         tensors = {k: v.detach().numpy().copy() for k, v in self.ppo.policy.state_dict().items()}
         weights = PolicyWeights(
-            self.eval_index, self.env_steps, self.updates, self.task, self.config.ppo.seed, tensors
+            self.eval_index, self.env_steps, self.updates, task, self.config.ppo.seed, tensors
         )
         evaluated = self.on_policy(weights) and self.config.task_source == "oracle"
         if evaluated:
-            self._candidates[self.eval_index] = _Candidate(self.ppo.snapshot(), self.task, self.env_steps)
+            self._candidates[self.eval_index] = _Candidate(self.ppo.snapshot(), task, self.env_steps)
         self.eval_index += 1
-        self._next_eval_at = (self.env_steps // every + 1) * every
+        self._published_update = self.updates
         return evaluated
 
     def _update(self, next_obs: np.ndarray) -> None:
@@ -332,6 +343,8 @@ class ContinualLearner:
             self.ppo.optimizer.load_state_dict(self._pre_flip["optimizer"])
             warm_started = True
         stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else PPOStats.skipped()
+        if self.anchors:
+            self.schedule.observe(stats.kl_anchor_after)
         if self.config.warm_start.enabled and flip_rate <= self.config.warm_start.rate_limit:
             self._pre_flip = {
                 "policy": copy.deepcopy(self.ppo.policy.state_dict()),
@@ -373,9 +386,16 @@ class ContinualLearner:
 
     # --- checkpoints ------------------------------------------------------------------------
 
-    def checkpoint(self, path: str | Path) -> None:
-        """Everything needed to go on after a crash, taken between rollouts (the buffer is empty)."""
-        state = {
+    def state_dict(self) -> dict:
+        """Everything the learning depends on, as tensors and plain data, taken between
+        rollouts (the buffer is empty): with `in_flight`, the actions sent for the sim's next
+        batch and the episodes under way too, which make a resume exact."""
+        if self.buffer.step or self._completing is not None or self._sent is not None:
+            raise RuntimeError("a learner's state is taken between rollouts, with every batch digested")
+        pending = (
+            None if self._pending is None else {k: torch.as_tensor(v) for k, v in vars(self._pending).items()}
+        )
+        return {
             "num_envs": self.num_envs,
             "policy": self.ppo.policy.state_dict(),
             "optimizer": self.ppo.optimizer.state_dict(),
@@ -385,19 +405,27 @@ class ContinualLearner:
             "task": self.task,
             "anchor_ids": list(self.anchor_ids),
             "counters": torch.tensor([self.env_steps, self.steps_since_switch, self.updates]),
-            "eval_counters": torch.tensor([self.eval_index, self._next_eval_at]),
+            "eval_counters": torch.tensor([self.eval_index, self._next_eval_at, self._published_update]),
             "anchors_due": self._anchors_due or "",
+            "anchor_lambda": self.schedule.lam,
             "good_returns": {task: list(r) for task, r in self.good._returns.items()},
+            "last_scores": dict(self._last_scores),
+            "pre_flip": self._pre_flip,
+            "in_flight": {
+                "pending": pending,
+                "returns": torch.as_tensor(self._returns),
+                "partial": torch.as_tensor(self._partial),
+                "finished": list(self._finished),
+                "flip_steps": self._flip_steps,
+            },
         }
-        write_atomic(Path(path), lambda f: torch.save(state, f))
 
-    def resume(self, path: str | Path) -> None:
-        """Go on from a checkpoint (loaded as tensors and plain data only, never code)."""
-        state = torch.load(path, map_location="cpu", weights_only=True)
+    def load_state_dict(self, state: dict, in_flight: bool = True) -> None:
+        """Go on from `state_dict()`. Without `in_flight` (a learner that restarts while the
+        sim went on without it) the actions in flight are dropped and the episodes under way
+        are not counted: they began before the restart."""
         if state["num_envs"] != self.num_envs:
-            raise ValueError(
-                f"checkpoint {path} is for {state['num_envs']} envs, the sim has {self.num_envs}"
-            )
+            raise ValueError(f"checkpoint is for {state['num_envs']} envs, the sim has {self.num_envs}")
         self.ppo.policy.load_state_dict(state["policy"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
@@ -406,12 +434,41 @@ class ContinualLearner:
         self.task = state["task"]
         self._load_anchors(list(state["anchor_ids"]))
         self.env_steps, self.steps_since_switch, self.updates = (int(v) for v in state["counters"])
-        self.eval_index, self._next_eval_at = (int(v) for v in state["eval_counters"])
+        self.eval_index, self._next_eval_at, self._published_update = (int(v) for v in state["eval_counters"])
         self._anchors_due = state["anchors_due"] or None  # candidates still in evaluation are lost
+        self.schedule.lam = float(state["anchor_lambda"])
         for task, returns in state["good_returns"].items():
             for r in returns:
                 self.good.update(task, r)
+        self._last_scores = dict(state["last_scores"])
+        self._pre_flip = state["pre_flip"]
         self.buffer.clear()
-        self._pending, self._completing, self._sent = None, None, None
-        self._partial[:] = True
+        self._completing, self._sent = None, None
+        flight = state["in_flight"]
+        if in_flight:
+            pending = flight["pending"]
+            self._pending = (
+                None if pending is None else _Pending(**{k: v.numpy() for k, v in pending.items()})
+            )
+            self._returns = flight["returns"].numpy().copy()
+            self._partial = flight["partial"].numpy().copy()
+            self._finished = list(flight["finished"])
+            self._flip_steps = int(flight["flip_steps"])
+        else:
+            self._pending = None
+            self._partial[:] = True
         self._steps_at_update = self.env_steps
+
+    def checkpoint(self, path: str | Path) -> None:
+        """`state_dict()` to a file, atomically (a crash leaves the old or the new one)."""
+        state = self.state_dict()
+        write_atomic(Path(path), lambda f: torch.save(state, f))
+
+    def resume(self, path: str | Path) -> None:
+        """Go on from a checkpoint file after a restart of the learner alone (loaded as tensors
+        and plain data only, never code): the actions in flight are lost."""
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        try:
+            self.load_state_dict(state, in_flight=False)
+        except ValueError as err:
+            raise ValueError(f"checkpoint {path}: {err}") from err

@@ -38,10 +38,12 @@ EVAL_SCALARS = (
 
 
 class TensorBoardLog:
-    def __init__(self, folder: str | Path) -> None:
+    def __init__(self, folder: str | Path, purge_step: int | None = None) -> None:
+        """`purge_step`: a resumed run's env-step; what was logged from there on is dropped."""
         from torch.utils.tensorboard import SummaryWriter  # tensorboard only when a run writes here
 
-        self.writer = SummaryWriter(str(folder), flush_secs=10)  # its own thread writes the file
+        # its own thread writes the file
+        self.writer = SummaryWriter(str(folder), flush_secs=10, purge_step=purge_step)
 
     def update(self, stats: UpdateStats) -> None:
         for name in UPDATE_SCALARS:

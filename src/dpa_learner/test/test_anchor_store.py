@@ -138,3 +138,18 @@ def test_index_pointing_outside_the_folder_is_corrupt(tmp_path):
     (tmp_path / "index.json").write_text(json.dumps(index))
     assert AnchorStore(tmp_path).list() == []
     assert len(list(tmp_path.glob("index.json.corrupt-*"))) == 1
+
+
+def test_restoring_an_export_brings_back_dropped_anchors_and_removes_later_ones(tmp_path):
+    store = AnchorStore(tmp_path, max_per_task=2)
+    kept = [store.add(snapshot(i), "vanilla", i, float(i)) for i in range(2)]
+    exported = store.export()
+    later = store.add(snapshot(7), "vanilla", 7, 9.0)  # drops kept[0], whose file goes
+    assert not (tmp_path / kept[0].file).exists()
+    store.restore(exported)
+    assert store.list() == kept and not (tmp_path / later.file).exists()
+    assert same_policy(store.get(kept[0].id), snapshot(0))
+    assert store.add(snapshot(8), "vanilla", 8, 5.0).id == later.id  # numbering restored too
+    assert AnchorStore(tmp_path).list() == store.list()  # and it is on disk
+    with pytest.raises(ValueError):
+        store.restore({"index": "{}", "weights": {}})

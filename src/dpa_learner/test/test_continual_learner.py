@@ -13,13 +13,13 @@ from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
 
-def config(total=1536, lam=1.0, tau=-1e9, eval_every=0) -> LearnerConfig:
+def config(total=1536, lam=1.0, tau=-1e9, eval_every=0, **anchor) -> LearnerConfig:
     """eval_every 0: candidates scored by their training returns (the evaluated path is below)."""
     return LearnerConfig(
         total_env_steps=total,
         eval_every=eval_every,
         ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
-        anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2),
+        anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2, **anchor),
     )
 
 
@@ -28,12 +28,14 @@ def shape(num_envs: int) -> BatchShape:
     return SimSession(SimConfig(num_envs=num_envs)).current.batch.shape
 
 
-def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None, drive="on_batch"):
+def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None, drive="on_batch", **anchor):
     """drive: 'on_batch', 'act+digest' (learner_node's way: digest after the actions are out)
-    or 'act' (digest left to the next act)."""
+    or 'act' (digest left to the next act). `anchor`: more of the anchor's config."""
     rows = []
     sim = SimSession(SimConfig(num_envs=4, seed=seed, max_episode_steps=50, switch_every=768))
-    learner = ContinualLearner(config(lam=lam, tau=tau), shape(4), tmp_path / name, on_metrics=rows.append)
+    learner = ContinualLearner(
+        config(lam=lam, tau=tau, **anchor), shape(4), tmp_path / name, on_metrics=rows.append
+    )
     batch, k = sim.current.batch, 0
     while not learner.done:
         actions = learner.on_batch(batch) if drive == "on_batch" else learner.act(batch)
@@ -76,6 +78,32 @@ def test_anchor_of_the_previous_task_penalises_after_the_switch(tmp_path):
     assert all(r.anchor_lambda == 1.0 and r.anchors.startswith("vanilla") for r in after)
     assert all(r.kl_anchor > 0 for r in after)
     assert learner.store.best("vanilla") is not None
+
+
+def test_kl_target_adapts_lambda_to_the_measured_kl_after_each_update(tmp_path):
+    rows, _ = run(tmp_path, "kl", lam=0.5, schedule="kl_target", kl_target=1e-4, kl_step=50.0)
+    after = [r for r in rows if r.task == "bigleg"]
+    assert after[0].anchor_lambda == 0.5  # lambda0 at the switch
+    for now, following in zip(after, after[1:]):
+        expected = max(0.0, now.anchor_lambda + 50.0 * (now.kl_anchor_after - 1e-4))
+        assert following.anchor_lambda == pytest.approx(expected)
+    assert len({r.anchor_lambda for r in after}) == len(after)  # it moved at every update
+
+
+def test_the_policy_that_ends_a_block_is_evaluated_as_the_task_left(tmp_path):
+    """Between two regular evaluations, a switch sends out the policy trained on the old task
+    only: the evaluation at the end of that task's block."""
+    published = []
+    learner = ContinualLearner(
+        config(eval_every=1000), shape(4), tmp_path / "end", on_policy=lambda w: published.append(w) or True
+    )
+    sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
+    batch = sim.current.batch
+    while not learner.done:
+        batch = sim.step(learner.on_batch(batch)).batch
+    # update 3 (768 env-steps) is the last on vanilla; it goes out when bigleg's first batch comes
+    assert [(w.update, w.task) for w in published] == [(3, "vanilla"), (4, "bigleg"), (6, "bigleg")]
+    assert published[0].env_steps == 768 and published[1].env_steps == 1024
 
 
 def test_lambda_zero_is_plain_ppo_and_a_high_tau_saves_nothing(tmp_path):

@@ -144,7 +144,9 @@ def service_type() -> type:
 PARAMS_FILE = "params.yaml"  # every node's ROS parameters for one run
 METRICS_FILE = "metrics.jsonl"  # the learner: one JSON object (UpdateStats) per PPO update
 CHECKPOINT_FILE = "checkpoint.pt"  # the learner: everything needed to go on after a crash
+RUN_CHECKPOINT_FILE = "run_checkpoint.pt"  # `dpa train`: sim, learner and anchors, for --resume
 EVAL_FILE = "eval.jsonl"  # `dpa train`: one JSON object (EvalResult) per evaluated task and policy
+RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)
 SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each
 BAG_METADATA_FILE = "metadata.yaml"  # rosbag2's file in every complete bag folder

@@ -8,6 +8,8 @@ it grows (`MetricsFollower`) takes only whole lines, never one still being writt
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -48,6 +50,21 @@ class MetricsFollower:
         names = set(self.record.__dataclass_fields__)
         rows = (json.loads(line) for line in complete.decode("utf-8").splitlines())
         return [self.record(**{k: v for k, v in row.items() if k in names}) for row in rows]
+
+
+def keep_rows(path: str | Path, keep: Callable[[dict], bool]) -> int:
+    """Rewrite a log (atomically) with only its whole rows that `keep` accepts; how many
+    are left. A resumed run drops what it logged after its checkpoint, since it logs it again."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    raw = path.read_bytes()
+    lines = raw[: raw.rfind(b"\n") + 1].decode("utf-8").splitlines()
+    kept = [line for line in lines if keep(json.loads(line))]
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text("".join(line + "\n" for line in kept), encoding="utf-8")
+    os.replace(tmp, path)
+    return len(kept)
 
 
 def read_metrics(path: str | Path) -> list[UpdateStats]:

@@ -223,6 +223,12 @@ class UpdateStats(PPOStats):
         return record_row(self)
 
 
+def record_state(record: Any) -> dict:
+    """A record's fields by name, values as they are (NumPy arrays stay arrays): what a
+    checkpoint stores. `Type(**record_state(r))` rebuilds it."""
+    return {f.name: getattr(record, f.name) for f in dataclasses.fields(record)}
+
+
 def record_row(record: Any) -> dict:
     """A flat record as one JSON object: strict JSON has no NaN, so what is not finite is null."""
     return {

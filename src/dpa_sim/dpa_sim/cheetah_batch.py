@@ -32,6 +32,7 @@ CTRL_COST_WEIGHT = 0.1
 RESET_NOISE_SCALE = 0.1
 
 _RUN, _CTRL, _HEAD_CONTACT, _HEAD_HEIGHT = (REWARD_PARTS.index(p) for p in REWARD_PARTS)
+_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION  # what a bit-exact continuation needs
 _UNSHAPED = [REWARD_PARTS.index(p) for p in UNSHAPED_REWARD_PARTS]
 
 
@@ -304,6 +305,47 @@ class CheetahBatch:
 
     def data(self, i: int) -> mujoco.MjData:
         return self._datas[i]
+
+    # --- state ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """Everything the coming steps depend on, as NumPy arrays and plain data: each env's
+        MuJoCo integration state (mjSTATE_INTEGRATION, made for bit-exact continuation), its
+        reset stream and its episode's counters."""
+        physics = np.empty((self.num_envs, mujoco.mj_stateSize(self.model, _INTEGRATION)))
+        for i, d in enumerate(self._datas):
+            mujoco.mj_getState(self.model, d, physics[i], _INTEGRATION)
+        return {
+            "morphology": self.morphology.name,
+            "env_steps": self.env_steps,
+            "step_id": self.step_id,
+            "physics": physics,
+            "rngs": [rng.bit_generator.state for rng in self._rngs],
+            "episode_return": self._episode_return.copy(),
+            "unshaped_return": self._unshaped_return.copy(),
+            "length": self._length.copy(),
+            "flip_steps": self._flip_steps.copy(),
+        }
+
+    def load_state_dict(self, state: dict, morphology: Morphology) -> None:
+        """Go on from `state_dict()`; `morphology` is the body it names. ValueError if the
+        state does not fit this batch (other body, env count or model)."""
+        if morphology.name != state["morphology"]:
+            raise ValueError(f"state is of body {state['morphology']!r}, given {morphology.name!r}")
+        if morphology != self.morphology:
+            self._load(morphology)
+        physics = np.asarray(state["physics"], dtype=np.float64)
+        expected = (self.num_envs, mujoco.mj_stateSize(self.model, _INTEGRATION))
+        if physics.shape != expected or len(state["rngs"]) != self.num_envs:
+            raise ValueError(f"state holds physics of shape {physics.shape}, this sim has {expected}")
+        for i, d in enumerate(self._datas):
+            mujoco.mj_setState(self.model, d, physics[i], _INTEGRATION)
+            self._qpos_all[i] = d.qpos
+            self._qvel_all[i] = d.qvel
+            self._rngs[i].bit_generator.state = state["rngs"][i]
+        self.env_steps, self.step_id = int(state["env_steps"]), int(state["step_id"])
+        for name in ("episode_return", "unshaped_return", "length", "flip_steps"):
+            getattr(self, f"_{name}")[:] = state[name]
 
     def _summary(self, i: int, terminated: bool) -> EpisodeSummary:
         return EpisodeSummary(

@@ -6,12 +6,13 @@ the behaviour (and every check on bad input) is testable without a ROS graph.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from dpa_msgs_py.records import ActionBatch, EpisodeSummary, MalformedRecord, StepBatch
+from dpa_msgs_py.records import ActionBatch, EpisodeSummary, MalformedRecord, StepBatch, record_state
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import SimConfig
 from dpa_sim.morphology import resolve_morphologies
@@ -108,6 +109,33 @@ class SimSession:
         if self.config.idle_action == "random":
             return self._idle_rng.uniform(-1.0, 1.0, size=shape)
         return np.zeros(shape)
+
+    # --- state ----------------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """The session as plain data and NumPy arrays: the sim core, the switch schedule, the
+        counters and the batch waiting for its actions (`load_state_dict` goes on from it)."""
+        return {
+            "core": self.core.state_dict(),
+            "next_switch": self._next_switch,
+            "idle_rng": self._idle_rng.bit_generator.state,
+            "counters": dataclasses.asdict(self.counters),
+            "current": record_state(self.current.batch),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Go on from `state_dict()`. ValueError (nothing changed) when it is of another sim."""
+        body = state["core"]["morphology"]
+        if body not in self.morphologies:
+            raise ValueError(f"sim state is on task {body!r}; this sim has {self.config.tasks}")
+        batch = StepBatch(**state["current"])
+        if batch.num_envs != self.config.num_envs:
+            raise ValueError(f"sim state has {batch.num_envs} envs, this sim {self.config.num_envs}")
+        self.core.load_state_dict(state["core"], self.morphologies[body])
+        self._next_switch = state["next_switch"]
+        self._idle_rng.bit_generator.state = state["idle_rng"]
+        self.counters = SimCounters(**state["counters"])
+        self.current = SimOutput(batch, [])
 
     # --- services -------------------------------------------------------------------------
 

@@ -90,3 +90,24 @@ def test_idle_actions_are_seeded():
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         SimSession(SimConfig(**kw))
+
+
+def test_a_session_restored_from_its_state_steps_on_exactly():
+    """state_dict mid-episode, after a switch: a fresh session loaded with it gives the same
+    batches (MuJoCo's integration state, the reset streams, the schedule, the counters)."""
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, size=(40, 2, 6))
+    s = session(switch_every=20, max_episode_steps=7, seed=3)
+    for a in actions[:15]:
+        s.step(a)
+    state = s.state_dict()
+    copy = session(switch_every=20, max_episode_steps=7, seed=3)
+    copy.load_state_dict(state)
+    assert copy.task == s.task == "bigleg" and copy.current.batch.step_id == s.current.batch.step_id
+    for a in actions[15:]:
+        ours, theirs = s.step(a), copy.step(a)
+        np.testing.assert_array_equal(theirs.batch.obs, ours.batch.obs)
+        np.testing.assert_array_equal(theirs.batch.reward, ours.batch.reward)
+        assert theirs.batch.task == ours.batch.task and len(theirs.episodes) == len(ours.episodes)
+    with pytest.raises(ValueError, match="envs"):
+        SimSession(SimConfig(num_envs=3)).load_state_dict(state)

@@ -1,0 +1,39 @@
+# Experiment A (docs/results): the paper's task pair, vanilla <-> bigleg every 1M env-steps,
+# with the tuned learner (config/learner_tuned.yaml: initial action std exp(-1), 64 envs x 32
+# steps, 4 minibatches) and every task evaluated every 100k env-steps (5 deterministic
+# episodes a body). 6 blocks (6M env-steps) per run, not the paper's 20: what fits this
+# project's 2-core machine (see docs/results/README.md).
+#   dpa sweep --config config/experiments/a_vanilla_bigleg.yaml --out /work/runs/A
+dpa_sweep:
+  ros__parameters:
+    seeds: [1, 2, 3, 4, 5]
+    lambdas: [0.0, 0.1, 1.0]
+dpa_sim:
+  ros__parameters:
+    num_envs: 64
+    physics_threads: 1        # one core per trial: two trials side by side beat one on two threads
+    tasks: [vanilla, bigleg]
+    initial_task: vanilla
+    switch_every: 1000000
+dpa_learner:
+  ros__parameters:
+    total_env_steps: 6000000
+    task_source: oracle
+    eval_every: 100000
+    ppo:
+      num_steps: 32           # x 64 envs = 2048 per update
+      num_minibatches: 4      # of 512
+      init_log_std: -1.0
+    anchor:
+      schedule: constant
+      tasks: [vanilla, bigleg]
+      tau: [1000.0, 1000.0]
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 5
+dpa_up:
+  ros__parameters:
+    detector: false
+    record: true
+    analyse: true
+    timeout_s: 0.0

@@ -1,0 +1,77 @@
+"""The checkpoint of an in-process run (`dpa train`): the sim, the learner and the anchor store
+together, taken right after an update.
+
+In-process nothing else is in flight at that point (the evaluator has scored every policy
+the learner published before the next batch), so `dpa train --resume` goes on from it with
+the very numbers of a run that never stopped. The file is one `torch.save` of tensors and
+plain data, written atomically and read back with `weights_only=True`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from dpa_learner.atomic_file import write_atomic
+from dpa_learner.continual_learner import ContinualLearner
+from dpa_sim.sim_session import SimSession
+
+VERSION = 1
+
+
+class RunCheckpointError(RuntimeError):
+    """A run checkpoint cannot be used; the message says which file and why."""
+
+
+def _to_torch(value: Any) -> Any:
+    """NumPy arrays (and scalars) as tensors (and numbers), through dicts, lists and tuples."""
+    if isinstance(value, np.ndarray):
+        return torch.from_numpy(value.copy())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _to_torch(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_to_torch(v) for v in value)
+    return value
+
+
+def _to_numpy(value: Any) -> Any:
+    if isinstance(value, torch.Tensor):
+        return value.numpy()
+    if isinstance(value, dict):
+        return {k: _to_numpy(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return type(value)(_to_numpy(v) for v in value)
+    return value
+
+
+def save_run_checkpoint(path: Path, session: SimSession, learner: ContinualLearner) -> None:
+    state = {
+        "version": VERSION,
+        "sim": _to_torch(session.state_dict()),
+        "learner": learner.state_dict(),
+        "anchors": learner.store.export(),
+    }
+    write_atomic(path, lambda f: torch.save(state, f))
+
+
+def load_run_checkpoint(path: Path, session: SimSession, learner: ContinualLearner) -> None:
+    """Put a freshly built session and learner (and the learner's anchor store) where the
+    checkpoint left them. RunCheckpointError when the file is not a usable checkpoint of
+    this run."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # a damaged or foreign file fails in many ways; all mean "unusable"
+        raise RunCheckpointError(f"{path}: not a loadable checkpoint ({type(err).__name__}: {err})") from err
+    if not isinstance(state, dict) or state.get("version") != VERSION:
+        raise RunCheckpointError(f"{path}: not a version {VERSION} run checkpoint")
+    try:
+        session.load_state_dict(_to_numpy(state["sim"]))
+        learner.store.restore(state["anchors"])  # first: the learner loads its anchors from it
+        learner.load_state_dict(state["learner"])
+    except (KeyError, ValueError, TypeError, RuntimeError) as err:
+        raise RunCheckpointError(f"{path}: does not fit this run ({type(err).__name__}: {err})") from err
