@@ -24,6 +24,7 @@ SUBCOMMANDS = (
     "train",
     "sweep",
     "analyse",
+    "report",
     "detect-eval",
     "bench",
 )

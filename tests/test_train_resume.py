@@ -5,7 +5,6 @@ import json
 import random
 import signal
 import subprocess
-import sys
 import time
 
 import yaml
@@ -21,6 +20,7 @@ TINY = {
         "ros__parameters": {
             "total_env_steps": 6144,
             "eval_every": 1024,
+            "checkpoint_every_s": 0.0,  # after every update
             "ppo": {"num_steps": 32, "num_minibatches": 4, "update_epochs": 2, "init_log_std": -1.0},
             "anchor": {
                 "lam": 1.0,
@@ -34,16 +34,6 @@ TINY = {
     },
     "dpa_evaluator": {"ros__parameters": {"eval_episodes": 2}},
 }
-
-# train_in_process with a checkpoint after every update, as a process of its own.
-TRAIN = (
-    "import sys; from pathlib import Path; "
-    "from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config; "
-    "from dpa_bringup.train import train_in_process; "
-    "s, l = load_run_config(sys.argv[1], TrainOverrides()); "
-    "sys.exit(train_in_process(s, l, Path(sys.argv[2]), progress=False, "
-    "evaluator_cfg=load_evaluator_config(sys.argv[1], s), checkpoint_every_s=0.0))"
-)
 
 
 def dpa(*args):
@@ -64,9 +54,10 @@ def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text(yaml.safe_dump(TINY))
     whole, cut = tmp_path / "whole", tmp_path / "cut"
-    subprocess.run([sys.executable, "-c", TRAIN, str(config), str(whole)], check=True, timeout=300)
+    train = ["dpa", "train", "--config", str(config), "--quiet", "--out"]
+    subprocess.run([*train, str(whole)], check=True, timeout=300, capture_output=True)
     kill_after = random.Random().randrange(3, 22)  # of 24 updates
-    proc = subprocess.Popen([sys.executable, "-c", TRAIN, str(config), str(cut)])
+    proc = subprocess.Popen([*train, str(cut)], stderr=subprocess.DEVNULL)
     metrics = cut / contract.METRICS_FILE
     while proc.poll() is None and (not metrics.exists() or metrics.read_text().count("\n") < kill_after):
         time.sleep(0.02)

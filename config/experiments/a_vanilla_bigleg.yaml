@@ -4,10 +4,13 @@
 # episodes a body). 6 blocks (6M env-steps) per run, not the paper's 20: what fits this
 # project's 2-core machine (see docs/results/README.md).
 #   dpa sweep --config config/experiments/a_vanilla_bigleg.yaml --out /work/runs/A
+#   dpa report /work/runs/A --out docs/results/a_vanilla_bigleg
 dpa_sweep:
   ros__parameters:
     seeds: [1, 2, 3, 4, 5]
-    lambdas: [0.0, 0.1, 1.0]
+    lambdas: [0.0, 1.0, 0.1]
+    kl_targets: [0.2]         # chosen before any result: ~10x the KL that lambda 1 held in a probe
+    in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:
     num_envs: 64

@@ -289,3 +289,48 @@ def plot_evaluation(analysis: Analysis, path: Path) -> Path:
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=DPI)
     return path
+
+
+def plot_settings(result: dict, title: str, path: Path) -> Path:
+    """An experiment's evaluated returns: a panel per task, a line per setting (mean over
+    seeds, 95 % bootstrap CI band), the blocks that train the panel's task shaded."""
+    tasks = result["protocol"]["tasks"]
+    every, total = result["protocol"]["switch_every"], result["protocol"]["total_env_steps"]
+    fig = Figure(figsize=(12, 3.2 * len(tasks) + 0.8), layout="constrained")
+    axes = fig.subplots(len(tasks), 1, sharex=True, squeeze=False)[:, 0]
+    initial = tasks.index(result["protocol"]["initial_task"])
+    for ax, task in zip(axes, tasks):
+        k = tasks.index(task)
+        if every:
+            for b, start in enumerate(range(0, total, every)):
+                if (initial + b) % len(tasks) == k:
+                    ax.axvspan(start, min(start + every, total), color=TASK_COLOURS[k], alpha=0.35, lw=0)
+        for i, (name, setting) in enumerate(result["settings"].items()):
+            points = setting["curves"].get(task, [])
+            if not points:
+                continue
+            t = [p["env_steps"] for p in points]
+            ax.plot(
+                t,
+                [p["mean"] for p in points],
+                color=run_colour(i),
+                lw=1.5,
+                label=f"{name} (n={len(setting['seeds'])})",
+            )
+            if all(p["ci_low"] is not None for p in points):
+                ax.fill_between(
+                    t,
+                    [p["ci_low"] for p in points],
+                    [p["ci_high"] for p in points],
+                    color=run_colour(i),
+                    alpha=0.18,
+                    lw=0,
+                )
+        ax.set_ylabel(f"return on {task}")
+        ax.set_title(f"evaluated on {task} (shaded: blocks that train {task})", fontsize="medium")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize="small")
+    axes[-1].set_xlabel("training env-steps")
+    fig.suptitle(f"{title}: evaluated return per task, mean over seeds and 95 % bootstrap CI")
+    fig.savefig(path, dpi=DPI)
+    return path

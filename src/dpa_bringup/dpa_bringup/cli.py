@@ -9,6 +9,7 @@
     dpa train [flags]        a continual-learning run (in-process, or --ros through the nodes)
     dpa sweep --config FILE  an experiment over seeds x lambdas, with a summary across runs
     dpa analyse BAG [..]     plots and tables from recorded runs
+    dpa report NAME=DIR ..   the results report from sweep folders (docs/results)
     dpa detect-eval [flags]  the task-change and flip detectors' scoreboard
     dpa bench [NAME ...]     benchmarks; one JSON line each
 
@@ -135,7 +136,38 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         args.lambdas,
         args.total_steps,
         args.switch_every,
+        kl_targets=args.kl_targets,
+        in_process=True if args.in_process else None,
+        max_parallel=args.max_parallel,
+        ray_address=args.ray_address,
+        serial=args.serial,
     )
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    """0: written; 2: an EXPERIMENT is malformed or holds no finished run (nothing written)."""
+    from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
+
+    specs = []
+    for item in args.experiments:
+        name, sep, folder = item.partition("=")
+        if not sep or not name or not Path(folder).is_dir():
+            return _error("report", f"{item!r}: expected NAME=FOLDER with FOLDER a sweep's --out")
+        specs.append(ExperimentSpec(name, Path(folder)))
+    notes = ""
+    if args.notes:
+        try:
+            notes = Path(args.notes).read_text()
+        except OSError as err:
+            return _error("report", err)
+    command = "dpa report " + " ".join(args.experiments) + f" --out {args.out}"
+    command += f" --notes {args.notes}" if args.notes else ""
+    try:
+        readme = write_results(specs, Path(args.out), command, notes)
+    except NotAnExperiment as err:
+        return _error("report", err)
+    print(f"dpa report: {readme} (and results.json, the figures)")
+    return 0
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
@@ -311,15 +343,51 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser(
-        "sweep", help="an experiment file over seeds x lambdas (its dpa_sweep section), one dpa up each"
+        "sweep",
+        help="an experiment file over settings x seeds (its dpa_sweep section) as Ray trials; resumes",
     )
     p.add_argument("--config", required=True)
-    p.add_argument("--out", default=None, help="output folder (default runs/sweep-<date>-<time>)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default runs/sweep-<date>-<time>); an earlier sweep's: finished trials "
+        "are skipped, interrupted ones resumed",
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=None)
     p.add_argument("--lambdas", type=float, nargs="+", default=None)
+    p.add_argument(
+        "--kl-targets", type=float, nargs="*", default=None, help="adaptive-lambda settings' KL budgets"
+    )
+    p.add_argument(
+        "--in-process",
+        action="store_true",
+        help="each trial one in-process dpa train (resumable) instead of dpa up",
+    )
+    p.add_argument(
+        "--max-parallel",
+        type=int,
+        default=None,
+        help="trials at once on the local Ray (default: cores / cores per trial)",
+    )
+    p.add_argument("--ray-address", default=None, help="an existing Ray cluster (OUT must be shared storage)")
+    p.add_argument(
+        "--serial", action="store_true", help="one trial after another in this process, without Ray"
+    )
     p.add_argument("--total-steps", type=int, default=None, help="override every run's length")
     p.add_argument("--switch-every", type=int, default=None)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "report",
+        help="the results report (README.md, results.json, PNGs) from sweep folders",
+        description="Per experiment (a dpa sweep's --out): the evaluated curves of every task per "
+        "setting with 95 %% CI bands, forgetting, retention, final return and average performance "
+        "with bootstrap CIs over seeds, and each setting against plain PPO (lam-0).",
+    )
+    p.add_argument("experiments", nargs="+", metavar="NAME=FOLDER")
+    p.add_argument("--out", default="docs/results", help="the report's folder")
+    p.add_argument("--notes", default=None, help="a Markdown file appended as is (what was not run, and why)")
+    p.set_defaults(func=_cmd_report)
 
     p = sub.add_parser(
         "analyse",

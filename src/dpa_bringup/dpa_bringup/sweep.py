@@ -1,49 +1,97 @@
-"""`dpa sweep`: one experiment over seeds x anchor weights, then a summary across the runs.
+"""`dpa sweep`: one experiment over settings x seeds, as trials on Ray, then a summary.
 
-    dpa sweep --config config/experiments/paper_halfcheetah.yaml --out runs/paper
+    dpa sweep --config config/experiments/a_vanilla_bigleg.yaml --out /work/runs/A --in-process
 
-The experiment file's `dpa_sweep` section names the seeds and the lambdas (flags override
-them). Every run is a `dpa up` of its own (its own ROS domain, bag and report) under
-OUT/lam-<lambda>/seed-<seed>/; the runs go one after the other, since a run keeps both cores
-busy. At the end, per lambda, the runs' bags are analysed together (mean and spread across
-seeds: OUT/lam-<lambda>/report/), and OUT/sweep.md / sweep.json put the settings side by side.
+The experiment file's `dpa_sweep` section names the seeds and the settings: fixed anchor
+weights (`lambdas`, setting `lam-<lambda>`) and adaptive ones (`kl_targets`, setting
+`kl-<target>`: schedule kl_target from lambda 0). Flags override them. A trial is one
+(setting, seed): one `dpa up` (its own ROS domain, bag and report) or, with `in_process`, one
+`dpa train` (one process, resumable), in OUT/<setting>/seed-<seed>/ with its experiment file
+beside it.
+
+The trials run as Ray tasks: on a Ray instance started for the sweep on this machine (at
+most `--max-parallel` at once, default cores / cores per trial), or on an existing cluster
+(`--ray-address`; OUT must then be a path every node sees). `--serial` runs them one after
+another in this process instead, without Ray.
+
+A sweep resumes: run again with the same OUT, it skips the finished trials and resumes the
+interrupted ones (in-process trials from their checkpoints, with the numbers they would have
+had; a `dpa up` trial cannot resume yet and starts again, its old folder kept aside). A
+trial that fails is tried again up to `retries` times the same way (our retries, not Ray's:
+Ray would start it from zero). At the end the summary is written: per setting, the bags of
+its `dpa up` runs analysed together (OUT/<setting>/report/), and OUT/sweep.md / sweep.json
+side by side.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import statistics
+import subprocess
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
-from dpa_analysis import analyse_bags, write_report
-from dpa_analysis.report import to_json
-from dpa_bringup.up import run_up
+from dpa_bringup.run_status import FINISHED, read_status
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import ConfigError, load_params, option
+from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
 
 SWEEP_SECTION = "dpa_sweep"
+TRIAL_LOG = "trial.log"  # a trial's own output, beside its run folder's files
 
 
 @dataclass
 class SweepConfig:
-    seeds: list[int] = option([1, 2, 3], "a run per seed (the sim's and PPO's seed) and lambda")
-    lambdas: list[float] = option([0.0, 0.1, 1.0, 10.0], "anchor weights lambda0 to compare (0: plain PPO)")
+    seeds: list[int] = option([1, 2, 3], "a run per seed (the sim's and PPO's seed) and setting")
+    lambdas: list[float] = option(
+        [0.0, 0.1, 1.0, 10.0], "fixed anchor weights lambda0 to compare (0: plain PPO)"
+    )
+    kl_targets: list[float] = option(
+        [], "KL budgets of adaptive-weight settings (anchor schedule kl_target, lambda from 0)"
+    )
+    in_process: bool = option(
+        False, "each trial one in-process `dpa train` (resumable) instead of a `dpa up`"
+    )
+    retries: int = option(2, "a failed trial is tried again this many times (in-process: resumed)")
 
     def validate(self) -> None:
-        if not self.seeds or not self.lambdas:
-            raise ValueError("seeds and lambdas must not be empty")
+        if not self.seeds or not (self.lambdas or self.kl_targets):
+            raise ValueError("seeds must not be empty, nor both lambdas and kl_targets")
         if any(lam < 0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be >= 0, got {self.lambdas}")
+        if any(kl <= 0 for kl in self.kl_targets):
+            raise ValueError(f"kl_targets must be > 0, got {self.kl_targets}")
+        if self.retries < 0:
+            raise ValueError(f"retries must be >= 0, got {self.retries}")
+
+
+@dataclass(frozen=True)
+class Setting:
+    name: str
+    anchor: dict  # what it sets in the learner's anchor section
+
+
+def settings_of(sweep: SweepConfig) -> list[Setting]:
+    fixed = [Setting(setting_name(lam), {"lam": float(lam)}) for lam in sweep.lambdas]
+    adaptive = [
+        Setting(f"kl-{kl:g}", {"schedule": "kl_target", "kl_target": float(kl), "lam": 0.0})
+        for kl in sweep.kl_targets
+    ]
+    return fixed + adaptive
+
+
+def setting_name(lam: float) -> str:
+    return f"lam-{lam:g}"
 
 
 @dataclass
 class RunOverrides:
     seed: int
-    lam: float
+    anchor: dict
     total_steps: int | None = None
     switch_every: int | None = None
 
@@ -53,13 +101,13 @@ def _params(doc: dict, node: str) -> dict:
 
 
 def derive_experiment(doc: dict, o: RunOverrides) -> dict:
-    """The experiment file of one run: the sweep's file with this run's seed and lambda."""
+    """The experiment file of one run: the sweep's file with this run's seed and setting."""
     doc = yaml.safe_load(yaml.safe_dump(doc))  # a deep copy of plain data
     doc.pop(SWEEP_SECTION, None)
     sim, learner = _params(doc, contract.SIM_NODE.name), _params(doc, contract.LEARNER_NODE.name)
     sim["seed"] = o.seed
     learner.setdefault("ppo", {})["seed"] = o.seed
-    learner.setdefault("anchor", {})["lam"] = float(o.lam)
+    learner.setdefault("anchor", {}).update(o.anchor)
     if o.total_steps is not None:
         learner["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
@@ -67,12 +115,108 @@ def derive_experiment(doc: dict, o: RunOverrides) -> dict:
     return doc
 
 
-def setting_name(lam: float) -> str:
-    return f"lam-{lam:g}"
+@dataclass(frozen=True)
+class Trial:
+    setting: str
+    seed: int
+    run_dir: str
+    experiment: str
+    in_process: bool
+    retries: int
+
+    def command(self, resume: bool) -> list[str]:
+        if self.in_process:
+            resume_flag = ["--resume"] if resume else []
+            return [
+                "dpa",
+                "train",
+                "--config",
+                self.experiment,
+                "--out",
+                self.run_dir,
+                "--quiet",
+                *resume_flag,
+            ]
+        return ["dpa", "up", "--config", self.experiment, "--out", self.run_dir]
+
+
+def trial_state(run_dir: Path) -> str:
+    """'finished', 'interrupted' (a run folder that did not finish) or 'new'."""
+    status = read_status(run_dir)
+    if status is not None:
+        return "finished" if status.state == FINISHED else "interrupted"
+    return "interrupted" if run_dir.exists() and any(run_dir.iterdir()) else "new"
+
+
+def run_trial(trial: Trial) -> dict:
+    """One trial to its end: started or resumed, tried again on failure. Runs wherever Ray
+    puts it (or here); everything it reads and writes is under the trial's folders."""
+    run_dir = Path(trial.run_dir)
+    attempts, resumes = 0, 0
+    while True:
+        state = trial_state(run_dir)
+        if state == "finished":
+            return {"run": trial.run_dir, "state": "finished", "attempts": attempts, "resumes": resumes}
+        resume = state == "interrupted"
+        if resume and not trial.in_process:
+            # `dpa up` cannot go on from a run folder yet: keep it aside and start again.
+            aside = run_dir.with_name(f"{run_dir.name}.interrupted-{time.strftime('%Y%m%dT%H%M%S')}")
+            run_dir.rename(aside)
+            resume = False
+        run_dir.mkdir(parents=True, exist_ok=True)
+        attempts += 1
+        resumes += resume
+        with open(run_dir.parent / f"{run_dir.name}.{TRIAL_LOG}", "a") as log:
+            log.write(f"--- attempt {attempts}: {' '.join(trial.command(resume))}\n")
+            log.flush()
+            code = subprocess.run(trial.command(resume), stdout=log, stderr=subprocess.STDOUT).returncode
+        if code == 0:
+            continue  # it says finished in its run.json
+        if code == 2 or attempts > trial.retries:  # 2: refused (bad input): trying again changes nothing
+            return {
+                "run": trial.run_dir,
+                "state": f"failed ({code})",
+                "attempts": attempts,
+                "resumes": resumes,
+            }
 
 
 def _say(text: str) -> None:
     print(f"[dpa sweep] {text}", flush=True)
+
+
+def cores_per_trial(doc: dict, in_process: bool) -> int:
+    """In-process: the sim's physics threads (the learner runs beside them); a `dpa up`
+    keeps two cores busy (sim and learner processes)."""
+    if not in_process:
+        return 2
+    return max(1, int(_params(doc, contract.SIM_NODE.name).get("physics_threads", 1)))
+
+
+def execute(trials: list[Trial], max_parallel: int, cpus: int, ray_address: str | None) -> list[dict]:
+    """The trials as Ray tasks of `cpus` CPUs each; the results in the trials' order."""
+    import ray
+
+    ray.init(
+        address=ray_address,
+        num_cpus=None if ray_address else max_parallel * cpus,
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=False,
+    )
+    try:
+        task = ray.remote(num_cpus=cpus, max_retries=0)(run_trial)
+        refs = {task.remote(t): t for t in trials}
+        results: dict[str, dict] = {}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            result = ray.get(done[0])
+            results[result["run"]] = result
+            _say(f"{len(results)}/{len(trials)} done: {refs[done[0]].run_dir}: {result['state']}")
+        return [results[t.run_dir] for t in trials]
+    finally:
+        ray.shutdown()
 
 
 def run_sweep(
@@ -82,60 +226,104 @@ def run_sweep(
     lambdas: list[float] | None = None,
     total_steps: int | None = None,
     switch_every: int | None = None,
+    kl_targets: list[float] | None = None,
+    in_process: bool | None = None,
+    max_parallel: int | None = None,
+    ray_address: str | None = None,
+    serial: bool = False,
 ) -> int:
-    config, out = Path(config), Path(out)
+    config, out = Path(config), Path(out).resolve()  # absolute: Ray's workers run elsewhere
     try:
         sweep = load_params(SweepConfig, config, SWEEP_SECTION)
         sweep.seeds = seeds or sweep.seeds
         sweep.lambdas = lambdas if lambdas is not None else sweep.lambdas
+        sweep.kl_targets = kl_targets if kl_targets is not None else sweep.kl_targets
+        sweep.in_process = sweep.in_process if in_process is None else in_process
         sweep.validate()
+        if max_parallel is not None and max_parallel < 1:
+            raise ValueError(f"--max-parallel must be >= 1, got {max_parallel}")
         doc = yaml.safe_load(config.read_text())
+        read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a trial
+        trials = _write_trials(doc, sweep, out, total_steps, switch_every)
     except (ConfigError, ValueError, OSError, yaml.YAMLError) as err:
         print(f"dpa sweep: {err}", file=sys.stderr)
         return 2
-    failed: list[str] = []
-    runs = [(lam, seed) for lam in sweep.lambdas for seed in sweep.seeds]
-    for n, (lam, seed) in enumerate(runs, 1):
-        run_dir = out / setting_name(lam) / f"seed-{seed}"
-        run_dir.mkdir(parents=True, exist_ok=True)
-        experiment = run_dir.parent / f"seed-{seed}.yaml"
-        experiment.write_text(
-            yaml.safe_dump(
-                derive_experiment(doc, RunOverrides(seed, lam, total_steps, switch_every)), sort_keys=False
-            )
-        )
-        _say(f"run {n}/{len(runs)}: lambda {lam:g}, seed {seed} -> {run_dir}")
-        if run_up(experiment, run_dir) != 0:
-            failed.append(str(run_dir))
-    summary = summarise_sweep(out, sweep)
+    cpus = cores_per_trial(doc, sweep.in_process)
+    parallel = max_parallel or max(1, (os.cpu_count() or 1) // cpus)
+    states = [trial_state(Path(t.run_dir)) for t in trials]
+    _say(
+        f"{len(trials)} trials ({states.count('finished')} finished, {states.count('interrupted')} "
+        f"to resume, {states.count('new')} new), "
+        + ("one after another" if serial else f"on Ray, {cpus} CPU(s) each, up to {parallel} at once")
+    )
+    if serial:
+        results = []
+        for n, trial in enumerate(trials, 1):
+            _say(f"trial {n}/{len(trials)}: {trial.setting}, seed {trial.seed} -> {trial.run_dir}")
+            results.append(run_trial(trial))
+    else:
+        try:
+            results = execute(trials, parallel, cpus, ray_address)
+        except ConnectionError as err:
+            print(f"dpa sweep: cannot reach the Ray cluster at {ray_address}: {err}", file=sys.stderr)
+            return 2
+    (out / "trials.json").write_text(json.dumps(results, indent=2) + "\n")
+    summary = summarise_sweep(out, [s.name for s in settings_of(sweep)])
     (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "sweep.md").write_text(sweep_markdown(summary))
-    _say(f"summary: {out / 'sweep.md'} (and sweep.json); per setting: {out}/lam-*/report/")
+    _say(f"summary: {out / 'sweep.md'} (and sweep.json); per setting: {out}/<setting>/report/")
+    failed = [r for r in results if r["state"] != "finished"]
     if failed:
-        _say(f"{len(failed)} run(s) failed: {failed}")
+        _say(f"{len(failed)} trial(s) failed: " + ", ".join(f"{r['run']} ({r['state']})" for r in failed))
     return 1 if failed else 0
 
 
-def summarise_sweep(out: Path, sweep: SweepConfig) -> dict:
-    """Per lambda: the across-seed analysis of its runs' bags (and its report folder)."""
-    settings = {}
-    for lam in sweep.lambdas:
-        bags = [out / setting_name(lam) / f"seed-{s}" / "bag" for s in sweep.seeds]
-        bags = [b for b in bags if b.exists()]
+def _write_trials(
+    doc: dict, sweep: SweepConfig, out: Path, total_steps: int | None, switch_every: int | None
+) -> list[Trial]:
+    """Each trial and its experiment file. ValueError (nothing written) when OUT holds another
+    experiment's trial."""
+    planned = []
+    for seed in sweep.seeds:  # seed by seed: an interrupted sweep has every setting at a few seeds
+        for setting in settings_of(sweep):
+            run_dir = out / setting.name / f"seed-{seed}"
+            experiment = run_dir.parent / f"seed-{seed}.yaml"
+            derived = derive_experiment(doc, RunOverrides(seed, setting.anchor, total_steps, switch_every))
+            if experiment.exists() and yaml.safe_load(experiment.read_text()) != derived:
+                raise ValueError(
+                    f"{experiment} is another experiment's (it differs from this sweep's run); "
+                    "choose another --out"
+                )
+            trial = Trial(setting.name, seed, str(run_dir), str(experiment), sweep.in_process, sweep.retries)
+            planned.append((trial, derived))
+    for trial, derived in planned:
+        Path(trial.experiment).parent.mkdir(parents=True, exist_ok=True)
+        Path(trial.experiment).write_text(yaml.safe_dump(derived, sort_keys=False))
+    return [trial for trial, _ in planned]
+
+
+def summarise_sweep(out: Path, settings: list[str]) -> dict:
+    """Per setting: the across-seed analysis of its runs' bags (and its report folder)."""
+    from dpa_analysis import analyse_bags, write_report
+    from dpa_analysis.report import to_json
+
+    summary = {}
+    for name in settings:
+        bags = sorted((out / name).glob("seed-*/bag"), key=lambda b: int(b.parent.name.split("-")[1]))
+        bags = [b for b in bags if trial_state(b.parent) == "finished"]
         if not bags:
             continue
-        report = out / setting_name(lam) / "report"
+        report = out / name / "report"
         analysis = analyse_bags(bags, names=[b.parent.name for b in bags])  # each bag is read once
         write_report(analysis, report)
         result = to_json(analysis)
-        settings[setting_name(lam)] = {
-            "lambda": lam,
+        summary[name] = {
             "runs": len(bags),
             "report": str(report),
             "across_runs": result.get("across_runs"),
             "runs_summary": [_headline(r) for r in result["runs"]],
         }
-    return {"bench": "sweep", "settings": settings}
+    return {"bench": "sweep", "settings": summary}
 
 
 def _headline(run: dict) -> dict:
@@ -179,7 +367,8 @@ def sweep_markdown(summary: dict) -> str:
         "",
         "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
         "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
-        "standard deviation over seeds.",
+        "standard deviation over seeds. Runs without a bag (in-process trials) are summarised by "
+        "`dpa report` from their evaluations.",
         "",
     ]
     return "\n".join(lines)

@@ -40,11 +40,6 @@ if TYPE_CHECKING:  # dpa_detector (torch, scikit-learn) is imported only by runs
     from dpa_detector.config import DetectorConfig
 
 
-CHECKPOINT_EVERY_S = (
-    60.0  # an in-process run's checkpoint, taken after the first update this long since the last
-)
-
-
 def print_progress(stats: UpdateStats, total_steps: int) -> None:
     bar = "#" * int(30 * stats.env_steps / total_steps)
 
@@ -227,7 +222,6 @@ def train_in_process(
     detector_cfg: DetectorConfig | None = None,
     evaluator_cfg: EvaluatorConfig | None = None,
     resume: bool = False,
-    checkpoint_every_s: float = CHECKPOINT_EVERY_S,
 ) -> int:
     """`detector_cfg` configures the detector a `task_source: detector` run follows (default:
     its defaults); `evaluator_cfg` the evaluation of a run with `eval_every` > 0 (default: its
@@ -308,7 +302,7 @@ def train_in_process(
                 evaluator.evaluate_queued(learner)
             if learner.updates != updates_seen:  # an update, and this step's bookkeeping, are done
                 updates_seen = learner.updates
-                if time.monotonic() - last_checkpoint >= checkpoint_every_s and not learner.done:
+                if time.monotonic() - last_checkpoint >= learner_cfg.checkpoint_every_s and not learner.done:
                     save_run_checkpoint(checkpoint_file, session, learner)
                     status.env_steps, status.wall_s = learner.env_steps, wall_before + time.monotonic() - t0
                     write_status(out, status)

@@ -28,6 +28,7 @@ from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_config import load_evaluator_config
+from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, source_commit, write_status
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
@@ -164,6 +165,8 @@ def run_up(config: str | Path, out: str | Path) -> int:
         print(f"dpa up: {folders.root} holds an earlier run; choose another --out", file=sys.stderr)
         return 2
     folders.root.mkdir(parents=True, exist_ok=True)
+    status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
+    write_status(folders.root, status)
     write_node_params(config, folders)
     args = ros_args(params_file=folders.params)
     t0 = time.monotonic()
@@ -206,6 +209,10 @@ def run_up(config: str | Path, out: str | Path) -> int:
     if up.record and up.analyse and folders.bag.exists():
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
         code = code or analysed  # the first failure is the run's exit code
+    if code == 0:
+        status.state, status.env_steps = FINISHED, learner_cfg.total_env_steps
+        status.wall_s = time.monotonic() - t0
+        write_status(folders.root, status)
     _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
     if (folders.report / "summary.md").exists():
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")

@@ -129,6 +129,10 @@ class LearnerConfig:
     eval_wait_s: float = option(
         120.0, "at a task switch, wait this long at most for the candidates' evaluations to come back"
     )
+    checkpoint_every_s: float = option(
+        60.0,
+        "in-process runs (dpa train): seconds between checkpoints for --resume (learner_node: every update)",
+    )
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
     warm_start: FlipWarmStart = option(FlipWarmStart(), "warm start from before a flip")
@@ -136,6 +140,8 @@ class LearnerConfig:
     def validate(self) -> None:
         if self.total_env_steps < 1:
             raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
+        if self.checkpoint_every_s < 0:
+            raise ValueError(f"checkpoint_every_s must be >= 0, got {self.checkpoint_every_s}")
         if self.eval_every < 0 or self.eval_wait_s < 0:
             raise ValueError(
                 f"eval_every and eval_wait_s must be >= 0, got {self.eval_every}, {self.eval_wait_s}"

@@ -1,0 +1,120 @@
+"""`dpa sweep` with in-process trials: on a local Ray instance as one after another, resuming
+an interrupted sweep, and a trial killed mid-run resumed by the sweep, not restarted."""
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import yaml
+
+from dpa_msgs_py import contract
+
+TINY = {
+    "dpa_sweep": {
+        "ros__parameters": {"seeds": [1, 2], "lambdas": [0.0], "kl_targets": [0.0001], "in_process": True}
+    },
+    "dpa_sim": {"ros__parameters": {"num_envs": 4, "max_episode_steps": 100, "switch_every": 512}},
+    "dpa_learner": {
+        "ros__parameters": {
+            "total_env_steps": 1024,
+            "eval_every": 256,
+            "checkpoint_every_s": 0.0,
+            "ppo": {"num_steps": 32, "num_minibatches": 4, "update_epochs": 2},
+            "anchor": {"tau": [-1.0e9, -1.0e9], "good_window": 2},
+        }
+    },
+    "dpa_evaluator": {"ros__parameters": {"eval_episodes": 1, "max_episode_steps": 100}},
+}
+RUNS = ("lam-0/seed-1", "kl-0.0001/seed-1", "lam-0/seed-2", "kl-0.0001/seed-2")
+
+
+def sweep(config, out, *flags, timeout=600):
+    return subprocess.run(
+        ["dpa", "sweep", "--config", str(config), "--out", str(out), *flags],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def rows(path):
+    untimed = (json.loads(line) for line in path.read_text().splitlines())
+    return [{k: v for k, v in r.items() if k not in ("env_steps_per_s", "wall_s")} for r in untimed]
+
+
+def write(tmp_path, doc):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_skips_them(tmp_path):
+    config = write(tmp_path, TINY)
+    on_ray = sweep(config, tmp_path / "ray", "--max-parallel", "2")
+    assert on_ray.returncode == 0, on_ray.stdout + on_ray.stderr
+    assert "on Ray, 1 CPU(s) each, up to 2 at once" in on_ray.stdout
+    serial = sweep(config, tmp_path / "serial", "--serial")
+    assert serial.returncode == 0, serial.stdout + serial.stderr
+    for run in RUNS:
+        ours, theirs = (
+            rows(tmp_path / "ray" / run / contract.METRICS_FILE),
+            rows(tmp_path / "serial" / run / contract.METRICS_FILE),
+        )
+        assert ours == theirs and len(ours) == 8, run
+        assert rows(tmp_path / "ray" / run / contract.EVAL_FILE) == rows(
+            tmp_path / "serial" / run / contract.EVAL_FILE
+        )
+    kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-1" / contract.METRICS_FILE)
+    assert {r["anchor_lambda"] for r in kl[4:]} != {0.0}  # the adaptive weight moved
+
+    again = sweep(config, tmp_path / "serial", "--serial")
+    assert again.returncode == 0 and "(4 finished, 0 to resume, 0 new)" in again.stdout
+    log = (tmp_path / "serial" / "lam-0" / "seed-1.trial.log").read_text()
+    assert log.count("--- attempt") == 1  # nothing ran again
+
+    other = write(tmp_path, {**TINY, "dpa_sim": {"ros__parameters": {"num_envs": 8}}})
+    refused = sweep(other, tmp_path / "serial", "--serial")
+    assert refused.returncode == 2 and "another experiment" in refused.stderr
+
+
+def _train_pid(run_dir: Path) -> int | None:
+    """The pid of the `dpa train` process writing `run_dir`, if one runs."""
+    for proc in Path("/proc").iterdir():
+        try:
+            args = (proc / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"train" in args and str(run_dir).encode() in args:
+            return int(proc.name)
+    return None
+
+
+def test_a_trial_killed_mid_run_is_resumed_by_the_sweep(tmp_path):
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_sweep"]["ros__parameters"].update(seeds=[3], kl_targets=[])
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 4096
+    config = write(tmp_path, doc)
+    out = tmp_path / "sweep"
+    run_dir = out / "lam-0" / "seed-3"
+    proc = subprocess.Popen(
+        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--serial"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 300
+    while not (run_dir / contract.RUN_CHECKPOINT_FILE).exists() or (pid := _train_pid(run_dir)) is None:
+        assert time.monotonic() < deadline and proc.poll() is None, "no checkpoint came"
+        time.sleep(0.05)
+    os.kill(pid, signal.SIGKILL)
+    output, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0, output
+    status = json.loads((run_dir / contract.RUN_FILE).read_text())
+    assert (status["state"], status["resumes"]) == ("finished", 1)
+    log = (out / "lam-0" / "seed-3.trial.log").read_text()
+    assert log.count("--- attempt") == 2 and "--resume" in log.split("--- attempt 2")[1]
+    steps = [r["env_steps"] for r in rows(run_dir / contract.METRICS_FILE)]
+    assert steps == list(range(128, 4097, 128))  # every update once
