@@ -2,6 +2,8 @@
 # A segment scale multiplies a capsule's half-length (length) and radius (radius).
 # move_children: a thigh/shin/foot/torso also moves its centre and child bodies outward,
 # so the limb stays attached end to end (BigLeg does not: it grows around its centre).
+# run_direction: 1 (default) rewards running forward, -1 backward: a task is a body and an
+# objective.
 morphologies:
   longlegs:
     description: all leg segments 20% longer, limbs kept attached
@@ -18,3 +20,6 @@ morphologies:
     segments:
       bfoot: {length: 1.5, radius: 1.25}
       ffoot: {length: 1.5, radius: 1.25}
+  backward:
+    description: the vanilla body, rewarded for running backward (the objective is the task)
+    run_direction: -1.0

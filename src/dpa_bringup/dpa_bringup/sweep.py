@@ -112,6 +112,8 @@ def derive_experiment(doc: dict, o: RunOverrides) -> dict:
         learner["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
         sim["switch_every"] = o.switch_every
+    if sim.get("morphology_file"):  # trials run wherever Ray puts them: no path relative to here
+        sim["morphology_file"] = str(Path(sim["morphology_file"]).resolve())
     return doc
 
 

@@ -215,7 +215,8 @@ class CheetahBatch:
         head_z = self._head_height() if self.flip.head_height_bonus else np.zeros(n)
 
         parts = np.zeros((n, len(REWARD_PARTS)))
-        parts[:, _RUN] = FORWARD_REWARD_WEIGHT * (qpos_all[:, 0] - x_before) / self.dt
+        velocity = self.morphology.run_direction * (qpos_all[:, 0] - x_before) / self.dt
+        parts[:, _RUN] = FORWARD_REWARD_WEIGHT * velocity
         parts[:, _CTRL] = -CTRL_COST_WEIGHT * np.sum(np.square(actions), axis=1)
         parts[:, _HEAD_CONTACT] = -self.flip.head_contact_penalty * head_contact
         parts[:, _HEAD_HEIGHT] = self.flip.head_height_bonus * head_z

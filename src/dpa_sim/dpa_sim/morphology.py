@@ -1,4 +1,5 @@
-"""Cheetah morphologies as data, and the MuJoCo model built from one.
+"""Cheetah morphologies (a task: a body, and the direction it is rewarded for running in)
+as data, and the MuJoCo model built from one.
 
 The model is Gymnasium's own `half_cheetah.xml`, edited with `mujoco.MjSpec` before it is
 compiled, so that mass and inertia follow the new geometry (the total mass stays 14 kg, as
@@ -41,9 +42,16 @@ class Morphology:
     segments: Mapping[str, SegmentScale] = field(default_factory=dict)
     move_children: bool = False
     description: str = ""
+    # The objective is part of the task: +1 rewards running forward (+x, Gymnasium's
+    # HalfCheetah), -1 running backward on the same body.
+    run_direction: float = 1.0
 
     def __post_init__(self) -> None:
         check_task_name(self.name)
+        if self.run_direction not in (1.0, -1.0):
+            raise ValueError(
+                f"morphology {self.name}: run_direction must be 1 or -1, got {self.run_direction}"
+            )
         unknown = set(self.segments) - set(SEGMENTS)
         if unknown:
             raise ValueError(f"morphology {self.name}: unknown segments {sorted(unknown)}; known: {SEGMENTS}")
@@ -76,8 +84,9 @@ def load_morphologies(path: str | Path) -> dict[str, Morphology]:
                 segments,
                 move_children=bool(spec.get("move_children", False)),
                 description=str(spec.get("description", "")),
+                run_direction=float(spec.get("run_direction", 1.0)),
             )
-        except (TypeError, AttributeError) as err:
+        except (TypeError, AttributeError, ValueError) as err:
             raise ValueError(f"{path}: morphology {name!r} is malformed: {err}") from err
     return out
 

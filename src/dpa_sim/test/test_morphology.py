@@ -66,3 +66,21 @@ def test_unknown_names_are_clear_errors(tmp_path):
     bad.write_text("morphologies:\n  x:\n    segments:\n      bshin: {lenght: 2}\n")
     with pytest.raises(ValueError, match="malformed"):
         load_morphologies(bad)
+
+
+def test_backward_is_the_vanilla_body_rewarded_for_running_the_other_way(repo_root):
+    from dpa_sim.cheetah_batch import CheetahBatch
+
+    backward = load_morphologies(repo_root / "config" / "morphologies.yaml")["backward"]
+    np.testing.assert_array_equal(build_model(backward).geom_size, build_model(PRESETS["vanilla"]).geom_size)
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(20, 3, 6))
+    forward, back = CheetahBatch(PRESETS["vanilla"], 3, seed=4), CheetahBatch(backward, 3, seed=4)
+    forward.reset(), back.reset()
+    for a in actions:
+        f, _ = forward.step(a)
+        b, _ = back.step(a)
+        np.testing.assert_array_equal(b.obs, f.obs)  # the same physics
+        np.testing.assert_array_equal(b.reward_parts[:, 0], -f.reward_parts[:, 0])  # the run part flips
+        np.testing.assert_array_equal(b.reward_parts[:, 1], f.reward_parts[:, 1])  # the control cost does not
+    with pytest.raises(ValueError, match="run_direction"):
+        Morphology("sideways", run_direction=0.5)
