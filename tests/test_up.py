@@ -1,16 +1,22 @@
 """`dpa up`, `dpa sweep` and `dpa events` as a user runs them: real processes, real bags."""
 
 import json
+import os
+import random
+import signal
 import subprocess
 import sys
 import time
 
 import yaml
+from rosbags.highlevel import AnyReader
 
 from dpa_bringup.node_process import isolated_env
+from dpa_learner.anchor_store import AnchorStore
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, task_change_event
 from dpa_msgs_py.records import TaskChange
+from dpa_recorder.bag_writer import completed_splits
 
 TINY = {
     "dpa_up": {"ros__parameters": {"timeout_s": 240.0}},
@@ -54,9 +60,23 @@ def test_dpa_up_runs_every_node_and_leaves_a_bag_and_a_report(tmp_path):
     assert "recorder_node (0)" in stopped and "sim_node (0)" in stopped  # clean exits
 
 
-def test_dpa_up_reports_a_dead_node_with_its_log_and_stops_the_rest(tmp_path):
+def node_pid(tmp_path, module: str) -> int | None:
+    """The pid of this test's run's node `module` (its command line names the run's folder)."""
+    found = subprocess.run(
+        ["pgrep", "-f", f"{module} --ros-args --params-file {tmp_path}"], capture_output=True, text=True
+    ).stdout.split()
+    return int(found[0]) if found else None
+
+
+def metrics_rows(run):
+    path = run / "learner" / contract.METRICS_FILE
+    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+
+
+def test_a_node_that_dies_with_restarts_off_ends_the_run_with_its_log(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 10_000_000
+    doc["dpa_up"]["ros__parameters"]["max_restarts"] = 0
     proc = subprocess.Popen(
         ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(tmp_path / "run")],
         stdout=subprocess.PIPE,
@@ -64,19 +84,112 @@ def test_dpa_up_reports_a_dead_node_with_its_log_and_stops_the_rest(tmp_path):
         text=True,
     )
     deadline = time.monotonic() + 60
-    while not list((tmp_path / "run" / "learner").glob("metrics.jsonl")) and time.monotonic() < deadline:
+    while not metrics_rows(tmp_path / "run") and time.monotonic() < deadline:
         time.sleep(0.5)
-    pids = subprocess.run(
-        ["pgrep", "-f", f"dpa_sim.sim_node --ros-args --params-file {tmp_path}"],
-        capture_output=True,
-        text=True,
-    ).stdout.split()
-    assert pids, "sim_node of the run not found"
-    subprocess.run(["kill", "-9", *pids])
+    pid = node_pid(tmp_path, "dpa_sim.sim_node")
+    assert pid, "sim_node of the run not found"
+    os.kill(pid, signal.SIGKILL)
     output, _ = proc.communicate(timeout=120)
     assert proc.returncode == 1
-    assert "a node died: sim_node exited with code -9" in output
+    assert "a node died for good: sim_node exited with code -9" in output
     assert "learner_node (" in output.split("stopped: ")[1]
+
+
+# The four nodes a run cannot do without, as `dpa up` starts them.
+VITAL = (
+    "dpa_sim.sim_node",
+    "dpa_learner.learner_node",
+    "dpa_detector.detector_node",
+    "dpa_recorder.recorder_node",
+)
+
+
+def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp_path):
+    """SIGKILL each of the four nodes once, in a random order at random updates: the run ends
+    with exit 0, every update is logged once, at most a rollout is lost per learner kill,
+    the blocks stay on the schedule, every anchor loads and every complete split opens."""
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    learner = doc["dpa_learner"]["ros__parameters"]
+    learner["total_env_steps"] = 40960  # 40 updates of 16 x 64
+    doc["dpa_sim"]["ros__parameters"]["switch_every"] = 8192
+    doc["dpa_recorder"]["ros__parameters"]["split_seconds"] = 4.0
+    doc["dpa_up"]["ros__parameters"]["restart_backoff_s"] = 0.5
+    rng = random.Random()
+    order = rng.sample(VITAL, len(VITAL))
+    at = sorted(rng.sample(range(3, 34), len(VITAL)))  # the updates after which each is killed
+    plan = f"kills: {list(zip(order, at))}"
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    for module, update in zip(order, at):
+        deadline = time.monotonic() + 240
+        while len(metrics_rows(out)) < update or (pid := node_pid(tmp_path, module)) is None:
+            assert proc.poll() is None and time.monotonic() < deadline, f"{plan}: no update {update}"
+            time.sleep(0.1)
+        os.kill(pid, signal.SIGKILL)
+    output, _ = proc.communicate(timeout=400)
+    assert proc.returncode == 0, f"{plan}\n{output}"
+    restarts = output.split("restarts: ")[1].splitlines()[0]
+    for module in VITAL:
+        assert f"{module.split('.')[1]} 1" in restarts, f"{plan}: {restarts}"
+
+    rows = metrics_rows(out)
+    assert [r["update"] for r in rows] == list(range(1, 41)), plan  # every update, once
+    steps = [r["env_steps"] for r in rows]
+    assert steps == sorted(set(steps)) and steps[-1] == 40960
+    sim = json.loads((out / "sim_progress.json").read_text())
+    lost = sim["env_steps"] - steps[-1]  # what the sim stepped that no update learned from
+    assert 0 <= lost <= 1024 + 2 * 16, f"{plan}: {lost} env-steps lost"  # a rollout, and the steps in flight
+    # The blocks: the sim switched at every 8192 of its env-steps; the learner's count lags by
+    # what was lost before, so its first update on each new task comes in (S - lost, S + 2048].
+    firsts = [b["env_steps"] for a, b in zip(rows, rows[1:]) if a["task"] != b["task"]]
+    # 5 blocks: 4 switches, and a 5th with the run's very last batch
+    assert len(firsts) in (4, 5), f"{plan}: {[r['task'] for r in rows]}"
+    for k, first in enumerate(firsts, 1):
+        assert k * 8192 - lost < first <= k * 8192 + 2048, f"{plan}: switch {k} first learned at {first}"
+    store = AnchorStore(out / "learner" / "anchors")
+    assert store.list() and len(store.snapshots()) == len(store.list())
+    splits = completed_splits(out / "bag")
+    assert len(splits) >= 2
+    for split in splits:
+        with AnyReader([split]) as reader:
+            assert reader.message_count > 0
+
+
+def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 16384
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while len(metrics_rows(out)) < 5:
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)  # Ctrl-C: the nodes stop cleanly, the run is not finished
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and f"dpa up --resume {out}" in output
+    done_before = len(metrics_rows(out))
+
+    resumed = dpa("up", "--resume", str(out))
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    assert "resumed: " in resumed.stdout
+    rows = metrics_rows(out)
+    assert [r["update"] for r in rows] == list(range(1, 17)) and len(rows) > done_before
+    assert json.loads((out / contract.RUN_FILE).read_text())["state"] == "finished"
+    summary = json.loads((out / "report" / "summary.json").read_text())
+    assert summary["runs"][0]["ppo_updates"] == 16  # the analysis covers both parts
+    assert dpa("up", "--resume", str(out)).returncode == 0  # finished: nothing to do
+    not_a_run = dpa("up", "--resume", str(tmp_path))
+    assert not_a_run.returncode == 2 and "is not a run of dpa up" in not_a_run.stderr
 
 
 def test_dpa_up_refuses_a_bad_experiment_file_before_starting_anything(tmp_path):

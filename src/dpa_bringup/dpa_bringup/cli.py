@@ -47,6 +47,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_up(args: argparse.Namespace) -> int:
     from dpa_bringup.up import run_up
 
+    if args.resume:
+        if args.config or args.out:
+            return _error("up", "--resume OUT takes neither --config nor --out: the run's folder has both")
+        return run_up(None, args.resume, resume=True)
+    if not args.config:
+        return _error("up", "--config is needed (or --resume OUT)")
     return run_up(args.config, args.out or _default_out("up"))
 
 
@@ -282,9 +288,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("up", help="run an experiment file: sim, learner, detector, recorder as processes")
     p.add_argument(
-        "--config", required=True, help="experiment file (sections dpa_up, dpa_sim, dpa_learner, ...)"
+        "--config", default=None, help="experiment file (sections dpa_up, dpa_sim, dpa_learner, ...)"
     )
     p.add_argument("--out", default=None, help="output folder (default runs/up-<date>-<time>)")
+    p.add_argument(
+        "--resume",
+        default=None,
+        metavar="OUT",
+        help="go on with the stopped or crashed run in OUT to its end",
+    )
     p.set_defaults(func=_cmd_up)
 
     p = sub.add_parser(

@@ -1,14 +1,20 @@
-"""The nodes of one run as processes on one ROS domain: start, watch, stop.
+"""The nodes of one run as processes on one ROS domain: start, watch, restart, stop.
 
-A run ends when its `main` node (the learner) exits. If any other node dies first, the run
-is over too, and the caller is told which node and shown its last log lines. Nodes stop in
-the reverse order of their start, so a recorder started first records until the end.
+A run ends when its `main` node (the learner) exits with 0. A node that dies before is
+restarted, as `ros2 launch` does with `respawn`, when the group has a `Respawn` policy: up
+to `max_restarts` times per node, after a back-off that doubles each time, with the
+arguments it was given for restarts (a recorder appends to its bag, a sim goes on from its
+progress file; the learner finds its checkpoint). A node that keeps dying, or any death
+without a policy, ends the run: the caller is told which node and shown its last log lines.
+Nodes stop in the reverse order of their start, so a recorder started first records until
+the end.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from dpa_bringup.node_process import NodeProcess, pick_domain_id
@@ -16,24 +22,71 @@ from dpa_msgs_py.contract import NodeInfo
 
 
 class NodeDied(RuntimeError):
-    def __init__(self, node: NodeProcess) -> None:
+    def __init__(self, node: NodeProcess, restarts: int = 0) -> None:
+        again = f" after {restarts} restart(s)" if restarts else ""
+        code = node.proc.returncode
         super().__init__(
-            f"{node.name} exited with code {node.proc.returncode}; its last log lines:\n{node.log_tail()}"
+            f"{node.name} exited with code {code}{again}; its last log lines:\n{node.log_tail()}"
         )
         self.node = node
 
 
+@dataclass
+class Respawn:
+    max_restarts: int = 3  # per node; one more death ends the run
+    backoff_s: float = 1.0  # before the first restart of a node, doubled for each further one
+
+
+@dataclass
+class _Member:
+    info: NodeInfo
+    restart_args: list[str]
+    process: NodeProcess
+    restarts: int = 0
+
+
 class NodeGroup:
-    def __init__(self, log_dir: str | Path, domain_id: int | None = None) -> None:
+    def __init__(
+        self,
+        log_dir: str | Path,
+        domain_id: int | None = None,
+        respawn: Respawn | None = None,
+        on_restart: Callable[[str], None] = lambda line: None,
+    ) -> None:
+        """`on_restart` is told of every restart, one line (for the live display and the log)."""
         self.log_dir = Path(log_dir)
         self.domain_id = pick_domain_id() if domain_id is None else domain_id
-        self.nodes: list[NodeProcess] = []
+        self.respawn = respawn
+        self.on_restart = on_restart
+        self._members: list[_Member] = []
 
-    def start(self, info: NodeInfo, args: list[str]) -> NodeProcess:
-        """Start a node as `python -m <its module>`; its log is LOG_DIR/<executable>.log."""
+    @property
+    def nodes(self) -> list[NodeProcess]:
+        return [m.process for m in self._members]
+
+    def restarts(self) -> dict[str, int]:
+        return {m.process.name: m.restarts for m in self._members}
+
+    def start(self, info: NodeInfo, args: list[str], restart_args: list[str] | None = None) -> NodeProcess:
+        """Start a node as `python -m <its module>`; its log is LOG_DIR/<executable>.log.
+        `restart_args`: its arguments when it is started again (default: `args`)."""
         node = NodeProcess(info.module, self.domain_id, args, self.log_dir, info.executable)
-        self.nodes.append(node)
+        self._members.append(_Member(info, restart_args if restart_args is not None else args, node))
         return node
+
+    def _restart(self, member: _Member) -> None:
+        dead = member.process
+        delay = self.respawn.backoff_s * 2**member.restarts
+        member.restarts += 1
+        self.on_restart(
+            f"{dead.name} died (exit {dead.proc.returncode}); restart {member.restarts}/"
+            f"{self.respawn.max_restarts} in {delay:.0f} s"
+        )
+        dead.stop()  # closes its log
+        time.sleep(delay)
+        member.process = NodeProcess(
+            member.info.module, self.domain_id, member.restart_args, self.log_dir, dead.name, append_log=True
+        )
 
     def wait(
         self,
@@ -42,20 +95,26 @@ class NodeGroup:
         timeout_s: float | None = None,
         period_s: float = 0.2,
     ) -> None:
-        """Until `main` exits; raises NodeDied when it fails or another node dies first,
-        TimeoutError after `timeout_s`. `poll` runs every `period_s` (progress lines)."""
+        """Until `main` exits with 0; restarts the nodes that die (with a Respawn policy),
+        raises NodeDied for one that dies for good, TimeoutError after `timeout_s`. `poll`
+        runs every `period_s` (progress lines)."""
         t0 = time.monotonic()
-        while main.alive():
-            for node in self.nodes:
-                if node is not main and not node.alive():
-                    raise NodeDied(node)
+        name = main.name
+        while True:
+            for member in self._members:
+                node = member.process
+                if node.alive():
+                    continue
+                if node.name == name and node.proc.returncode == 0:
+                    poll()
+                    return
+                if self.respawn is None or member.restarts >= self.respawn.max_restarts:
+                    raise NodeDied(node, member.restarts)
+                self._restart(member)
             if timeout_s is not None and time.monotonic() - t0 > timeout_s:
-                raise TimeoutError(f"{main.name} did not finish within {timeout_s:.0f} s")
+                raise TimeoutError(f"{name} did not finish within {timeout_s:.0f} s")
             poll()
             time.sleep(period_s)
-        poll()
-        if main.proc.returncode != 0:
-            raise NodeDied(main)
 
     def stop(self) -> dict[str, int | None]:
         """Stop every node (SIGINT, then SIGKILL if it hangs), the last started first."""

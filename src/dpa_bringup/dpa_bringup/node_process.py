@@ -52,13 +52,20 @@ class NodeProcess:
     """One node as a child process (`python -m module --ros-args ...`), its log in a file."""
 
     def __init__(
-        self, module: str, domain_id: int, args: list[str], log_dir: str | Path | None = None, name: str = ""
+        self,
+        module: str,
+        domain_id: int,
+        args: list[str],
+        log_dir: str | Path | None = None,
+        name: str = "",
+        append_log: bool = False,
     ) -> None:
+        """`append_log`: a node started again writes on after its earlier log."""
         self.name = name or module.rsplit(".", 1)[-1]
         log_dir = Path(log_dir or tempfile.mkdtemp(prefix="dpa-logs-"))
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f"{self.name}.log"
-        self._log = open(self.log_path, "wb")
+        self._log = open(self.log_path, "ab" if append_log else "wb")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", module, *args],
             env=isolated_env(domain_id),

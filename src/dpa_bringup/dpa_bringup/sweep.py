@@ -15,8 +15,8 @@ most `--max-parallel` at once, default cores / cores per trial), or on an existi
 another in this process instead, without Ray.
 
 A sweep resumes: run again with the same OUT, it skips the finished trials and resumes the
-interrupted ones (in-process trials from their checkpoints, with the numbers they would have
-had; a `dpa up` trial cannot resume yet and starts again, its old folder kept aside). A
+interrupted ones (`dpa train --resume`: from the checkpoint, with the numbers the trial would
+have had; `dpa up --resume`: each node from its checkpoint or progress file). A
 trial that fails is tried again up to `retries` times the same way (our retries, not Ray's:
 Ray would start it from zero). At the end the summary is written: per setting, the bags of
 its `dpa up` runs analysed together (OUT/<setting>/report/), and OUT/sweep.md / sweep.json
@@ -139,6 +139,8 @@ class Trial:
                 "--quiet",
                 *resume_flag,
             ]
+        if resume:
+            return ["dpa", "up", "--resume", self.run_dir]
         return ["dpa", "up", "--config", self.experiment, "--out", self.run_dir]
 
 
@@ -160,8 +162,8 @@ def run_trial(trial: Trial) -> dict:
         if state == "finished":
             return {"run": trial.run_dir, "state": "finished", "attempts": attempts, "resumes": resumes}
         resume = state == "interrupted"
-        if resume and not trial.in_process:
-            # `dpa up` cannot go on from a run folder yet: keep it aside and start again.
+        if resume and read_status(run_dir) is None:
+            # Killed before it wrote its run.json: nothing to go on from; keep it aside, start again.
             aside = run_dir.with_name(f"{run_dir.name}.interrupted-{time.strftime('%Y%m%dT%H%M%S')}")
             run_dir.rename(aside)
             resume = False

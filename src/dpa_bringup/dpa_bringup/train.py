@@ -202,14 +202,36 @@ class RunRefused(ValueError):
     """An output folder or a resume that `dpa train` will not take; the message says why."""
 
 
+def _config_doc(sim_cfg: SimConfig, learner_cfg: LearnerConfig) -> dict:
+    """config.json: the run's flat configs, as JSON gives them back."""
+    doc = {contract.SIM_NODE.name: to_flat(sim_cfg), contract.LEARNER_NODE.name: to_flat(learner_cfg)}
+    return json.loads(json.dumps(doc))
+
+
+def _differences(stored: dict, current: dict) -> list[str]:
+    """The settings in which a run's config.json and this run's configs differ. An option the
+    stored run did not have yet (newer code) counts only if it is not at its default: the old
+    code behaved as the default does."""
+    defaults = _config_doc(SimConfig(), LearnerConfig())
+    out = []
+    for section, values in current.items():
+        old = stored.get(section, {})
+        for key, value in values.items():
+            expected = old.get(key, defaults[section].get(key))
+            if value != expected:
+                out.append(f"{section}.{key}: {expected!r} there, {value!r} here")
+    return out
+
+
 def _check_out(out: Path, config_doc: dict, resume: bool) -> None:
     """Refuse an output folder that holds another experiment's run (nothing is overwritten),
     and a resume of a folder that holds no run."""
     status, config_file = read_status(out), out / "config.json"
-    if status is not None and config_file.exists() and json.loads(config_file.read_text()) != config_doc:
-        raise RunRefused(
-            f"{out} holds a run of another experiment (its config.json differs); choose another --out"
-        )
+    if status is not None and config_file.exists():
+        differences = _differences(json.loads(config_file.read_text()), config_doc)
+        if differences:
+            listed = "; ".join(differences[:3])
+            raise RunRefused(f"{out} holds a run of another experiment ({listed}); choose another --out")
     if resume and status is None:
         raise RunRefused(f"{out} holds no run to resume (no {contract.RUN_FILE})")
 
@@ -229,10 +251,10 @@ def train_in_process(
     last checkpoint (taken at the first update `checkpoint_every_s` after the one before) with
     the numbers it would have had."""
     out.mkdir(parents=True, exist_ok=True)
-    config_doc = {contract.SIM_NODE.name: to_flat(sim_cfg), contract.LEARNER_NODE.name: to_flat(learner_cfg)}
+    config_doc = _config_doc(sim_cfg, learner_cfg)
     checkpoint_file = out / contract.RUN_CHECKPOINT_FILE
     try:
-        _check_out(out, json.loads(json.dumps(config_doc)), resume)
+        _check_out(out, config_doc, resume)
         if resume and learner_cfg.task_source == "detector":
             raise RunRefused(
                 "an in-process run that follows the detector cannot resume: its models are not checkpointed"

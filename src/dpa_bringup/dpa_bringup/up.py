@@ -25,10 +25,10 @@ from pathlib import Path
 import yaml
 
 from dpa_bringup.graph_client import GraphClient
-from dpa_bringup.node_group import NodeDied, NodeGroup
+from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_config import load_evaluator_config
-from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, source_commit, write_status
+from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
@@ -45,10 +45,17 @@ class UpConfig:
     record: bool = option(True, "run recorder_node: the bag under OUT/bag")
     analyse: bool = option(True, "when the run ends, turn the bag into OUT/report")
     timeout_s: float = option(0.0, "stop the run after this many seconds (0: when the learner is done)")
+    max_restarts: int = option(
+        3, "a node that dies is started again up to this many times (0: the run ends with it)"
+    )
+    restart_backoff_s: float = option(1.0, "wait before a node's first restart, doubled for each further one")
 
     def validate(self) -> None:
-        if self.timeout_s < 0:
-            raise ValueError(f"timeout_s must be >= 0, got {self.timeout_s}")
+        if self.timeout_s < 0 or self.max_restarts < 0 or self.restart_backoff_s < 0:
+            raise ValueError(
+                "timeout_s, max_restarts and restart_backoff_s must be >= 0, got "
+                f"{self.timeout_s}, {self.max_restarts}, {self.restart_backoff_s}"
+            )
 
 
 @dataclass
@@ -74,6 +81,14 @@ class RunFolders:
     @property
     def report(self) -> Path:
         return self.root / "report"
+
+    @property
+    def experiment(self) -> Path:
+        return self.root / "experiment.yaml"  # the file the run was started with: `--resume` reads it
+
+    @property
+    def sim_progress(self) -> Path:
+        return self.root / "sim_progress.json"
 
 
 def _update_stats(msg) -> UpdateStats | None:
@@ -153,36 +168,64 @@ def _say(text: str) -> None:
     print(f"[dpa up] {text}", flush=True)
 
 
-def run_up(config: str | Path, out: str | Path) -> int:
-    config, folders = Path(config), RunFolders(Path(out))
+def run_up(config: str | Path | None, out: str | Path, resume: bool = False) -> int:
+    """One experiment's nodes until the learner is done. With `resume`, the stopped or crashed
+    run in `out` goes on (its experiment file, its learner checkpoint, the sim's progress
+    file, more splits in its bag) and `config` is not used."""
+    folders = RunFolders(Path(out))
+    status = read_status(folders.root)
+    if resume:
+        if status is None or not folders.experiment.exists():
+            print(
+                f"dpa up: {folders.root} is not a run of dpa up (no {contract.RUN_FILE} and experiment.yaml)",
+                file=sys.stderr,
+            )
+            return 2
+        if status.state == FINISHED:
+            print(f"dpa up: {folders.root} is finished; nothing to resume", file=sys.stderr)
+            return 0
+        config = folders.experiment
+    config = Path(config)
     try:
         up, learner_cfg = load_up_config(config)
         read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a node
     except (ConfigError, ValueError) as err:
         print(f"dpa up: {err}", file=sys.stderr)
         return 2
-    if folders.learner.exists() or folders.bag.exists():
-        print(f"dpa up: {folders.root} holds an earlier run; choose another --out", file=sys.stderr)
+    if not resume and (folders.learner.exists() or folders.bag.exists()):
+        print(
+            f"dpa up: {folders.root} holds an earlier run; choose another --out (or --resume it)",
+            file=sys.stderr,
+        )
         return 2
     folders.root.mkdir(parents=True, exist_ok=True)
-    status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
+    if resume:
+        status.resumes += 1
+    else:
+        shutil.copyfile(config, folders.experiment)
+        status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
+    status.commit = status.commit or source_commit()
     write_status(folders.root, status)
-    write_node_params(config, folders)
+    write_node_params(folders.experiment, folders)
     args = ros_args(params_file=folders.params)
+    # Every start after the first (a restart, or this whole run resumed) goes on where it was.
+    recorder_again = ros_args({"append": True}, folders.params)
+    sim_args = ros_args({"progress_file": str(folders.sim_progress)}, folders.params)
     t0 = time.monotonic()
     code = 0
-    with NodeGroup(folders.logs) as nodes:
+    respawn = Respawn(up.max_restarts, up.restart_backoff_s) if up.max_restarts else None
+    with NodeGroup(folders.logs, respawn=respawn, on_restart=lambda line: _say(f"\n{line}")) as nodes:
         _say(f"ROS domain {nodes.domain_id} (localhost only); output in {folders.root}")
         if up.record:  # first, so it is last to stop and records everything
-            nodes.start(contract.RECORDER_NODE, args)
+            nodes.start(contract.RECORDER_NODE, recorder_again if resume else args, recorder_again)
         if up.detector:
             nodes.start(contract.DETECTOR_NODE, args)
         if learner_cfg.eval_every:  # before the learner: listening when the first policy goes out
             nodes.start(contract.EVALUATOR_NODE, args)
         learner = nodes.start(contract.LEARNER_NODE, args)
-        nodes.start(contract.SIM_NODE, args)
+        nodes.start(contract.SIM_NODE, sim_args)
         _say(
-            "started "
+            ("resumed: " if resume else "started ")
             + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes)
             + f"; logs in {folders.logs}"
         )
@@ -194,7 +237,7 @@ def run_up(config: str | Path, out: str | Path) -> int:
                 _say(f"run complete in {time.monotonic() - t0:.0f} s")
             except KeyboardInterrupt:
                 print(file=sys.stderr)
-                _say("interrupted: stopping the nodes")
+                _say(f"interrupted: stopping the nodes (go on with: dpa up --resume {folders.root})")
                 code = 130
             except TimeoutError as err:
                 print(file=sys.stderr)
@@ -202,17 +245,20 @@ def run_up(config: str | Path, out: str | Path) -> int:
                 code = 1
             except NodeDied as err:
                 print(file=sys.stderr)
-                _say(f"a node died: {err}")
+                _say(f"a node died for good: {err}")
                 code = 1
         stopped = nodes.stop()
         _say("stopped: " + ", ".join(f"{name} ({rc})" for name, rc in stopped.items()))
+        restarted = {name: n for name, n in nodes.restarts().items() if n}
+        if restarted:
+            _say("restarts: " + ", ".join(f"{name} {n}" for name, n in restarted.items()))
+    status.wall_s += time.monotonic() - t0
+    if code == 0:
+        status.state, status.env_steps = FINISHED, learner_cfg.total_env_steps
+    write_status(folders.root, status)
     if up.record and up.analyse and folders.bag.exists():
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
         code = code or analysed  # the first failure is the run's exit code
-    if code == 0:
-        status.state, status.env_steps = FINISHED, learner_cfg.total_env_steps
-        status.wall_s = time.monotonic() - t0
-        write_status(folders.root, status)
     _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
     if (folders.report / "summary.md").exists():
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")

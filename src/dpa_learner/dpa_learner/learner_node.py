@@ -48,7 +48,7 @@ from dpa_msgs_py.lockstep import LockstepEndpoint
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.policy_codec import encode_policy
-from dpa_msgs_py.record_log import MetricsLog
+from dpa_msgs_py.record_log import MetricsLog, keep_rows
 from dpa_msgs_py.records import (
     ActionBatch,
     BatchShape,
@@ -224,6 +224,10 @@ class LearnerNode(Node):
         )
         if checkpoint.exists():
             learner.resume(checkpoint)
+            # An update logged after the checkpoint (killed between the two writes) is made again.
+            self._metrics.close()
+            keep_rows(self.out_dir / contract.METRICS_FILE, lambda row: row["update"] <= learner.updates)
+            self._metrics = MetricsLog(self.out_dir / contract.METRICS_FILE)
             self.get_logger().info(
                 f"resumed from {checkpoint}: update {learner.updates}, "
                 f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}"

@@ -7,6 +7,8 @@ path spun in this thread and everything else in a side thread (see `lockstep`).
 
 from __future__ import annotations
 
+import faulthandler
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -38,6 +40,12 @@ def run_node(
     until: Callable[[Any], bool] | None = None,
 ) -> int:
     """Run the node `make_node()` builds until Ctrl-C, shutdown or `until(node)`; returns the exit code."""
+    # A crash in native code (rclpy, MuJoCo, torch) prints every thread's Python stack to the log.
+    faulthandler.enable()
+    # A process started from one that ignores or blocks SIGINT (a Ray worker) inherits that,
+    # and would then only ever stop by SIGKILL: SIGINT is the clean stop of every node.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     rclpy.init(args=args)
     node = None
     try:

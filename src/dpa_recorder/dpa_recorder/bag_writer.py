@@ -113,7 +113,10 @@ class SplitBagWriter:
         split_seconds: float = 0.0,
         repeat_latched: bool = True,
         on_split_closed: Callable[[SplitInfo], None] | None = None,
+        append: bool = False,
     ) -> None:
+        """`append`: `out_dir` may hold earlier splits of this run (a recorder started again
+        after a crash); they are left as they are and the new ones are numbered after them."""
         if storage not in STORAGE_PLUGINS:
             raise ValueError(f"storage must be one of {list(STORAGE_PLUGINS)}, got {storage!r}")
         if split_bytes < 0 or not (math.isfinite(split_seconds) and split_seconds >= 0):
@@ -122,7 +125,15 @@ class SplitBagWriter:
                 f"{split_seconds}"
             )
         self.out_dir = Path(out_dir)
-        if self.out_dir.exists() and (not self.out_dir.is_dir() or any(self.out_dir.iterdir())):
+        numbers = (
+            [p.name[len(SPLIT_PREFIX) :] for p in self.out_dir.glob(f"{SPLIT_PREFIX}*")] if append else []
+        )
+        earlier = sorted(int(n) for n in numbers if n.isdigit())
+        if (
+            not append
+            and self.out_dir.exists()
+            and (not self.out_dir.is_dir() or any(self.out_dir.iterdir()))
+        ):
             raise ValueError(
                 f"out_dir {self.out_dir} exists and is not an empty folder; a run is never overwritten"
             )
@@ -137,7 +148,8 @@ class SplitBagWriter:
         self.splits: list[SplitInfo] = []  # completed ones
         self._writer: Writer | None = None
         self._connections: dict[str, Any] = {}
-        self._index = 0
+        # after the earlier splits, complete or not (an unfinished one stays as the crash left it)
+        self._index = earlier[-1] + 1 if earlier else 0
         self._started_ns = 0
         self._messages = 0
         self._bytes = 0

@@ -54,6 +54,10 @@ class RecorderConfig:
     discovery_period_s: float = option(
         1.0, "how often to look for the topics in the graph (s); also closes a split that is due"
     )
+    append: bool = option(
+        False,
+        "out_dir may hold this run's earlier splits (a recorder started again): go on with new ones",
+    )
 
     def validate(self) -> None:
         if not self.topics:

@@ -68,6 +68,7 @@ class RecorderNode(Node):
             cfg.split_seconds,
             cfg.repeat_latched,
             on_split_closed=self._on_split_closed,
+            append=cfg.append,
         )
         self._recorded: dict[str, Any] = {}
         self._skipped: set[str] = set()

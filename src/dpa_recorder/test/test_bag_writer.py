@@ -194,6 +194,22 @@ def test_an_unfinished_split_is_not_a_completed_one(tmp_path):
     assert [int(m.data[0]) for s in completed_splits(out) for _, _, m in read_any(s)] == list(range(8))
 
 
+def test_a_recorder_started_again_appends_splits_after_the_earlier_ones(tmp_path):
+    out = tmp_path / "run"
+    first = new_writer(out, split_bytes=3000, repeat_latched=False)
+    for k in range(10):  # two complete splits and an unfinished third (killed)
+        first.write("/dpa/step", row(k), T0 + k)
+    again = new_writer(out, split_bytes=3000, repeat_latched=False, append=True)
+    for k in range(10, 14):
+        again.write("/dpa/step", row(k), T0 + k)
+    again.close()
+    assert [p.name for p in completed_splits(out)] == ["split_0000", "split_0001", "split_0003"]
+    assert [int(m.data[0]) for s in completed_splits(out) for _, _, m in read_any(s)] == [
+        *range(8),
+        *range(10, 14),
+    ]
+
+
 @pytest.mark.parametrize(
     "kw,match",
     [

@@ -42,6 +42,11 @@ class SimConfig:
     idle_action: str = option("zero", "action when free-running: 'zero' or 'random' (seeded)")
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
     flip: FlipOptions = option(FlipOptions(), "flip counter-measures")
+    progress_file: str = option(
+        "",
+        "a file the sim keeps its place in after every batch (env-steps, task, next switch; "
+        "written atomically): a sim started with it goes on from there ('' = none)",
+    )
 
     def validate(self) -> None:
         if self.num_envs < 1:

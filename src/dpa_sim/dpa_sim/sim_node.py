@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 import threading
 import time
+from pathlib import Path
 
 from rclpy.node import Node
 from std_msgs.msg import String
@@ -26,6 +27,7 @@ from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_sim.config import SimConfig
+from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
 
 
@@ -59,7 +61,8 @@ class SimNode(Node):
         self.create_service(contract.service_type(), contract.SIM_RESET_SERVICE, self._on_reset)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         self._rate_mark = (time.monotonic(), self.session.env_steps)
-        self._publish(self.session.current, task_changed=True)
+        self._progress_file = Path(cfg.progress_file) if cfg.progress_file else None
+        self._publish(self._resumed() or self.session.current, task_changed=True)
         mode = (
             f"free-running at {cfg.autostep_hz:g} Hz ({cfg.idle_action} actions)"
             if cfg.autostep_hz > 0
@@ -70,12 +73,37 @@ class SimNode(Node):
             + (f", switching every {cfg.switch_every} env-steps" if cfg.switch_every else "")
         )
 
+    def _resumed(self) -> SimOutput | None:
+        """A sim started again (after a crash) goes on from its progress file: the same
+        env-steps, task and switch schedule, every env reset. A broken file is logged and set
+        aside, and the sim starts afresh."""
+        if self._progress_file is None:
+            return None
+        try:
+            progress = read_progress(self._progress_file)
+            out = None if progress is None else self.session.resume_progress(progress)
+        except (ProgressFileError, ValueError) as err:
+            aside = self._progress_file.with_name(f"{self._progress_file.name}.broken")
+            self._progress_file.replace(aside)
+            self.get_logger().warning(f"{err}; moved it to {aside.name} and started afresh")
+            return None
+        if out is not None:
+            self.get_logger().info(
+                f"resumed from {self._progress_file}: env-step {self.session.env_steps} on "
+                f"{self.session.task}, every env reset"
+            )
+        return out
+
     def _publisher(self, topic: contract.Topic):
         return self.create_publisher(topic.msg_type, topic.name, topic.qos)
 
     # --- publishing -----------------------------------------------------------------------
 
     def _publish(self, out: SimOutput, task_changed: bool = False) -> None:
+        if self._progress_file is not None:
+            # Before the batch goes out: a sim started again must not repeat a step id the
+            # learner has seen (it would take the new batch for the latched old one).
+            write_progress(self._progress_file, self.session.progress())
         if out.episodes:
             events = [episode_event(e) for e in out.episodes]
             self._pub_episode.publish(

@@ -137,6 +137,32 @@ class SimSession:
         self.counters = SimCounters(**state["counters"])
         self.current = SimOutput(batch, [])
 
+    # --- the sim's place in a run (for a sim node that restarts) -----------------------------
+
+    def progress(self) -> dict:
+        """Where the run is: env-steps, step id, task and next switch. A sim started again
+        from it (`resume_progress`) keeps the task blocks on their schedule; only the
+        episodes under way are lost (its envs start afresh)."""
+        return {
+            "env_steps": self.env_steps,
+            "step_id": self.current.batch.step_id,
+            "task": self.task,
+            "next_switch": self._next_switch,
+        }
+
+    def resume_progress(self, progress: dict) -> SimOutput:
+        """Go on from `progress()`: its task and counters, every env reset (a reset batch,
+        which a learner takes as every episode cut). ValueError for a task it does not have."""
+        task = progress["task"]
+        if task not in self.morphologies:
+            raise ValueError(f"progress is on task {task!r}; this sim has {self.config.tasks}")
+        if task != self.task:
+            self.core.set_morphology(self.morphologies[task])
+        self.core.env_steps, self.core.step_id = int(progress["env_steps"]), int(progress["step_id"])
+        self._next_switch = progress["next_switch"]
+        batch, cut = self.core.reset()
+        return self._record(batch, cut, task_changed=True)
+
     # --- services -------------------------------------------------------------------------
 
     def _following_task(self) -> str:
