@@ -8,6 +8,7 @@ dpa_learner:
     detector_method: dynamics
     eval_every: 50000         # publish the policy for evaluation (evaluator_node / dpa train); 0: never
     eval_wait_s: 120.0
+    checkpoint_every_s: 60.0  # dpa train (in-process): how often the run checkpoints for --resume
     ppo:
       seed: 0
       num_steps: 128          # x 16 envs = 2048 per update, as in Kaplanis et al.
@@ -31,9 +32,11 @@ dpa_learner:
       reward_clip: 10.0
     anchor:
       lam: 1.0
-      schedule: constant
+      schedule: constant      # or linear, exponential, step, kl_target
       horizon: 1000000
       half_life: 250000.0
+      kl_target: 0.1          # schedule kl_target: the KL(anchor || policy) budget lambda holds
+      kl_step: 1.0            # its dual-ascent step per update
       combine: last
       tasks: [vanilla, bigleg]
       tau: [1000.0, 1000.0]

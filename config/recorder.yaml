@@ -11,3 +11,4 @@ dpa_recorder:
     split_seconds: 600.0         # receive time per split; 0: no limit
     repeat_latched: true         # each split starts with the current /dpa/task
     discovery_period_s: 1.0
+    append: false                # true: a restarted recorder adds splits after the earlier ones

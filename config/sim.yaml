@@ -18,3 +18,4 @@ dpa_sim:
       head_contact_penalty: 0.0
       terminate_on_flip: false
       head_height_bonus: 0.0
+    progress_file: ""            # dpa up: OUT/sim_progress.json, so a restarted sim goes on where it was

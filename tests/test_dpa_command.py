@@ -23,8 +23,8 @@ SUBCOMMANDS = (
     "events",
     "train",
     "sweep",
-    "analyse",
     "report",
+    "analyse",
     "detect-eval",
     "bench",
 )

@@ -29,11 +29,20 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
 
 @pytest.mark.parametrize(
     "file",
-    ["experiments/default.yaml", "experiments/paper_halfcheetah.yaml", "learner.yaml", "learner_tuned.yaml"],
+    [
+        "experiments/default.yaml",
+        "experiments/paper_halfcheetah.yaml",
+        "experiments/a_vanilla_bigleg.yaml",
+        "experiments/b_forward_backward.yaml",
+        "learner.yaml",
+        "learner_tuned.yaml",
+    ],
 )
-def test_experiment_files_load_for_every_node(repo_root, file):
+def test_experiment_files_load_for_every_node(repo_root, file, monkeypatch):
     from dpa_bringup.up import load_up_config
     from dpa_learner.config import LearnerConfig
+
+    monkeypatch.chdir(repo_root)  # the files name other files relative to it, as they are run
 
     path = repo_root / "config" / file
     for node, cls in (

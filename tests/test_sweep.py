@@ -118,3 +118,10 @@ def test_a_trial_killed_mid_run_is_resumed_by_the_sweep(tmp_path):
     assert log.count("--- attempt") == 2 and "--resume" in log.split("--- attempt 2")[1]
     steps = [r["env_steps"] for r in rows(run_dir / contract.METRICS_FILE)]
     assert steps == list(range(128, 4097, 128))  # every update once
+
+
+def test_an_unreachable_ray_address_is_refused_at_once_and_nothing_is_written(tmp_path):
+    started = time.monotonic()
+    result = sweep(write(tmp_path, TINY), tmp_path / "out", "--ray-address", "127.0.0.1:1", timeout=120)
+    assert result.returncode == 2 and "cannot reach the Ray cluster: 127.0.0.1:1" in result.stderr
+    assert time.monotonic() - started < 60 and not (tmp_path / "out").exists()

@@ -16,6 +16,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from dpa_msgs_py.contract import Topic
@@ -26,10 +27,13 @@ class GraphClient:
         # Discovery stays on this machine; set before rclpy reads it at init.
         os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.context = Context()
+        # No rclpy signal handlers: Ctrl-C is the command's own (KeyboardInterrupt), not a
+        # silent shutdown of this context while the command goes on.
+        options = {"signal_handler_options": SignalHandlerOptions.NO}
         if domain_id is None:
-            rclpy.init(context=self.context)
+            rclpy.init(context=self.context, **options)
         else:
-            rclpy.init(context=self.context, domain_id=domain_id)
+            rclpy.init(context=self.context, domain_id=domain_id, **options)
         self.node = Node(name, context=self.context)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)

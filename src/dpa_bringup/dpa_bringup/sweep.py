@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -197,6 +198,18 @@ def cores_per_trial(doc: dict, in_process: bool) -> int:
     return max(1, int(_params(doc, contract.SIM_NODE.name).get("physics_threads", 1)))
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """ConnectionError, with the reason, when a Ray address does not answer: at once, rather
+    than after Ray's minutes of retries."""
+    if address == "auto":
+        return  # Ray looks for a cluster on this machine and says so itself
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except (OSError, ValueError) as err:
+        raise ConnectionError(f"{address} does not answer ({err})") from err
+
+
 def execute(trials: list[Trial], max_parallel: int, cpus: int, ray_address: str | None) -> list[dict]:
     """The trials as Ray tasks of `cpus` CPUs each; the results in the trials' order."""
     import ray
@@ -248,7 +261,12 @@ def run_sweep(
             raise ValueError(f"--max-parallel must be >= 1, got {max_parallel}")
         doc = yaml.safe_load(config.read_text())
         read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a trial
+        if ray_address and not serial:
+            check_reachable(ray_address)  # before anything is written
         trials = _write_trials(doc, sweep, out, total_steps, switch_every)
+    except ConnectionError as err:
+        print(f"dpa sweep: cannot reach the Ray cluster: {err}", file=sys.stderr)
+        return 2
     except (ConfigError, ValueError, OSError, yaml.YAMLError) as err:
         print(f"dpa sweep: {err}", file=sys.stderr)
         return 2

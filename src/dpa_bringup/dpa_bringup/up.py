@@ -33,6 +33,7 @@ from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
+from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_sim.config import SimConfig
 
@@ -253,8 +254,12 @@ def run_up(config: str | Path | None, out: str | Path, resume: bool = False) -> 
         if restarted:
             _say("restarts: " + ", ".join(f"{name} {n}" for name, n in restarted.items()))
     status.wall_s += time.monotonic() - t0
-    if code == 0:
-        status.state, status.env_steps = FINISHED, learner_cfg.total_env_steps
+    status.env_steps = _learned_env_steps(folders)
+    if (
+        code == 0
+        and status.env_steps + _rollout(folders.experiment, learner_cfg) > learner_cfg.total_env_steps
+    ):
+        status.state = FINISHED  # the learner stops once no whole rollout fits any more
     write_status(folders.root, status)
     if up.record and up.analyse and folders.bag.exists():
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
@@ -264,6 +269,16 @@ def run_up(config: str | Path | None, out: str | Path, resume: bool = False) -> 
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
         _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
     return code
+
+
+def _learned_env_steps(folders: RunFolders) -> int:
+    """The env-steps of the learner's last logged update (0 before the first)."""
+    rows = read_metrics(folders.learner / contract.METRICS_FILE) if folders.learner.exists() else []
+    return rows[-1].env_steps if rows else 0
+
+
+def _rollout(config: Path, learner: LearnerConfig) -> int:
+    return learner.ppo.num_steps * load_params(SimConfig, config, contract.SIM_NODE.name).num_envs
 
 
 def _analyse(folders: RunFolders) -> int:
