@@ -214,6 +214,7 @@ def experiment_results(folder: Path, baseline: str = BASELINE) -> dict:
 class ExperimentSpec:
     name: str  # e.g. "A": the README's section, the figure's file name
     folder: Path  # the sweep's OUT
+    config: str = ""  # the experiment file the sweep ran (for the protocol and the commands)
 
 
 def _fmt(e: dict | None, digits: int = 0) -> str:
@@ -243,10 +244,11 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str) -> list
         "(deterministic policy, unshaped return).",
         f"* Runs: {runs}; {result['wall_hours']:.1f} h of one core in all; "
         f"code {', '.join(result['commits'])}.",
-        f"* Sweep folder: `{result['folder']}`; each run's experiment file beside it: "
-        f"`{result['folder']}/<setting>/seed-<n>.yaml`.",
-        f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml --out DIR` "
-        "(the same seed gives the same numbers).",
+        f"* Experiment file: `{spec.config or 'not given'}`; the sweep: "
+        f"`dpa sweep --config {spec.config or 'FILE'} --out {result['folder']}` "
+        "(run again, it goes on where it stopped).",
+        f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml --out DIR`, "
+        "the file the sweep wrote for that run (the same seed gives the same numbers).",
         "",
         f"![evaluated returns]({figure})",
         "",
@@ -280,6 +282,8 @@ def conclusion_lines(result: dict) -> list[str]:
     settings = result["settings"]
     if BASELINE not in settings:
         return [f"No {BASELINE} (plain PPO) runs finished: nothing to compare against."]
+    if len(settings) == 1:
+        return [f"Only plain PPO ({BASELINE}) has finished runs: no comparison yet."]
     seeds = len(settings[BASELINE]["seeds"])
     lines = [f"Against plain PPO ({BASELINE}, {seeds} seeds), difference of the means [95 % CI]:", ""]
     for name, s in settings.items():

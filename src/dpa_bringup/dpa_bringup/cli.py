@@ -9,7 +9,7 @@
     dpa train [flags]        a continual-learning run (in-process, or --ros through the nodes)
     dpa sweep --config FILE  an experiment over seeds x lambdas, with a summary across runs
     dpa analyse BAG [..]     plots and tables from recorded runs
-    dpa report NAME=DIR ..   the results report from sweep folders (docs/results)
+    dpa report NAME=DIR[=CFG] the results report from sweep folders (docs/results)
     dpa detect-eval [flags]  the task-change and flip detectors' scoreboard
     dpa bench [NAME ...]     benchmarks; one JSON line each
 
@@ -156,10 +156,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     specs = []
     for item in args.experiments:
-        name, sep, folder = item.partition("=")
+        name, sep, rest = item.partition("=")
+        folder, _, config = rest.partition("=")
         if not sep or not name or not Path(folder).is_dir():
-            return _error("report", f"{item!r}: expected NAME=FOLDER with FOLDER a sweep's --out")
-        specs.append(ExperimentSpec(name, Path(folder)))
+            return _error("report", f"{item!r}: expected NAME=FOLDER[=CONFIG] with FOLDER a sweep's --out")
+        specs.append(ExperimentSpec(name, Path(folder), config))
     notes = ""
     if args.notes:
         try:
@@ -396,7 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
         "setting with 95 %% CI bands, forgetting, retention, final return and average performance "
         "with bootstrap CIs over seeds, and each setting against plain PPO (lam-0).",
     )
-    p.add_argument("experiments", nargs="+", metavar="NAME=FOLDER")
+    p.add_argument(
+        "experiments",
+        nargs="+",
+        metavar="NAME=FOLDER[=CONFIG]",
+        help="a sweep's --out (and its experiment file)",
+    )
     p.add_argument("--out", default="docs/results", help="the report's folder")
     p.add_argument("--notes", default=None, help="a Markdown file appended as is (what was not run, and why)")
     p.set_defaults(func=_cmd_report)
