@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from dpa_bringup.shipped_config import DEFAULT_EXPERIMENT, PAPER_EXPERIMENT, QUALITY_CONFIG, shipped_config
+from dpa_msgs_py.sigint import take_sigint
 
 
 def _default_out(prefix: str) -> str:
@@ -492,6 +493,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    take_sigint()  # Ctrl-C stops `dpa up`, `dpa sweep`, ... cleanly, even when started in the background
     parser = build_parser()
     args, extra = parser.parse_known_args(sys.argv[1:] if argv is None else argv)
     if getattr(args, "takes_ros_args", False):

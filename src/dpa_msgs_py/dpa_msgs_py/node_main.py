@@ -8,7 +8,6 @@ path spun in this thread and everything else in a side thread (see `lockstep`).
 from __future__ import annotations
 
 import faulthandler
-import signal
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -19,6 +18,7 @@ from rclpy.node import Node
 
 from dpa_msgs_py.lockstep import spin
 from dpa_msgs_py.params import ConfigError
+from dpa_msgs_py.sigint import take_sigint
 
 
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
@@ -42,10 +42,7 @@ def run_node(
     """Run the node `make_node()` builds until Ctrl-C, shutdown or `until(node)`; returns the exit code."""
     # A crash in native code (rclpy, MuJoCo, torch) prints every thread's Python stack to the log.
     faulthandler.enable()
-    # A process started from one that ignores or blocks SIGINT (a Ray worker) inherits that,
-    # and would then only ever stop by SIGKILL: SIGINT is the clean stop of every node.
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    take_sigint()
     rclpy.init(args=args)
     node = None
     try:
