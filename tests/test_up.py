@@ -68,6 +68,16 @@ def node_pid(tmp_path, module: str) -> int | None:
     return int(found[0]) if found else None
 
 
+def start_up(tmp_path, doc, out) -> subprocess.Popen:
+    """`dpa up` of the experiment `doc` into `out`, in the background, its output in one pipe."""
+    return subprocess.Popen(
+        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
 def metrics_rows(run):
     path = run / "learner" / contract.METRICS_FILE
     return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
@@ -77,12 +87,7 @@ def test_a_node_that_dies_with_restarts_off_ends_the_run_with_its_log(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 10_000_000
     doc["dpa_up"]["ros__parameters"]["max_restarts"] = 0
-    proc = subprocess.Popen(
-        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(tmp_path / "run")],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_up(tmp_path, doc, tmp_path / "run")
     deadline = time.monotonic() + 60
     while not metrics_rows(tmp_path / "run") and time.monotonic() < deadline:
         time.sleep(0.5)
@@ -119,12 +124,7 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
     at = sorted(rng.sample(range(3, 34), len(VITAL)))  # the updates after which each is killed
     plan = f"kills: {list(zip(order, at))}"
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_up(tmp_path, doc, out)
     for module, update in zip(order, at):
         deadline = time.monotonic() + 240
         while len(metrics_rows(out)) < update or (pid := node_pid(tmp_path, module)) is None:
@@ -164,12 +164,7 @@ def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 16384
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        ["dpa", "up", "--config", str(write_config(tmp_path, doc)), "--out", str(out)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_up(tmp_path, doc, out)
     deadline = time.monotonic() + 120
     while len(metrics_rows(out)) < 5:
         assert proc.poll() is None and time.monotonic() < deadline
