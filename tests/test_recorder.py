@@ -3,6 +3,7 @@ domain; the bags are read back with rosbags' AnyReader and with the independent 
 
 from __future__ import annotations
 
+import signal
 import time
 
 import pytest
@@ -106,6 +107,19 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
     health = [e.values for m in by_topic[contract.DIAGNOSTICS.name] for e in decode_events(m)]
     assert len(health) >= 5 and all(v["task"] == "vanilla" for v in health)
     assert [int(v["env_steps"]) for v in health] == sorted(int(v["env_steps"]) for v in health)
+
+
+def test_sigterm_closes_the_bag_like_ctrl_c(start_node, client, tmp_path):
+    start_node(SIM, SIM_PARAMS)
+    out = tmp_path / "bag"
+    rec = start_node(RECORDER, {"out_dir": str(out), "split_seconds": 1.0, "discovery_period_s": 0.2})
+    client.wait_for(
+        lambda: len(completed_splits(out)) >= 1, WAIT, f"a completed split; log:\n{rec.log_tail()}"
+    )
+    rec.proc.send_signal(signal.SIGTERM)
+    assert rec.proc.wait(15) == 0, rec.log_tail()
+    # the split being written when the signal came is complete too
+    assert completed_splits(out) == sorted(out.glob("split_*")) and "closed" in rec.log_tail(5)
 
 
 def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path):

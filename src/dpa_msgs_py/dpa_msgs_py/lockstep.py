@@ -20,6 +20,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from dpa_msgs_py.contract import Topic
+from dpa_msgs_py.sigint import POLL_S
 
 
 class LockstepEndpoint:
@@ -60,11 +61,9 @@ def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | Non
     thread = threading.Thread(target=spin_side, name=f"{main.get_name()}-side", daemon=True)
     thread.start()
     try:
-        if until is None:
-            endpoint.executor.spin()
-        else:
-            while main.context.ok() and not until():
-                endpoint.executor.spin_once(timeout_sec=0.1)
+        # short waits: this thread must see Ctrl-C (see node_main), also when the peer is silent
+        while main.context.ok() and (until is None or not until()):
+            endpoint.executor.spin_once(timeout_sec=POLL_S)
     finally:
         if not done.done():
             done.set_result(None)  # wakes the side executor

@@ -3,6 +3,16 @@
 A bad configuration exits 1 with the reason and no traceback; an error raised later (in a
 callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
+
+Why no rclpy signal handlers (`SignalHandlerOptions.NO`): rclpy's SIGINT/SIGTERM handler
+wakes a helper thread that triggers every executor's SIGINT guard condition from a global
+list, without a lock. At the same moment Python raises KeyboardInterrupt here and the
+teardown shuts the executors down, which unregisters and destroys those guard conditions:
+the helper thread then triggers freed memory and the node dies of SIGSEGV at exit (seen in
+1 of ~10 stops under load; core dumps show the fault in rcl_trigger_guard_condition called
+from that thread, rclpy 7.x as in Jazzy). Without rclpy's handlers the helper thread never
+runs: `take_sigint` makes both signals raise KeyboardInterrupt, and every wait in this
+thread is at most `POLL_S` long so that it is seen.
 """
 
 from __future__ import annotations
@@ -15,20 +25,19 @@ from typing import Any
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from dpa_msgs_py.lockstep import spin
 from dpa_msgs_py.params import ConfigError
-from dpa_msgs_py.sigint import take_sigint
+from dpa_msgs_py.sigint import POLL_S, stop_requested, take_sigint
 
 
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        if until is None:
-            executor.spin()
-        while node.context.ok() and until is not None and not until():
-            executor.spin_once(timeout_sec=0.1)
+        while node.context.ok() and (until is None or not until()):
+            executor.spin_once(timeout_sec=POLL_S)
     finally:
         executor.shutdown(timeout_sec=1.0)  # before the node is destroyed
 
@@ -43,7 +52,7 @@ def run_node(
     # A crash in native code (rclpy, MuJoCo, torch) prints every thread's Python stack to the log.
     faulthandler.enable()
     take_sigint()
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         try:
@@ -59,10 +68,11 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # rclpy 7.1: a subscription's take that races with the SIGINT shutdown of the context
-        # raises "Unable to convert call argument '0' to Python object" from take_message.
-        # The node is stopping anyway; anything raised while the context is still up is a bug.
-        if node is None or node.context.ok():
+        # The KeyboardInterrupt of a stop signal that comes while rclpy's pybind11 code
+        # converts a call's arguments (e.g. take_message) surfaces as "Unable to convert call
+        # argument '0' to Python object". The node is stopping anyway; anything raised
+        # without a stop signal (or shutdown) is a bug.
+        if not stop_requested() and (node is None or node.context.ok()):
             raise
     finally:
         if node is not None:
