@@ -18,6 +18,8 @@ thread is at most `POLL_S` long so that it is seen.
 from __future__ import annotations
 
 import faulthandler
+import logging
+import os
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -78,4 +80,21 @@ def run_node(
         if node is not None:
             node.destroy_node()  # a lockstep node destroys its endpoint too
         rclpy.try_shutdown()
+    if stop_requested():
+        _exit_after_stop()
     return 0
+
+
+def _exit_after_stop() -> None:
+    """Leave the process with exit 0 after a stop signal, the node torn down, without the
+    interpreter's own teardown. Two reasons. A signal that lands while rclpy's C++ runs Python
+    code (it calls PyRun_String) sets CPython's flag for an unhandled KeyboardInterrupt, even
+    though we handle it: the interpreter then ends by killing itself with SIGINT (exit -2, no
+    traceback; 3 of 14 learners stopped right after their sim). And finalising torch & co.
+    takes seconds under load (the evaluator, at its nice 10: up to 35 s). Everything of ours
+    is closed by now; the DDS participant goes with the context, the console buffers last."""
+    rclpy.get_default_context().destroy()
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
