@@ -22,7 +22,7 @@ import logging
 import os
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -85,7 +85,7 @@ def run_node(
     return 0
 
 
-def _exit_after_stop() -> None:
+def _exit_after_stop() -> NoReturn:
     """Leave the process with exit 0 after a stop signal, the node torn down, without the
     interpreter's own teardown. Two reasons. A signal that lands while rclpy's C++ runs Python
     code (it calls PyRun_String) sets CPython's flag for an unhandled KeyboardInterrupt, even
