@@ -232,8 +232,9 @@ class SplitBagWriter:
 
     def _open(self, now_ns: int) -> None:
         path = self.out_dir / f"{SPLIT_PREFIX}{self._index:04d}"
-        self._writer = Writer(path, version=BAG_VERSION, storage_plugin=self.plugin)
-        self._writer.open()
+        writer = Writer(path, version=BAG_VERSION, storage_plugin=self.plugin)
+        writer.open()  # only an opened split is ours to close: a stop during open() leaves none
+        self._writer = writer
         self._connections.clear()
         self._started_ns, self._messages, self._bytes = now_ns, 0, 0
         for topic in self.topics.values():
