@@ -1,12 +1,14 @@
 """Ctrl-C (SIGINT) and SIGTERM stop a node cleanly, exit 0, even while nothing arrives.
 
 The nodes install none of rclpy's signal handlers (see dpa_msgs_py.node_main): the signal
-raises KeyboardInterrupt in the main thread, which must wake from its waits to see it. A
+is only noted, and the main thread must wake from its waits to see the note. A
 learner with no sim is the hardest case: its lockstep wait would never end on its own."""
 
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -28,3 +30,22 @@ def test_a_learner_waiting_for_a_sim_that_never_comes_stops_on_the_signal(start_
     time.sleep(0.5)  # deep in its wait now
     learner.proc.send_signal(signum)
     assert learner.proc.wait(15) == 0, learner.log_tail()
+
+
+def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path):
+    """take_sigint(defer=True): the first signal lets the code run on; the second raises."""
+    script = (
+        "import os, signal\n"
+        "from dpa_msgs_py.sigint import stop_requested, take_sigint\n"
+        "take_sigint(defer=True)\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "print('noted', stop_requested(), flush=True)\n"
+        "try:\n"
+        "    os.kill(os.getpid(), signal.SIGINT)\n"
+        "    print('not raised')\n"
+        "except KeyboardInterrupt as stop:\n"
+        "    print('raised', stop)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:2] == ["noted True", "raised SIGINT"]

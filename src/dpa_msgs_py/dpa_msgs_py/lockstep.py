@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from dpa_msgs_py.contract import Topic
-from dpa_msgs_py.sigint import POLL_S
+from dpa_msgs_py.sigint import POLL_S, stop_requested
 
 
 class LockstepEndpoint:
@@ -62,7 +62,7 @@ def spin(main: Node, endpoint: LockstepEndpoint, until: Callable[[], bool] | Non
     thread.start()
     try:
         # short waits: this thread must see Ctrl-C (see node_main), also when the peer is silent
-        while main.context.ok() and (until is None or not until()):
+        while main.context.ok() and not stop_requested() and (until is None or not until()):
             endpoint.executor.spin_once(timeout_sec=POLL_S)
     finally:
         if not done.done():

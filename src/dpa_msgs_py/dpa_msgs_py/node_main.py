@@ -11,8 +11,8 @@ teardown shuts the executors down, which unregisters and destroys those guard co
 the helper thread then triggers freed memory and the node dies of SIGSEGV at exit (seen in
 1 of ~10 stops under load; core dumps show the fault in rcl_trigger_guard_condition called
 from that thread, rclpy 7.x as in Jazzy). Without rclpy's handlers the helper thread never
-runs: `take_sigint` makes both signals raise KeyboardInterrupt, and every wait in this
-thread is at most `POLL_S` long so that it is seen.
+runs: `take_sigint(defer=True)` notes a stop signal, and the spin loop, whose waits are at
+most `POLL_S` long, leaves between two callbacks when it sees it.
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
-        while node.context.ok() and (until is None or not until()):
+        while node.context.ok() and not stop_requested() and (until is None or not until()):
             executor.spin_once(timeout_sec=POLL_S)
     finally:
         executor.shutdown(timeout_sec=1.0)  # before the node is destroyed
@@ -53,7 +53,7 @@ def run_node(
     """Run the node `make_node()` builds until Ctrl-C, shutdown or `until(node)`; returns the exit code."""
     # A crash in native code (rclpy, MuJoCo, torch) prints every thread's Python stack to the log.
     faulthandler.enable()
-    take_sigint()
+    take_sigint(defer=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
@@ -70,9 +70,9 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
-        # The KeyboardInterrupt of a stop signal that comes while rclpy's pybind11 code
-        # converts a call's arguments (e.g. take_message) surfaces as "Unable to convert call
-        # argument '0' to Python object". The node is stopping anyway; anything raised
+        # The KeyboardInterrupt of a second stop signal that comes while rclpy's pybind11
+        # code converts a call's arguments (e.g. take_message) surfaces as "Unable to convert
+        # call argument '0' to Python object". The node is stopping anyway; anything raised
         # without a stop signal (or shutdown) is a bug.
         if not stop_requested() and (node is None or node.context.ok()):
             raise
@@ -87,12 +87,13 @@ def run_node(
 
 def _exit_after_stop() -> NoReturn:
     """Leave the process with exit 0 after a stop signal, the node torn down, without the
-    interpreter's own teardown. Two reasons. A signal that lands while rclpy's C++ runs Python
-    code (it calls PyRun_String) sets CPython's flag for an unhandled KeyboardInterrupt, even
-    though we handle it: the interpreter then ends by killing itself with SIGINT (exit -2, no
-    traceback; 3 of 14 learners stopped right after their sim). And finalising torch & co.
-    takes seconds under load (the evaluator, at its nice 10: up to 35 s). Everything of ours
-    is closed by now; the DDS participant goes with the context, the console buffers last."""
+    interpreter's own teardown. Two reasons. A second (impatient) signal that lands while
+    rclpy's C++ runs Python code (it calls PyRun_String) sets CPython's flag for an unhandled
+    KeyboardInterrupt, even though we handle it: the interpreter then ends by killing itself
+    with SIGINT (exit -2, no traceback; 3 of 14 learners stopped right after their sim, when
+    the first signal raised too). And finalising torch & co. takes seconds under load (the
+    evaluator, at its nice 10: up to 35 s). Everything of ours is closed by now; the DDS
+    participant goes with the context, the console buffers last."""
     rclpy.get_default_context().destroy()
     logging.shutdown()
     sys.stdout.flush()

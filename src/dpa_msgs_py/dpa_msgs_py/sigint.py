@@ -1,6 +1,17 @@
 """SIGINT and SIGTERM, the clean stop of every DPA node and `dpa` command, whatever was inherited.
 
-Both raise KeyboardInterrupt in the main thread, which then tears everything down itself.
+Two ways to take them:
+
+* `take_sigint()` (the `dpa` command): a stop signal raises KeyboardInterrupt at once, in
+  the main thread, wherever it is; the command's `finally` blocks clean up.
+* `take_sigint(defer=True)` (every node): the first stop signal is only noted
+  (`stop_requested()`); the node's spin loop sees it between two callbacks and leaves, so no
+  callback is cut off half-way: a recorder never stops between opening a split and writing
+  its first message, and no exception is raised inside rclpy's C++ (where pybind11 turns it
+  into a RuntimeError, or CPython marks it unhandled and kills the process with SIGINT at
+  exit). A second stop signal raises KeyboardInterrupt at once: an impatient Ctrl-C still
+  stops a node stuck in a callback.
+
 Nodes install none of rclpy's signal handlers (see `node_main`), so this is the only
 handler, and a node's main thread must wake from its waits now and then to see it
 (`POLL_S`).
@@ -22,15 +33,20 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
+def _note_stop(signum: int, frame: object) -> None:
+    if _received:  # the second one: stop now
+        _interrupt(signum, frame)
+    _received.append(signum)
+
+
 def stop_requested() -> bool:
-    """Whether SIGINT or SIGTERM came. The KeyboardInterrupt it raised may have been lost:
-    raised while pybind11 (rclpy) converts a call's arguments, it surfaces as a RuntimeError
-    ("Unable to convert call argument")."""
+    """Whether SIGINT or SIGTERM came."""
     return bool(_received)
 
 
-def take_sigint() -> None:
-    """Make SIGINT (and SIGTERM) raise KeyboardInterrupt.
+def take_sigint(defer: bool = False) -> None:
+    """Make SIGINT (and SIGTERM) stop this process: raise KeyboardInterrupt, or with `defer`
+    note the first one for the spin loop to see (`stop_requested`) and raise on the second.
 
     A process inherits how its parent handles SIGINT. A script that starts it in the
     background ignores SIGINT, and a Ray worker blocks it. Such a process never sees the
@@ -38,6 +54,7 @@ def take_sigint() -> None:
     does nothing in any other thread."""
     if threading.current_thread() is not threading.main_thread():
         return
+    handler = _note_stop if defer else _interrupt
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
