@@ -32,6 +32,15 @@ def test_a_learner_waiting_for_a_sim_that_never_comes_stops_on_the_signal(start_
     assert learner.proc.wait(15) == 0, learner.log_tail()
 
 
+def test_a_stop_during_the_imports_waits_for_the_node_and_is_clean(start_node, tmp_path):
+    """NodeProcess starts a node with the stop signals blocked until its handler is set."""
+    learner = start_node(LEARNER, {"out_dir": str(tmp_path / "learner")})
+    time.sleep(0.3)  # torch is still being imported
+    learner.proc.send_signal(signal.SIGINT)
+    assert learner.proc.wait(60) == 0, learner.log_tail()
+    assert "Traceback" not in learner.log_tail(100)
+
+
 def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path):
     """take_sigint(defer=True): the first signal lets the code run on; the second raises."""
     script = (

@@ -151,7 +151,10 @@ def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path
     step_ids, seen, boundaries = [], set(), []
     for split in done:
         messages, meta = read_split(split)
-        assert messages[0][0] in (contract.TASK.name, contract.STEP.name)  # starts with the latched state
+        # A new split starts with the latched state. (The first split starts with whatever
+        # came first: the recorder may subscribe to /dpa/task a discovery round after others.)
+        if split != done[0]:
+            assert messages[0][0] in (contract.TASK.name, contract.STEP.name)
         assert "vanilla" in [as_ros(meta[t], raw).data for t, _, raw in messages if t == contract.TASK.name]
         new = [
             (t, ts, raw) for t, ts, raw in messages if (t, ts) not in seen

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 DOMAIN_ID_RANGE = range(1, 102)  # 1..101: valid for every RMW, and clear of the default 0
 
 
@@ -66,13 +67,21 @@ class NodeProcess:
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f"{self.name}.log"
         self._log = open(self.log_path, "ab" if append_log else "wb")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", module, *args],
-            env=isolated_env(domain_id),
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-        )
+        # The child starts with the stop signals blocked (a signal mask is inherited) and its
+        # `take_sigint` unblocks them once its handler is set: a stop that comes during its
+        # imports (torch's take seconds) waits for the node's clean stop, instead of raising
+        # KeyboardInterrupt inside an extension module's init (seen: SIGABRT in torch's).
+        unblocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-m", module, *args],
+                env=isolated_env(domain_id),
+                stdout=self._log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+            )
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, unblocked)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

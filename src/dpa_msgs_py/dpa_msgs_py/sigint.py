@@ -49,12 +49,14 @@ def take_sigint(defer: bool = False) -> None:
     note the first one for the spin loop to see (`stop_requested`) and raise on the second.
 
     A process inherits how its parent handles SIGINT. A script that starts it in the
-    background ignores SIGINT, and a Ray worker blocks it. Such a process never sees the
-    signal, so it stops only by SIGKILL. Only the main thread may set a handler, so this
-    does nothing in any other thread."""
+    background ignores SIGINT, and a Ray worker (or `NodeProcess`, until here) blocks it.
+    Such a process would never see the signal, and would stop only by SIGKILL. Only the
+    main thread may set a handler, so this does nothing in any other thread."""
     if threading.current_thread() is not threading.main_thread():
         return
     handler = _note_stop if defer else _interrupt
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    # After the handlers: a signal that waited while blocked (see dpa_bringup.node_process)
+    # comes now, to them.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
