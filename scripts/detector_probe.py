@@ -1,0 +1,166 @@
+"""Record a training run's step stream once, then replay detectors over it (not run by CI).
+
+    python scripts/detector_probe.py record --config config/experiments/a_vanilla_bigleg.yaml \
+        --seed 2 --switch-every 150000 --total-steps 750000 --out /work/runs/probeE
+    python scripts/detector_probe.py replay /work/runs/probeE [--set match_z=3 ...]
+
+`record` trains with the oracle's labels (the policy the detector will watch improves as in
+a real run) and saves every batch the dynamics detector reads (step ids, observations,
+actions) to OUT/chunk_NNNN.npz, with the sim's true task of each batch. `replay` feeds the
+saved stream to a fresh dynamics detector (its config's defaults, or `--set` overrides) and
+prints every decision it took after an alarm: the misfit of the confirm window under each
+task model, and what it concluded. Then the scores: each switch caught (delay), false
+alarms, and whether each return to a body got that body's first label back.
+
+Replaying is the cheap way to develop a detector: minutes, not a new training run. A rule
+tuned on a recorded stream must then be judged on runs it was not tuned on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.dynamics_detector import CONFIRM, DynamicsResidualDetector
+from dpa_msgs_py.params import from_flat, to_flat
+from dpa_msgs_py.records import StepBatch
+
+CHUNK_BATCHES = 1000
+FIELDS = ("step_id", "env_steps", "is_reset", "task", "obs", "final_obs", "action")
+
+
+def record(args: argparse.Namespace) -> None:
+    from dpa_learner.continual_learner import ContinualLearner
+    from dpa_sim.sim_session import SimSession
+
+    over = TrainOverrides(
+        seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every, anchor_lambda=args.lam
+    )
+    sim_cfg, learner_cfg = load_run_config(args.config, over)
+    learner_cfg.eval_every = 0
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=False)
+    session = SimSession(sim_cfg)
+    learner = ContinualLearner(
+        learner_cfg, session.current.batch.shape, out / "anchors", on_metrics=print_row
+    )
+    tasks = list(sim_cfg.tasks)
+    batch = session.current.batch
+    names = {"obs_names": list(batch.obs_names), "action_names": list(batch.action_names), "tasks": tasks}
+    (out / "stream.json").write_text(json.dumps(names))
+    rows: dict[str, list] = {f: [] for f in FIELDS}
+    chunk = 0
+    while not learner.done:
+        batch = session.step(learner.act(batch), during=learner.digest).batch
+        for f in FIELDS:  # copies: the session reuses its buffers
+            value = getattr(batch, f)
+            rows[f].append(tasks.index(value) if f == "task" else np.array(value, copy=True))
+        if len(rows["step_id"]) == CHUNK_BATCHES or learner.done:
+            np.savez(out / f"chunk_{chunk:04d}.npz", **{f: np.stack(v) for f, v in rows.items()})
+            rows, chunk = {f: [] for f in FIELDS}, chunk + 1
+
+
+def print_row(stats) -> None:
+    if stats.update % 20 == 0:
+        print(f"{stats.env_steps:>8} {stats.task:>8} return {stats.episode_return_mean}", flush=True)
+
+
+def stream(folder: Path, limit: int = 0) -> Iterator[StepBatch]:
+    names = json.loads((folder / "stream.json").read_text())
+    for path in sorted(folder.glob("chunk_*.npz"))[: limit or None]:
+        with np.load(path, allow_pickle=False) as chunk:
+            data = {f: chunk[f] for f in FIELDS}
+        n, act_dim = data["obs"].shape[1], data["action"].shape[2]
+        for i in range(len(data["step_id"])):
+            yield StepBatch(
+                step_id=int(data["step_id"][i]),
+                obs=data["obs"][i],
+                final_obs=data["final_obs"][i],
+                action=data["action"][i],
+                reward=np.zeros(n),
+                reward_parts=np.zeros((n, 1)),
+                terminated=np.zeros(n, bool),
+                truncated=np.zeros(n, bool),
+                flipped=np.zeros(n, bool),
+                pitch=np.zeros(n),
+                is_reset=bool(data["is_reset"][i]),
+                task=names["tasks"][int(data["task"][i])],
+                env_steps=int(data["env_steps"][i]),
+                obs_names=tuple(names["obs_names"]),
+                action_names=tuple(names["action_names"][:act_dim]),
+            )
+
+
+def replay(args: argparse.Namespace) -> None:
+    import torch
+
+    torch.set_num_threads(1)  # as detector_node: one core, reproducible
+    overrides = dict(kv.split("=", 1) for kv in args.set)
+    base = DynamicsDetectorConfig()
+    flat = {k: type(v)(overrides[k]) for k, v in to_flat(base).items() if k in overrides}
+    unknown = set(overrides) - set(flat)
+    if unknown:
+        raise SystemExit(f"unknown dynamics detector options: {sorted(unknown)}")
+    detector = DynamicsResidualDetector(from_flat(DynamicsDetectorConfig, flat, base=base))
+    blocks: list[tuple[int, str]] = []  # (env-steps, body) where each body's block starts
+    changes: list[tuple[int, str]] = []  # (env-steps, label) of each reported change
+    for batch in stream(Path(args.folder), args.chunks):
+        if not blocks or batch.task != blocks[-1][1]:
+            blocks.append((0 if not blocks else batch.env_steps, batch.task))
+        was_confirming = detector.phase == CONFIRM
+        reported = detector.observe(batch)
+        changes += [(batch.env_steps, c.to_task) for c in reported]
+        if was_confirming and detector.phase != CONFIRM:
+            fits = " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit.items())
+            said = reported[0].to_task if reported else "nothing (a false alarm)"
+            print(f"{batch.env_steps:>8} body {batch.task:>8}: misfits {fits} -> {said}")
+    scores(blocks, changes)
+
+
+def scores(blocks: list[tuple[int, str]], changes: list[tuple[int, str]]) -> None:
+    """Per block of a body: the delay of its first change, the changes beyond it, its label;
+    and whether a return to a body got that body's first label back."""
+    label, label_of_body = "task_0", {}
+    returns = got_back = 0
+    for i, (start, body) in enumerate(blocks):
+        end = blocks[i + 1][0] if i + 1 < len(blocks) else float("inf")
+        inside = [c for c in changes if start <= c[0] < end]
+        label = inside[-1][1] if inside else label
+        delay = inside[0][0] - start if inside and i else None
+        extra = len(inside) - (1 if i and inside else 0)
+        if body in label_of_body:
+            returns += 1
+            got_back += label == label_of_body[body]
+        label_of_body.setdefault(body, label)
+        print(f"block {i}: from env-step {start}, body {body}: label {label}, delay {delay}, extra {extra}")
+    print(f"returns to a known body given its first label back: {got_back} of {returns}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("record")
+    p.add_argument("--config", required=True)
+    p.add_argument("--seed", type=int, default=2)
+    p.add_argument("--switch-every", type=int, default=150_000)
+    p.add_argument("--total-steps", type=int, default=750_000)
+    p.add_argument("--lam", type=float, default=None, help="the anchor's lambda (default: the config's)")
+    p.add_argument("--out", required=True)
+    p = sub.add_parser("replay")
+    p.add_argument("folder")
+    p.add_argument("--set", nargs="*", default=[], help="dynamics detector options, name=value")
+    p.add_argument("--chunks", type=int, default=0, help="replay only the first N chunks (0: all)")
+    args = parser.parse_args()
+    record(args) if args.command == "record" else replay(args)
+
+
+if __name__ == "__main__":
+    main()
