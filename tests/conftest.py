@@ -11,15 +11,16 @@ import sys
 import pytest
 
 from dpa_bringup.graph_client import GraphClient
-from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, isolated_env, pick_domain_id, ros_args
+from dpa_bringup.node_process import NodeProcess, isolated_env, pick_domain_id, ros_args, usable_domain_ids
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never talk beyond this machine
+_ids = usable_domain_ids()  # DPA_DOMAIN_IDS=FIRST-LAST keeps the tests off other domains
 _domains = itertools.count(pick_domain_id())
 
 
 @pytest.fixture
 def domain_id() -> int:
-    return DOMAIN_ID_RANGE[next(_domains) % len(DOMAIN_ID_RANGE)]
+    return _ids[next(_domains) % len(_ids)]
 
 
 # Exit codes a node may end a test with: a clean exit (0) or the SIGKILL a test sent it.

@@ -18,11 +18,28 @@ from typing import Any
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 DOMAIN_ID_RANGE = range(1, 102)  # 1..101: valid for every RMW, and clear of the default 0
+DOMAIN_IDS_ENV = "DPA_DOMAIN_IDS"
+
+
+def usable_domain_ids(env: Mapping[str, str] | None = None) -> range:
+    """The domain ids runs and tests pick from: 1..101, or FIRST-LAST from $DPA_DOMAIN_IDS
+    (a machine shared with other ROS work that keeps to the other domains)."""
+    text = (os.environ if env is None else env).get(DOMAIN_IDS_ENV, "").strip()
+    if not text:
+        return DOMAIN_ID_RANGE
+    try:
+        first, last = (int(v) for v in text.split("-"))
+    except ValueError:
+        raise ValueError(f"{DOMAIN_IDS_ENV}={text!r}: expected FIRST-LAST, e.g. 1-50") from None
+    if not DOMAIN_ID_RANGE.start <= first <= last < DOMAIN_ID_RANGE.stop:
+        raise ValueError(f"{DOMAIN_IDS_ENV}={text!r}: expected 1 <= FIRST <= LAST <= 101")
+    return range(first, last + 1)
 
 
 def pick_domain_id(salt: int = 0) -> int:
-    """A domain id in 1..101 that differs between concurrent processes."""
-    return DOMAIN_ID_RANGE[(os.getpid() * 7 + salt + int(time.time())) % len(DOMAIN_ID_RANGE)]
+    """A usable domain id that differs between concurrent processes."""
+    ids = usable_domain_ids()
+    return ids[(os.getpid() * 7 + salt + int(time.time())) % len(ids)]
 
 
 def isolated_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[str, str]:

@@ -3,7 +3,14 @@ import subprocess
 import pytest
 
 from dpa_bringup.cli import build_parser, main
-from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, isolated_env, pick_domain_id, ros_args
+from dpa_bringup.node_process import (
+    DOMAIN_ID_RANGE,
+    NodeProcess,
+    isolated_env,
+    pick_domain_id,
+    ros_args,
+    usable_domain_ids,
+)
 from dpa_msgs_py.records import PPOStats, UpdateStats
 
 
@@ -31,6 +38,15 @@ def test_domains_are_valid_and_isolated():
     env = isolated_env(17, base={"PATH": "/bin", "ROS_DOMAIN_ID": "0"})
     assert env["ROS_DOMAIN_ID"] == "17" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert env["PATH"] == "/bin"
+
+
+def test_domains_can_be_kept_to_a_range_and_a_bad_range_is_refused(monkeypatch):
+    monkeypatch.setenv("DPA_DOMAIN_IDS", "40-42")
+    assert {pick_domain_id(salt) for salt in range(30)} == {40, 41, 42}
+    assert usable_domain_ids({}) == DOMAIN_ID_RANGE
+    for bad in ("40", "a-b", "0-10", "50-40", "90-102"):
+        with pytest.raises(ValueError, match="DPA_DOMAIN_IDS"):
+            usable_domain_ids({"DPA_DOMAIN_IDS": bad})
 
 
 def test_node_process_logs_and_reports_its_exit(tmp_path):
