@@ -32,6 +32,7 @@ from dpa_msgs_py.params import from_flat, to_flat
 from dpa_msgs_py.records import StepBatch
 
 CHUNK_BATCHES = 1000
+MIN_BLOCK_STEPS = 20_000  # a block shorter than this at the stream's end is not scored
 FIELDS = ("step_id", "env_steps", "is_reset", "task", "obs", "final_obs", "action")
 
 
@@ -110,6 +111,7 @@ def replay(args: argparse.Namespace) -> None:
     detector = DynamicsResidualDetector(from_flat(DynamicsDetectorConfig, flat, base=base))
     blocks: list[tuple[int, str]] = []  # (env-steps, body) where each body's block starts
     changes: list[tuple[int, str]] = []  # (env-steps, label) of each reported change
+    batch = None
     for batch in stream(Path(args.folder), args.chunks):
         if not blocks or batch.task != blocks[-1][1]:
             blocks.append((0 if not blocks else batch.env_steps, batch.task))
@@ -120,14 +122,18 @@ def replay(args: argparse.Namespace) -> None:
             fits = " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit.items())
             said = reported[0].to_task if reported else "nothing (a false alarm)"
             print(f"{batch.env_steps:>8} body {batch.task:>8}: misfits {fits} -> {said}")
-    scores(blocks, changes)
+    if batch is not None:
+        scores(blocks, changes, batch.env_steps)
 
 
-def scores(blocks: list[tuple[int, str]], changes: list[tuple[int, str]]) -> None:
+def scores(blocks: list[tuple[int, str]], changes: list[tuple[int, str]], last_env_steps: int) -> None:
     """Per block of a body: the delay of its first change, the changes beyond it, its label;
-    and whether a return to a body got that body's first label back."""
+    and whether a return to a body got that body's first label back. A last block too short
+    for a decision (the stream ended just after its switch) is left out."""
     label, label_of_body = "task_0", {}
     returns = got_back = 0
+    if len(blocks) > 1 and last_env_steps - blocks[-1][0] < MIN_BLOCK_STEPS:
+        blocks = blocks[:-1]
     for i, (start, body) in enumerate(blocks):
         end = blocks[i + 1][0] if i + 1 < len(blocks) else float("inf")
         inside = [c for c in changes if start <= c[0] < end]
