@@ -67,7 +67,10 @@ def ros_args(params: Mapping[str, Any] | None = None, params_file: str | Path | 
 
 
 class NodeProcess:
-    """One node as a child process (`python -m module --ros-args ...`), its log in a file."""
+    """One node as a child process (`python -m module --ros-args ...`), its log in a file.
+
+    The module must take the stop signals with `dpa_msgs_py.sigint.take_sigint` (every DPA
+    node does, in `run_node`): it starts with them blocked (see below)."""
 
     def __init__(
         self,
