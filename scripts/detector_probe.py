@@ -24,6 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from dpa_bringup.run_config import TrainOverrides, load_run_config
 from dpa_detector.config import DynamicsDetectorConfig
@@ -104,7 +105,8 @@ def replay(args: argparse.Namespace) -> None:
     torch.set_num_threads(1)  # as detector_node: one core, reproducible
     overrides = dict(kv.split("=", 1) for kv in args.set)
     base = DynamicsDetectorConfig()
-    flat = {k: type(v)(overrides[k]) for k, v in to_flat(base).items() if k in overrides}
+    # values as YAML reads them (false, [v_rootx], 3.5), not type(default)(text): bool('false') is True
+    flat = {k: yaml.safe_load(overrides[k]) for k in to_flat(base) if k in overrides}
     unknown = set(overrides) - set(flat)
     if unknown:
         raise SystemExit(f"unknown dynamics detector options: {sorted(unknown)}")
