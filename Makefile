@@ -31,8 +31,13 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
+# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: most
+# tests wait on node start-up and DDS, so two workers share the cores well. Each worker keeps
+# to its own slice of the ROS domain ids (conftest.py).
+TEST_WORKERS ?= 2
+
 test: lint build
-	$(IN_WORKSPACE) && python -m pytest
+	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 bench: build
 	$(IN_WORKSPACE) && dpa bench

@@ -14,7 +14,9 @@ from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_process import NodeProcess, isolated_env, pick_domain_id, ros_args, usable_domain_ids
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # never talk beyond this machine
-_ids = usable_domain_ids()  # DPA_DOMAIN_IDS=FIRST-LAST keeps the tests off other domains
+# DPA_DOMAIN_IDS=FIRST-LAST keeps the tests off other domains (and each pytest-xdist worker
+# off the others': the root conftest.py gives each its share)
+_ids = usable_domain_ids()
 _domains = itertools.count(pick_domain_id())
 
 
