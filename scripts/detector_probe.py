@@ -130,10 +130,11 @@ def replay(args: argparse.Namespace) -> None:
 
 def scores(blocks: list[tuple[int, str]], changes: list[tuple[int, str]], last_env_steps: int) -> None:
     """Per block of a body: the delay of its first change, the changes beyond it, its label;
-    and whether a return to a body got that body's first label back. A last block too short
+    whether a return to a body got that body's first label back, and whether a body seen for
+    the first time got a label no other body had. A last block too short
     for a decision (the stream ended just after its switch) is left out."""
     label, label_of_body = "task_0", {}
-    returns = got_back = 0
+    returns = got_back = new_bodies = new_labels = 0
     if len(blocks) > 1 and last_env_steps - blocks[-1][0] < MIN_BLOCK_STEPS:
         blocks = blocks[:-1]
     for i, (start, body) in enumerate(blocks):
@@ -145,9 +146,13 @@ def scores(blocks: list[tuple[int, str]], changes: list[tuple[int, str]], last_e
         if body in label_of_body:
             returns += 1
             got_back += label == label_of_body[body]
+        elif i:  # a body not seen before must not be taken for one that was
+            new_bodies += 1
+            new_labels += label not in label_of_body.values()
         label_of_body.setdefault(body, label)
         print(f"block {i}: from env-step {start}, body {body}: label {label}, delay {delay}, extra {extra}")
     print(f"returns to a known body given its first label back: {got_back} of {returns}")
+    print(f"new bodies given a label of their own: {new_labels} of {new_bodies}")
 
 
 def main() -> None:

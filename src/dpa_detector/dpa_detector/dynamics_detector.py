@@ -57,6 +57,11 @@ WARMUP, CALIBRATE, TEST, CONFIRM = "warmup", "calibrate", "test", "confirm"
 _LOG_VAR_MIN, _LOG_VAR_MAX = -8.0, 6.0
 
 
+def _tensor(array: np.ndarray) -> torch.Tensor:
+    """A NumPy array for a state dict: checkpoints hold tensors and plain data only."""
+    return torch.from_numpy(np.array(array, copy=True))
+
+
 class BlockScores:
     """Turns per-transition scores into one score per channel for every `batches` batches.
 
@@ -92,6 +97,14 @@ class BlockScores:
         self.clear()
         return block
 
+    def state_dict(self) -> dict:
+        sums = None if self._sums is None else _tensor(self._sums)
+        return {"sums": sums, "counts": _tensor(self._counts), "seen": self._seen, "steps": self.steps}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._sums = None if state["sums"] is None else state["sums"].numpy()
+        self._counts, self._seen, self.steps = state["counts"].numpy(), state["seen"], state["steps"]
+
 
 class ScoreStats:
     """Per-channel mean and sd of block scores: set from calibration, then a slow running average."""
@@ -109,6 +122,18 @@ class ScoreStats:
         delta = block - self.mean
         self.mean = self.mean + alpha * delta
         self.var = (1.0 - alpha) * (self.var + alpha * delta * delta)
+
+    def state_dict(self) -> dict:
+        return {"mean": _tensor(self.mean), "var": _tensor(self.var), "half_life_steps": self.half_life_steps}
+
+    @classmethod
+    def from_state_dict(cls, state: dict | None) -> ScoreStats | None:
+        if state is None:
+            return None
+        stats = cls.__new__(cls)
+        stats.mean, stats.var = state["mean"].numpy(), state["var"].numpy()
+        stats.half_life_steps = state["half_life_steps"]
+        return stats
 
 
 @dataclass
@@ -146,6 +171,13 @@ class Replay:
     def sample(self, n: int, generator: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
         idx = torch.randint(0, self.size, (n,), generator=generator)
         return self.x[idx], self.y[idx]
+
+    def state_dict(self) -> dict:  # only the filled rows: a young buffer is mostly zeros
+        return {"x": self.x[: self.size].clone(), "y": self.y[: self.size].clone(), "next": self._next}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.size, self._next = len(state["x"]), state["next"]
+        self.x[: self.size], self.y[: self.size] = state["x"], state["y"]
 
 
 class DynamicsModel:
@@ -206,6 +238,32 @@ class DynamicsModel:
     def restore(self, checkpoint: Checkpoint) -> None:
         self.net.load_state_dict(checkpoint.weights)
         self.stats = copy.copy(checkpoint.stats)
+
+    def state_dict(self) -> dict:
+        """Everything the model learnt and counted, for a run checkpoint."""
+        return {
+            "net": self.net.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "fit": self.fit.state_dict(),
+            "held_out": self.held_out.state_dict(),
+            "rows_added": self._rows_added,
+            "train_credit": self._train_credit,
+            "count": self._count,
+            "sums": list(self._sums),
+            "frozen": self.frozen,
+            "scaling": [self.x_mean, self.x_sd, self.y_mean, self.y_sd],
+            "stats": None if self.stats is None else self.stats.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.fit.load_state_dict(state["fit"])
+        self.held_out.load_state_dict(state["held_out"])
+        self._rows_added, self._train_credit = state["rows_added"], state["train_credit"]
+        self._count, self._sums, self.frozen = state["count"], list(state["sums"]), state["frozen"]
+        self.x_mean, self.x_sd, self.y_mean, self.y_sd = state["scaling"]
+        self.stats = ScoreStats.from_state_dict(state["stats"])
 
     @property
     def channels(self) -> int:
@@ -318,6 +376,69 @@ class DynamicsResidualDetector(ChangeDetector):
     def statistic(self) -> float:
         """The largest CUSUM statistic now (0 outside the test phase)."""
         return max((t.statistic for t in self._tests), default=0.0)
+
+    # --- checkpoints ----------------------------------------------------------------------
+
+    def state_dict(self) -> dict:
+        """The whole detector as tensors and plain data (`torch.load(..., weights_only=True)`
+        reads it back): fed the same batches after `load_state_dict`, a fresh detector takes
+        the decisions this one would have taken."""
+        tracker = self._tracker
+        return {
+            "tasks_seen": self._tasks_seen,
+            "task": self.task,
+            "generator": self._generator.get_state(),
+            "tracker": {
+                "step_id": tracker._last_step_id,
+                "obs": None if tracker._last_obs is None else _tensor(tracker._last_obs),
+            },
+            "blocks": self._blocks.state_dict(),
+            "tests": [t.statistic for t in self._tests],
+            "models": [
+                {"label": label, "dims": [m.obs_dim, m.act_dim, list(m.score_dims)], **m.state_dict()}
+                for label, m in self._models.items()
+            ],
+            "phase": self.phase,
+            "phase_steps": self._phase_steps,
+            "calibration": [_tensor(block) for block in self._calibration],
+            "window": [
+                {"x": r.x, "y": r.y, "envs": _tensor(r.envs), "num_envs": r.num_envs} for r in self._window
+            ],
+            "checkpoints": [
+                {"weights": c.weights, "stats": None if c.stats is None else c.stats.state_dict()}
+                for c in self._checkpoints
+            ],
+            "since_checkpoint": self._since_checkpoint,
+            "fired_score": self._fired_score,
+            "last_fit": dict(self.last_fit),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Put a freshly made detector (same config) where `state_dict` left one."""
+        self._tasks_seen, self.task = state["tasks_seen"], state["task"]
+        self._tracker._last_step_id = state["tracker"]["step_id"]
+        obs = state["tracker"]["obs"]
+        self._tracker._last_obs = None if obs is None else obs.numpy()
+        self._blocks.load_state_dict(state["blocks"])
+        self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in state["tests"]]
+        for test, statistic in zip(self._tests, state["tests"]):
+            test.statistic = statistic
+        self._models = OrderedDict()
+        for m in state["models"]:
+            obs_dim, act_dim, dims = m["dims"]
+            model = DynamicsModel(obs_dim, act_dim, list(dims), self.config, self._generator)
+            model.load_state_dict(m)
+            self._models[m["label"]] = model
+        self.phase, self._phase_steps = state["phase"], state["phase_steps"]
+        self._calibration = [block.numpy() for block in state["calibration"]]
+        self._window = [Rows(r["x"], r["y"], r["envs"].numpy(), r["num_envs"]) for r in state["window"]]
+        self._checkpoints = deque(
+            (Checkpoint(c["weights"], ScoreStats.from_state_dict(c["stats"])) for c in state["checkpoints"]),
+            maxlen=self._checkpoints.maxlen,
+        )
+        self._since_checkpoint, self._fired_score = state["since_checkpoint"], state["fired_score"]
+        self.last_fit = dict(state["last_fit"])
+        self._generator.set_state(state["generator"])  # last: making the models drew from it
 
     # --- the stream -----------------------------------------------------------------------
 

@@ -1,11 +1,14 @@
 """DynamicsResidualDetector on short real CheetahBatch streams (random actions).
 
 The streams are kept short for test time, so the detector runs a scaled-down config
-(smaller net, shorter warm-up); the stream is real MuJoCo, vanilla <-> BigLeg.
+(smaller net, shorter warm-up); the stream is real MuJoCo: vanilla -> BigLeg -> vanilla ->
+LongLegs, a new body, a return to a known one, and a third body.
 """
 
 import copy
 import dataclasses
+import io
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,12 +17,15 @@ import torch
 from dpa_detector.config import DynamicsDetectorConfig
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import resolve_morphologies
 
+MORPHOLOGY_FILE = Path(__file__).resolve().parents[3] / "config" / "morphologies.yaml"
+BODIES = resolve_morphologies(["vanilla", "bigleg", "longlegs"], str(MORPHOLOGY_FILE))
 NUM_ENVS = 16
 FIRST = 24_000  # env-steps on the first task: warm-up + calibration + 4k of testing
 SEGMENT = 28_000  # on the second: detection, warm-up, calibration and some testing
-TAIL = 6_000  # after the last switch
+RETURN = 14_000  # back on the first: detection, re-calibration and some testing
+TAIL = 8_000  # on a third body, after the last switch
 DELAY_GOAL = 5_000
 
 
@@ -47,7 +53,7 @@ def small_config(**changes) -> DynamicsDetectorConfig:
 def record(tasks_and_steps, seed):
     """The batches of a random-action stream that runs each (task, env-steps) in turn."""
     rng = np.random.default_rng(seed)
-    sim = CheetahBatch(PRESETS[tasks_and_steps[0][0]], num_envs=NUM_ENVS, seed=seed)
+    sim = CheetahBatch(BODIES[tasks_and_steps[0][0]], num_envs=NUM_ENVS, seed=seed)
     batch, _ = sim.reset()
     batches, switches = [batch], []
     end = 0
@@ -55,7 +61,7 @@ def record(tasks_and_steps, seed):
         end += steps
         while sim.env_steps < end:
             last = sim.env_steps + NUM_ENVS >= end and i + 1 < len(tasks_and_steps)
-            switch_to = PRESETS[tasks_and_steps[i + 1][0]] if last else None
+            switch_to = BODIES[tasks_and_steps[i + 1][0]] if last else None
             batch, _ = sim.step(rng.uniform(-1, 1, (NUM_ENVS, 6)), switch_to=switch_to)
             batches.append(batch)
             if last:
@@ -69,8 +75,10 @@ def run(detector, batches):
 
 @pytest.fixture(scope="module")
 def switching():
-    """vanilla -> bigleg -> vanilla, what the detector made of it, and the detector just before the switch."""
-    batches, switches = record([("vanilla", FIRST), ("bigleg", SEGMENT), ("vanilla", TAIL)], seed=3)
+    """vanilla -> bigleg -> vanilla -> longlegs, what the detector made of it, and the detector
+    just before the first switch."""
+    stream = [("vanilla", FIRST), ("bigleg", SEGMENT), ("vanilla", RETURN), ("longlegs", TAIL)]
+    batches, switches = record(stream, seed=3)
     detector = DynamicsResidualDetector(small_config())
     first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
     changes = run(detector, batches[:first_switch])
@@ -81,16 +89,20 @@ def switching():
 
 def test_fires_after_each_switch_within_the_delay_goal(switching):
     _, switches, changes, _ = switching
-    assert len(changes) == len(switches) == 2, changes
+    assert len(changes) == len(switches) == 3, changes
     for change, switch in zip(changes, switches):
         assert 0 <= change.env_steps - switch <= DELAY_GOAL, (change, switch)
         assert change.method == "dynamics"
         assert change.score > change.threshold
 
 
-def test_labels_a_new_task_then_recognises_the_first_one_again(switching):
+def test_labels_a_new_task_recognises_the_first_one_again_and_labels_a_third_body_anew(switching):
     _, _, changes, _ = switching
-    assert [(c.from_task, c.to_task) for c in changes] == [("task_0", "task_1"), ("task_1", "task_0")]
+    assert [(c.from_task, c.to_task) for c in changes] == [
+        ("task_0", "task_1"),
+        ("task_1", "task_0"),
+        ("task_0", "task_2"),  # longer legs than vanilla's: not taken for either known body
+    ]
 
 
 def test_a_stream_without_a_switch_gives_no_event(switching):
@@ -135,12 +147,40 @@ def test_the_same_stream_and_seed_give_the_same_decisions(switching):
     assert trace(DynamicsResidualDetector(tiny_config(seed=1)), part) != first
 
 
+def restored(detector: DynamicsResidualDetector) -> DynamicsResidualDetector:
+    """A fresh detector loaded from `detector`'s state, through a file as a run checkpoint."""
+    buffer = io.BytesIO()
+    torch.save(detector.state_dict(), buffer)
+    buffer.seek(0)
+    fresh = DynamicsResidualDetector(detector.config)
+    fresh.load_state_dict(torch.load(buffer, weights_only=True))
+    return fresh
+
+
+def test_a_detector_restored_from_its_state_takes_the_same_decisions(switching):
+    """Checkpointed and restored into a fresh detector every 29 batches and whenever it starts
+    to confirm an alarm, it gives the trace of a detector that never stopped."""
+    batches, *_ = switching
+    part = batches[1_300:2_300]  # around the first switch: every phase, an alarm, a new task
+    config = tiny_config()
+    whole = trace(DynamicsResidualDetector(config), part)
+    assert {phase for _, phase, _, _ in whole} == {"warmup", "calibrate", "test", "confirm"}
+    assert any(events for events, *_ in whole)
+    detector, cut, was = DynamicsResidualDetector(config), [], "warmup"
+    for k, batch in enumerate(part):
+        cut.append((detector.observe(batch), detector.phase, detector.task, detector.statistic))
+        if k % 29 == 0 or (detector.phase == "confirm") != (was == "confirm"):
+            detector = restored(detector)
+        was = detector.phase
+    assert cut == whole
+
+
 def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
     batches, *_ = switching
     detector = DynamicsResidualDetector(tiny_config())
     run(detector, batches[:300])
     rng = np.random.default_rng(0)
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=9)
+    sim = CheetahBatch(BODIES["vanilla"], num_envs=3, seed=9)
     batch, _ = sim.reset()
     odd = [batch]
     for _ in range(50):
