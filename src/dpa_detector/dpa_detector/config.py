@@ -70,11 +70,11 @@ class DynamicsDetectorConfig:
         "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
     )
     # A known body's model goes stale while its body is away: the policy moved on, and its
-    # states are new to the model. On five recorded streams (scripts/detector_probe.py, docs/
-    # detector.md) returning bodies scored up to 4.6 under their own model (2.0 turned 6 of
-    # the 14 returns into new tasks); a new body (longlegs) 13.7 and more under the known ones.
-    # A body as close to a known one as bigleg is to vanilla can score below 5, and would then
-    # be taken for it.
+    # states are new to the model. On five recorded streams (scripts/detector_probe.py; the
+    # table in src/dpa_detector/README.md) returning bodies scored up to 4.6 under their own
+    # model (2.0 turned 6 of the 14 returns into new tasks); a new body (longlegs) 13.7 and
+    # more under the known ones. A body as close to a known one as bigleg is to vanilla can
+    # score below 5, and would then be taken for it.
     match_z: float = option(
         5.0, "another known task's model fits the confirm window when its misfit is below this"
     )
