@@ -98,3 +98,82 @@ def test_an_out_of_another_experiment_or_no_run_is_refused_and_kept(tmp_path):
     nothing = dpa("train", "--config", str(config), "--out", str(tmp_path / "empty"), "--resume")
     assert nothing.returncode == 2 and "no run to resume" in nothing.stderr
     assert dpa("train", "--ros", "--resume", "--out", str(run)).returncode == 2
+
+
+# Following the dynamics detector (scaled down as in its unit tests): warm-up and calibration
+# take 20k env-steps, the body switches at 24,576 (to longlegs: with these short warm-ups the
+# learning policy's drift hides bigleg), the run ends 6k later.
+FOLLOWING = {
+    "dpa_sim": {
+        "ros__parameters": {"num_envs": 16, "switch_every": 24_576, "tasks": ["vanilla", "longlegs"]}
+    },
+    "dpa_learner": {
+        "ros__parameters": {
+            "total_env_steps": 30_720,  # 30 updates of 16 x 64
+            "task_source": "detector",
+            "checkpoint_every_s": 0.0,
+            "ppo": {"num_steps": 64, "num_minibatches": 2, "update_epochs": 1},
+        }
+    },
+    "dpa_detector": {
+        "ros__parameters": {
+            "dynamics": {
+                "hidden_size": 64,
+                "warmup_steps": 16_000,
+                "warmup_train_every": 4,
+                "calibration_steps": 4_096,
+                "confirm_steps": 1_024,
+            }
+        }
+    },
+}
+
+
+def changes(run):
+    return [json.loads(line) for line in (run / contract.TASK_CHANGES_FILE).read_text().splitlines()]
+
+
+def following(tmp_path, repo_root):
+    doc = yaml.safe_load(yaml.safe_dump(FOLLOWING))
+    doc["dpa_sim"]["ros__parameters"]["morphology_file"] = str(repo_root / "config" / "morphologies.yaml")
+    return doc
+
+
+def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_path, repo_root):
+    """Killed after the detector's warm-up, before the switch: without the detector's state
+    the resumed run would warm a new model up through the switch and miss it."""
+    config = tmp_path / "following.yaml"
+    config.write_text(yaml.safe_dump(following(tmp_path, repo_root)))
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    train = ["dpa", "train", "--config", str(config), "--quiet", "--out"]
+    subprocess.run([*train, str(whole)], check=True, timeout=300, capture_output=True)
+    (change,) = changes(whole)
+    assert (change["from_task"], change["to_task"]) == ("task_0", "task_1")
+    assert 24_576 < change["env_steps"] <= 24_576 + 5_000
+
+    kill_after = random.Random().randrange(21, 25)  # of 30 updates: testing, before the switch
+    proc = subprocess.Popen([*train, str(cut)], stderr=subprocess.DEVNULL)
+    metrics = cut / contract.METRICS_FILE
+    while proc.poll() is None and (not metrics.exists() or metrics.read_text().count("\n") < kill_after):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL, f"the run ended before update {kill_after}"
+    resumed = dpa("train", "--config", str(config), "--out", str(cut), "--resume", "--quiet")
+    assert resumed.returncode == 0, resumed.stderr
+    assert rows(cut / contract.METRICS_FILE) == rows(whole / contract.METRICS_FILE), (
+        f"killed after {kill_after}"
+    )
+    assert changes(cut) == changes(whole)
+    assert {r["task"] for r in rows(cut / contract.METRICS_FILE)} == {"task_0", "task_1"}
+
+
+def test_a_run_that_follows_a_detector_without_a_checkpoint_is_not_resumed(tmp_path, repo_root):
+    doc = following(tmp_path, repo_root)
+    doc["dpa_learner"]["ros__parameters"].update(total_env_steps=1024, detector_method="reward")
+    doc["dpa_detector"] = {"ros__parameters": {"methods": ["reward"]}}
+    config = tmp_path / "reward.yaml"
+    config.write_text(yaml.safe_dump(doc))
+    run = tmp_path / "run"
+    assert dpa("train", "--config", str(config), "--out", str(run), "--quiet").returncode == 0
+    refused = dpa("train", "--config", str(config), "--out", str(run), "--resume", "--quiet")
+    assert refused.returncode == 2 and "only the dynamics detector's state is checkpointed" in refused.stderr

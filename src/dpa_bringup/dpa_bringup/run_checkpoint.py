@@ -1,5 +1,5 @@
-"""The checkpoint of an in-process run (`dpa train`): the sim, the learner and the anchor store
-together, taken right after an update.
+"""The checkpoint of an in-process run (`dpa train`): the sim, the learner, the anchor store and
+the task labeller (the detector a run follows) together, taken right after an update.
 
 In-process nothing else is in flight at that point (the evaluator has scored every policy
 the learner published before the next batch), so `dpa train --resume` goes on from it with
@@ -10,7 +10,7 @@ plain data, written atomically and read back with `weights_only=True`.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -18,6 +18,9 @@ import torch
 from dpa_learner.atomic_file import write_atomic
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_sim.sim_session import SimSession
+
+if TYPE_CHECKING:
+    from dpa_bringup.train import TaskLabeller
 
 VERSION = 1
 
@@ -49,18 +52,23 @@ def _to_numpy(value: Any) -> Any:
     return value
 
 
-def save_run_checkpoint(path: Path, session: SimSession, learner: ContinualLearner) -> None:
+def save_run_checkpoint(
+    path: Path, session: SimSession, learner: ContinualLearner, labeller: TaskLabeller
+) -> None:
     state = {
         "version": VERSION,
         "sim": _to_torch(session.state_dict()),
         "learner": learner.state_dict(),
         "anchors": learner.store.export(),
+        "labeller": labeller.state_dict(),  # (tensors and plain data already)
     }
     write_atomic(path, lambda f: torch.save(state, f))
 
 
-def load_run_checkpoint(path: Path, session: SimSession, learner: ContinualLearner) -> None:
-    """Put a freshly built session and learner (and the learner's anchor store) where the
+def load_run_checkpoint(
+    path: Path, session: SimSession, learner: ContinualLearner, labeller: TaskLabeller
+) -> None:
+    """Put a freshly built session, learner (and its anchor store) and labeller where the
     checkpoint left them. RunCheckpointError when the file is not a usable checkpoint of
     this run."""
     try:
@@ -73,5 +81,6 @@ def load_run_checkpoint(path: Path, session: SimSession, learner: ContinualLearn
         session.load_state_dict(_to_numpy(state["sim"]))
         learner.store.restore(state["anchors"])  # first: the learner loads its anchors from it
         learner.load_state_dict(state["learner"])
+        labeller.load_state_dict(state.get("labeller", {}))  # (none in an oracle run's older checkpoints)
     except (KeyError, ValueError, TypeError, RuntimeError) as err:
         raise RunCheckpointError(f"{path}: does not fit this run ({type(err).__name__}: {err})") from err

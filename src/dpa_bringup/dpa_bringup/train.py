@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -32,7 +31,7 @@ from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import nest, to_flat
 from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, keep_rows
-from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
+from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats, record_row
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
@@ -152,25 +151,65 @@ def train_with_ros(
     return 0
 
 
-def _task_labeller(
-    learner_cfg: LearnerConfig, detector_cfg: DetectorConfig | None = None
-) -> Callable[[StepBatch], StepBatch]:
-    """Oracle: batches as the sim labels them. Detector: the detector runs on every batch
-    first and the batch gets its label, as detector_node and learner_node do over DDS."""
-    if learner_cfg.task_source == "oracle":
-        return lambda batch: batch
-    from dpa_detector.config import DetectorConfig
-    from dpa_detector.detection_session import make_detector
+class TaskLabeller:
+    """The task the learner is told. Oracle: each batch as the sim labels it. Detector: the
+    detector runs on every batch first and the batch gets its label, as detector_node and
+    learner_node do over DDS; with `changes_log`, every change it reports is appended there
+    (task_changes.jsonl: what the report scores against the true switches)."""
 
-    detector = make_detector(learner_cfg.detector_method, detector_cfg or DetectorConfig())
-    detected = DetectedTask(learner_cfg.detector_method)
+    def __init__(
+        self,
+        learner_cfg: LearnerConfig,
+        detector_cfg: DetectorConfig | None = None,
+        changes_log: Path | None = None,
+    ) -> None:
+        self.detector = None
+        if learner_cfg.task_source == "oracle":
+            return
+        from dpa_detector.config import DetectorConfig
+        from dpa_detector.detection_session import make_detector
 
-    def relabel(batch: StepBatch) -> StepBatch:
-        for change in detector.observe(batch):
-            detected.on_change(change)
-        return detected.relabel(batch)
+        self.detector = make_detector(learner_cfg.detector_method, detector_cfg or DetectorConfig())
+        self.detected = DetectedTask(learner_cfg.detector_method)
+        self.changes_log = changes_log
+        self.last_step_id = -1  # of the last batch the detector saw
 
-    return relabel
+    @property
+    def resumable(self) -> bool:
+        """Whether a run checkpoint can hold this labeller (the dynamics detector's state)."""
+        return self.detector is None or hasattr(self.detector, "state_dict")
+
+    def __call__(self, batch: StepBatch) -> StepBatch:
+        if self.detector is None:
+            return batch
+        for change in self.detector.observe(batch):
+            self.detected.on_change(change)
+            if self.changes_log is not None:
+                with open(self.changes_log, "a", encoding="utf-8") as f:
+                    f.write(json.dumps(record_row(change)) + "\n")
+        self.last_step_id = batch.step_id
+        return self.detected.relabel(batch)
+
+    def state_dict(self) -> dict:
+        if self.detector is None:
+            return {}
+        return {
+            "detector": self.detector.state_dict(),
+            "task": self.detected.task,
+            "changes": self.detected.changes,
+            "last_step_id": self.last_step_id,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Where a checkpoint left it; changes logged after that checkpoint are dropped from
+        the log, since the resumed run reports them again."""
+        if self.detector is None:
+            return
+        self.detector.load_state_dict(state["detector"])
+        self.detected.task, self.detected.changes = state["task"], state["changes"]
+        self.last_step_id = state["last_step_id"]
+        if self.changes_log is not None:
+            keep_rows(self.changes_log, lambda row: row["step_id"] <= self.last_step_id)
 
 
 class InProcessEvaluator:
@@ -253,11 +292,13 @@ def train_in_process(
     out.mkdir(parents=True, exist_ok=True)
     config_doc = _config_doc(sim_cfg, learner_cfg)
     checkpoint_file = out / contract.RUN_CHECKPOINT_FILE
+    labeller = TaskLabeller(learner_cfg, detector_cfg, out / contract.TASK_CHANGES_FILE)
     try:
         _check_out(out, config_doc, resume)
-        if resume and learner_cfg.task_source == "detector":
+        if resume and not labeller.resumable:
             raise RunRefused(
-                "an in-process run that follows the detector cannot resume: its models are not checkpointed"
+                f"an in-process run that follows the {learner_cfg.detector_method} detector cannot "
+                "resume: only the dynamics detector's state is checkpointed"
             )
     except RunRefused as err:
         print(f"dpa train: {err}", file=sys.stderr)
@@ -270,8 +311,13 @@ def train_in_process(
         return 0
     resuming = status is not None and checkpoint_file.exists()
     if not resuming:
-        for stale in (out / contract.METRICS_FILE, out / contract.EVAL_FILE, checkpoint_file):
+        for stale in (
+            out / contract.METRICS_FILE,
+            out / contract.EVAL_FILE,
+            out / contract.TASK_CHANGES_FILE,
+        ):
             stale.unlink(missing_ok=True)
+        checkpoint_file.unlink(missing_ok=True)
         (out / "config.json").write_text(json.dumps(config_doc, indent=2))
         status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
 
@@ -284,7 +330,7 @@ def train_in_process(
     )
     if resuming:
         try:
-            load_run_checkpoint(checkpoint_file, session, learner)
+            load_run_checkpoint(checkpoint_file, session, learner, labeller)
         except RunCheckpointError as err:
             print(f"dpa train: cannot resume: {err}", file=sys.stderr)
             return 2
@@ -311,7 +357,6 @@ def train_in_process(
         tensorboard.update(stats)
 
     learner.on_metrics = on_metrics  # the logs open once the run knows where it starts
-    task_of = _task_labeller(learner_cfg, detector_cfg)
     batch = session.current.batch
     t0 = time.monotonic()
     wall_before = status.wall_s
@@ -319,13 +364,13 @@ def train_in_process(
     try:
         while not learner.done:
             # The learner's bookkeeping runs while the physics threads step.
-            batch = session.step(learner.act(task_of(batch)), during=learner.digest).batch
+            batch = session.step(learner.act(labeller(batch)), during=learner.digest).batch
             if evaluator is not None:
                 evaluator.evaluate_queued(learner)
             if learner.updates != updates_seen:  # an update, and this step's bookkeeping, are done
                 updates_seen = learner.updates
                 if time.monotonic() - last_checkpoint >= learner_cfg.checkpoint_every_s and not learner.done:
-                    save_run_checkpoint(checkpoint_file, session, learner)
+                    save_run_checkpoint(checkpoint_file, session, learner, labeller)
                     status.env_steps, status.wall_s = learner.env_steps, wall_before + time.monotonic() - t0
                     write_status(out, status)
                     last_checkpoint = time.monotonic()

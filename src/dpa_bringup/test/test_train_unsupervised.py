@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from dpa_bringup.train import _task_labeller
+from dpa_bringup.train import TaskLabeller
 from dpa_detector.config import DetectorConfig
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py.params import from_flat
@@ -31,7 +31,7 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
         calibration_steps=4_096,
         confirm_steps=1_024,
     )
-    label = _task_labeller(learner, detector)
+    label = TaskLabeller(learner, detector)
     session = SimSession(SimConfig(num_envs=16, switch_every=SWITCH_EVERY, seed=4))
     rng = np.random.default_rng(4)
     seen = []
