@@ -30,8 +30,8 @@ from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import nest, to_flat
-from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, keep_rows
-from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats, record_row
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, append_record, keep_rows
+from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
@@ -185,8 +185,7 @@ class TaskLabeller:
         for change in self.detector.observe(batch):
             self.detected.on_change(change)
             if self.changes_log is not None:
-                with open(self.changes_log, "a", encoding="utf-8") as f:
-                    f.write(json.dumps(record_row(change)) + "\n")
+                append_record(self.changes_log, change)
         self.last_step_id = batch.step_id
         return self.detected.relabel(batch)
 
@@ -311,13 +310,9 @@ def train_in_process(
         return 0
     resuming = status is not None and checkpoint_file.exists()
     if not resuming:
-        for stale in (
-            out / contract.METRICS_FILE,
-            out / contract.EVAL_FILE,
-            out / contract.TASK_CHANGES_FILE,
-        ):
+        logs = (contract.METRICS_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
+        for stale in (*(out / name for name in logs), checkpoint_file):
             stale.unlink(missing_ok=True)
-        checkpoint_file.unlink(missing_ok=True)
         (out / "config.json").write_text(json.dumps(config_doc, indent=2))
         status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
 

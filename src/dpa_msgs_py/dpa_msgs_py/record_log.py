@@ -31,6 +31,12 @@ class MetricsLog:
         self._file.close()
 
 
+def append_record(path: str | Path, record: Any) -> None:
+    """One record appended to a log without keeping it open (for rare rows: task changes)."""
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(json.dumps(record_row(record)) + "\n")
+
+
 class MetricsFollower:
     """The records appended to a log since the last call (the file may not exist yet)."""
 
