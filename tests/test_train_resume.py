@@ -81,6 +81,25 @@ def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
     assert again.returncode == 0 and "nothing to resume" in again.stderr
 
 
+def test_ctrl_c_stops_a_run_without_a_traceback_and_says_how_to_go_on(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump(TINY))
+    run = tmp_path / "run"
+    proc = subprocess.Popen(
+        ["dpa", "train", "--config", str(config), "--out", str(run), "--quiet"],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    while proc.poll() is None and not (run / contract.RUN_CHECKPOINT_FILE).exists():
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr
+    assert f"go on with: dpa train --config {config} --out {run} --resume" in stderr
+    assert json.loads((run / contract.RUN_FILE).read_text())["state"] == "running"
+
+
 def test_an_out_of_another_experiment_or_no_run_is_refused_and_kept(tmp_path):
     config = tmp_path / "tiny.yaml"
     short = yaml.safe_load(yaml.safe_dump(TINY))

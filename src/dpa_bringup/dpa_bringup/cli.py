@@ -130,7 +130,15 @@ def _cmd_train(args: argparse.Namespace) -> int:
         if args.resume:
             return _error("train", "--resume goes on with in-process runs only (not --ros)")
         return train_with_ros(sim_cfg, learner_cfg, Path(args.out), **common)
-    return train_in_process(sim_cfg, learner_cfg, Path(args.out), resume=args.resume, **common)
+    try:
+        return train_in_process(sim_cfg, learner_cfg, Path(args.out), resume=args.resume, **common)
+    except KeyboardInterrupt:  # the run's checkpoint is whole (written atomically): say how to go on
+        config = f"--config {args.config} " if args.config else ""
+        print(
+            f"\ndpa train: interrupted; go on with: dpa train {config}--out {args.out} --resume",
+            file=sys.stderr,
+        )
+        return 130
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
