@@ -50,6 +50,16 @@ def anchors(run):
     return [(e["id"], e["env_steps"], e["score"]) for e in index["anchors"]]
 
 
+def kill_after_update(train: list[str], run, update: int) -> None:
+    """Start `train` into `run` and SIGKILL it once it has logged `update` updates."""
+    proc = subprocess.Popen([*train, str(run)], stderr=subprocess.DEVNULL)
+    metrics = run / contract.METRICS_FILE
+    while proc.poll() is None and (not metrics.exists() or metrics.read_text().count("\n") < update):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait() == -signal.SIGKILL, f"the run ended before update {update}"
+
+
 def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
     config = tmp_path / "tiny.yaml"
     config.write_text(yaml.safe_dump(TINY))
@@ -57,12 +67,7 @@ def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
     train = ["dpa", "train", "--config", str(config), "--quiet", "--out"]
     subprocess.run([*train, str(whole)], check=True, timeout=300, capture_output=True)
     kill_after = random.Random().randrange(3, 22)  # of 24 updates
-    proc = subprocess.Popen([*train, str(cut)], stderr=subprocess.DEVNULL)
-    metrics = cut / contract.METRICS_FILE
-    while proc.poll() is None and (not metrics.exists() or metrics.read_text().count("\n") < kill_after):
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    assert proc.wait() == -signal.SIGKILL, f"the run ended before update {kill_after}"
+    kill_after_update(train, cut, kill_after)
     assert json.loads((cut / contract.RUN_FILE).read_text())["state"] == "running"
 
     resumed = dpa("train", "--config", str(config), "--out", str(cut), "--resume", "--quiet")
@@ -171,12 +176,7 @@ def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_pa
     assert 24_576 < change["env_steps"] <= 24_576 + 5_000
 
     kill_after = random.Random().randrange(21, 25)  # of 30 updates: testing, before the switch
-    proc = subprocess.Popen([*train, str(cut)], stderr=subprocess.DEVNULL)
-    metrics = cut / contract.METRICS_FILE
-    while proc.poll() is None and (not metrics.exists() or metrics.read_text().count("\n") < kill_after):
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    assert proc.wait() == -signal.SIGKILL, f"the run ended before update {kill_after}"
+    kill_after_update(train, cut, kill_after)
     resumed = dpa("train", "--config", str(config), "--out", str(cut), "--resume", "--quiet")
     assert resumed.returncode == 0, resumed.stderr
     assert rows(cut / contract.METRICS_FILE) == rows(whole / contract.METRICS_FILE), (
