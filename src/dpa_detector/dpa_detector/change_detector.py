@@ -48,6 +48,13 @@ class TransitionTracker:
         envs = np.arange(batch.num_envs)
         return Transitions(prev, batch.action, batch.final_obs, batch.reward, envs)
 
+    def state_dict(self) -> dict:
+        """The last batch's step id and observations (a NumPy array), for a checkpoint."""
+        return {"step_id": self._last_step_id, "obs": self._last_obs}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._last_step_id, self._last_obs = state["step_id"], state["obs"]
+
 
 class ChangeDetector(ABC):
     """Feed batches with `observe`; it returns the task changes that batch made it detect."""

@@ -383,15 +383,12 @@ class DynamicsResidualDetector(ChangeDetector):
         """The whole detector as tensors and plain data (`torch.load(..., weights_only=True)`
         reads it back): fed the same batches after `load_state_dict`, a fresh detector takes
         the decisions this one would have taken."""
-        tracker = self._tracker
+        tracker = self._tracker.state_dict()
         return {
             "tasks_seen": self._tasks_seen,
             "task": self.task,
             "generator": self._generator.get_state(),
-            "tracker": {
-                "step_id": tracker._last_step_id,
-                "obs": None if tracker._last_obs is None else _tensor(tracker._last_obs),
-            },
+            "tracker": {**tracker, "obs": None if tracker["obs"] is None else _tensor(tracker["obs"])},
             "blocks": self._blocks.state_dict(),
             "tests": [t.statistic for t in self._tests],
             "models": [
@@ -416,9 +413,8 @@ class DynamicsResidualDetector(ChangeDetector):
     def load_state_dict(self, state: dict) -> None:
         """Put a freshly made detector (same config) where `state_dict` left one."""
         self._tasks_seen, self.task = state["tasks_seen"], state["task"]
-        self._tracker._last_step_id = state["tracker"]["step_id"]
         obs = state["tracker"]["obs"]
-        self._tracker._last_obs = None if obs is None else obs.numpy()
+        self._tracker.load_state_dict({**state["tracker"], "obs": None if obs is None else obs.numpy()})
         self._blocks.load_state_dict(state["blocks"])
         self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in state["tests"]]
         for test, statistic in zip(self._tests, state["tests"]):
