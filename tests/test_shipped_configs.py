@@ -1,5 +1,7 @@
 """Every node's parameter file in config/ is valid and documents each parameter at its default."""
 
+from pathlib import Path
+
 import pytest
 
 from dpa_detector.config import DetectorConfig
@@ -8,6 +10,8 @@ from dpa_msgs_py.contract import DETECTOR_NODE, EVALUATOR_NODE, LEARNER_NODE, RE
 from dpa_msgs_py.params import load_params, params_of, read_params_file, to_flat
 from dpa_recorder.recorder_config import RecorderConfig
 from dpa_sim.config import SimConfig
+
+EXPERIMENTS = Path(__file__).resolve().parents[1] / "config" / "experiments"
 
 
 @pytest.mark.parametrize(
@@ -34,6 +38,7 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
         "experiments/paper_halfcheetah.yaml",
         "experiments/a_vanilla_bigleg.yaml",
         "experiments/b_forward_backward.yaml",
+        "experiments/d_flips.yaml",
         "experiments/e_unsupervised.yaml",
         "probes/three_bodies.yaml",
         "learner.yaml",
@@ -56,3 +61,24 @@ def test_experiment_files_load_for_every_node(repo_root, file, monkeypatch):
         load_params(cls, path, node).validate()
     if file.startswith("experiments/"):
         load_up_config(path)
+
+
+@pytest.mark.parametrize("file", sorted(p.name for p in EXPERIMENTS.glob("*.yaml")))
+def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file, monkeypatch):
+    import yaml
+
+    from dpa_bringup.sweep import (
+        SWEEP_SECTION,
+        RunOverrides,
+        SweepConfig,
+        check_run_file,
+        derive_experiment,
+        settings_of,
+    )
+
+    monkeypatch.chdir(repo_root)
+    path = EXPERIMENTS / file
+    sweep = load_params(SweepConfig, path, SWEEP_SECTION)
+    doc = yaml.safe_load(path.read_text())
+    for setting in settings_of(sweep):
+        check_run_file(derive_experiment(doc, RunOverrides(sweep.seeds[0], setting.params)))

@@ -125,3 +125,43 @@ def test_an_unreachable_ray_address_is_refused_at_once_and_nothing_is_written(tm
     result = sweep(write(tmp_path, TINY), tmp_path / "out", "--ray-address", "127.0.0.1:1", timeout=120)
     assert result.returncode == 2 and "cannot reach the Ray cluster: 127.0.0.1:1" in result.stderr
     assert time.monotonic() - started < 60 and not (tmp_path / "out").exists()
+
+
+def test_variants_set_their_parameters_and_a_malformed_one_is_refused_before_anything_is_written(
+    tmp_path, capsys
+):
+    from dpa_bringup.sweep import run_sweep
+
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_sweep"]["ros__parameters"].update(
+        seeds=[3],
+        lambdas=[],
+        kl_targets=[],
+        variants=[
+            "none: {}",
+            "careful: {dpa_sim: {flip: {terminate_on_flip: true}}, dpa_learner: {ppo: {init_log_std: -1.0}}}",
+        ],
+    )
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 256
+    result = sweep(write(tmp_path, doc), tmp_path / "out", "--serial")
+    assert result.returncode == 0, result.stdout + result.stderr
+    configs = {
+        name: json.loads((tmp_path / "out" / name / "seed-3" / "config.json").read_text())
+        for name in ("none", "careful")
+    }
+    for name, terminate, log_std in (("none", False, 0.0), ("careful", True, -1.0)):
+        sim, learner = configs[name]["dpa_sim"], configs[name]["dpa_learner"]
+        assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (terminate, log_std), name
+        assert (sim["seed"], learner["ppo.seed"], learner["ppo.num_steps"]) == (3, 3, 32), name
+
+    for variant, says in (
+        ("typo: {dpa_sim: {flip: {terminate_onflip: true}}}", "setting typo: unknown parameters"),
+        ("lost: {dpa_simulator: {seed: 1}}", "unknown sections ['dpa_simulator']"),
+        ("lam-0: {}", "a setting name is used twice"),
+        ("bad/name: {}", "its name must be"),
+        ("negative: {dpa_learner: {total_env_steps: -5}}", "total_env_steps must be >= 1"),
+    ):
+        doc["dpa_sweep"]["ros__parameters"].update(lambdas=[0.0], variants=[variant])
+        assert run_sweep(write(tmp_path, doc), tmp_path / "refused", serial=True) == 2, variant
+        assert says in capsys.readouterr().err, variant
+        assert not (tmp_path / "refused").exists(), variant

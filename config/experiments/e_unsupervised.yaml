@@ -9,6 +9,7 @@ dpa_sweep:
     seeds: [1, 2, 3]
     lambdas: []
     kl_targets: [0.2]         # A's adaptive anchor, its setting chosen before any result
+    baseline: A/kl-0.2        # the report compares E with A's kl-0.2 runs (the oracle's labels)
     in_process: true
 dpa_sim:
   ros__parameters:

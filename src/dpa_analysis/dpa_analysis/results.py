@@ -4,9 +4,11 @@ An experiment is a `dpa sweep` folder: OUT/<setting>/seed-<seed>/ run folders, e
 its config.json, run.json, metrics.jsonl and eval.jsonl. Only finished runs count. Per run,
 the continual-learning metrics of `continual_metrics` come from its evaluations, with the
 task blocks its config puts them in; per setting, their means and 95 % bootstrap CIs over
-seeds; per anchored setting, its difference to the baseline (plain PPO, lambda 0) with a 95 %
-bootstrap CI of the difference of the two means (seeds resampled within each setting). A
-difference whose CI holds 0 is reported as "no difference".
+seeds; per setting, its difference to the experiment's baseline (plain PPO, lambda 0, unless
+the experiment names another setting, or another experiment's) with a 95 % bootstrap CI of the
+difference of the two means (seeds resampled within each setting). A difference whose CI
+holds 0 is reported as "no difference". Runs that followed a detector's task labels are also
+scored on those labels (`detection_scoring.score_labels`).
 
 Everything a README says with a number is read from the dict `experiment_results` returns,
 which is also what results.json holds.
@@ -14,6 +16,7 @@ which is also what results.json holds.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Sequence
@@ -32,8 +35,10 @@ from dpa_analysis.continual_metrics import (
     estimate,
     evaluate_run,
 )
+from dpa_analysis.detection_scoring import LabelScore, score_labels
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_evaluations, read_metrics
+from dpa_msgs_py.record_log import read_evaluations, read_metrics, read_task_changes
+from dpa_msgs_py.records import task_label
 
 BASELINE = "lam-0"
 # Per-task metrics in the tables: (key in RunEvaluation, column title, higher is better).
@@ -59,6 +64,7 @@ class RunFolder:
     wall_s: float
     commit: str
     config: dict  # config.json: the run's flat sim and learner configs
+    labels: LabelScore | None  # a run that followed a detector: its labels against the schedule
 
 
 def blocks_of(config: dict) -> list[tuple[str, int]]:
@@ -83,6 +89,10 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
     seed = int(path.name.removeprefix("seed-"))
     evaluation = evaluate_run(path.name, read_evaluations(path / contract.EVAL_FILE), blocks_of(config))
     rates = [row.flip_rate for row in read_metrics(path / contract.METRICS_FILE)]
+    labels = None
+    if config[contract.LEARNER_NODE.name].get("task_source") == "detector":
+        changes = read_task_changes(path / contract.TASK_CHANGES_FILE)
+        labels = score_labels(changes, blocks_of(config), task_label(0))
     return RunFolder(
         setting,
         seed,
@@ -92,15 +102,16 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
         float(status.get("wall_s", 0.0)),
         status.get("commit", ""),
         config,
+        labels,
     )
 
 
-def read_experiment(folder: Path) -> dict[str, list[RunFolder]]:
-    """Every setting's finished runs, by seed. NotAnExperiment when there are none."""
+def read_experiment(folder: Path, first: str = BASELINE) -> dict[str, list[RunFolder]]:
+    """Every setting's finished runs, by seed: setting `first` first, then the others by name.
+    NotAnExperiment when there are none."""
     settings: dict[str, list[RunFolder]] = {}
-    # plain PPO first, then the others by name
     for setting_dir in sorted(
-        (p for p in folder.iterdir() if p.is_dir()), key=lambda p: (p.name != BASELINE, p.name)
+        (p for p in folder.iterdir() if p.is_dir()), key=lambda p: (p.name != first, p.name)
     ):
         runs = [read_run_folder(p, setting_dir.name) for p in setting_dir.glob("seed-*") if p.is_dir()]
         runs = sorted((r for r in runs if r is not None), key=lambda r: r.seed)
@@ -140,11 +151,12 @@ def _estimate_json(e: Estimate | None) -> dict | None:
     return {"mean": e.mean, "ci_low": e.ci_low, "ci_high": e.ci_high, "runs": e.runs, "values": e.values}
 
 
-def experiment_results(folder: Path, baseline: str = BASELINE) -> dict:
-    """The experiment's results as plain data: what results.json holds for it."""
-    settings = read_experiment(folder)
-    first = next(iter(settings.values()))[0]
-    sim, learner = first.config[contract.SIM_NODE.name], first.config[contract.LEARNER_NODE.name]
+def experiment_results(folder: Path, first: str = BASELINE) -> dict:
+    """The experiment's results as plain data, setting `first` first: what results.json holds
+    for it, before `compare_settings` adds the comparisons."""
+    settings = read_experiment(folder, first)
+    first_run = next(iter(settings.values()))[0]
+    sim, learner = first_run.config[contract.SIM_NODE.name], first_run.config[contract.LEARNER_NODE.name]
     out: dict = {
         "folder": str(folder),
         "protocol": {
@@ -154,16 +166,14 @@ def experiment_results(folder: Path, baseline: str = BASELINE) -> dict:
             "total_env_steps": learner["total_env_steps"],
             "num_envs": sim["num_envs"],
             "eval_every": learner["eval_every"],
-            "blocks": len(blocks_of(first.config)),
+            "blocks": len(blocks_of(first_run.config)),
         },
         "commits": sorted({r.commit for runs in settings.values() for r in runs}),
         "wall_hours": sum(r.wall_s for runs in settings.values() for r in runs) / 3600,
         "settings": {},
     }
-    base_runs = settings.get(baseline, [])
     for name, runs in settings.items():
-        evaluations = [r.evaluation for r in runs]
-        together = across_runs(evaluations)
+        together = across_runs([r.evaluation for r in runs])
         entry: dict = {
             "seeds": [r.seed for r in runs],
             "anchor": {
@@ -173,7 +183,13 @@ def experiment_results(folder: Path, baseline: str = BASELINE) -> dict:
             },
             "average_performance": _estimate_json(together.average_performance),
             "train_flip_share": _estimate_json(estimate([r.train_flip_share for r in runs])),
-            "metrics": {},
+            "metrics": {
+                key: {
+                    task: {"estimate": _estimate_json(est)}
+                    for task, est in together.per_task.get(key, {}).items()
+                }
+                for key, _, _ in TABLE_METRICS
+            },
             "curves": {
                 task: [
                     {"env_steps": t, "mean": e.mean, "ci_low": e.ci_low, "ci_high": e.ci_high}
@@ -182,29 +198,64 @@ def experiment_results(folder: Path, baseline: str = BASELINE) -> dict:
                 for task, points in together.curves.items()
             },
         }
-        for key, _, higher in TABLE_METRICS:
-            for task, est in together.per_task.get(key, {}).items():
-                item = {"estimate": _estimate_json(est)}
-                if name != baseline and base_runs:
-                    base = [v for r in base_runs if (v := getattr(r.evaluation, key).get(task)) is not None]
-                    diff = difference(base, est.values)
-                    item["vs_baseline"] = _estimate_json(diff)
-                    item["verdict"] = verdict(diff, higher)
-                entry["metrics"].setdefault(key, {})[task] = item
-        if name != baseline and base_runs:
-            base_avg = [
-                r.evaluation.average_performance
-                for r in base_runs
-                if r.evaluation.average_performance is not None
-            ]
-            mine = [
-                r.evaluation.average_performance for r in runs if r.evaluation.average_performance is not None
-            ]
-            diff = difference(base_avg, mine)
-            entry["average_performance_vs_baseline"] = _estimate_json(diff)
-            entry["average_performance_verdict"] = verdict(diff, True)
+        scores = [(r.seed, r.labels) for r in runs if r.labels is not None]
+        if scores:
+            entry["labels"] = _labels_json(scores)
         out["settings"][name] = entry
     return out
+
+
+def _labels_json(scores: list[tuple[int, LabelScore]]) -> dict:
+    """The label scores of a setting's runs, summed, and each run's."""
+    total = {
+        key: sum(getattr(s, key) for _, s in scores)
+        for key in (
+            "switches",
+            "false_alarms",
+            "returns",
+            "returns_relabelled",
+            "new_bodies",
+            "new_bodies_new_label",
+        )
+    }
+    delays = [d for _, s in scores for d in s.delays]
+    total["detected"] = len(delays)
+    total["delay_median"] = float(np.median(delays)) if delays else None
+    total["delay_max"] = max(delays, default=None)
+    total["per_run"] = [{"seed": seed, **dataclasses.asdict(s)} for seed, s in scores]
+    return total
+
+
+# Whole-setting figures compared with the baseline too: (key in a setting's entry, title, higher is better)
+SETTING_METRICS = (
+    ("average_performance", "average performance", True),
+    ("train_flip_share", "training flip share", False),
+)
+
+
+def compare_settings(result: dict, baseline: str, base: dict | None) -> None:
+    """Each setting of `result` but the baseline itself against the baseline's entry `base`
+    (of this experiment or another), metric by metric: the difference of the means with its
+    95 % CI, and its verdict. `base` None: nothing to compare with (its runs have not finished)."""
+    result["baseline"] = baseline
+    if base is None:
+        return
+    for entry in result["settings"].values():
+        if entry is base:
+            continue
+        for key, _, higher in TABLE_METRICS:
+            for task, item in entry["metrics"][key].items():
+                theirs = base["metrics"].get(key, {}).get(task)
+                if theirs is not None:
+                    diff = difference(theirs["estimate"]["values"], item["estimate"]["values"])
+                    item["vs_baseline"], item["verdict"] = _estimate_json(diff), verdict(diff, higher)
+        for key, _, higher in SETTING_METRICS:
+            if entry[key] is not None and base[key] is not None:
+                diff = difference(base[key]["values"], entry[key]["values"])
+                entry[f"{key}_vs_baseline"], entry[f"{key}_verdict"] = (
+                    _estimate_json(diff),
+                    verdict(diff, higher),
+                )
 
 
 # --- writing the report -----------------------------------------------------------------------
@@ -215,6 +266,20 @@ class ExperimentSpec:
     name: str  # e.g. "A": the README's section, the figure's file name
     folder: Path  # the sweep's OUT
     config: str = ""  # the experiment file the sweep ran (for the protocol and the commands)
+    baseline: str = BASELINE  # a setting of this experiment, or "EXPERIMENT/SETTING" of another
+
+
+def resolve_baseline(spec: ExperimentSpec, results: dict[str, dict]) -> tuple[dict | None, str]:
+    """The baseline's entry (None when it has no finished run) and, when there is none, why."""
+    experiment, _, setting = spec.baseline.rpartition("/")
+    experiment = experiment or spec.name
+    if experiment not in results:
+        return (
+            None,
+            f"its baseline {spec.baseline} is in experiment {experiment}, which this report leaves out",
+        )
+    entry = results[experiment]["settings"].get(setting)
+    return entry, "" if entry is not None else f"the baseline {spec.baseline} has no finished run"
 
 
 def _fmt(e: dict | None, digits: int = 0) -> str:
@@ -230,18 +295,27 @@ def _digits(key: str) -> int:
     return 2 if key in ("worst_retention_per_task", "forward_transfer") else 0
 
 
-def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str) -> list[str]:
-    p = result["protocol"]
+def _protocol_line(p: dict) -> str:
+    if p["switch_every"]:
+        schedule = f"tasks {' <-> '.join(p['tasks'])}, a switch every {p['switch_every']:,} env-steps"
+        evaluated = "every task evaluated every {:,} env-steps and at every switch"
+    else:
+        schedule = f"task {p['initial_task']} only (no switch)"
+        evaluated = "evaluated every {:,} env-steps"
+    return (
+        f"* Protocol: {schedule}, {p['total_env_steps']:,} env-steps per run ({p['blocks']} blocks), "
+        f"{p['num_envs']} envs, {evaluated.format(p['eval_every'])} (deterministic policy, unshaped return)."
+    )
+
+
+def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_baseline: str = "") -> list[str]:
     settings = result["settings"]
-    tasks = p["tasks"]
+    tasks = result["protocol"]["tasks"]
     runs = ", ".join(f"{n} seeds {s['seeds']}" for n, s in settings.items())
     lines = [
         f"## Experiment {spec.name}",
         "",
-        f"* Protocol: tasks {' <-> '.join(tasks)}, a switch every {p['switch_every']:,} env-steps, "
-        f"{p['total_env_steps']:,} env-steps per run ({p['blocks']} blocks), {p['num_envs']} envs, "
-        f"every task evaluated every {p['eval_every']:,} env-steps and at every switch "
-        "(deterministic policy, unshaped return).",
+        _protocol_line(result["protocol"]),
         f"* Runs: {runs}; {result['wall_hours']:.1f} h of one core in all; "
         f"code {', '.join(result['commits'])}.",
         f"* Experiment file: `{spec.config or 'not given'}`; the sweep: "
@@ -272,48 +346,72 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str) -> list
             row.append(_fmt(item["estimate"] if item else None, _digits(key)))
         row += [_fmt(s["average_performance"]), _fmt(s["train_flip_share"], 3)]
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", *conclusion_lines(result)]
+    lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
     return lines
 
 
-def conclusion_lines(result: dict) -> list[str]:
-    """Each anchored setting against plain PPO, metric by metric: the difference of the means
-    with its 95 % CI, and the verdict it supports."""
-    settings = result["settings"]
-    if BASELINE not in settings:
-        return [f"No {BASELINE} (plain PPO) runs finished: nothing to compare against."]
-    if len(settings) == 1:
-        return [f"Only plain PPO ({BASELINE}) has finished runs: no comparison yet."]
-    seeds = len(settings[BASELINE]["seeds"])
-    lines = [f"Against plain PPO ({BASELINE}, {seeds} seeds), difference of the means [95 % CI]:", ""]
-    for name, s in settings.items():
-        if name == BASELINE:
+def label_lines(result: dict) -> list[str]:
+    """For the settings whose runs followed a detector: how its task labels fared."""
+    lines = []
+    for name, s in result["settings"].items():
+        if "labels" not in s:
             continue
+        t = s["labels"]
+        delay = (
+            ""
+            if t["delay_median"] is None
+            else f" (delay median {t['delay_median']:,.0f} env-steps, max {t['delay_max']:,})"
+        )
+        returned = f"{t['returns_relabelled']} of {t['returns']}"
+        share = f" ({t['returns_relabelled'] / t['returns']:.0%})" if t["returns"] else ""
+        lines.append(
+            f"* **{name}** followed the detector's labels ({len(t['per_run'])} runs): {t['detected']} of "
+            f"{t['switches']} switches detected{delay}, {t['false_alarms']} false alarms; {returned} returns "
+            f"to a known body given that body's label back{share}; {t['new_bodies_new_label']} of "
+            f"{t['new_bodies']} new bodies given a new label."
+        )
+    return lines + [""] if lines else []
+
+
+def conclusion_lines(result: dict, no_baseline: str = "") -> list[str]:
+    """Each setting against the baseline, metric by metric: the difference of the means with
+    its 95 % CI, and the verdict it supports."""
+    settings, baseline = result["settings"], result["baseline"]
+    if no_baseline:
+        return [f"Nothing compared: {no_baseline}."]
+    others = {name: s for name, s in settings.items() if name != baseline}
+    if not others:
+        return [f"Only the baseline ({baseline}) has finished runs: no comparison yet."]
+    lines = [f"Against the baseline {baseline}, difference of the means [95 % CI]:", ""]
+    for name, s in others.items():
         parts = []
         for key, title, _ in TABLE_METRICS:
             for task, item in s["metrics"].get(key, {}).items():
-                if "vs_baseline" in item and item["vs_baseline"] is not None:
+                if item.get("vs_baseline") is not None:
                     parts.append(
                         f"{title} {task} {_fmt(item['vs_baseline'], _digits(key))}: {item['verdict']}"
                     )
-        if "average_performance_vs_baseline" in s:
-            parts.append(
-                f"average performance {_fmt(s['average_performance_vs_baseline'])}: "
-                f"{s['average_performance_verdict']}"
-            )
+        for key, title, _ in SETTING_METRICS:
+            if s.get(f"{key}_vs_baseline") is not None:
+                digits = 3 if key == "train_flip_share" else 0
+                parts.append(f"{title} {_fmt(s[f'{key}_vs_baseline'], digits)}: {s[f'{key}_verdict']}")
         lines.append(f"* **{name}** ({len(s['seeds'])} seeds): " + "; ".join(parts) + ".")
     return lines
 
 
 def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str, notes: str = "") -> Path:
-    """results.json, <name>_curves.png per experiment and README.md in `out`; the README's path."""
+    """results.json, <name>_curves.png per experiment and README.md in `out`; the README's path.
+    Every experiment is read before any is compared: a baseline may be another experiment's."""
     from dpa_analysis.plots import plot_settings
 
     out.mkdir(parents=True, exist_ok=True)
+    results = {
+        spec.name: experiment_results(spec.folder, spec.baseline.rpartition("/")[2]) for spec in experiments
+    }
     doc: dict = {
         "generated_by": command,
         "ci": f"{CI_LEVEL:.0%} bootstrap, {CI_RESAMPLES} resamples",
-        "experiments": {},
+        "experiments": results,
     }
     lines = [
         "# Results: does anchoring keep what was learned?",
@@ -326,11 +424,12 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
         "",
     ]
     for spec in experiments:
-        result = experiment_results(spec.folder)
-        doc["experiments"][spec.name] = result
+        result = results[spec.name]
+        base, no_baseline = resolve_baseline(spec, results)
+        compare_settings(result, spec.baseline, base)
         figure = f"{spec.name}_curves.png"
         plot_settings(result, f"Experiment {spec.name}", out / figure)
-        lines += experiment_markdown(spec, result, figure) + [""]
+        lines += experiment_markdown(spec, result, figure, no_baseline) + [""]
     if notes:
         lines += [notes.rstrip(), ""]
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")

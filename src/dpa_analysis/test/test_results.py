@@ -5,17 +5,19 @@ import json
 
 import pytest
 
+from dpa_analysis.detection_scoring import score_labels
 from dpa_analysis.results import (
     ExperimentSpec,
     NotAnExperiment,
+    compare_settings,
     difference,
     experiment_results,
     verdict,
     write_results,
 )
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import MetricsLog
-from dpa_msgs_py.records import EvalResult, PPOStats, UpdateStats
+from dpa_msgs_py.record_log import MetricsLog, append_record
+from dpa_msgs_py.records import EvalResult, PPOStats, TaskChange, UpdateStats
 
 CONFIG = {
     contract.SIM_NODE.name: {
@@ -33,11 +35,11 @@ CONFIG = {
 }
 
 
-def write_run(folder, drop: float, state="finished", flip_rate=0.1):
+def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG):
     """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
     their first blocks; while bigleg trains, vanilla falls by `drop`."""
     folder.mkdir(parents=True)
-    (folder / "config.json").write_text(json.dumps(CONFIG))
+    (folder / "config.json").write_text(json.dumps(config))
     (folder / contract.RUN_FILE).write_text(json.dumps({"state": state, "commit": "abc", "wall_s": 3600.0}))
     metrics = MetricsLog(folder / contract.METRICS_FILE)
     for update in (1, 2):
@@ -69,6 +71,7 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
 
     result = experiment_results(tmp_path)
     assert list(result["settings"]) == ["lam-0", "lam-1", "lam-9"]  # plain PPO first
+    compare_settings(result, "lam-0", result["settings"]["lam-0"])
     assert result["protocol"]["blocks"] == 3 and result["wall_hours"] == pytest.approx(9.0)
     plain, anchored = result["settings"]["lam-0"], result["settings"]["lam-1"]
     assert anchored["seeds"] == [1, 2, 3]
@@ -82,6 +85,8 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     worst = anchored["metrics"]["worst_retention_per_task"]["vanilla"]["estimate"]["mean"]
     assert worst == pytest.approx(0.99)
     assert anchored["train_flip_share"]["mean"] == pytest.approx(0.2)
+    assert anchored["train_flip_share_vs_baseline"]["mean"] == pytest.approx(0.1)
+    assert anchored["train_flip_share_verdict"] == "worse"  # more flipping
     assert [p["env_steps"] for p in plain["curves"]["vanilla"]] == [50, 100, 150, 200, 250, 300]
 
     readme = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "report", "dpa report T=x")
@@ -99,3 +104,87 @@ def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experimen
     assert verdict(difference([1.0, 1.1, 0.9], [5.0, 5.1, 4.9]), False) == "worse"
     with pytest.raises(NotAnExperiment, match="no finished run"):
         experiment_results(tmp_path)
+
+
+def change(env_steps, to_task, from_task="?"):
+    return TaskChange("dynamics", env_steps, env_steps // 4, from_task, to_task, 9.0, 5.0)
+
+
+def test_labels_are_scored_against_the_bodies_the_sim_ran():
+    blocks = [("vanilla", 0), ("bigleg", 100), ("vanilla", 200), ("longlegs", 300), ("bigleg", 400)]
+    right = [change(110, "task_1"), change(205, "task_0"), change(330, "task_2"), change(420, "task_1")]
+    score = score_labels(list(reversed(right)), blocks, "task_0")  # in any order
+    assert (score.switches, score.delays, score.false_alarms) == (4, [10, 5, 30, 20], 0)
+    assert (score.returns, score.returns_relabelled, score.new_bodies, score.new_bodies_new_label) == (
+        2,
+        2,
+        2,
+        2,
+    )
+
+    # vanilla's return relabelled as a new task, a false alarm in longlegs' block, and the
+    # return to bigleg missed
+    wrong = [change(110, "task_1"), change(205, "task_2"), change(330, "task_3"), change(350, "task_4")]
+    score = score_labels(wrong, blocks, "task_0")
+    assert (score.delays, score.false_alarms) == ([10, 5, 30], 1)
+    assert (score.returns, score.returns_relabelled, score.new_bodies, score.new_bodies_new_label) == (
+        2,
+        0,
+        2,
+        2,
+    )
+    # a new body given a label already in use is not a new label
+    score = score_labels(
+        [change(110, "task_1"), change(205, "task_0"), change(330, "task_1")], blocks, "task_0"
+    )
+    assert (score.new_bodies, score.new_bodies_new_label) == (2, 1)
+
+
+def test_a_baseline_of_another_experiment_and_the_labels_of_runs_that_followed_a_detector(tmp_path):
+    """E against A's kl-0.2: the README compares across experiments and scores E's labels."""
+    detector_config = {
+        contract.SIM_NODE.name: CONFIG[contract.SIM_NODE.name],
+        contract.LEARNER_NODE.name: {**CONFIG[contract.LEARNER_NODE.name], "task_source": "detector"},
+    }
+    for seed in (1, 2, 3):
+        write_run(tmp_path / "A" / "kl-0.2" / f"seed-{seed}", 10.0 * seed)
+        run = tmp_path / "E" / "kl-0.2" / f"seed-{seed}"
+        write_run(run, 300.0 + 10 * seed, config=detector_config)
+        back = "task_0" if seed != 3 else "task_2"  # seed 3 gave vanilla's return a new label
+        for c in (change(104, "task_1", "task_0"), change(212, back, "task_1")):
+            append_record(run / contract.TASK_CHANGES_FILE, c)
+    specs = [
+        ExperimentSpec("A", tmp_path / "A", baseline="kl-0.2"),
+        ExperimentSpec("E", tmp_path / "E", baseline="A/kl-0.2"),
+    ]
+    text = write_results(specs, tmp_path / "report", "dpa report A=x E=y").read_text()
+    e = json.loads((tmp_path / "report" / "results.json").read_text())["experiments"]["E"]
+    assert e["baseline"] == "A/kl-0.2"
+    forgetting = e["settings"]["kl-0.2"]["metrics"]["forgetting_per_task"]["vanilla"]
+    assert forgetting["vs_baseline"]["mean"] == pytest.approx(300.0) and forgetting["verdict"] == "worse"
+    labels = e["settings"]["kl-0.2"]["labels"]
+    assert (labels["switches"], labels["detected"], labels["false_alarms"]) == (6, 6, 0)
+    assert (labels["returns"], labels["returns_relabelled"], labels["delay_max"]) == (3, 2, 12)
+    assert "2 of 3 returns to a known body given that body's label back (67%)" in text
+    assert "Against the baseline A/kl-0.2" in text
+    assert "Only the baseline (kl-0.2) has finished runs" in text  # A itself: nothing to compare
+
+    alone = write_results(specs[1:], tmp_path / "alone", "dpa report E=y").read_text()
+    assert "Nothing compared: its baseline A/kl-0.2 is in experiment A, which this report leaves out" in alone
+
+
+def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
+    one_task = {
+        contract.SIM_NODE.name: {**CONFIG[contract.SIM_NODE.name], "switch_every": 0},
+        contract.LEARNER_NODE.name: CONFIG[contract.LEARNER_NODE.name],
+    }
+    for seed in (1, 2, 3):
+        write_run(tmp_path / "none" / f"seed-{seed}", 0.0, flip_rate=0.3 + 0.01 * seed, config=one_task)
+        write_run(tmp_path / "terminate" / f"seed-{seed}", 0.0, flip_rate=0.01 * seed, config=one_task)
+    text = write_results([ExperimentSpec("D", tmp_path, baseline="none")], tmp_path / "r", "x").read_text()
+    assert "task vanilla only (no switch), 300 env-steps per run (1 blocks)" in text
+    assert (
+        "forgetting" not in text.split("## Experiment D")[1].split("Against")[0]
+    )  # no switch, no forgetting
+    assert "Against the baseline none" in text
+    assert "training flip share -0.300 [" in text and ": better" in text

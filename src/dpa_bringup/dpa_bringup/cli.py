@@ -162,6 +162,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     """0: written; 2: an EXPERIMENT is malformed or holds no finished run (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
+    from dpa_bringup.sweep import SWEEP_SECTION, SweepConfig
+    from dpa_msgs_py.params import ConfigError, load_params
 
     specs = []
     for item in args.experiments:
@@ -169,7 +171,11 @@ def _cmd_report(args: argparse.Namespace) -> int:
         folder, _, config = rest.partition("=")
         if not sep or not name or not Path(folder).is_dir():
             return _error("report", f"{item!r}: expected NAME=FOLDER[=CONFIG] with FOLDER a sweep's --out")
-        specs.append(ExperimentSpec(name, Path(folder), config))
+        try:  # the experiment file names the setting the others are compared with
+            baseline = load_params(SweepConfig, config or None, SWEEP_SECTION).baseline
+        except ConfigError as err:
+            return _error("report", err)
+        specs.append(ExperimentSpec(name, Path(folder), config, baseline))
     notes = ""
     if args.notes:
         try:
@@ -404,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="the results report (README.md, results.json, PNGs) from sweep folders",
         description="Per experiment (a dpa sweep's --out): the evaluated curves of every task per "
         "setting with 95 %% CI bands, forgetting, retention, final return and average performance "
-        "with bootstrap CIs over seeds, and each setting against plain PPO (lam-0).",
+        "with bootstrap CIs over seeds, and each setting against its baseline (the experiment file's "
+        "dpa_sweep.baseline: plain PPO, lam-0, unless it names another, or EXPERIMENT/SETTING).",
     )
     p.add_argument(
         "experiments",

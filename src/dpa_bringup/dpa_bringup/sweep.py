@@ -3,8 +3,10 @@
     dpa sweep --config config/experiments/a_vanilla_bigleg.yaml --out /work/runs/A --in-process
 
 The experiment file's `dpa_sweep` section names the seeds and the settings: fixed anchor
-weights (`lambdas`, setting `lam-<lambda>`) and adaptive ones (`kl_targets`, setting
-`kl-<target>`: schedule kl_target from lambda 0). Flags override them. A trial is one
+weights (`lambdas`, setting `lam-<lambda>`), adaptive ones (`kl_targets`, setting
+`kl-<target>`: schedule kl_target from lambda 0) and `variants`, named settings that change
+any parameters (`'terminate: {dpa_sim: {flip: {terminate_on_flip: true}}}'`). Flags override
+the seeds, lambdas and KL targets. A trial is one
 (setting, seed): one `dpa up` (its own ROS domain, bag and report) or, with `in_process`, one
 `dpa train` (one process, resumable), in OUT/<setting>/seed-<seed>/ with its experiment file
 beside it.
@@ -25,12 +27,15 @@ side by side.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
+import re
 import socket
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,14 +59,25 @@ class SweepConfig:
     kl_targets: list[float] = option(
         [], "KL budgets of adaptive-weight settings (anchor schedule kl_target, lambda from 0)"
     )
+    variants: list[str] = option(
+        [],
+        "named settings that change any parameters, each one YAML mapping 'NAME: {node: {param: "
+        "value}}' (nested as in an experiment file, without ros__parameters); 'none: {}' runs the "
+        "file as it is",
+    )
+    baseline: str = option(
+        "lam-0",
+        "the setting `dpa report` compares the others with: one of this sweep's, or "
+        "EXPERIMENT/SETTING of another experiment in the same report",
+    )
     in_process: bool = option(
         False, "each trial one in-process `dpa train` (resumable) instead of a `dpa up`"
     )
     retries: int = option(2, "a failed trial is tried again this many times (in-process: resumed)")
 
     def validate(self) -> None:
-        if not self.seeds or not (self.lambdas or self.kl_targets):
-            raise ValueError("seeds must not be empty, nor both lambdas and kl_targets")
+        if not self.seeds or not (self.lambdas or self.kl_targets or self.variants):
+            raise ValueError("seeds must not be empty, nor all of lambdas, kl_targets and variants")
         if any(lam < 0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be >= 0, got {self.lambdas}")
         if any(kl <= 0 for kl in self.kl_targets):
@@ -73,26 +89,56 @@ class SweepConfig:
 @dataclass(frozen=True)
 class Setting:
     name: str
-    anchor: dict  # what it sets in the learner's anchor section
+    params: dict  # node name -> what it sets in that node's parameters (nested)
 
 
 def settings_of(sweep: SweepConfig) -> list[Setting]:
-    fixed = [Setting(setting_name(lam), {"lam": float(lam)}) for lam in sweep.lambdas]
+    """The sweep's settings in order: fixed weights, adaptive weights, variants. ValueError
+    for a malformed variant or a name used twice."""
+    learner = contract.LEARNER_NODE.name
+    fixed = [Setting(setting_name(lam), {learner: {"anchor": {"lam": float(lam)}}}) for lam in sweep.lambdas]
     adaptive = [
-        Setting(f"kl-{kl:g}", {"schedule": "kl_target", "kl_target": float(kl), "lam": 0.0})
+        Setting(
+            f"kl-{kl:g}",
+            {learner: {"anchor": {"schedule": "kl_target", "kl_target": float(kl), "lam": 0.0}}},
+        )
         for kl in sweep.kl_targets
     ]
-    return fixed + adaptive
+    settings = fixed + adaptive + [parse_variant(text) for text in sweep.variants]
+    names = [s.name for s in settings]
+    if len(set(names)) != len(names):
+        raise ValueError(f"a setting name is used twice: {names}")
+    return settings
 
 
 def setting_name(lam: float) -> str:
     return f"lam-{lam:g}"
 
 
+VARIANT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")  # it names the setting's folder
+
+
+def parse_variant(text: str) -> Setting:
+    """'NAME: {node: {param: value}}' -> the Setting; ValueError saying what is wrong."""
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ValueError(f"variant {text!r} is not YAML: {err}") from None
+    if not isinstance(doc, dict) or len(doc) != 1:
+        raise ValueError(f"variant {text!r}: expected one 'NAME: {{node: {{param: value}}}}' mapping")
+    ((name, params),) = doc.items()
+    params = params or {}
+    if not isinstance(name, str) or not VARIANT_NAME.fullmatch(name):
+        raise ValueError(f"variant {text!r}: its name must be letters, digits, '.', '_' or '-'")
+    if not isinstance(params, dict) or not all(isinstance(v, dict) for v in params.values()):
+        raise ValueError(f"variant {name!r}: expected node names, each with a mapping of parameters")
+    return Setting(name, params)
+
+
 @dataclass
 class RunOverrides:
     seed: int
-    anchor: dict
+    setting: dict  # Setting.params
     total_steps: int | None = None
     switch_every: int | None = None
 
@@ -101,14 +147,24 @@ def _params(doc: dict, node: str) -> dict:
     return doc.setdefault(node, {}).setdefault("ros__parameters", {})
 
 
+def _merge(into: dict, changes: dict) -> None:
+    """`changes` written into `into`, mapping by mapping (copied: a setting serves every seed)."""
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = copy.deepcopy(value)
+
+
 def derive_experiment(doc: dict, o: RunOverrides) -> dict:
-    """The experiment file of one run: the sweep's file with this run's seed and setting."""
+    """The experiment file of one run: the sweep's file with this run's setting and seed."""
     doc = yaml.safe_load(yaml.safe_dump(doc))  # a deep copy of plain data
     doc.pop(SWEEP_SECTION, None)
+    for node, params in o.setting.items():
+        _merge(_params(doc, node), params)
     sim, learner = _params(doc, contract.SIM_NODE.name), _params(doc, contract.LEARNER_NODE.name)
-    sim["seed"] = o.seed
+    sim["seed"] = o.seed  # the sweep's seed, whatever a variant says
     learner.setdefault("ppo", {})["seed"] = o.seed
-    learner.setdefault("anchor", {}).update(o.anchor)
     if o.total_steps is not None:
         learner["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
@@ -300,6 +356,35 @@ def run_sweep(
     return 1 if failed else 0
 
 
+# The sections a run's experiment file may have: the nodes', `dpa up`'s, and ROS's wildcard.
+RUN_SECTIONS = {
+    *(n.name for n in (contract.SIM_NODE, contract.LEARNER_NODE, contract.DETECTOR_NODE)),
+    *(n.name for n in (contract.RECORDER_NODE, contract.EVALUATOR_NODE)),
+    "dpa_up",
+    "/**",
+}
+
+
+def check_run_file(doc: dict) -> None:
+    """ConfigError when a run's experiment file names a section or a parameter that no node
+    has, or a value a config refuses: before any trial is written or started."""
+    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+    from dpa_detector.config import DetectorConfig
+
+    unknown = sorted(set(doc) - RUN_SECTIONS)
+    if unknown:
+        raise ConfigError(f"unknown sections {unknown}; known: {sorted(RUN_SECTIONS)}")
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
+        yaml.safe_dump(doc, f)
+        f.flush()
+        try:
+            sim, _ = load_run_config(f.name, TrainOverrides())
+            load_evaluator_config(f.name, sim)
+            load_params(DetectorConfig, f.name, contract.DETECTOR_NODE.name).validate()
+        except ValueError as err:  # ConfigError too; the temporary file's name says nothing
+            raise ConfigError(str(err).replace(f"{f.name}: ", "")) from None
+
+
 def _write_trials(
     doc: dict, sweep: SweepConfig, out: Path, total_steps: int | None, switch_every: int | None
 ) -> list[Trial]:
@@ -310,7 +395,12 @@ def _write_trials(
         for setting in settings_of(sweep):
             run_dir = out / setting.name / f"seed-{seed}"
             experiment = run_dir.parent / f"seed-{seed}.yaml"
-            derived = derive_experiment(doc, RunOverrides(seed, setting.anchor, total_steps, switch_every))
+            derived = derive_experiment(doc, RunOverrides(seed, setting.params, total_steps, switch_every))
+            if seed == sweep.seeds[0]:
+                try:
+                    check_run_file(derived)
+                except ValueError as err:  # ConfigError too
+                    raise ValueError(f"setting {setting.name}: {err}") from None
             if experiment.exists() and yaml.safe_load(experiment.read_text()) != derived:
                 raise ValueError(
                     f"{experiment} is another experiment's (it differs from this sweep's run); "

@@ -1,8 +1,9 @@
 """JSON-lines logs of flat records, one JSON object a line, appended and flushed at once.
 
 metrics.jsonl holds one UpdateStats per PPO update; eval.jsonl one EvalResult per evaluated
-task and policy. A killed run keeps every line it wrote; a reader that follows the file while
-it grows (`MetricsFollower`) takes only whole lines, never one still being written.
+task and policy; task_changes.jsonl one TaskChange per change that a followed detector
+reported. A killed run keeps every line it wrote; a reader that follows the file while it
+grows (`MetricsFollower`) takes only whole lines, never one still being written.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from dpa_msgs_py.records import EvalResult, UpdateStats, record_row
+from dpa_msgs_py.records import EvalResult, TaskChange, UpdateStats, record_row
 
 R = TypeVar("R")
 
@@ -81,3 +82,8 @@ def read_metrics(path: str | Path) -> list[UpdateStats]:
 def read_evaluations(path: str | Path) -> list[EvalResult]:
     """Every whole row of an eval.jsonl."""
     return MetricsFollower(path, EvalResult).new_rows()
+
+
+def read_task_changes(path: str | Path) -> list[TaskChange]:
+    """Every whole row of a task_changes.jsonl (none when the file does not exist)."""
+    return MetricsFollower(path, TaskChange).new_rows()
