@@ -1,7 +1,8 @@
 # evaluator_node: every policy the learner publishes on /dpa/policy, evaluated on every task's body.
 #   ros2 run dpa_evaluator evaluator_node --ros-args --params-file config/evaluator.yaml
 # `dpa up` and `dpa train` take tasks, morphology_file, max_episode_steps and flip from the sim's
-# section of the experiment file, so the evaluated bodies are the trained ones.
+# section of the experiment file, so the evaluated bodies are the trained ones; but never
+# terminate_on_flip: an evaluation episode always runs its whole length.
 dpa_evaluator:
   ros__parameters:
     eval_episodes: 8          # episodes per task and policy, side by side

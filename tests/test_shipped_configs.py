@@ -82,3 +82,20 @@ def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file
     doc = yaml.safe_load(path.read_text())
     for setting in settings_of(sweep):
         check_run_file(derive_experiment(doc, RunOverrides(sweep.seeds[0], setting.params)))
+
+
+def test_the_evaluator_keeps_the_sims_reward_shaping_but_never_cuts_an_episode_at_a_flip(tmp_path):
+    import yaml
+
+    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+    from dpa_sim.config import FlipOptions
+
+    flip = {"head_contact_penalty": 2.0, "terminate_on_flip": True, "head_height_bonus": 0.5}
+    path = tmp_path / "run.yaml"
+    path.write_text(yaml.safe_dump({SIM_NODE.name: {"ros__parameters": {"flip": flip}}}))
+    sim, _ = load_run_config(path, TrainOverrides())
+    assert sim.flip.terminate_on_flip  # the training episodes end at a flip
+    evaluator = load_evaluator_config(path, sim)
+    assert evaluator.flip == FlipOptions(
+        head_contact_penalty=2.0, terminate_on_flip=False, head_height_bonus=0.5
+    )

@@ -61,6 +61,7 @@ class RunFolder:
     path: Path
     evaluation: RunEvaluation
     train_flip_share: float | None  # the share of training env-steps with head or torso down
+    final_flip_share: float | None  # the last evaluation's share of episodes that flipped (all tasks)
     wall_s: float
     commit: str
     config: dict  # config.json: the run's flat sim and learner configs
@@ -87,7 +88,10 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
     if status.get("state") != "finished":
         return None
     seed = int(path.name.removeprefix("seed-"))
-    evaluation = evaluate_run(path.name, read_evaluations(path / contract.EVAL_FILE), blocks_of(config))
+    evaluations = read_evaluations(path / contract.EVAL_FILE)
+    evaluation = evaluate_run(path.name, evaluations, blocks_of(config))
+    final = max((e.env_steps for e in evaluations), default=None)
+    last = [e for e in evaluations if e.deterministic and e.env_steps == final]
     rates = [row.flip_rate for row in read_metrics(path / contract.METRICS_FILE)]
     labels = None
     if config[contract.LEARNER_NODE.name].get("task_source") == "detector":
@@ -99,6 +103,7 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
         path,
         evaluation,
         float(np.mean(rates)) if rates else None,
+        float(np.mean([e.flipped_share for e in last])) if last else None,
         float(status.get("wall_s", 0.0)),
         status.get("commit", ""),
         config,
@@ -183,6 +188,7 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             },
             "average_performance": _estimate_json(together.average_performance),
             "train_flip_share": _estimate_json(estimate([r.train_flip_share for r in runs])),
+            "final_flip_share": _estimate_json(estimate([r.final_flip_share for r in runs])),
             "metrics": {
                 key: {
                     task: {"estimate": _estimate_json(est)}
@@ -230,6 +236,7 @@ def _labels_json(scores: list[tuple[int, LabelScore]]) -> dict:
 SETTING_METRICS = (
     ("average_performance", "average performance", True),
     ("train_flip_share", "training flip share", False),
+    ("final_flip_share", "evaluated flip share", False),
 )
 
 
@@ -292,6 +299,8 @@ def _fmt(e: dict | None, digits: int = 0) -> str:
 
 
 def _digits(key: str) -> int:
+    if key in ("train_flip_share", "final_flip_share"):
+        return 3
     return 2 if key in ("worst_retention_per_task", "forward_transfer") else 0
 
 
@@ -337,14 +346,14 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         if any(t in s["metrics"].get(key, {}) for s in settings.values())
     ]
     header = ["setting", "seeds", *(f"{title} {t}" for _, title, t in columns)]
-    header += ["average performance", "training flip share"]
+    header += [title for _, title, _ in SETTING_METRICS]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for name, s in settings.items():
         row = [name, str(len(s["seeds"]))]
         for key, _, t in columns:
             item = s["metrics"][key].get(t)
             row.append(_fmt(item["estimate"] if item else None, _digits(key)))
-        row += [_fmt(s["average_performance"]), _fmt(s["train_flip_share"], 3)]
+        row += [_fmt(s[key], _digits(key)) for key, _, _ in SETTING_METRICS]
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
     return lines
@@ -393,8 +402,7 @@ def conclusion_lines(result: dict, no_baseline: str = "") -> list[str]:
                     )
         for key, title, _ in SETTING_METRICS:
             if s.get(f"{key}_vs_baseline") is not None:
-                digits = 3 if key == "train_flip_share" else 0
-                parts.append(f"{title} {_fmt(s[f'{key}_vs_baseline'], digits)}: {s[f'{key}_verdict']}")
+                parts.append(f"{title} {_fmt(s[f'{key}_vs_baseline'], _digits(key))}: {s[f'{key}_verdict']}")
         lines.append(f"* **{name}** ({len(s['seeds'])} seeds): " + "; ".join(parts) + ".")
     return lines
 

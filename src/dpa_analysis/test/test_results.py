@@ -35,7 +35,7 @@ CONFIG = {
 }
 
 
-def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG):
+def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG, eval_flips=0.0):
     """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
     their first blocks; while bigleg trains, vanilla falls by `drop`."""
     folder.mkdir(parents=True)
@@ -58,7 +58,7 @@ def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFI
     for k, (t, returns) in enumerate(points.items()):
         trained = "bigleg" if 100 < t <= 200 else "vanilla"
         for task, r in zip(("vanilla", "bigleg"), returns):
-            log.write(EvalResult(k, t, k, trained, task, True, 5, r, 1.0, r - 1, r + 1, r, 0.0))
+            log.write(EvalResult(k, t, k, trained, task, True, 5, r, 1.0, r - 1, r + 1, r, eval_flips))
     log.close()
 
 
@@ -179,7 +179,13 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
         contract.LEARNER_NODE.name: CONFIG[contract.LEARNER_NODE.name],
     }
     for seed in (1, 2, 3):
-        write_run(tmp_path / "none" / f"seed-{seed}", 0.0, flip_rate=0.3 + 0.01 * seed, config=one_task)
+        write_run(
+            tmp_path / "none" / f"seed-{seed}",
+            0.0,
+            flip_rate=0.3 + 0.01 * seed,
+            config=one_task,
+            eval_flips=0.5,
+        )
         write_run(tmp_path / "terminate" / f"seed-{seed}", 0.0, flip_rate=0.01 * seed, config=one_task)
     text = write_results([ExperimentSpec("D", tmp_path, baseline="none")], tmp_path / "r", "x").read_text()
     assert "task vanilla only (no switch), 300 env-steps per run (1 blocks)" in text
@@ -187,4 +193,5 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
         "forgetting" not in text.split("## Experiment D")[1].split("Against")[0]
     )  # no switch, no forgetting
     assert "Against the baseline none" in text
-    assert "training flip share -0.300 [" in text and ": better" in text
+    assert "training flip share -0.300 [" in text
+    assert "evaluated flip share -0.500 [-0.500, -0.500]: better" in text

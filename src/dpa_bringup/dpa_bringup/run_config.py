@@ -6,6 +6,7 @@ torch, MuJoCo or rclpy, so a bad file is refused before anything heavy loads.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,9 +57,12 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
 
 def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:
     """The file's `dpa_evaluator` section, with the bodies the sim has: every task of the
-    experiment, its morphology file, episode length and flip counter-measures."""
+    experiment, its morphology file, episode length and reward shaping against flips."""
     config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
     config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
-    config.max_episode_steps, config.flip = sim.max_episode_steps, sim.flip
+    # The sim's reward shaping, but episodes never cut at a flip: every setting's evaluated
+    # returns are whole episodes of the same task (experiment D compares termination with none).
+    config.max_episode_steps = sim.max_episode_steps
+    config.flip = dataclasses.replace(sim.flip, terminate_on_flip=False)
     config.validate()
     return config

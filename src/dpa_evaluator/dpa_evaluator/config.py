@@ -15,7 +15,9 @@ class EvaluatorConfig:
     tasks: list[str] = option(["vanilla", "bigleg"], "every task of the experiment: each body is evaluated")
     morphology_file: str = option("", "YAML file with more morphologies, as the sim's")
     max_episode_steps: int = option(1000, "episode length, as the sim's")
-    flip: FlipOptions = option(FlipOptions(), "the sim's flip counter-measures (they shape the return)")
+    flip: FlipOptions = option(
+        FlipOptions(), "the sim's reward shaping against flips (dpa up and dpa train: never termination)"
+    )
     out_dir: str = option("", "TensorBoard scalars go to OUT_DIR/tensorboard ('' = none)")
     torch_threads: int = option(1, "torch intra-op threads")
     nice: int = option(
