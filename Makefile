@@ -12,12 +12,14 @@ IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 setup: $(STAMP)
 
 # The venv is (re)made whenever it is missing or older than the pinned requirements.
+# --no-compile: byte-compiling every installed file (torch, Ray) took 40 % of the install;
+# Python compiles what it imports on first use and keeps it.
 $(STAMP): requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "DPA-ROS needs Python 3.11 or newer")'
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
 	touch $(VENV)/COLCON_IGNORE
-	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
 	touch $(STAMP)
 
 build: setup

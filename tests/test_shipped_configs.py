@@ -80,7 +80,8 @@ def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file
     path = EXPERIMENTS / file
     sweep = load_params(SweepConfig, path, SWEEP_SECTION)
     doc = yaml.safe_load(path.read_text())
-    for setting in settings_of(sweep):
+    sim = doc.get(SIM_NODE.name, {}).get("ros__parameters", {})
+    for setting in settings_of(sweep, sim.get("switch_every", 0)):
         check_run_file(derive_experiment(doc, RunOverrides(sweep.seeds[0], setting.params)))
 
 

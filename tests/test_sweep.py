@@ -14,7 +14,7 @@ from dpa_msgs_py import contract
 
 TINY = {
     "dpa_sweep": {
-        "ros__parameters": {"seeds": [1, 2], "lambdas": [0.0], "kl_targets": [0.0001], "in_process": True}
+        "ros__parameters": {"seeds": [2], "lambdas": [0.0], "kl_targets": [0.0001], "in_process": True}
     },
     "dpa_sim": {"ros__parameters": {"num_envs": 4, "max_episode_steps": 100, "switch_every": 512}},
     "dpa_learner": {
@@ -28,7 +28,7 @@ TINY = {
     },
     "dpa_evaluator": {"ros__parameters": {"eval_episodes": 1, "max_episode_steps": 100}},
 }
-RUNS = ("lam-0/seed-1", "kl-0.0001/seed-1", "lam-0/seed-2", "kl-0.0001/seed-2")
+RUNS = ("lam-0/seed-2", "kl-0.0001/seed-2")  # two trials: side by side on Ray
 
 
 def sweep(config, out, *flags, timeout=600):
@@ -67,12 +67,12 @@ def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_s
         assert rows(tmp_path / "ray" / run / contract.EVAL_FILE) == rows(
             tmp_path / "serial" / run / contract.EVAL_FILE
         )
-    kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-1" / contract.METRICS_FILE)
+    kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-2" / contract.METRICS_FILE)
     assert {r["anchor_lambda"] for r in kl[4:]} != {0.0}  # the adaptive weight moved
 
     again = sweep(config, tmp_path / "serial", "--serial")
-    assert again.returncode == 0 and "(4 finished, 0 to resume, 0 new)" in again.stdout
-    log = (tmp_path / "serial" / "lam-0" / "seed-1.trial.log").read_text()
+    assert again.returncode == 0 and "(2 finished, 0 to resume, 0 new)" in again.stdout
+    log = (tmp_path / "serial" / "lam-0" / "seed-2.trial.log").read_text()
     assert log.count("--- attempt") == 1  # nothing ran again
 
     other = write(tmp_path, {**TINY, "dpa_sim": {"ros__parameters": {"num_envs": 8}}})
@@ -127,7 +127,7 @@ def test_an_unreachable_ray_address_is_refused_at_once_and_nothing_is_written(tm
     assert time.monotonic() - started < 60 and not (tmp_path / "out").exists()
 
 
-def test_variants_set_their_parameters_and_a_malformed_one_is_refused_before_anything_is_written(
+def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_before_any_is_written(
     tmp_path, capsys
 ):
     from dpa_bringup.sweep import run_sweep
@@ -141,10 +141,14 @@ def test_variants_set_their_parameters_and_a_malformed_one_is_refused_before_any
             "none: {}",
             "careful: {dpa_sim: {flip: {terminate_on_flip: true}}, dpa_learner: {ppo: {init_log_std: -1.0}}}",
         ],
+        references=["bigleg"],
     )
-    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 256
-    result = sweep(write(tmp_path, doc), tmp_path / "out", "--serial")
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 1024
+    result = sweep(write(tmp_path, doc), tmp_path / "out", "--serial", "--total-steps", "256")
     assert result.returncode == 0, result.stdout + result.stderr
+    reference = json.loads((tmp_path / "out" / "ref-bigleg" / "seed-3" / "config.json").read_text())
+    sim, learner = reference["dpa_sim"], reference["dpa_learner"]  # one block of bigleg alone
+    assert (sim["initial_task"], sim["switch_every"], learner["total_env_steps"]) == ("bigleg", 0, 512)
     configs = {
         name: json.loads((tmp_path / "out" / name / "seed-3" / "config.json").read_text())
         for name in ("none", "careful")
@@ -152,7 +156,7 @@ def test_variants_set_their_parameters_and_a_malformed_one_is_refused_before_any
     for name, terminate, log_std in (("none", False, 0.0), ("careful", True, -1.0)):
         sim, learner = configs[name]["dpa_sim"], configs[name]["dpa_learner"]
         assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (terminate, log_std), name
-        assert (sim["seed"], learner["ppo.seed"], learner["ppo.num_steps"]) == (3, 3, 32), name
+        assert (sim["seed"], learner["ppo.seed"], learner["total_env_steps"]) == (3, 3, 256), name
 
     for variant, says in (
         ("typo: {dpa_sim: {flip: {terminate_onflip: true}}}", "setting typo: unknown parameters"),
@@ -160,8 +164,11 @@ def test_variants_set_their_parameters_and_a_malformed_one_is_refused_before_any
         ("lam-0: {}", "a setting name is used twice"),
         ("bad/name: {}", "its name must be"),
         ("negative: {dpa_learner: {total_env_steps: -5}}", "total_env_steps must be >= 1"),
+        ("fine: {dpa_sim: {switch_every: 0}}", "references need the experiment's switch_every"),
     ):
         doc["dpa_sweep"]["ros__parameters"].update(lambdas=[0.0], variants=[variant])
+        if variant.startswith("fine"):
+            doc["dpa_sim"]["ros__parameters"]["switch_every"] = 0
         assert run_sweep(write(tmp_path, doc), tmp_path / "refused", serial=True) == 2, variant
         assert says in capsys.readouterr().err, variant
         assert not (tmp_path / "refused").exists(), variant

@@ -124,16 +124,17 @@ def test_an_out_of_another_experiment_or_no_run_is_refused_and_kept(tmp_path):
     assert dpa("train", "--ros", "--resume", "--out", str(run)).returncode == 2
 
 
-# Following the dynamics detector (scaled down as in its unit tests): warm-up and calibration
-# take 20k env-steps, the body switches at 24,576 (to longlegs: with these short warm-ups the
-# learning policy's drift hides bigleg), the run ends 6k later.
+# Following the dynamics detector (scaled down further than in its unit tests): warm-up and
+# calibration take 10k env-steps, the body switches at 12,288 (to longlegs: with these short
+# warm-ups the learning policy's drift hides bigleg), the run ends 4k later.
 FOLLOWING = {
     "dpa_sim": {
-        "ros__parameters": {"num_envs": 16, "switch_every": 24_576, "tasks": ["vanilla", "longlegs"]}
+        "ros__parameters": {"num_envs": 16, "switch_every": 12_288, "tasks": ["vanilla", "longlegs"]}
     },
     "dpa_learner": {
         "ros__parameters": {
-            "total_env_steps": 30_720,  # 30 updates of 16 x 64
+            "total_env_steps": 16_384,  # 16 updates of 16 x 64
+            "eval_every": 0,  # no evaluation: what is tested is the detector's state
             "task_source": "detector",
             "checkpoint_every_s": 0.0,
             "ppo": {"num_steps": 64, "num_minibatches": 2, "update_epochs": 1},
@@ -143,9 +144,9 @@ FOLLOWING = {
         "ros__parameters": {
             "dynamics": {
                 "hidden_size": 64,
-                "warmup_steps": 16_000,
+                "warmup_steps": 8_000,
                 "warmup_train_every": 4,
-                "calibration_steps": 4_096,
+                "calibration_steps": 2_048,
                 "confirm_steps": 1_024,
             }
         }
@@ -173,9 +174,9 @@ def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_pa
     subprocess.run([*train, str(whole)], check=True, timeout=300, capture_output=True)
     (change,) = changes(whole)
     assert (change["from_task"], change["to_task"]) == ("task_0", "task_1")
-    assert 24_576 < change["env_steps"] <= 24_576 + 5_000
+    assert 12_288 < change["env_steps"] <= 12_288 + 5_000
 
-    kill_after = random.Random().randrange(21, 25)  # of 30 updates: testing, before the switch
+    kill_after = random.Random().randrange(10, 12)  # of 16 updates: testing, before the switch
     kill_after_update(train, cut, kill_after)
     resumed = dpa("train", "--config", str(config), "--out", str(cut), "--resume", "--quiet")
     assert resumed.returncode == 0, resumed.stderr

@@ -10,6 +10,9 @@ dpa_sweep:
     seeds: [1, 2, 3, 4, 5]
     lambdas: [0.0, 1.0, 0.1]
     kl_targets: [0.2]         # chosen before any result: ~10x the KL that lambda 1 held in a probe
+    # forward transfer's single-task reference (setting ref-bigleg: bigleg alone for one block);
+    # vanilla needs none: every setting's first block is vanilla alone, the same for a seed
+    references: [bigleg]
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:

@@ -9,6 +9,9 @@ dpa_sweep:
     seeds: [1, 2, 3, 4, 5]
     lambdas: [0.0, 1.0, 0.1]
     kl_targets: [0.2]
+    # forward transfer's single-task reference (setting ref-backward: backward alone for one block);
+    # vanilla needs none: every setting's first block is vanilla alone, the same for a seed
+    references: [backward]
     in_process: true
 dpa_sim:
   ros__parameters:

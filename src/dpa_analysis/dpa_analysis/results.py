@@ -29,6 +29,7 @@ from dpa_analysis.continual_metrics import (
     CI_LEVEL,
     CI_RESAMPLES,
     CI_SEED,
+    Curve,
     Estimate,
     RunEvaluation,
     across_runs,
@@ -41,6 +42,9 @@ from dpa_msgs_py.record_log import read_evaluations, read_metrics, read_task_cha
 from dpa_msgs_py.records import task_label
 
 BASELINE = "lam-0"
+# A setting `ref-<task>` holds single-task reference runs of that task (one block, from
+# scratch): not a row of the tables, but what the other settings' forward transfer is against.
+REFERENCE_PREFIX = "ref-"
 # Per-task metrics in the tables: (key in RunEvaluation, column title, higher is better).
 TABLE_METRICS = (
     ("forgetting_per_task", "forgetting", False),
@@ -78,8 +82,9 @@ def blocks_of(config: dict) -> list[tuple[str, int]]:
     return [(tasks[(first + k) % len(tasks)], k * every) for k in range(math.ceil(total / every))]
 
 
-def read_run_folder(path: Path, setting: str) -> RunFolder | None:
-    """A finished run's folder, evaluated; None when it has not finished (or is not a run)."""
+def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
+    """A finished run's folder, evaluated (forward transfer against `references`, per task);
+    None when it has not finished (or is not a run)."""
     try:
         status = json.loads((path / contract.RUN_FILE).read_text())
         config = json.loads((path / "config.json").read_text())
@@ -89,7 +94,7 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
         return None
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)
-    evaluation = evaluate_run(path.name, evaluations, blocks_of(config))
+    evaluation = evaluate_run(path.name, evaluations, blocks_of(config), references)
     final = max((e.env_steps for e in evaluations), default=None)
     last = [e for e in evaluations if e.deterministic and e.env_steps == final]
     rates = [row.flip_rate for row in read_metrics(path / contract.METRICS_FILE)]
@@ -111,20 +116,43 @@ def read_run_folder(path: Path, setting: str) -> RunFolder | None:
     )
 
 
-def read_experiment(folder: Path, first: str = BASELINE) -> dict[str, list[RunFolder]]:
-    """Every setting's finished runs, by seed: setting `first` first, then the others by name.
-    NotAnExperiment when there are none."""
-    settings: dict[str, list[RunFolder]] = {}
-    for setting_dir in sorted(
-        (p for p in folder.iterdir() if p.is_dir()), key=lambda p: (p.name != first, p.name)
-    ):
-        runs = [read_run_folder(p, setting_dir.name) for p in setting_dir.glob("seed-*") if p.is_dir()]
-        runs = sorted((r for r in runs if r is not None), key=lambda r: r.seed)
-        if runs:
-            settings[setting_dir.name] = runs
+def _read_setting(setting_dir: Path, references: dict[str, Curve] | None = None) -> list[RunFolder]:
+    runs = [
+        read_run_folder(p, setting_dir.name, references) for p in setting_dir.glob("seed-*") if p.is_dir()
+    ]
+    return sorted((r for r in runs if r is not None), key=lambda r: r.seed)
+
+
+def reference_curve(runs: Sequence[RunFolder], task: str) -> Curve:
+    """The mean over reference runs of their evaluated curve of `task`, at the env-steps all have."""
+    curves = [dict(r.evaluation.curves.get(task, [])) for r in runs]
+    common = sorted(set.intersection(*(set(c) for c in curves))) if curves else []
+    return [(t, float(np.mean([c[t] for c in curves]))) for t in common]
+
+
+def read_experiment(
+    folder: Path, first: str = BASELINE
+) -> tuple[dict[str, list[RunFolder]], dict[str, list[RunFolder]]]:
+    """Every setting's finished runs, by seed: setting `first` first, then the others by name;
+    and apart, the reference settings' (`ref-<task>`), whose curves the others' forward
+    transfer is computed against. NotAnExperiment when there are no runs but references."""
+    dirs = sorted((p for p in folder.iterdir() if p.is_dir()), key=lambda p: (p.name != first, p.name))
+    references = {
+        d.name: runs for d in dirs if d.name.startswith(REFERENCE_PREFIX) and (runs := _read_setting(d))
+    }
+    curves = {
+        name.removeprefix(REFERENCE_PREFIX): reference_curve(runs, name.removeprefix(REFERENCE_PREFIX))
+        for name, runs in references.items()
+    }
+    settings = {
+        d.name: runs
+        for d in dirs
+        if not d.name.startswith(REFERENCE_PREFIX)
+        and (runs := _read_setting(d, {t: c for t, c in curves.items() if c}))
+    }
     if not settings:
         raise NotAnExperiment(f"{folder} holds no finished run (OUT/<setting>/seed-<n>/run.json)")
-    return settings
+    return settings, references
 
 
 def difference(baseline: Sequence[float], other: Sequence[float]) -> Estimate | None:
@@ -159,8 +187,9 @@ def _estimate_json(e: Estimate | None) -> dict | None:
 def experiment_results(folder: Path, first: str = BASELINE) -> dict:
     """The experiment's results as plain data, setting `first` first: what results.json holds
     for it, before `compare_settings` adds the comparisons."""
-    settings = read_experiment(folder, first)
+    settings, references = read_experiment(folder, first)
     first_run = next(iter(settings.values()))[0]
+    every_run = [r for runs in (*settings.values(), *references.values()) for r in runs]
     sim, learner = first_run.config[contract.SIM_NODE.name], first_run.config[contract.LEARNER_NODE.name]
     out: dict = {
         "folder": str(folder),
@@ -173,8 +202,9 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             "eval_every": learner["eval_every"],
             "blocks": len(blocks_of(first_run.config)),
         },
-        "commits": sorted({r.commit for runs in settings.values() for r in runs}),
-        "wall_hours": sum(r.wall_s for runs in settings.values() for r in runs) / 3600,
+        "commits": sorted({r.commit for r in every_run}),
+        "wall_hours": sum(r.wall_s for r in every_run) / 3600,
+        "references": {name: [r.seed for r in runs] for name, runs in references.items()},
         "settings": {},
     }
     for name, runs in settings.items():
@@ -332,6 +362,7 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         "(run again, it goes on where it stopped).",
         f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml --out DIR`, "
         "the file the sweep wrote for that run (the same seed gives the same numbers).",
+        *_reference_lines(result),
         "",
         f"![evaluated returns]({figure})",
         "",
@@ -357,6 +388,16 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         lines.append("| " + " | ".join(row) + " |")
     lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
     return lines
+
+
+def _reference_lines(result: dict) -> list[str]:
+    if not result["references"]:
+        return ["* Forward transfer: no single-task reference runs (`ref-<task>` settings), so not computed."]
+    refs = ", ".join(f"{name} seeds {seeds}" for name, seeds in result["references"].items())
+    return [
+        f"* Forward transfer of a task over its first block, against the mean curve of its "
+        f"single-task reference runs: {refs}."
+    ]
 
 
 def label_lines(result: dict) -> list[str]:

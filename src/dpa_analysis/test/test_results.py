@@ -195,3 +195,41 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
     assert "Against the baseline none" in text
     assert "training flip share -0.300 [" in text
     assert "evaluated flip share -0.500 [-0.500, -0.500]: better" in text
+
+
+def write_reference(folder, at_50: float):
+    """A single-task run of bigleg from scratch: its evaluations reach 500 at env-step 100."""
+    config = {
+        contract.SIM_NODE.name: {
+            **CONFIG[contract.SIM_NODE.name],
+            "initial_task": "bigleg",
+            "switch_every": 0,
+        },
+        contract.LEARNER_NODE.name: {**CONFIG[contract.LEARNER_NODE.name], "total_env_steps": 100},
+    }
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps(config))
+    (folder / contract.RUN_FILE).write_text(
+        json.dumps({"state": "finished", "commit": "abc", "wall_s": 60.0})
+    )
+    log = MetricsLog(folder / contract.EVAL_FILE)
+    for k, (t, r) in enumerate(((50, at_50), (100, 500.0))):
+        log.write(EvalResult(k, t, k, "bigleg", "bigleg", True, 5, r, 1.0, r - 1, r + 1, r, 0.0))
+    log.close()
+
+
+def test_forward_transfer_is_against_the_mean_curve_of_the_reference_runs(tmp_path):
+    for seed in (1, 2):
+        write_run(tmp_path / "lam-0" / f"seed-{seed}", 300.0)
+    write_reference(tmp_path / "ref-bigleg" / "seed-1", 100.0)
+    write_reference(tmp_path / "ref-bigleg" / "seed-2", 300.0)
+    result = experiment_results(tmp_path)
+    assert list(result["settings"]) == ["lam-0"] and result["references"] == {"ref-bigleg": [1, 2]}
+    transfer = result["settings"]["lam-0"]["metrics"]["forward_transfer"]
+    # bigleg's first block (100-200] reaches 400 then 500 against the references' mean 200
+    # then 500: AUCs 0.9 and 0.7 of 500, so FT = (0.9 - 0.7) / (1 - 0.7)
+    assert transfer["bigleg"]["estimate"]["mean"] == pytest.approx(2 / 3)
+    assert "vanilla" not in transfer  # no reference run of vanilla
+    text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "report", "x").read_text()
+    assert "forward transfer bigleg" in text and "ref-bigleg seeds [1, 2]" in text
+    assert "| ref-bigleg |" not in text  # references are not a setting of the table

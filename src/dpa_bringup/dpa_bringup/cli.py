@@ -152,6 +152,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         args.total_steps,
         args.switch_every,
         kl_targets=args.kl_targets,
+        references=args.references,
         in_process=True if args.in_process else None,
         max_parallel=args.max_parallel,
         ray_address=args.ray_address,
@@ -385,6 +386,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lambdas", type=float, nargs="+", default=None)
     p.add_argument(
         "--kl-targets", type=float, nargs="*", default=None, help="adaptive-lambda settings' KL budgets"
+    )
+    p.add_argument(
+        "--references",
+        nargs="*",
+        default=None,
+        metavar="TASK",
+        help="tasks also trained alone for one block (setting ref-<task>: forward transfer's reference)",
     )
     p.add_argument(
         "--in-process",

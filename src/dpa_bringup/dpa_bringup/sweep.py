@@ -5,8 +5,10 @@
 The experiment file's `dpa_sweep` section names the seeds and the settings: fixed anchor
 weights (`lambdas`, setting `lam-<lambda>`), adaptive ones (`kl_targets`, setting
 `kl-<target>`: schedule kl_target from lambda 0) and `variants`, named settings that change
-any parameters (`'terminate: {dpa_sim: {flip: {terminate_on_flip: true}}}'`). Flags override
-the seeds, lambdas and KL targets. A trial is one
+any parameters (`'terminate: {dpa_sim: {flip: {terminate_on_flip: true}}}'`), and
+`references`, tasks trained alone for one block (setting `ref-<task>`: what `dpa report`
+measures forward transfer against). Flags override the seeds, lambdas, KL targets and
+references. A trial is one
 (setting, seed): one `dpa up` (its own ROS domain, bag and report) or, with `in_process`, one
 `dpa train` (one process, resumable), in OUT/<setting>/seed-<seed>/ with its experiment file
 beside it.
@@ -65,6 +67,12 @@ class SweepConfig:
         "value}}' (nested as in an experiment file, without ros__parameters); 'none: {}' runs the "
         "file as it is",
     )
+    references: list[str] = option(
+        [],
+        "tasks also trained alone, from scratch, for one block of switch_every env-steps (setting "
+        "ref-<task>): the single-task reference runs that `dpa report` computes forward transfer "
+        "against",
+    )
     baseline: str = option(
         "lam-0",
         "the setting `dpa report` compares the others with: one of this sweep's, or "
@@ -76,8 +84,10 @@ class SweepConfig:
     retries: int = option(2, "a failed trial is tried again this many times (in-process: resumed)")
 
     def validate(self) -> None:
-        if not self.seeds or not (self.lambdas or self.kl_targets or self.variants):
-            raise ValueError("seeds must not be empty, nor all of lambdas, kl_targets and variants")
+        if not self.seeds or not (self.lambdas or self.kl_targets or self.variants or self.references):
+            raise ValueError(
+                "seeds must not be empty, nor all of lambdas, kl_targets, variants and references"
+            )
         if any(lam < 0 for lam in self.lambdas):
             raise ValueError(f"lambdas must be >= 0, got {self.lambdas}")
         if any(kl <= 0 for kl in self.kl_targets):
@@ -92,10 +102,20 @@ class Setting:
     params: dict  # node name -> what it sets in that node's parameters (nested)
 
 
-def settings_of(sweep: SweepConfig) -> list[Setting]:
-    """The sweep's settings in order: fixed weights, adaptive weights, variants. ValueError
-    for a malformed variant or a name used twice."""
-    learner = contract.LEARNER_NODE.name
+def settings_of(sweep: SweepConfig, block_steps: int) -> list[Setting]:
+    """The sweep's settings in order: fixed weights, adaptive weights, variants, single-task
+    references (one block of `block_steps` env-steps each). ValueError for a malformed
+    variant, a name used twice, or references without blocks."""
+    learner, sim = contract.LEARNER_NODE.name, contract.SIM_NODE.name
+    if sweep.references and block_steps <= 0:
+        raise ValueError("references need the experiment's switch_every: a reference run is one block")
+    references = [
+        Setting(
+            f"ref-{task}",
+            {sim: {"initial_task": task, "switch_every": 0}, learner: {"total_env_steps": block_steps}},
+        )
+        for task in sweep.references
+    ]
     fixed = [Setting(setting_name(lam), {learner: {"anchor": {"lam": float(lam)}}}) for lam in sweep.lambdas]
     adaptive = [
         Setting(
@@ -104,7 +124,7 @@ def settings_of(sweep: SweepConfig) -> list[Setting]:
         )
         for kl in sweep.kl_targets
     ]
-    settings = fixed + adaptive + [parse_variant(text) for text in sweep.variants]
+    settings = fixed + adaptive + [parse_variant(text) for text in sweep.variants] + references
     names = [s.name for s in settings]
     if len(set(names)) != len(names):
         raise ValueError(f"a setting name is used twice: {names}")
@@ -160,15 +180,15 @@ def derive_experiment(doc: dict, o: RunOverrides) -> dict:
     """The experiment file of one run: the sweep's file with this run's setting and seed."""
     doc = yaml.safe_load(yaml.safe_dump(doc))  # a deep copy of plain data
     doc.pop(SWEEP_SECTION, None)
-    for node, params in o.setting.items():
-        _merge(_params(doc, node), params)
     sim, learner = _params(doc, contract.SIM_NODE.name), _params(doc, contract.LEARNER_NODE.name)
-    sim["seed"] = o.seed  # the sweep's seed, whatever a variant says
-    learner.setdefault("ppo", {})["seed"] = o.seed
     if o.total_steps is not None:
         learner["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
         sim["switch_every"] = o.switch_every
+    for node, params in o.setting.items():  # after the flags: a reference run is one block
+        _merge(_params(doc, node), params)
+    sim["seed"] = o.seed  # the sweep's seed, whatever a variant says
+    learner.setdefault("ppo", {})["seed"] = o.seed
     if sim.get("morphology_file"):  # trials run wherever Ray puts them: no path relative to here
         sim["morphology_file"] = str(Path(sim["morphology_file"]).resolve())
     return doc
@@ -300,6 +320,7 @@ def run_sweep(
     total_steps: int | None = None,
     switch_every: int | None = None,
     kl_targets: list[float] | None = None,
+    references: list[str] | None = None,
     in_process: bool | None = None,
     max_parallel: int | None = None,
     ray_address: str | None = None,
@@ -311,6 +332,7 @@ def run_sweep(
         sweep.seeds = seeds or sweep.seeds
         sweep.lambdas = lambdas if lambdas is not None else sweep.lambdas
         sweep.kl_targets = kl_targets if kl_targets is not None else sweep.kl_targets
+        sweep.references = references if references is not None else sweep.references
         sweep.in_process = sweep.in_process if in_process is None else in_process
         sweep.validate()
         if max_parallel is not None and max_parallel < 1:
@@ -346,7 +368,7 @@ def run_sweep(
             print(f"dpa sweep: cannot reach the Ray cluster at {ray_address}: {err}", file=sys.stderr)
             return 2
     (out / "trials.json").write_text(json.dumps(results, indent=2) + "\n")
-    summary = summarise_sweep(out, [s.name for s in settings_of(sweep)])
+    summary = summarise_sweep(out, list(dict.fromkeys(t.setting for t in trials)))
     (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "sweep.md").write_text(sweep_markdown(summary))
     _say(f"summary: {out / 'sweep.md'} (and sweep.json); per setting: {out}/<setting>/report/")
@@ -391,8 +413,12 @@ def _write_trials(
     """Each trial and its experiment file. ValueError (nothing written) when OUT holds another
     experiment's trial."""
     planned = []
+    sim = doc.get(contract.SIM_NODE.name, {}).get("ros__parameters", {})
+    settings = settings_of(
+        sweep, int(switch_every if switch_every is not None else sim.get("switch_every", 0))
+    )
     for seed in sweep.seeds:  # seed by seed: an interrupted sweep has every setting at a few seeds
-        for setting in settings_of(sweep):
+        for setting in settings:
             run_dir = out / setting.name / f"seed-{seed}"
             experiment = run_dir.parent / f"seed-{seed}.yaml"
             derived = derive_experiment(doc, RunOverrides(seed, setting.params, total_steps, switch_every))
