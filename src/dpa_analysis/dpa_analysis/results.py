@@ -65,6 +65,7 @@ class RunFolder:
     path: Path
     evaluation: RunEvaluation
     train_flip_share: float | None  # the share of training env-steps with head or torso down
+    warm_starts: int  # rollouts dropped for flipping, the policy restored (the warm start)
     final_flip_share: float | None  # the last evaluation's share of episodes that flipped (all tasks)
     wall_s: float
     commit: str
@@ -97,7 +98,8 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
     evaluation = evaluate_run(path.name, evaluations, blocks_of(config), references)
     final = max((e.env_steps for e in evaluations), default=None)
     last = [e for e in evaluations if e.deterministic and e.env_steps == final]
-    rates = [row.flip_rate for row in read_metrics(path / contract.METRICS_FILE)]
+    updates = read_metrics(path / contract.METRICS_FILE)
+    rates = [row.flip_rate for row in updates]
     labels = None
     if config[contract.LEARNER_NODE.name].get("task_source") == "detector":
         changes = read_task_changes(path / contract.TASK_CHANGES_FILE)
@@ -108,6 +110,7 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         path,
         evaluation,
         float(np.mean(rates)) if rates else None,
+        sum(row.warm_started for row in updates),
         float(np.mean([e.flipped_share for e in last])) if last else None,
         float(status.get("wall_s", 0.0)),
         status.get("commit", ""),
@@ -218,6 +221,7 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             },
             "average_performance": _estimate_json(together.average_performance),
             "train_flip_share": _estimate_json(estimate([r.train_flip_share for r in runs])),
+            "warm_starts": [r.warm_starts for r in runs],  # per run, in the order of the seeds
             "final_flip_share": _estimate_json(estimate([r.final_flip_share for r in runs])),
             "metrics": {
                 key: {
@@ -386,6 +390,10 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
             row.append(_fmt(item["estimate"] if item else None, _digits(key)))
         row += [_fmt(s[key], _digits(key)) for key, _, _ in SETTING_METRICS]
         lines.append("| " + " | ".join(row) + " |")
+    warm = {name: s["warm_starts"] for name, s in settings.items() if any(s["warm_starts"])}
+    if warm:
+        runs = "; ".join(f"{name} {counts}" for name, counts in warm.items())
+        lines += ["", f"Rollouts dropped by the warm start (per run, in the order of the seeds): {runs}."]
     lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
     return lines
 

@@ -35,7 +35,9 @@ CONFIG = {
 }
 
 
-def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG, eval_flips=0.0):
+def write_run(
+    folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG, eval_flips=0.0, warm=False
+):
     """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
     their first blocks; while bigleg trains, vanilla falls by `drop`."""
     folder.mkdir(parents=True)
@@ -44,7 +46,15 @@ def write_run(folder, drop: float, state="finished", flip_rate=0.1, config=CONFI
     metrics = MetricsLog(folder / contract.METRICS_FILE)
     for update in (1, 2):
         skipped = vars(PPOStats.skipped())
-        metrics.write(UpdateStats(**skipped, update=update, env_steps=100 * update, flip_rate=flip_rate))
+        metrics.write(
+            UpdateStats(
+                **skipped,
+                update=update,
+                env_steps=100 * update,
+                flip_rate=flip_rate,
+                warm_started=warm and update == 2,
+            )
+        )
     metrics.close()
     points = {  # env-step: (vanilla, bigleg)
         50: (500.0, 100.0),
@@ -186,13 +196,20 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
             config=one_task,
             eval_flips=0.5,
         )
-        write_run(tmp_path / "terminate" / f"seed-{seed}", 0.0, flip_rate=0.01 * seed, config=one_task)
+        write_run(
+            tmp_path / "terminate" / f"seed-{seed}",
+            0.0,
+            flip_rate=0.01 * seed,
+            config=one_task,
+            warm=seed == 2,
+        )
     text = write_results([ExperimentSpec("D", tmp_path, baseline="none")], tmp_path / "r", "x").read_text()
     assert "task vanilla only (no switch), 300 env-steps per run (1 blocks)" in text
     assert (
         "forgetting" not in text.split("## Experiment D")[1].split("Against")[0]
     )  # no switch, no forgetting
     assert "Against the baseline none" in text
+    assert "dropped by the warm start (per run, in the order of the seeds): terminate [0, 1, 0]." in text
     assert "training flip share -0.300 [" in text
     assert "evaluated flip share -0.500 [-0.500, -0.500]: better" in text
 
