@@ -8,6 +8,8 @@ dpa_detector:
     torch_threads: 1
     step_queue_depth: 1000
     diagnostics_period_s: 1.0
+    checkpoint_file: ''       # the detectors' state, to go on after a restart ('' = none; dpa up sets it)
+    checkpoint_every_s: 60.0
     dynamics:
       seed: 0
       hidden_size: 128

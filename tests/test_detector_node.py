@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
+from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_step, encode_table
 from dpa_msgs_py.event_codec import decode_events, flip_from_event, task_change_from_event
@@ -126,3 +127,36 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     assert change.method == "dynamics" and (change.from_task, change.to_task) == ("task_0", "task_1")
     assert 0 < change.env_steps - switch_at <= 20_000
     assert int(detector_values(diags).get("batches", "0")) > 0
+
+
+def test_a_restarted_detector_goes_on_from_its_checkpoint_and_one_it_cannot_read_is_kept_aside(
+    start_node, client, tmp_path
+):
+    path = tmp_path / "detector_checkpoint.pt"
+    config = DetectorConfig(methods=["dynamics"])
+    earlier = DetectionSession(config)  # a detector that had seen 7 batches, then stopped
+    for k in range(1, 8):
+        earlier.observe(synthetic_batch(k, 2, None, 0.0))
+    save_checkpoint(earlier, path)
+    params = {"methods": ["dynamics"], "diagnostics_period_s": 0.2, "checkpoint_file": str(path)}
+    node = start_node(DETECTOR, {**params, "checkpoint_every_s": 0.2})
+    diags = client.collect(contract.DIAGNOSTICS)
+    client.wait_for(lambda: detector_values(diags).get("batches") == "7", WAIT, "the restored count")
+    steps = client.publisher(contract.STEP)
+    client.wait_for(lambda: steps.get_subscription_count() > 0, WAIT, "the detector to subscribe")
+    steps.publish(encode_step(synthetic_batch(8, 2, None, 0.0)))
+    client.wait_for(lambda: detector_values(diags).get("batches") == "8", WAIT, "the next batch")
+    client.wait_for(
+        lambda: load_checkpoint(config, path).counters.batches == 8, WAIT, "the node's own checkpoint"
+    )
+    assert node.stop() == 0
+
+    path.write_bytes(b"not a checkpoint")
+    fresh = client.collect(contract.DIAGNOSTICS)
+    again = start_node(DETECTOR, params, name="detector-again")
+    # afresh: no batch of before, perhaps the last one again (the step topic is latched)
+    client.wait_for(lambda: detector_values(fresh).get("batches") in ("0", "1"), WAIT, "a fresh start")
+    client.wait_for(lambda: "is not a detector checkpoint" in again.log_tail(50), WAIT, "the reason logged")
+    assert again.alive() and not path.exists()
+    (aside,) = tmp_path.glob("detector_checkpoint.pt.corrupt-*")
+    assert aside.read_bytes() == b"not a checkpoint"

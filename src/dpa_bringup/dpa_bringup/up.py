@@ -80,6 +80,10 @@ class RunFolders:
         return self.root / "bag"
 
     @property
+    def detector_checkpoint(self) -> Path:
+        return self.root / "detector_checkpoint.pt"
+
+    @property
     def report(self) -> Path:
         return self.root / "report"
 
@@ -162,6 +166,9 @@ def write_node_params(config: Path, folders: RunFolders) -> None:
         (contract.RECORDER_NODE.name, folders.bag),
     ):
         doc.setdefault(node, {}).setdefault("ros__parameters", {})["out_dir"] = str(out)
+    # A detector restarted by the supervisor, or by --resume, goes on from its last state.
+    detector = doc.setdefault(contract.DETECTOR_NODE.name, {}).setdefault("ros__parameters", {})
+    detector["checkpoint_file"] = str(folders.detector_checkpoint)
     folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 

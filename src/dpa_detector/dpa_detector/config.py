@@ -240,6 +240,12 @@ class DetectorConfig:
         1000, "step batches the subscription may queue while the detectors catch up"
     )
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
+    checkpoint_file: str = option(
+        "",
+        "the detectors' state is saved here every checkpoint_every_s and at a clean stop, and "
+        "loaded at start when it exists: a restarted node goes on where it was ('' = none)",
+    )
+    checkpoint_every_s: float = option(60.0, "seconds between two checkpoints (with checkpoint_file)")
     dynamics: DynamicsDetectorConfig = option(
         DynamicsDetectorConfig(), "ours: a learned model of s' from (s, a)"
     )
@@ -259,6 +265,8 @@ class DetectorConfig:
             raise ValueError(f"methods must be distinct names from {METHODS}, got {self.methods}")
         if self.step_queue_depth < 1 or self.diagnostics_period_s <= 0 or self.torch_threads < 1:
             raise ValueError("step_queue_depth and torch_threads must be >= 1 and diagnostics_period_s > 0")
+        if self.checkpoint_every_s <= 0:
+            raise ValueError(f"checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
         for method in self.methods:
             getattr(self, method).validate()
         self.flip.validate()

@@ -1,14 +1,20 @@
 """What the detector node does, without ROS: every configured detector on every batch.
 
 All methods see the same batches, so their events can be compared on one run; the node
-and the offline scoreboard (`dpa detect-eval`) both drive a DetectionSession.
+and the offline scoreboard (`dpa detect-eval`) both drive a DetectionSession. A session's
+state (`save_checkpoint` / `load_checkpoint`) lets a restarted detector_node go on where it
+was: the dynamics detector's models, phase and labels, and the counters. Detectors without
+a state (reward, state_gmm) and the flip detector start again from nothing.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 import time
 from collections import Counter
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import torch
 
@@ -29,6 +35,10 @@ DETECTOR_CLASSES: dict[str, type[ChangeDetector]] = {
 
 def make_detector(method: str, config: DetectorConfig) -> ChangeDetector:
     return DETECTOR_CLASSES[method](getattr(config, method))
+
+
+class DetectorCheckpointError(ValueError):
+    """A session checkpoint that cannot be read, or that another configuration wrote."""
 
 
 @dataclass
@@ -67,3 +77,61 @@ class DetectionSession:
     def tasks(self) -> dict[str, str]:
         """Each method's label of the current task."""
         return {d.method: d.task for d in self.detectors}
+
+    def resumable_methods(self) -> list[str]:
+        """The methods whose detector a checkpoint holds."""
+        return [d.method for d in self.detectors if hasattr(d, "state_dict")]
+
+    def state_dict(self) -> dict:
+        counters = dataclasses.asdict(self.counters)
+        counters["changes"] = dict(self.counters.changes)
+        return {
+            "methods": list(self.config.methods),
+            "detectors": {d.method: d.state_dict() for d in self.detectors if hasattr(d, "state_dict")},
+            "counters": counters,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if state.get("methods") != list(self.config.methods):
+            raise DetectorCheckpointError(
+                f"it holds the methods {state.get('methods')}, this detector runs {self.config.methods}"
+            )
+        for d in self.detectors:
+            if d.method in state["detectors"]:
+                d.load_state_dict(state["detectors"][d.method])
+        counters = dict(state["counters"])
+        counters["changes"] = Counter(counters["changes"])
+        self.counters = DetectionCounters(**counters)
+
+
+def save_checkpoint(session: DetectionSession, path: str | Path) -> None:
+    """The session's state to `path`, atomically: a crash mid-write leaves the last one whole."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(session.state_dict(), tmp)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(config: DetectorConfig, path: str | Path) -> DetectionSession | None:
+    """A session of `config` restored from `path`; None when there is no such file.
+    DetectorCheckpointError, saying why, when it cannot be read or another configuration
+    wrote it."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        state = torch.load(path, weights_only=True)  # never executes what it loads
+    except Exception as err:  # truncated, not a torch file, or a pickle that is not plain data
+        raise DetectorCheckpointError(
+            f"{path} is not a detector checkpoint ({type(err).__name__}: {err})"
+        ) from None
+    session = DetectionSession(config)
+    try:
+        session.load_state_dict(state)
+    except DetectorCheckpointError as err:
+        raise DetectorCheckpointError(f"{path}: {err}") from None
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as err:
+        raise DetectorCheckpointError(
+            f"{path} does not fit this detector ({type(err).__name__}: {err})"
+        ) from None
+    return session

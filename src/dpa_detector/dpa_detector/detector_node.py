@@ -6,18 +6,27 @@
 
 Every configured method runs on the same batches; each event's status is named after its
 method (DESIGN.md §3), so all of them can be compared on one recorded run. A malformed
-batch is logged, counted and skipped; the detectors go on with the next one.
+batch is logged, counted and skipped; the detectors go on with the next one. With
+`checkpoint_file`, a restarted node goes on from its last checkpoint (a file it cannot read
+is logged, kept aside as <file>.corrupt-<time>, and the node starts afresh).
 """
 
 from __future__ import annotations
 
 import sys
+import time
+from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from dpa_detector.config import DetectorConfig
-from dpa_detector.detection_session import DetectionSession
+from dpa_detector.detection_session import (
+    DetectionSession,
+    DetectorCheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
@@ -29,8 +38,9 @@ from dpa_msgs_py.records import Event, MalformedRecord
 class DetectorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.DETECTOR_NODE.name, **node_kwargs)
-        self.session = DetectionSession(declare_parameters(self, DetectorConfig))
-        cfg = self.session.config
+        cfg = declare_parameters(self, DetectorConfig)
+        self.session = self._restored(cfg) or DetectionSession(cfg)
+        self._saved_batches = self.session.counters.batches
         # The sim's step topic is latched with depth 1; a deeper queue of our own keeps every
         # batch while the detectors catch up (a lost batch only costs its transitions).
         q = contract.STEP.qos
@@ -46,7 +56,38 @@ class DetectorNode(Node):
             contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
         )
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        if cfg.checkpoint_file:
+            self.create_timer(cfg.checkpoint_every_s, self._checkpoint)
         self.get_logger().info(f"watching {contract.STEP.name} with {cfg.methods} and the flip detector")
+
+    def _restored(self, cfg: DetectorConfig) -> DetectionSession | None:
+        if not cfg.checkpoint_file:
+            return None
+        path = Path(cfg.checkpoint_file)
+        try:
+            session = load_checkpoint(cfg, path)
+        except DetectorCheckpointError as err:
+            aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
+            path.rename(aside)
+            self.get_logger().error(f"starting afresh: {err} (kept as {aside})")
+            return None
+        if session is not None:
+            c = session.counters
+            self.get_logger().info(
+                f"resumed from {path}: {c.batches} batches, env-step {c.env_steps}, tasks {session.tasks()} "
+                f"(restored: {session.resumable_methods()}; the others start afresh)"
+            )
+        return session
+
+    def _checkpoint(self) -> None:
+        if self.session.counters.batches != self._saved_batches:  # nothing new: nothing to write
+            save_checkpoint(self.session, self.session.config.checkpoint_file)
+            self._saved_batches = self.session.counters.batches
+
+    def destroy_node(self) -> None:
+        if self.session.config.checkpoint_file:
+            self._checkpoint()  # a clean stop loses nothing
+        super().destroy_node()
 
     def _on_step(self, msg) -> None:
         try:

@@ -8,13 +8,20 @@ LongLegs, a new body, a return to a known one, and a third body.
 import copy
 import dataclasses
 import io
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
+from dpa_detector.detection_session import (
+    DetectionSession,
+    DetectorCheckpointError,
+    load_checkpoint,
+    save_checkpoint,
+)
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import resolve_morphologies
@@ -173,6 +180,51 @@ def test_a_detector_restored_from_its_state_takes_the_same_decisions(switching):
             detector = restored(detector)
         was = detector.phase
     assert cut == whole
+
+
+class RunsCode:
+    """A pickle that would run a command when loaded (torch.load must refuse it)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (os.system, (f"touch {self.marker}",))
+
+
+def test_a_session_checkpoint_goes_on_where_it_was_and_a_bad_file_is_refused(switching, tmp_path):
+    """detector_node's checkpoint: the dynamics detector goes on as if never stopped (the
+    reward detector starts afresh); a file it cannot use is refused, saying why, unexecuted."""
+    batches = switching[0][1_300:2_300]  # around the first switch: an alarm and a new task
+    config = DetectorConfig(methods=["dynamics", "reward"], dynamics=tiny_config())
+
+    def dynamics_changes(session, part):
+        return [c for b in part for c in session.observe(b)[0] if c.method == "dynamics"]
+
+    whole = DetectionSession(config)
+    expected = dynamics_changes(whole, batches)
+    assert expected
+    first = DetectionSession(config)
+    changes = dynamics_changes(first, batches[:150])  # before the switch (batch 200 here)
+    path = tmp_path / "detector_checkpoint.pt"
+    save_checkpoint(first, path)
+    resumed = load_checkpoint(config, path)
+    assert resumed.counters.batches == 150 and resumed.tasks()["dynamics"] == first.tasks()["dynamics"]
+    assert not changes and dynamics_changes(resumed, batches[150:]) == expected  # found after the restore
+    assert resumed.counters.batches == whole.counters.batches
+    assert load_checkpoint(config, tmp_path / "none.pt") is None
+
+    other = dataclasses.replace(config, methods=["dynamics"])
+    with pytest.raises(DetectorCheckpointError, match="it holds the methods"):
+        load_checkpoint(other, path)
+    path.write_bytes(path.read_bytes()[:1000])  # cut short, as by a full disk
+    with pytest.raises(DetectorCheckpointError, match="is not a detector checkpoint"):
+        load_checkpoint(config, path)
+    marker = tmp_path / "ran"
+    torch.save(RunsCode(marker), path)
+    with pytest.raises(DetectorCheckpointError, match="is not a detector checkpoint"):
+        load_checkpoint(config, path)
+    assert not marker.exists()
 
 
 def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
