@@ -138,7 +138,6 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
         lambdas=[],
         kl_targets=[],
         variants=[
-            "none: {}",
             "careful: {dpa_sim: {flip: {terminate_on_flip: true}}, dpa_learner: {ppo: {init_log_std: -1.0}}}",
         ],
         references=["bigleg"],
@@ -149,14 +148,11 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
     reference = json.loads((tmp_path / "out" / "ref-bigleg" / "seed-3" / "config.json").read_text())
     sim, learner = reference["dpa_sim"], reference["dpa_learner"]  # one block of bigleg alone
     assert (sim["initial_task"], sim["switch_every"], learner["total_env_steps"]) == ("bigleg", 0, 512)
-    configs = {
-        name: json.loads((tmp_path / "out" / name / "seed-3" / "config.json").read_text())
-        for name in ("none", "careful")
-    }
-    for name, terminate, log_std in (("none", False, 0.0), ("careful", True, -1.0)):
-        sim, learner = configs[name]["dpa_sim"], configs[name]["dpa_learner"]
-        assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (terminate, log_std), name
-        assert (sim["seed"], learner["ppo.seed"], learner["total_env_steps"]) == (3, 3, 256), name
+    assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (False, 0.0)  # the file's
+    careful = json.loads((tmp_path / "out" / "careful" / "seed-3" / "config.json").read_text())
+    sim, learner = careful["dpa_sim"], careful["dpa_learner"]
+    assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (True, -1.0)
+    assert (sim["seed"], learner["ppo.seed"], learner["total_env_steps"]) == (3, 3, 256)
 
     for variant, says in (
         ("typo: {dpa_sim: {flip: {terminate_onflip: true}}}", "setting typo: unknown parameters"),
