@@ -160,3 +160,8 @@ def test_a_restarted_detector_goes_on_from_its_checkpoint_and_one_it_cannot_read
     assert again.alive() and not path.exists()
     (aside,) = tmp_path.glob("detector_checkpoint.pt.corrupt-*")
     assert aside.read_bytes() == b"not a checkpoint"
+    # Its next checkpoint is a minute away: the state of a clean stop is saved at the stop.
+    steps.publish(encode_step(synthetic_batch(20, 2, None, 0.0)))
+    client.wait_for(lambda: detector_values(fresh).get("env_steps") == "40", WAIT, "the batch after it")
+    assert again.stop() == 0
+    assert load_checkpoint(config, path).counters.env_steps == 40

@@ -140,19 +140,14 @@ def read_experiment(
     and apart, the reference settings' (`ref-<task>`), whose curves the others' forward
     transfer is computed against. NotAnExperiment when there are no runs but references."""
     dirs = sorted((p for p in folder.iterdir() if p.is_dir()), key=lambda p: (p.name != first, p.name))
-    references = {
-        d.name: runs for d in dirs if d.name.startswith(REFERENCE_PREFIX) and (runs := _read_setting(d))
-    }
-    curves = {
-        name.removeprefix(REFERENCE_PREFIX): reference_curve(runs, name.removeprefix(REFERENCE_PREFIX))
-        for name, runs in references.items()
-    }
-    settings = {
-        d.name: runs
-        for d in dirs
-        if not d.name.startswith(REFERENCE_PREFIX)
-        and (runs := _read_setting(d, {t: c for t, c in curves.items() if c}))
-    }
+    is_reference = {d.name: d.name.startswith(REFERENCE_PREFIX) for d in dirs}
+    references = {d.name: runs for d in dirs if is_reference[d.name] and (runs := _read_setting(d))}
+    curves = {}  # task -> its references' mean curve
+    for name, runs in references.items():
+        task = name.removeprefix(REFERENCE_PREFIX)
+        if curve := reference_curve(runs, task):
+            curves[task] = curve
+    settings = {d.name: runs for d in dirs if not is_reference[d.name] and (runs := _read_setting(d, curves))}
     if not settings:
         raise NotAnExperiment(f"{folder} holds no finished run (OUT/<setting>/seed-<n>/run.json)")
     return settings, references

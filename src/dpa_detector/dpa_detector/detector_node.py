@@ -33,6 +33,7 @@ from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
+from dpa_msgs_py.sigint import stop_requested
 
 
 class DetectorNode(Node):
@@ -85,8 +86,10 @@ class DetectorNode(Node):
             self._saved_batches = self.session.counters.batches
 
     def destroy_node(self) -> None:
-        if self.session.config.checkpoint_file:
-            self._checkpoint()  # a clean stop loses nothing
+        # A stop signal waits for the callback in progress, so the state is whole: a clean stop
+        # loses nothing. After an error, the last timed checkpoint stands.
+        if self.session.config.checkpoint_file and stop_requested():
+            self._checkpoint()
         super().destroy_node()
 
     def _on_step(self, msg) -> None:
