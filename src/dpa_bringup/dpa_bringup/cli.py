@@ -392,7 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
         "are skipped, interrupted ones resumed",
     )
     p.add_argument("--seeds", type=int, nargs="+", default=None)
-    p.add_argument("--lambdas", type=float, nargs="+", default=None)
+    p.add_argument(
+        "--lambdas", type=float, nargs="*", default=None, help="fixed-lambda settings (none: no such setting)"
+    )
     p.add_argument(
         "--kl-targets", type=float, nargs="*", default=None, help="adaptive-lambda settings' KL budgets"
     )
