@@ -23,6 +23,7 @@ SUBCOMMANDS = (
     "events",
     "train",
     "sweep",
+    "archive",
     "report",
     "analyse",
     "detect-eval",

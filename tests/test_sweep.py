@@ -1,5 +1,6 @@
-"""`dpa sweep` with in-process trials: on a local Ray instance as one after another, resuming
-an interrupted sweep, and a trial killed mid-run resumed by the sweep, not restarted."""
+"""`dpa sweep` with in-process trials: on a local Ray instance as one after another (and
+`dpa archive` finding them equal), resuming an interrupted sweep, and a trial killed mid-run
+resumed by the sweep, not restarted."""
 
 import json
 import os
@@ -67,6 +68,18 @@ def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_s
         assert rows(tmp_path / "ray" / run / contract.EVAL_FILE) == rows(
             tmp_path / "serial" / run / contract.EVAL_FILE
         )
+    # the archive for the repo: the serial runs added, the same runs on Ray found to be equal
+    archive = tmp_path / "archive"
+    added = subprocess.run(
+        ["dpa", "archive", str(tmp_path / "serial"), str(archive)], capture_output=True, text=True
+    )
+    assert added.returncode == 0 and "added: kl-0.0001/seed-2, lam-0/seed-2" in added.stdout, added.stderr
+    same = subprocess.run(
+        ["dpa", "archive", str(tmp_path / "ray"), str(archive)], capture_output=True, text=True
+    )
+    assert same.returncode == 0, same.stdout + same.stderr
+    assert "already archived, the same numbers: kl-0.0001/seed-2, lam-0/seed-2" in same.stdout
+
     kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-2" / contract.METRICS_FILE)
     assert {r["anchor_lambda"] for r in kl[4:]} != {0.0}  # the adaptive weight moved
 

@@ -1,7 +1,8 @@
 """The published results: sweep folders in, `results.json`, curves (PNG) and a README out.
 
 An experiment is a `dpa sweep` folder: OUT/<setting>/seed-<seed>/ run folders, each with
-its config.json, run.json, metrics.jsonl and eval.jsonl. Only finished runs count. Per run,
+its config.json, run.json, metrics.jsonl and eval.jsonl, or an archive of such runs
+(`run_archive`: training.json instead of metrics.jsonl). Only finished runs count. Per run,
 the continual-learning metrics of `continual_metrics` come from its evaluations, with the
 task blocks its config puts them in; per setting, their means and 95 % bootstrap CIs over
 seeds; per setting, its difference to the experiment's baseline (plain PPO, lambda 0, unless
@@ -38,8 +39,9 @@ from dpa_analysis.continual_metrics import (
     evaluate_run,
 )
 from dpa_analysis.detection_scoring import LabelScore, score_labels
+from dpa_analysis.run_archive import finished, read_training
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_evaluations, read_metrics, read_task_changes
+from dpa_msgs_py.record_log import read_evaluations, read_task_changes
 from dpa_msgs_py.records import task_label
 
 BASELINE = "lam-0"
@@ -87,12 +89,12 @@ def blocks_of(config: dict) -> list[tuple[str, int]]:
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
     """A finished run's folder, evaluated (forward transfer against `references`, per task);
     None when it has not finished (or is not a run)."""
+    if not finished(path):
+        return None
     try:
         status = json.loads((path / contract.RUN_FILE).read_text())
-        config = json.loads((path / "config.json").read_text())
+        config = json.loads((path / contract.CONFIG_FILE).read_text())
     except (OSError, ValueError):
-        return None
-    if status.get("state") != "finished":
         return None
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)
@@ -100,8 +102,7 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
     evaluation = evaluate_run(path.name, evaluations, blocks, references)
     final = max((e.env_steps for e in evaluations), default=None)
     last = [e for e in evaluations if e.deterministic and e.env_steps == final]
-    updates = read_metrics(path / contract.METRICS_FILE)
-    rates = [row.flip_rate for row in updates]
+    training = read_training(path)
     labels = None
     if config[contract.LEARNER_NODE.name].get("task_source") == "detector":
         changes = read_task_changes(path / contract.TASK_CHANGES_FILE)
@@ -111,8 +112,8 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         seed,
         path,
         evaluation,
-        float(np.mean(rates)) if rates else None,
-        sum(row.warm_started for row in updates),
+        training.train_flip_share,
+        training.warm_starts,
         float(np.mean([e.flipped_share for e in last])) if last else None,
         float(status.get("wall_s", 0.0)),
         status.get("commit", ""),

@@ -15,6 +15,7 @@ from dpa_analysis.results import (
     verdict,
     write_results,
 )
+from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog, append_record
 from dpa_msgs_py.records import EvalResult, PPOStats, TaskChange, UpdateStats
@@ -257,3 +258,45 @@ def test_forward_transfer_is_against_the_mean_curve_of_the_reference_runs(tmp_pa
     text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "report", "x").read_text()
     assert "forward transfer bigleg" in text and "ref-bigleg seeds [1, 2]" in text
     assert "| ref-bigleg |" not in text  # references are not a setting of the table
+
+
+def _without_folder(results: dict) -> dict:
+    return {k: v for k, v in results.items() if k != "folder"}
+
+
+def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint(tmp_path):
+    sweep, archive = tmp_path / "sweep", tmp_path / "archive"
+    for seed in (1, 2):
+        write_run(sweep / "lam-0" / f"seed-{seed}", 300.0 + seed, flip_rate=0.1 * seed)
+        write_run(sweep / "lam-1" / f"seed-{seed}", 10.0 * seed, warm=True)
+    write_run(sweep / "lam-1" / "seed-3", 0.0, state="running")
+    (sweep / "lam-0" / "seed-1" / contract.RUN_CHECKPOINT_FILE).write_bytes(b"weights")
+
+    outcome = archive_sweep(sweep, archive)
+
+    assert outcome.added == ["lam-0/seed-1", "lam-0/seed-2", "lam-1/seed-1", "lam-1/seed-2"]
+    assert outcome.unfinished == ["lam-1/seed-3"] and not outcome.same and not outcome.differ
+    kept = {p.name for p in archive.glob("*/*/*")}
+    assert kept == {contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, TRAINING_FILE}
+    assert _without_folder(experiment_results(archive)) == _without_folder(experiment_results(sweep))
+    assert experiment_results(archive)["settings"]["lam-1"]["warm_starts"] == [1, 1]
+
+
+def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp_path):
+    first, rerun, archive = tmp_path / "first", tmp_path / "rerun", tmp_path / "archive"
+    for folder, drop, flip_rate in ((first, 300.0, 0.1), (rerun, 300.0, 0.1)):
+        write_run(folder / "lam-0" / "seed-1", drop, flip_rate=flip_rate)
+    write_run(first / "lam-0" / "seed-2", 300.0)
+    write_run(rerun / "lam-0" / "seed-2", 299.0)  # another evaluation
+    write_run(first / "lam-0" / "seed-3", 300.0, flip_rate=0.1)
+    write_run(rerun / "lam-0" / "seed-3", 300.0, flip_rate=0.2)  # another training flip share
+    archive_sweep(first, archive)
+    archived = (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes()
+
+    outcome = archive_sweep(rerun, archive)
+
+    assert outcome.same == ["lam-0/seed-1"] and not outcome.added
+    assert outcome.differ == [f"lam-0/seed-2 ({contract.EVAL_FILE})", f"lam-0/seed-3 ({TRAINING_FILE})"]
+    assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
+    with pytest.raises(ArchiveError, match="not a sweep"):
+        archive_sweep(tmp_path / "archive" / "lam-0" / "seed-1", tmp_path / "elsewhere")

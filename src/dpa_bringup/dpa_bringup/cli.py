@@ -202,6 +202,27 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_archive(args: argparse.Namespace) -> int:
+    """0: every finished run archived or already there with the same numbers; 1: some run
+    differs from its archived copy (left out); 2: SWEEP is not a sweep's folder or ARCHIVE
+    cannot be written."""
+    from dpa_analysis.run_archive import ArchiveError, archive_sweep
+
+    try:
+        outcome = archive_sweep(Path(args.sweep), Path(args.archive))
+    except ArchiveError as err:
+        return _error("archive", err)
+    for label, names in (
+        ("added", outcome.added),
+        ("already archived, the same numbers", outcome.same),
+        ("not finished, left out", outcome.unfinished),
+        ("DIFFERENT numbers from the archived run, left out", outcome.differ),
+    ):
+        if names:
+            print(f"dpa archive: {label}: {', '.join(names)}")
+    return 1 if outcome.differ else 0
+
+
 def _cmd_analyse(args: argparse.Namespace) -> int:
     """0: written; 1: written, but no run had an episode; 2: a BAG could not be opened (nothing written)."""
     from dpa_analysis import NotABag, analyse_bags, write_report
@@ -441,6 +462,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/results", help="the report's folder")
     p.add_argument("--notes", default=None, help="a Markdown file appended as is (what was not run, and why)")
     p.set_defaults(func=_cmd_report)
+
+    p = sub.add_parser(
+        "archive",
+        help="copy a sweep's finished runs (their evaluations and summaries) into an archive for the repo",
+        description="Copies what dpa report reads of every finished run of SWEEP (config.json, run.json, "
+        "eval.jsonl, task_changes.jsonl, a summary of metrics.jsonl: kilobytes, no checkpoints) into "
+        "ARCHIVE/<setting>/seed-<n>/, which dpa report reads as it reads a sweep folder. A run already "
+        "archived is compared, not overwritten: a rerun of the same (setting, seed) must give the same "
+        "numbers.",
+    )
+    p.add_argument("sweep", metavar="SWEEP", help="a dpa sweep's --out")
+    p.add_argument("archive", metavar="ARCHIVE", help="the archive's folder (made if missing)")
+    p.set_defaults(func=_cmd_archive)
 
     p = sub.add_parser(
         "analyse",

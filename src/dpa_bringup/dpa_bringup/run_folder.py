@@ -18,8 +18,6 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.params import to_flat
 from dpa_sim.config import SimConfig
 
-CONFIG_FILE = "config.json"  # the run's flat configs, written when it starts
-
 
 class RunRefused(ValueError):
     """An output folder or a resume that `dpa train` will not take; the message says why."""
@@ -49,7 +47,7 @@ def differences(stored: dict, current: dict) -> list[str]:
 def check_out(out: Path, doc: dict, resume: bool) -> RunStatus | None:
     """The status of the run in `out` (None: none yet), after refusing (RunRefused) a folder
     that holds another experiment's run, and a resume of a folder that holds no run."""
-    status, config_file = read_status(out), out / CONFIG_FILE
+    status, config_file = read_status(out), out / contract.CONFIG_FILE
     if status is not None and config_file.exists():
         found = differences(json.loads(config_file.read_text()), doc)
         if found:

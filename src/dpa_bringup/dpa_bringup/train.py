@@ -20,7 +20,7 @@ from dpa_bringup.node_group import NodeDied, NodeGroup
 from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, save_run_checkpoint
 from dpa_bringup.run_config import load_evaluator_config
-from dpa_bringup.run_folder import CONFIG_FILE, config_doc, nothing_to_do
+from dpa_bringup.run_folder import config_doc, nothing_to_do
 from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
@@ -269,7 +269,7 @@ def train_in_process(
         logs = (contract.METRICS_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
         for stale in (*(out / name for name in logs), checkpoint_file):
             stale.unlink(missing_ok=True)
-        (out / CONFIG_FILE).write_text(json.dumps(config_doc(sim_cfg, learner_cfg), indent=2))
+        (out / contract.CONFIG_FILE).write_text(json.dumps(config_doc(sim_cfg, learner_cfg), indent=2))
         status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
 
     session = SimSession(sim_cfg)

@@ -151,6 +151,7 @@ CHECKPOINT_FILE = "checkpoint.pt"  # the learner: everything needed to go on aft
 RUN_CHECKPOINT_FILE = "run_checkpoint.pt"  # `dpa train`: sim, learner and anchors, for --resume
 EVAL_FILE = "eval.jsonl"  # `dpa train`: one JSON object (EvalResult) per evaluated task and policy
 TASK_CHANGES_FILE = "task_changes.jsonl"  # `dpa train` following a detector: one TaskChange a line
+CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)
 SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each

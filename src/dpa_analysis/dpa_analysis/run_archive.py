@@ -1,0 +1,142 @@
+"""A sweep's finished runs, kept small enough to live in the repository.
+
+A run folder holds checkpoints, anchors and TensorBoard files, and stays outside the repo; a
+machine that is replaced takes it along. The report needs a few kilobytes of each run:
+config.json, run.json, eval.jsonl, task_changes.jsonl and two numbers of metrics.jsonl (the
+training flip share, the warm starts), which `TRAINING_FILE` holds instead of that file's
+megabytes. `archive_sweep` copies them into ARCHIVE/<setting>/seed-<n>/, the layout of a
+sweep folder, so that `dpa report` reads an archive as it reads a sweep, and runs made on
+several machines can be gathered into one.
+
+A run already in the archive is compared, never overwritten: the same (setting, seed) must
+give the same numbers (every evaluation, task change and training summary). A run that does
+not is reported and left out, the archived one kept.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dpa_msgs_py import contract
+from dpa_msgs_py.record_log import read_metrics
+from dpa_msgs_py.records import UpdateStats
+
+TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
+# Copied as they are; all but run.json (its wall time, commit, time stamps) must be equal in
+# a rerun of the same (setting, seed).
+NUMBER_FILES = (contract.EVAL_FILE, contract.TASK_CHANGES_FILE, TRAINING_FILE)
+COPIED_FILES = (contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
+
+
+class ArchiveError(ValueError):
+    """An archive that cannot be written (a folder that is not a sweep's, an unwritable path)."""
+
+
+@dataclass
+class TrainingSummary:
+    """What the report reads of a run's metrics.jsonl."""
+
+    updates: int
+    env_steps: int
+    train_flip_share: float | None  # the mean over updates of the share of env-steps flipped
+    warm_starts: int  # rollouts dropped for flipping, the policy restored
+
+
+def summarise_training(rows: Sequence[UpdateStats]) -> TrainingSummary:
+    rates = [row.flip_rate for row in rows]
+    return TrainingSummary(
+        len(rows),
+        max((row.env_steps for row in rows), default=0),
+        float(np.mean(rates)) if rates else None,
+        sum(bool(row.warm_started) for row in rows),
+    )
+
+
+def read_training(run: Path) -> TrainingSummary:
+    """An archived run's TRAINING_FILE, or a run folder's metrics.jsonl summarised."""
+    archived = run / TRAINING_FILE
+    if archived.exists():
+        return TrainingSummary(**json.loads(archived.read_text()))
+    return summarise_training(read_metrics(run / contract.METRICS_FILE))
+
+
+def finished(run: Path) -> bool:
+    """Whether a run folder's run.json says it finished (an unreadable one: not finished)."""
+    try:
+        return json.loads((run / contract.RUN_FILE).read_text()).get("state") == "finished"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def archived_files(run: Path) -> dict[str, bytes]:
+    """The files of a finished run that its archive holds, by name."""
+    files = {name: (run / name).read_bytes() for name in COPIED_FILES if (run / name).exists()}
+    summary = read_training(run)
+    files[TRAINING_FILE] = (json.dumps(asdict(summary), indent=2) + "\n").encode()
+    return files
+
+
+@dataclass
+class ArchiveOutcome:
+    """The runs of one `archive_sweep`, as <setting>/seed-<n>."""
+
+    added: list[str] = field(default_factory=list)
+    same: list[str] = field(default_factory=list)  # already archived, with the same numbers
+    differ: list[str] = field(default_factory=list)  # already archived with other numbers: left out
+    unfinished: list[str] = field(default_factory=list)
+
+
+def _differing(files: dict[str, bytes], archived: Path) -> list[str]:
+    """The number files in which a run and its archived copy differ."""
+    return [
+        name
+        for name in NUMBER_FILES
+        if files.get(name) != ((archived / name).read_bytes() if (archived / name).exists() else None)
+    ]
+
+
+def _write_beside(files: dict[str, bytes], target: Path) -> None:
+    """Written into a hidden folder beside `target`, then renamed: a crash leaves no
+    half-archived run (and the report's seed-* glob does not see the hidden one)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
+    try:
+        for name, content in files.items():
+            (staging / name).write_bytes(content)
+        staging.rename(target)
+    except OSError:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
+    """Copies the finished runs of the sweep folder `sweep` into `archive` (see the module)."""
+    runs = sorted(p for p in sweep.glob("*/seed-*") if p.is_dir())
+    if not runs:
+        raise ArchiveError(f"{sweep} holds no run folder (<setting>/seed-<n>/): not a sweep's --out")
+    outcome = ArchiveOutcome()
+    for run in runs:
+        name = f"{run.parent.name}/{run.name}"
+        if not finished(run):
+            outcome.unfinished.append(name)
+            continue
+        files, target = archived_files(run), archive / name
+        if target.exists():
+            if found := _differing(files, target):
+                outcome.differ.append(f"{name} ({', '.join(found)})")
+            else:
+                outcome.same.append(name)
+            continue
+        try:
+            _write_beside(files, target)
+        except OSError as err:
+            raise ArchiveError(f"cannot write {target}: {err}") from err
+        outcome.added.append(name)
+    return outcome
