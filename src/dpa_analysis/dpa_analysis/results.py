@@ -362,10 +362,11 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         f"* Runs: {runs}; {result['wall_hours']:.1f} h of one core in all; "
         f"code {', '.join(result['commits'])}.",
         f"* Experiment file: `{spec.config or 'not given'}`; the sweep: "
-        f"`dpa sweep --config {spec.config or 'FILE'} --out {result['folder']}` "
-        "(run again, it goes on where it stopped).",
+        f"`dpa sweep --config {spec.config or 'FILE'} --out OUT` (run again, it goes on where it "
+        f"stopped), then `dpa archive OUT {result['folder']}` (its finished runs to those read here).",
         f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml --out DIR`, "
-        "the file the sweep wrote for that run (the same seed gives the same numbers).",
+        "the file the sweep wrote for that run (the same seed gives the same numbers; "
+        "`dpa archive` checks it).",
         *_reference_lines(result),
         "",
         f"![evaluated returns]({figure})",

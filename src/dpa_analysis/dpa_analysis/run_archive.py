@@ -4,9 +4,10 @@ A run folder holds checkpoints, anchors and TensorBoard files, and stays outside
 machine that is replaced takes it along. The report needs a few kilobytes of each run:
 config.json, run.json, eval.jsonl, task_changes.jsonl and two numbers of metrics.jsonl (the
 training flip share, the warm starts), which `TRAINING_FILE` holds instead of that file's
-megabytes. `archive_sweep` copies them into ARCHIVE/<setting>/seed-<n>/, the layout of a
-sweep folder, so that `dpa report` reads an archive as it reads a sweep, and runs made on
-several machines can be gathered into one.
+megabytes. `archive_sweep` copies them into ARCHIVE/<setting>/seed-<n>/, with the trial's
+experiment file that the sweep wrote beside it (<setting>/seed-<n>.yaml, what reruns that
+cell): the layout of a sweep folder, so that `dpa report` reads an archive as it reads a
+sweep, and runs made on several machines can be gathered into one.
 
 A run already in the archive is compared, never overwritten: the same (setting, seed) must
 give the same numbers (every evaluation, task change and training summary). A run that does
@@ -93,13 +94,24 @@ class ArchiveOutcome:
     unfinished: list[str] = field(default_factory=list)
 
 
-def _differing(files: dict[str, bytes], archived: Path) -> list[str]:
-    """The number files in which a run and its archived copy differ."""
-    return [
-        name
-        for name in NUMBER_FILES
-        if files.get(name) != ((archived / name).read_bytes() if (archived / name).exists() else None)
-    ]
+def _content(path: Path) -> bytes | None:
+    return path.read_bytes() if path.exists() else None
+
+
+def _differing(files: dict[str, bytes], trial_file: Path, archived: Path) -> list[str]:
+    """The number files, and the trial's experiment file, in which a run and its archived
+    copy differ."""
+    found = [name for name in NUMBER_FILES if files.get(name) != _content(archived / name)]
+    if _content(trial_file) != _content(archived.with_suffix(".yaml")):
+        found.append(trial_file.name)
+    return found
+
+
+def _replace(path: Path, content: bytes) -> None:
+    """`path` holds `content` or what it held before, never a part (a crash mid-write)."""
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_bytes(content)
+    partial.replace(path)
 
 
 def _write_beside(files: dict[str, bytes], target: Path) -> None:
@@ -127,14 +139,17 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
         if not finished(run):
             outcome.unfinished.append(name)
             continue
-        files, target = archived_files(run), archive / name
+        files, target, trial_file = archived_files(run), archive / name, run.with_suffix(".yaml")
         if target.exists():
-            if found := _differing(files, target):
+            if found := _differing(files, trial_file, target):
                 outcome.differ.append(f"{name} ({', '.join(found)})")
             else:
                 outcome.same.append(name)
             continue
         try:
+            if trial_file.exists():  # before the run: an archived run always has its trial file
+                target.parent.mkdir(parents=True, exist_ok=True)
+                _replace(target.with_suffix(".yaml"), trial_file.read_bytes())
             _write_beside(files, target)
         except OSError as err:
             raise ArchiveError(f"cannot write {target}: {err}") from err

@@ -271,6 +271,7 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
         write_run(sweep / "lam-1" / f"seed-{seed}", 10.0 * seed, warm=True)
     write_run(sweep / "lam-1" / "seed-3", 0.0, state="running")
     (sweep / "lam-0" / "seed-1" / contract.RUN_CHECKPOINT_FILE).write_bytes(b"weights")
+    (sweep / "lam-0" / "seed-1.yaml").write_text("dpa_learner: {}\n")  # the trial file of the sweep
 
     outcome = archive_sweep(sweep, archive)
 
@@ -278,6 +279,8 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
     assert outcome.unfinished == ["lam-1/seed-3"] and not outcome.same and not outcome.differ
     kept = {p.name for p in archive.glob("*/*/*")}
     assert kept == {contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, TRAINING_FILE}
+    assert [p.name for p in archive.glob("*/*.yaml")] == ["seed-1.yaml"]
+    assert not list(archive.rglob(".*"))  # no staging left behind
     assert _without_folder(experiment_results(archive)) == _without_folder(experiment_results(sweep))
     assert experiment_results(archive)["settings"]["lam-1"]["warm_starts"] == [1, 1]
 
@@ -290,13 +293,20 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
     write_run(rerun / "lam-0" / "seed-2", 299.0)  # another evaluation
     write_run(first / "lam-0" / "seed-3", 300.0, flip_rate=0.1)
     write_run(rerun / "lam-0" / "seed-3", 300.0, flip_rate=0.2)  # another training flip share
+    write_run(first / "lam-0" / "seed-4", 300.0)
+    write_run(rerun / "lam-0" / "seed-4", 300.0)
+    (rerun / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {}\n")  # run by another trial file
     archive_sweep(first, archive)
     archived = (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes()
 
     outcome = archive_sweep(rerun, archive)
 
     assert outcome.same == ["lam-0/seed-1"] and not outcome.added
-    assert outcome.differ == [f"lam-0/seed-2 ({contract.EVAL_FILE})", f"lam-0/seed-3 ({TRAINING_FILE})"]
+    assert outcome.differ == [
+        f"lam-0/seed-2 ({contract.EVAL_FILE})",
+        f"lam-0/seed-3 ({TRAINING_FILE})",
+        "lam-0/seed-4 (seed-4.yaml)",
+    ]
     assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
     with pytest.raises(ArchiveError, match="not a sweep"):
         archive_sweep(tmp_path / "archive" / "lam-0" / "seed-1", tmp_path / "elsewhere")
