@@ -446,6 +446,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser(
+        "archive",
+        help="copy a sweep's finished runs (their evaluations and summaries) into an archive for the repo",
+        description="Copies what dpa report reads of every finished run of SWEEP (config.json, run.json, "
+        "eval.jsonl, task_changes.jsonl, a summary of metrics.jsonl: kilobytes, no checkpoints) into "
+        "ARCHIVE/<setting>/seed-<n>/, which dpa report reads as it reads a sweep folder. A run already "
+        "archived is compared, not overwritten: a rerun of the same (setting, seed) must give the same "
+        "numbers.",
+    )
+    p.add_argument("sweep", metavar="SWEEP", help="a dpa sweep's --out")
+    p.add_argument("archive", metavar="ARCHIVE", help="the archive's folder (made if missing)")
+    p.set_defaults(func=_cmd_archive)
+
+    p = sub.add_parser(
         "report",
         help="the results report (README.md, results.json, PNGs) from sweep folders",
         description="Per experiment (a dpa sweep's --out): the evaluated curves of every task per "
@@ -462,19 +475,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/results", help="the report's folder")
     p.add_argument("--notes", default=None, help="a Markdown file appended as is (what was not run, and why)")
     p.set_defaults(func=_cmd_report)
-
-    p = sub.add_parser(
-        "archive",
-        help="copy a sweep's finished runs (their evaluations and summaries) into an archive for the repo",
-        description="Copies what dpa report reads of every finished run of SWEEP (config.json, run.json, "
-        "eval.jsonl, task_changes.jsonl, a summary of metrics.jsonl: kilobytes, no checkpoints) into "
-        "ARCHIVE/<setting>/seed-<n>/, which dpa report reads as it reads a sweep folder. A run already "
-        "archived is compared, not overwritten: a rerun of the same (setting, seed) must give the same "
-        "numbers.",
-    )
-    p.add_argument("sweep", metavar="SWEEP", help="a dpa sweep's --out")
-    p.add_argument("archive", metavar="ARCHIVE", help="the archive's folder (made if missing)")
-    p.set_defaults(func=_cmd_archive)
 
     p = sub.add_parser(
         "analyse",
