@@ -120,6 +120,7 @@ def _write_beside(files: dict[str, bytes], target: Path) -> None:
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
     try:
+        staging.chmod(0o755)  # mkdtemp's 0700 would hide the run from the archive's other readers
         for name, content in files.items():
             (staging / name).write_bytes(content)
         staging.rename(target)
