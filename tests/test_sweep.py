@@ -79,6 +79,18 @@ def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_s
     )
     assert same.returncode == 0, same.stdout + same.stderr
     assert "already archived, the same numbers: kl-0.0001/seed-2, lam-0/seed-2" in same.stdout
+    reported = {}  # the report from the archive is the report from the sweep's folder
+    for name, folder in (("sweep", tmp_path / "serial"), ("archive", archive)):
+        report = tmp_path / f"report-{name}"
+        made = subprocess.run(
+            ["dpa", "report", f"T={folder}", "--out", str(report)], capture_output=True, text=True
+        )
+        assert made.returncode == 0, made.stderr
+        reported[name] = json.loads((report / "results.json").read_text())["experiments"]["T"]
+        assert reported[name].pop("folder") == str(folder)
+    assert reported["archive"] == reported["sweep"] and reported["sweep"]["settings"]["kl-0.0001"][
+        "seeds"
+    ] == [2]
 
     kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-2" / contract.METRICS_FILE)
     assert {r["anchor_lambda"] for r in kl[4:]} != {0.0}  # the adaptive weight moved

@@ -64,7 +64,10 @@ def read_training(run: Path) -> TrainingSummary:
     """An archived run's TRAINING_FILE, or a run folder's metrics.jsonl summarised."""
     archived = run / TRAINING_FILE
     if archived.exists():
-        return TrainingSummary(**json.loads(archived.read_text()))
+        try:
+            return TrainingSummary(**json.loads(archived.read_text()))
+        except (OSError, ValueError, TypeError) as err:
+            raise ArchiveError(f"{archived}: not a training summary ({err})") from err
     return summarise_training(read_metrics(run / contract.METRICS_FILE))
 
 

@@ -308,5 +308,8 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
         "lam-0/seed-4 (seed-4.yaml)",
     ]
     assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
+    (archive / "lam-0" / "seed-1" / TRAINING_FILE).write_text('{"updates": 2')  # cut short
+    with pytest.raises(ArchiveError, match="not a training summary"):
+        experiment_results(archive)
     with pytest.raises(ArchiveError, match="not a sweep"):
         archive_sweep(tmp_path / "archive" / "lam-0" / "seed-1", tmp_path / "elsewhere")

@@ -169,8 +169,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    """0: written; 2: an EXPERIMENT is malformed or holds no finished run (nothing written)."""
+    """0: written; 2: an EXPERIMENT is malformed, holds no finished run or an archived run that
+    cannot be read (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
+    from dpa_analysis.run_archive import ArchiveError
     from dpa_bringup.sweep import SweepConfig
     from dpa_msgs_py.contract import SWEEP_SECTION
     from dpa_msgs_py.params import ConfigError, load_params
@@ -196,7 +198,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     command += f" --notes {args.notes}" if args.notes else ""
     try:
         readme = write_results(specs, Path(args.out), command, notes)
-    except NotAnExperiment as err:
+    except (NotAnExperiment, ArchiveError) as err:
         return _error("report", err)
     print(f"dpa report: {readme} (and results.json, the figures)")
     return 0
