@@ -193,3 +193,16 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
         assert run_sweep(write(tmp_path, doc), tmp_path / "refused", serial=True) == 2, variant
         assert says in capsys.readouterr().err, variant
         assert not (tmp_path / "refused").exists(), variant
+
+    # --variants picks settings of the file by name, in the file's order; an unknown one is refused
+    from dpa_bringup.sweep import chosen_variants
+
+    texts = ["none: {}", "terminate: {dpa_sim: {flip: {terminate_on_flip: true}}}", "low-std: {}"]
+    assert chosen_variants(texts, ["low-std", "none"]) == [texts[0], texts[2]]
+    assert chosen_variants(texts, None) == texts and chosen_variants(texts, []) == []
+    doc["dpa_sweep"]["ros__parameters"].update(variants=texts)
+    assert (
+        run_sweep(write(tmp_path, doc), tmp_path / "refused", variants=["none", "lowstd"], serial=True) == 2
+    )
+    assert "unknown variant(s) lowstd: the file has none, terminate, low-std" in capsys.readouterr().err
+    assert not (tmp_path / "refused").exists()

@@ -161,6 +161,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         args.switch_every,
         kl_targets=args.kl_targets,
         references=args.references,
+        variants=args.variants,
         in_process=True if args.in_process else None,
         max_parallel=args.max_parallel,
         ray_address=args.ray_address,
@@ -427,6 +428,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="TASK",
         help="tasks also trained alone for one block (setting ref-<task>: forward transfer's reference)",
+    )
+    p.add_argument(
+        "--variants",
+        nargs="*",
+        default=None,
+        metavar="NAME",
+        help="only these of the file's variants (by name; none: no variant)",
     )
     p.add_argument(
         "--in-process",

@@ -154,6 +154,20 @@ def parse_variant(text: str) -> Setting:
     return Setting(name, params)
 
 
+def chosen_variants(variants: list[str], names: list[str] | None) -> list[str]:
+    """The variants (as the file gives them) named in `names`, in the file's order; all of
+    them when `names` is None. ValueError for a name the file does not have."""
+    if names is None:
+        return variants
+    by_name = {parse_variant(text).name: text for text in variants}
+    unknown = [name for name in names if name not in by_name]
+    if unknown:
+        raise ValueError(
+            f"unknown variant(s) {', '.join(unknown)}: the file has {', '.join(by_name) or 'none'}"
+        )
+    return [text for name, text in by_name.items() if name in names]
+
+
 @dataclass
 class RunOverrides:
     seed: int
@@ -320,6 +334,7 @@ def run_sweep(
     switch_every: int | None = None,
     kl_targets: list[float] | None = None,
     references: list[str] | None = None,
+    variants: list[str] | None = None,
     in_process: bool | None = None,
     max_parallel: int | None = None,
     ray_address: str | None = None,
@@ -332,6 +347,7 @@ def run_sweep(
         sweep.lambdas = lambdas if lambdas is not None else sweep.lambdas
         sweep.kl_targets = kl_targets if kl_targets is not None else sweep.kl_targets
         sweep.references = references if references is not None else sweep.references
+        sweep.variants = chosen_variants(sweep.variants, variants)
         sweep.in_process = sweep.in_process if in_process is None else in_process
         sweep.validate()
         if max_parallel is not None and max_parallel < 1:
