@@ -364,9 +364,9 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         f"* Experiment file: `{spec.config or 'not given'}`; the sweep: "
         f"`dpa sweep --config {spec.config or 'FILE'} --out OUT` (run again, it goes on where it "
         f"stopped), then `dpa archive OUT {result['folder']}` (its finished runs to those read here).",
-        f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml --out DIR`, "
-        "the file the sweep wrote for that run (the same seed gives the same numbers; "
-        "`dpa archive` checks it).",
+        f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml "
+        f"--out OUT/<setting>/seed-<n>` (the file the sweep wrote for that run), then "
+        f"`dpa archive OUT {result['folder']}` says whether its numbers are the archived ones.",
         *_reference_lines(result),
         "",
         f"![evaluated returns]({figure})",

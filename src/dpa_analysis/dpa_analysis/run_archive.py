@@ -103,9 +103,10 @@ def _content(path: Path) -> bytes | None:
 
 def _differing(files: dict[str, bytes], trial_file: Path, archived: Path) -> list[str]:
     """The number files, and the trial's experiment file, in which a run and its archived
-    copy differ."""
+    copy differ. A run without a trial file (one `dpa train` run from the archived trial
+    file, to check a cell) is compared on its numbers alone."""
     found = [name for name in NUMBER_FILES if files.get(name) != _content(archived / name)]
-    if _content(trial_file) != _content(archived.with_suffix(".yaml")):
+    if trial_file.exists() and _content(trial_file) != _content(archived.with_suffix(".yaml")):
         found.append(trial_file.name)
     return found
 

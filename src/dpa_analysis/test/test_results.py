@@ -294,6 +294,7 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
     write_run(first / "lam-0" / "seed-3", 300.0, flip_rate=0.1)
     write_run(rerun / "lam-0" / "seed-3", 300.0, flip_rate=0.2)  # another training flip share
     write_run(first / "lam-0" / "seed-4", 300.0)
+    (first / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {ppo: {seed: 4}}\n")
     write_run(rerun / "lam-0" / "seed-4", 300.0)
     (rerun / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {}\n")  # run by another trial file
     archive_sweep(first, archive)
@@ -301,13 +302,15 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
 
     outcome = archive_sweep(rerun, archive)
 
-    assert outcome.same == ["lam-0/seed-1"] and not outcome.added
+    assert outcome.same == ["lam-0/seed-1"] and not outcome.added  # no trial file: its numbers alone
     assert outcome.differ == [
         f"lam-0/seed-2 ({contract.EVAL_FILE})",
         f"lam-0/seed-3 ({TRAINING_FILE})",
         "lam-0/seed-4 (seed-4.yaml)",
     ]
     assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
+    write_run(tmp_path / "check" / "lam-0" / "seed-4", 300.0)  # a cell rerun from the archived trial file
+    assert archive_sweep(tmp_path / "check", archive).same == ["lam-0/seed-4"]
     (archive / "lam-0" / "seed-1" / TRAINING_FILE).write_text('{"updates": 2')  # cut short
     with pytest.raises(ArchiveError, match="not a training summary"):
         experiment_results(archive)
