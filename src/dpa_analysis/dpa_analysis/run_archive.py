@@ -30,14 +30,16 @@ from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import UpdateStats
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
-# Copied as they are; all but run.json (its wall time, commit, time stamps) must be equal in
-# a rerun of the same (setting, seed).
-NUMBER_FILES = (contract.EVAL_FILE, contract.TASK_CHANGES_FILE, TRAINING_FILE)
+# A run folder's files that the archive copies as they are.
 COPIED_FILES = (contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
+# What a rerun of the same (setting, seed) must give byte for byte; not run.json (its wall
+# time, commit and time stamps), nor config.json (the same trial file gives the same one).
+NUMBER_FILES = (contract.EVAL_FILE, contract.TASK_CHANGES_FILE, TRAINING_FILE)
 
 
 class ArchiveError(ValueError):
-    """An archive that cannot be written (a folder that is not a sweep's, an unwritable path)."""
+    """An archive that cannot be written (a folder that is not a sweep's, an unwritable path),
+    or an archived run that cannot be read."""
 
 
 @dataclass
