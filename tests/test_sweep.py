@@ -9,6 +9,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 
 from dpa_msgs_py import contract
@@ -52,6 +53,8 @@ def write(tmp_path, doc):
     return path
 
 
+@pytest.mark.timeout(900)  # four whole trainings, two reports: a limit against a hang (300 s was
+# reached with two other trainings on the two cores)
 def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_skips_them(tmp_path):
     config = write(tmp_path, TINY)
     on_ray = sweep(config, tmp_path / "ray", "--max-parallel", "2")

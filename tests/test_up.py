@@ -222,6 +222,7 @@ def test_dpa_events_prints_task_changes_as_they_come(client, domain_id):
     assert line["values"]["to_task"] == "task_1" and line["values"]["env_steps"] == "4096"
 
 
+@pytest.mark.timeout(600)  # two whole runs of every node; against a hang, as the sweep call's limit
 def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 4096  # one block: what a sweep summarises
