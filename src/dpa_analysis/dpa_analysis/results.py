@@ -39,7 +39,7 @@ from dpa_analysis.continual_metrics import (
     evaluate_run,
 )
 from dpa_analysis.detection_scoring import LabelScore, score_labels
-from dpa_analysis.run_archive import finished, read_training
+from dpa_analysis.run_archive import read_training
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations, read_task_changes
 from dpa_msgs_py.records import task_label
@@ -89,12 +89,12 @@ def blocks_of(config: dict) -> list[tuple[str, int]]:
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
     """A finished run's folder, evaluated (forward transfer against `references`, per task);
     None when it has not finished (or is not a run)."""
-    if not finished(path):
-        return None
     try:
         status = json.loads((path / contract.RUN_FILE).read_text())
         config = json.loads((path / contract.CONFIG_FILE).read_text())
     except (OSError, ValueError):
+        return None
+    if status.get("state") != "finished":
         return None
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)
