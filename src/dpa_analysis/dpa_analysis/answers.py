@@ -121,7 +121,7 @@ def _choice(result: dict, compared: list[tuple[str, dict]]) -> str:
                 scored.append((less, reduction, name))
         if not scored:
             return (
-                f"* Which setting (of those compared): none forgets less than {result['baseline']} "
+                f"* Which setting (of those compared): no setting forgets less than {result['baseline']} "
                 "without a worse average performance."
             )
         less, _, best = max(scored)
@@ -137,7 +137,7 @@ def _choice(result: dict, compared: list[tuple[str, dict]]) -> str:
     ]
     if not chosen:
         return (
-            f"* Which setting (of those compared): none flips less than {result['baseline']} in "
+            f"* Which setting (of those compared): no setting flips less than {result['baseline']} in "
             "evaluation at a return that is not lower."
         )
     return (

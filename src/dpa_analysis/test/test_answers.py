@@ -68,7 +68,7 @@ def test_a_setting_that_forgets_less_at_no_cost_is_chosen_over_one_with_a_worse_
 def test_no_reduction_says_none_and_two_seeds_are_provisional():
     result = continual({"lam-0": setting([1, 2]), "kl": setting([1, 2], forgetting={"a": SAME, "b": SAME})})
     lines = answer_lines(result, [1, 2])
-    assert "none forgets less than lam-0" in lines[-2]
+    assert "no setting forgets less than lam-0" in lines[-2]
     assert lines[-1] == "* Provisional: a side has fewer than the 3 seeds an answer asks for."
     assert answer_lines(result, None) == []  # no baseline run: nothing to answer
     result["baseline"] = "A/lam-0"  # another experiment's: nothing to choose between
@@ -105,4 +105,20 @@ def test_flip_counter_measures_and_a_detectors_labels():
     assert text.endswith(
         "* Which setting (of those compared): terminate: fewer flips in evaluation at a return that is "
         "not lower."
+    )
+
+
+def test_no_counter_measure_chosen_when_evaluated_flips_do_not_differ():
+    # D's baseline is itself named "none": the sentence must not read "none flips less than none"
+    result = {
+        "protocol": {"switch_every": 0, "tasks": ["a"]},
+        "baseline": "none",
+        "settings": {
+            "none": setting([1, 2, 3]),
+            "terminate": setting([1, 2, 3], final={"a": diff(3000, 2000, 4000, "better")}),
+        },
+    }
+    assert answer_lines(result, [1, 2, 3])[-1] == (
+        "* Which setting (of those compared): no setting flips less than none in evaluation at a "
+        "return that is not lower."
     )
