@@ -6,12 +6,15 @@ learner with no sim is the hardest case: its lockstep wait would never end on it
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 import time
 
 import pytest
+
+from dpa_recorder.bag_writer import completed_splits
 
 LEARNER = "dpa_learner.learner_node"
 
@@ -58,3 +61,54 @@ def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split("\n")[:2] == ["noted True", "raised SIGINT"]
+
+
+def _ended(pid: int) -> bool:
+    """Whether a process that is not our child has exited (gone, or a zombie its new parent
+    has not reaped yet)."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except FileNotFoundError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
+def test_nodes_whose_starter_is_killed_stop_cleanly_and_close_their_bag(domain_id, tmp_path):
+    """A `dpa up` (or a test) killed by SIGKILL cannot stop its nodes: they see their parent
+    is gone and stop as on Ctrl-C, the recorder closing its bag."""
+    out = tmp_path / "bag"
+    starter = (
+        "import sys, time\n"
+        "from dpa_bringup.node_process import NodeProcess, ros_args\n"
+        f"sim = NodeProcess('dpa_sim.sim_node', {domain_id},"
+        f" ros_args({{'autostep_hz': 50.0, 'num_envs': 2}}), {str(tmp_path)!r})\n"
+        f"rec = NodeProcess('dpa_recorder.recorder_node', {domain_id},"
+        f" ros_args({{'out_dir': {str(out)!r}, 'discovery_period_s': 0.2}}), {str(tmp_path)!r})\n"
+        "print(sim.proc.pid, rec.proc.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", starter], stdout=subprocess.PIPE, text=True)
+    pids = [int(pid) for pid in parent.stdout.readline().split()]
+    try:
+        deadline = time.monotonic() + 60
+        rec_log = tmp_path / "recorder_node.log"
+        while "recording /dpa/task (" not in rec_log.read_text(errors="replace"):
+            assert time.monotonic() < deadline, f"the recorder never subscribed:\n{rec_log.read_text()}"
+            time.sleep(0.2)
+        parent.kill()
+        parent.wait()
+        deadline = time.monotonic() + 30
+        while not all(_ended(pid) for pid in pids):
+            assert time.monotonic() < deadline, "a node outlived the process that started it"
+            time.sleep(0.2)
+    finally:
+        for pid in pids:
+            if not _ended(pid):
+                os.kill(pid, signal.SIGKILL)
+    for log in ("sim_node.log", "recorder_node.log"):
+        text = (tmp_path / log).read_text(errors="replace")
+        assert f"the process that started this one ({parent.pid}) is gone: stopping" in text, text
+        assert "Traceback" not in text, text
+    assert f"closed {out}: 1 split(s)" in rec_log.read_text()
+    (split,) = completed_splits(out)
+    assert (split / "metadata.yaml").exists()

@@ -16,6 +16,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from dpa_msgs_py.sigint import PARENT_PID_ENV
+
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 DOMAIN_ID_RANGE = range(1, 102)  # 1..101: valid for every RMW, and clear of the default 0
 DOMAIN_IDS_ENV = "DPA_DOMAIN_IDS"
@@ -70,7 +72,8 @@ class NodeProcess:
     """One node as a child process (`python -m module --ros-args ...`), its log in a file.
 
     The module must take the stop signals with `dpa_msgs_py.sigint.take_sigint` (every DPA
-    node does, in `run_node`): it starts with them blocked (see below)."""
+    node does, in `run_node`): it starts with them blocked (see below). It stops cleanly by
+    itself when this process is gone (`PARENT_PID_ENV`)."""
 
     def __init__(
         self,
@@ -95,7 +98,8 @@ class NodeProcess:
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", module, *args],
-                env=isolated_env(domain_id),
+                # the node stops by itself should this process end without stopping it
+                env={**isolated_env(domain_id), PARENT_PID_ENV: str(os.getpid())},
                 stdout=self._log,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,

@@ -12,6 +12,12 @@ Two ways to take them:
   exit). A second stop signal raises KeyboardInterrupt at once: an impatient Ctrl-C still
   stops a node stuck in a callback.
 
+A node started by `dpa_bringup.node_process.NodeProcess` also stops when the process that
+started it is gone (killed by SIGKILL, say, before it could stop its nodes): the start-up
+names that process in `PARENT_PID_ENV`, and `stop_requested()` notes a stop once this
+process has another parent. Without that, such a node lives on under init, holding its ROS
+domain and its bag, until someone kills it (seen: 1 h 48 min after a killed `dpa up`).
+
 Nodes install none of rclpy's signal handlers (see `node_main`), so this is the only
 handler, and a node's main thread must wake from its waits now and then to see it
 (`POLL_S`).
@@ -19,13 +25,18 @@ handler, and a node's main thread must wake from its waits now and then to see i
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 
 POLL_S = 0.1  # the longest a main thread blocks in an rclpy wait: Ctrl-C is seen within this
+PARENT_PID_ENV = "DPA_PARENT_PID"  # set by NodeProcess: the pid whose end stops this node
+PARENT_GONE = 0  # noted in place of a signal number when the parent went away
 
 
 _received: list[int] = []  # the stop signals this process got
+_parent: list[int] = []  # the pid of the process that started this one, while it is watched
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -40,8 +51,21 @@ def _note_stop(signum: int, frame: object) -> None:
 
 
 def stop_requested() -> bool:
-    """Whether SIGINT or SIGTERM came."""
+    """Whether SIGINT or SIGTERM came, or the watched parent process is gone."""
+    if not _received and _parent and os.getppid() != _parent[0]:
+        _received.append(PARENT_GONE)
+        print(
+            f"the process that started this one ({_parent[0]}) is gone: stopping", file=sys.stderr, flush=True
+        )
     return bool(_received)
+
+
+def _watch_parent() -> None:
+    """Watch the parent named in PARENT_PID_ENV. The variable is taken out of the
+    environment, so a process this one starts does not watch its grandparent."""
+    text = os.environ.pop(PARENT_PID_ENV, "")
+    if text.isdigit():
+        _parent[:] = [int(text)]
 
 
 def take_sigint(defer: bool = False) -> None:
@@ -55,6 +79,8 @@ def take_sigint(defer: bool = False) -> None:
     if threading.current_thread() is not threading.main_thread():
         return
     handler = _note_stop if defer else _interrupt
+    if defer:
+        _watch_parent()  # the spin loop asks stop_requested() every POLL_S: it sees the end
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     # After the handlers: a signal that waited while blocked (see dpa_bringup.node_process)
