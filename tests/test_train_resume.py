@@ -197,3 +197,30 @@ def test_a_run_that_follows_a_detector_without_a_checkpoint_is_not_resumed(tmp_p
     kill_after_update(["dpa", "train", "--config", str(config), "--quiet", "--out"], run, 1)  # of 2
     refused = dpa("train", "--config", str(config), "--out", str(run), "--resume", "--quiet")
     assert refused.returncode == 2 and "only the dynamics detector's state is checkpointed" in refused.stderr
+
+
+def test_a_second_dpa_train_on_a_folder_in_use_is_refused_and_the_first_run_goes_on(tmp_path):
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 10_000_000  # still running when asked
+    config = tmp_path / "long.yaml"
+    config.write_text(yaml.safe_dump(doc))
+    run = tmp_path / "run"
+    first = subprocess.Popen(
+        ["dpa", "train", "--config", str(config), "--quiet", "--out", str(run)], stderr=subprocess.DEVNULL
+    )
+    try:
+        metrics = run / contract.METRICS_FILE
+        deadline = time.monotonic() + 120
+        while not metrics.exists() or not metrics.read_text().count("\n"):
+            assert first.poll() is None and time.monotonic() < deadline, "the first run logged no update"
+            time.sleep(0.1)
+        for again in ([], ["--resume"]):  # starting over would delete its logs; going on, interleave them
+            second = dpa("train", "--config", str(config), "--quiet", "--out", str(run), *again)
+            assert second.returncode == 2, second.stderr
+            assert f"{run} is in use by another run (pid {first.pid})" in second.stderr
+        logged = metrics.read_text().count("\n")
+        time.sleep(1.0)
+        assert first.poll() is None and metrics.read_text().count("\n") >= logged  # nothing was deleted
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()

@@ -13,6 +13,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from dpa_bringup.node_process import isolated_env
+from dpa_bringup.run_lock import hold_run_folder
 from dpa_learner.anchor_store import AnchorStore
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, task_change_event
@@ -253,6 +254,15 @@ def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
     assert derived["dpa_learner"]["ros__parameters"]["ppo"]["seed"] == 2
     assert derived["dpa_learner"]["ros__parameters"]["anchor"]["lam"] == 1.0
     assert "lam-1" in (out / "sweep.md").read_text()
+
+
+def test_a_run_folder_held_by_another_run_is_refused_before_any_node_starts(tmp_path):
+    out = tmp_path / "run"
+    with hold_run_folder(out):  # as a dpa train or dpa up in it would
+        result = dpa("up", "--config", str(write_config(tmp_path, TINY)), "--out", str(out), timeout=120)
+        assert result.returncode == 2, result.stdout + result.stderr
+        assert f"{out} is in use by another run (pid {os.getpid()})" in result.stderr
+        assert not (out / "logs").exists() and not (out / contract.RUN_FILE).exists()
 
 
 def test_bad_evaluation_settings_are_refused_before_any_node_starts(tmp_path):

@@ -25,9 +25,14 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from dpa_bringup.shipped_config import DEFAULT_EXPERIMENT, PAPER_EXPERIMENT, QUALITY_CONFIG, shipped_config
 from dpa_msgs_py.sigint import take_sigint
+
+if TYPE_CHECKING:  # the commands import what they use when they run: `dpa --help` stays quick
+    from dpa_learner.config import LearnerConfig
+    from dpa_sim.config import SimConfig
 
 
 def _default_out(prefix: str) -> str:
@@ -104,7 +109,7 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 def _cmd_train(args: argparse.Namespace) -> int:
     from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
-    from dpa_bringup.run_folder import nothing_to_do
+    from dpa_bringup.run_lock import run_holding
     from dpa_detector.config import load_detector_config
     from dpa_msgs_py.params import ConfigError
 
@@ -128,7 +133,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     common = {"progress": not args.quiet, "detector_cfg": detector_cfg, "evaluator_cfg": evaluator_cfg}
     if args.ros and args.resume:
         return _error("train", "--resume goes on with in-process runs only (not --ros)")
-    # The folder checks before torch is imported: a refusal or a finished run answers at once.
+    # The folder's lock and checks before torch is imported: a refusal answers at once.
+    return run_holding(Path(args.out), "dpa train", lambda: _train(args, sim_cfg, learner_cfg, common))
+
+
+def _train(args: argparse.Namespace, sim_cfg: SimConfig, learner_cfg: LearnerConfig, common: dict) -> int:
+    from dpa_bringup.run_folder import nothing_to_do
+
     if (
         not args.ros
         and (code := nothing_to_do(Path(args.out), sim_cfg, learner_cfg, args.resume)) is not None

@@ -21,6 +21,7 @@ from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, save_run_checkpoint
 from dpa_bringup.run_config import load_evaluator_config
 from dpa_bringup.run_folder import config_doc, nothing_to_do
+from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
@@ -108,7 +109,24 @@ def train_with_ros(
 ) -> int:
     """The same run through sim_node and learner_node (and detector_node, configured by
     `detector_cfg`, when the learner follows a detector; evaluator_node, configured by
-    `evaluator_cfg`, when it publishes policies), each a process, on a domain of their own."""
+    `evaluator_cfg`, when it publishes policies), each a process, on a domain of their own.
+    The run holds `out`'s lock (`run_lock`) while it runs."""
+    return run_holding(
+        out,
+        "dpa train",
+        lambda: _train_with_ros(sim_cfg, learner_cfg, out, progress, timeout_s, detector_cfg, evaluator_cfg),
+    )
+
+
+def _train_with_ros(
+    sim_cfg: SimConfig,
+    learner_cfg: LearnerConfig,
+    out: Path,
+    progress: bool,
+    timeout_s: float | None,
+    detector_cfg: DetectorConfig | None,
+    evaluator_cfg: EvaluatorConfig | None,
+) -> int:
     out.mkdir(parents=True, exist_ok=True)
     params = out / contract.PARAMS_FILE
     follows_detector = learner_cfg.task_source == "detector"
@@ -250,7 +268,23 @@ def train_in_process(
     its defaults); `evaluator_cfg` the evaluation of a run with `eval_every` > 0 (default: its
     defaults on the sim's bodies). With `resume`, an interrupted run in `out` goes on from its
     last checkpoint (taken at the first update `checkpoint_every_s` after the one before) with
-    the numbers it would have had."""
+    the numbers it would have had. The run holds `out`'s lock (`run_lock`) while it runs."""
+    return run_holding(
+        out,
+        "dpa train",
+        lambda: _train_in_process(sim_cfg, learner_cfg, out, progress, detector_cfg, evaluator_cfg, resume),
+    )
+
+
+def _train_in_process(
+    sim_cfg: SimConfig,
+    learner_cfg: LearnerConfig,
+    out: Path,
+    progress: bool,
+    detector_cfg: DetectorConfig | None,
+    evaluator_cfg: EvaluatorConfig | None,
+    resume: bool,
+) -> int:
     if (code := nothing_to_do(out, sim_cfg, learner_cfg, resume)) is not None:
         return code
     labeller = TaskLabeller(learner_cfg, detector_cfg, out / contract.TASK_CHANGES_FILE)

@@ -28,6 +28,7 @@ from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_config import load_evaluator_config
+from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
@@ -177,8 +178,13 @@ def _say(text: str) -> None:
 def run_up(config: str | Path | None, out: str | Path, resume: bool = False) -> int:
     """One experiment's nodes until the learner is done. With `resume`, the stopped or crashed
     run in `out` goes on (its experiment file, its learner checkpoint, the sim's progress
-    file, more splits in its bag) and `config` is not used."""
-    folders = RunFolders(Path(out))
+    file, more splits in its bag) and `config` is not used. The run holds `out`'s lock
+    (`run_lock`) from its first check to its report."""
+    return run_holding(Path(out), "dpa up", lambda: _run_up(config, Path(out), resume))
+
+
+def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
+    folders = RunFolders(out)
     status = read_status(folders.root)
     if resume:
         if status is None or not folders.experiment.exists():

@@ -1,0 +1,53 @@
+"""run_lock: one process a run folder, the lock gone with its holder however it ends."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from dpa_bringup.run_lock import RUN_LOCK_FILE, RunInUse, hold_run_folder, run_holding
+
+HOLD = (
+    "import sys, time\n"
+    "from pathlib import Path\n"
+    "from dpa_bringup.run_lock import hold_run_folder\n"
+    "with hold_run_folder(Path(sys.argv[1])):\n"
+    "    print('held', flush=True)\n"
+    "    time.sleep(600)\n"
+)
+
+
+def test_a_folder_held_by_another_process_is_refused_until_that_process_is_killed(tmp_path, capsys):
+    run = tmp_path / "run"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(run)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(RunInUse, match=rf"{run} is in use by another run \(pid {holder.pid}\)"):
+            with hold_run_folder(run):
+                pass
+        ran = []
+        assert run_holding(run, "dpa train", lambda: ran.append(1) or 0) == 2 and not ran
+        assert f"dpa train: {run} is in use by another run (pid {holder.pid})" in capsys.readouterr().err
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    # SIGKILL left no chance to clean up: the kernel dropped the lock
+    assert run_holding(run, "dpa train", lambda: 7) == 7
+    assert (run / RUN_LOCK_FILE).read_text() == f"{os.getpid()}\n"
+
+
+def test_a_folder_the_run_created_and_left_empty_is_removed_and_one_with_files_kept(tmp_path):
+    refused = tmp_path / "refused"
+    assert run_holding(refused, "dpa up", lambda: 2) == 2
+    assert not refused.exists()  # a refused run leaves no folder behind
+    started = tmp_path / "started"
+    assert run_holding(started, "dpa up", lambda: (started / "run.json").write_text("{}") and 0) == 0
+    assert sorted(p.name for p in started.iterdir()) == [RUN_LOCK_FILE, "run.json"]
+    existing = tmp_path / "existing"
+    existing.mkdir()
+    assert run_holding(existing, "dpa up", lambda: 0) == 0
+    assert existing.exists()  # not the run's to remove
