@@ -12,14 +12,18 @@ IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 setup: $(STAMP)
 
 # The venv is (re)made whenever it is missing or older than the pinned requirements.
-# --no-compile: byte-compiling every installed file (torch, Ray) took 40 % of the install;
-# Python compiles what it imports on first use and keeps it.
+# Byte-compiled once here, on every core (pip's own compile step runs on one): where
+# PYTHONDONTWRITEBYTECODE is set, as on these machines, Python keeps nothing it compiles, so
+# every process that imports torch would compile ~1,900 modules again (import torch + Adam:
+# 18.6 s without the .pyc files, 5.2 s with, beside two training runs). compileall exits 1
+# for torch's one Python-3.12-only test helper; the rest is compiled.
 $(STAMP): requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "DPA-ROS needs Python 3.11 or newer")'
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
 	touch $(VENV)/COLCON_IGNORE
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
+	$(VENV)/bin/python -m compileall -qq -j 0 $(VENV)/lib || true
 	touch $(STAMP)
 
 build: setup
