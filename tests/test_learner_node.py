@@ -4,12 +4,13 @@ anchor-store services over DDS."""
 from __future__ import annotations
 
 import json
+import time
 
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from dpa_bringup.run_config import TrainOverrides, load_run_config
-from dpa_bringup.train import train_in_process, train_with_ros
+from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+from dpa_bringup.train import train_in_process, train_with_ros, write_params_file
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat
@@ -56,6 +57,41 @@ def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path):
     assert [e.env_steps for e in evaluations[0][::2]] == [256, 512, 768, 1024]
     assert {r["task"] for r in a} == {"vanilla", "bigleg"}
     assert any(r["kl_anchor"] > 0 and r["anchor_lambda"] == 1.0 for r in a)  # the anchor path ran too
+
+
+def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(
+    repo_root, start_node, tmp_path
+):
+    """With an evaluator expected (dpa up, dpa train --ros), the learner's first batch waits
+    for it: otherwise the first policies, published before DDS matched it, are scored by their
+    training return and the run differs from in-process (seen at update 2)."""
+    sim, learner = short_configs(repo_root)
+    assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
+    params = tmp_path / "params.yaml"
+    write_params_file(params, sim, learner, tmp_path / "ros", evaluator_cfg=load_evaluator_config(None, sim))
+    start_node("dpa_sim.sim_node", params_file=params)
+    node = start_node("dpa_learner.learner_node", params_file=params)
+    deadline = time.monotonic() + 60
+    while "waiting for the evaluator" not in node.log_tail(50):
+        assert node.alive() and time.monotonic() < deadline, node.log_tail()
+        time.sleep(0.1)
+    time.sleep(2.0)  # the sim has sent its first batch: only the evaluator is missing
+    start_node("dpa_evaluator.evaluator_node", params_file=params)
+    assert node.proc.wait(120) == 0, node.log_tail()
+    a, b = rows(tmp_path / "inproc" / "metrics.jsonl"), rows(tmp_path / "ros" / "metrics.jsonl")
+    assert len(a) == 8 and a == b
+    assert "no evaluator on" not in node.log_tail(100)
+
+
+def test_a_learner_told_to_wait_for_an_evaluator_that_never_comes_goes_on(start_node, tmp_path):
+    params = {"out_dir": str(tmp_path / "learner"), "wait_for_evaluator": True, "eval_wait_s": 1.0}
+    params |= {"total_env_steps": 256, "eval_every": 128, "ppo.num_steps": 32, "ppo.update_epochs": 1}
+    start_node("dpa_sim.sim_node", {"num_envs": 4, "max_episode_steps": 20})
+    node = start_node("dpa_learner.learner_node", params)
+    assert node.proc.wait(120) == 0, node.log_tail()
+    log = node.log_path.read_text()
+    assert "waiting for the evaluator" in log and "no evaluator on /dpa/policy within 1 s: going on" in log
+    assert len(rows(tmp_path / "learner" / "metrics.jsonl")) == 2
 
 
 def test_anchor_store_services(start_node, client, tmp_path):

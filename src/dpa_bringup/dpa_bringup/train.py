@@ -85,7 +85,11 @@ def write_params_file(
     evaluator_cfg: EvaluatorConfig | None = None,
 ) -> None:
     """One ROS parameter file for the nodes of a `--ros` run."""
-    learner = nest(to_flat(learner_cfg)) | {"out_dir": str(out)}
+    # the evaluator started beside it scores every policy, from the first, as in-process
+    learner = nest(to_flat(learner_cfg)) | {
+        "out_dir": str(out),
+        "wait_for_evaluator": evaluator_cfg is not None,
+    }
     doc = {
         contract.SIM_NODE.name: {"ros__parameters": nest(to_flat(sim_cfg))},
         contract.LEARNER_NODE.name: {"ros__parameters": learner},

@@ -165,6 +165,8 @@ def write_node_params(config: Path, folders: RunFolders) -> None:
         (contract.RECORDER_NODE.name, folders.bag),
     ):
         doc.setdefault(node, {}).setdefault("ros__parameters", {})["out_dir"] = str(out)
+    # dpa up starts the evaluator whenever the learner publishes policies: every one is scored.
+    doc[contract.LEARNER_NODE.name]["ros__parameters"]["wait_for_evaluator"] = True
     # A detector restarted by the supervisor, or by --resume, goes on from its last state.
     detector = doc.setdefault(contract.DETECTOR_NODE.name, {}).setdefault("ros__parameters", {})
     detector["checkpoint_file"] = str(folders.detector_checkpoint)

@@ -27,7 +27,8 @@ def generate_launch_description() -> LaunchDescription:
         package="dpa_learner",
         executable="learner_node",
         output="screen",
-        parameters=[config, {"out_dir": PathJoinSubstitution([out, "learner"])}],
+        # the evaluator below scores every policy, from the first
+        parameters=[config, {"out_dir": PathJoinSubstitution([out, "learner"]), "wait_for_evaluator": True}],
     )
     return LaunchDescription(
         [

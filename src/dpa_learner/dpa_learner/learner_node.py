@@ -78,6 +78,18 @@ class LearnerNode(Node):
                 "('' = the best of the previous task)"
             ),
         )
+        # A driver that starts an evaluator says so: the first batch then waits for it to be
+        # matched, or the first policies would be scored by their training return, as if no
+        # evaluator were running (seen: a --ros run that differed from in-process at update 2).
+        self.wait_for_evaluator = self.declare_parameter(
+            "wait_for_evaluator",
+            False,
+            ParameterDescriptor(
+                description=f"hold the first step batch until an evaluator listens on {contract.POLICY.name} "
+                "(at most eval_wait_s): dpa up and dpa train --ros set it when they start one",
+                read_only=True,
+            ),
+        ).value
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._metrics = MetricsLog(self.out_dir / contract.METRICS_FILE)
         self._lock = threading.Lock()
@@ -91,6 +103,8 @@ class LearnerNode(Node):
             contract.POLICY.msg_type, contract.POLICY.name, contract.POLICY.qos
         )
         self.create_subscription(contract.EVAL.msg_type, contract.EVAL.name, self._on_eval, contract.EVAL.qos)
+        self._first: StepBatch | None = None  # the first batch, waiting for the evaluator
+        self._first_since = 0.0
         self._held: StepBatch | None = None  # a batch waiting for evaluations (see must_wait)
         self._held_since = 0.0
         self._awaited = -1  # the last policy published to a listening evaluator (its eval index)
@@ -141,16 +155,52 @@ class LearnerNode(Node):
             self._last_step_id = batch.step_id
             if self.learner is None:
                 self.learner = self._start_learner(batch.shape)
-            if self.learner.done:
-                self._finish()
+                if self._evaluator_missing():
+                    self._first, self._first_since = batch, time.monotonic()
+                    self.get_logger().info(
+                        f"waiting for the evaluator to listen on {contract.POLICY.name} "
+                        f"(at most {self.config.eval_wait_s:.0f} s)"
+                    )
+                    self._evaluator_timer = self.create_timer(0.1, self._check_evaluator)
+                    return
+            self._take(batch)
+
+    def _take(self, batch: StepBatch) -> None:
+        """A new batch for the learner: answered, or held for evaluations (the caller holds the lock)."""
+        if self.learner.done:
+            self._finish()
+            return
+        if self.detected is not None:
+            batch = self.detected.relabel(batch)
+        if self.learner.must_wait(batch):
+            self._held, self._held_since = batch, time.monotonic()
+            self.get_logger().info("task switch: waiting for the evaluations of the anchor candidates")
+            return
+        self._answer(batch)
+
+    def _evaluator_missing(self) -> bool:
+        return (
+            self.wait_for_evaluator
+            and self.config.eval_every > 0
+            and self._pub_policy.get_subscription_count() == 0
+        )
+
+    def _check_evaluator(self) -> None:
+        """Release the first batch once the evaluator is matched, or after eval_wait_s without it."""
+        with self._lock:
+            if self._first is None:
                 return
-            if self.detected is not None:
-                batch = self.detected.relabel(batch)
-            if self.learner.must_wait(batch):
-                self._held, self._held_since = batch, time.monotonic()
-                self.get_logger().info("task switch: waiting for the evaluations of the anchor candidates")
+            waited = time.monotonic() - self._first_since
+            if self._evaluator_missing() and waited <= self.config.eval_wait_s:
                 return
-            self._answer(batch)
+            self.destroy_timer(self._evaluator_timer)
+            if self._evaluator_missing():
+                self.get_logger().warning(
+                    f"no evaluator on {contract.POLICY.name} within {self.config.eval_wait_s:.0f} s: "
+                    "going on; policies nobody evaluates are scored by their training return"
+                )
+            batch, self._first = self._first, None
+            self._take(batch)
 
     def _finish(self) -> None:
         """Done once the last policy's evaluation is back (at most `eval_wait_s` later), so that a
