@@ -92,8 +92,8 @@ def test_nodes_whose_starter_is_killed_stop_cleanly_and_close_their_bag(domain_i
     try:
         deadline = time.monotonic() + 60
         rec_log = tmp_path / "recorder_node.log"
-        while "recording /dpa/task (" not in rec_log.read_text(errors="replace"):
-            assert time.monotonic() < deadline, f"the recorder never subscribed:\n{rec_log.read_text()}"
+        while not list(out.glob("split_*")):  # a split is opened with its first message
+            assert time.monotonic() < deadline, f"the recorder recorded nothing:\n{rec_log.read_text()}"
             time.sleep(0.2)
         parent.kill()
         parent.wait()
