@@ -94,7 +94,7 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         config = json.loads((path / contract.CONFIG_FILE).read_text())
     except (OSError, ValueError):
         return None
-    if status.get("state") != "finished":
+    if status.get("state") != contract.RUN_FINISHED:
         return None
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)

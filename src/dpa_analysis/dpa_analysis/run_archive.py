@@ -76,7 +76,7 @@ def read_training(run: Path) -> TrainingSummary:
 def finished(run: Path) -> bool:
     """Whether a run folder's run.json says it finished (an unreadable one: not finished)."""
     try:
-        return json.loads((run / contract.RUN_FILE).read_text()).get("state") == "finished"
+        return json.loads((run / contract.RUN_FILE).read_text()).get("state") == contract.RUN_FINISHED
     except (OSError, ValueError, AttributeError):
         return False
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from dpa_learner.atomic_file import write_atomic
 from dpa_msgs_py import contract
 
-RUNNING, FINISHED = "running", "finished"
+RUNNING, FINISHED = contract.RUN_RUNNING, contract.RUN_FINISHED
 
 
 @dataclass
