@@ -5,8 +5,8 @@
     python scripts/detector_probe.py replay /work/runs/probeE [--set match_z=3 ...]
 
 `record` trains with the oracle's labels (the policy the detector will watch improves as in
-a real run) and saves every batch the dynamics detector reads (step ids, observations,
-actions) to OUT/chunk_NNNN.npz, with the sim's true task of each batch. `replay` feeds the
+a real run; no evaluation) and saves every batch the dynamics detector reads to OUT
+(`dpa_detector.recorded_stream`; `dpa train --record-stream OUT` saves a real run's). `replay` feeds the
 saved stream to a fresh dynamics detector (its config's defaults, or `--set` overrides) and
 prints every decision it took after an alarm: the misfit of the confirm window under each
 task model, and what it concluded. Then the scores: each switch caught (delay), false
@@ -19,22 +19,17 @@ tuned on a recorded stream must then be judged on runs it was not tuned on.
 from __future__ import annotations
 
 import argparse
-import json
-from collections.abc import Iterator
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from dpa_bringup.run_config import TrainOverrides, load_run_config
 from dpa_detector.config import DynamicsDetectorConfig
 from dpa_detector.dynamics_detector import CONFIRM, DynamicsResidualDetector
+from dpa_detector.recorded_stream import StreamWriter, read_stream
 from dpa_msgs_py.params import from_flat, to_flat
-from dpa_msgs_py.records import StepBatch
 
-CHUNK_BATCHES = 1000
 MIN_BLOCK_STEPS = 20_000  # a block shorter than this at the stream's end is not scored
-FIELDS = ("step_id", "env_steps", "is_reset", "task", "obs", "final_obs", "action")
 
 
 def record(args: argparse.Namespace) -> None:
@@ -47,56 +42,21 @@ def record(args: argparse.Namespace) -> None:
     sim_cfg, learner_cfg = load_run_config(args.config, over)
     learner_cfg.eval_every = 0
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=False)
+    writer = StreamWriter(out, list(sim_cfg.tasks))
     session = SimSession(sim_cfg)
     learner = ContinualLearner(
         learner_cfg, session.current.batch.shape, out / "anchors", on_metrics=print_row
     )
-    tasks = list(sim_cfg.tasks)
     batch = session.current.batch
-    names = {"obs_names": list(batch.obs_names), "action_names": list(batch.action_names), "tasks": tasks}
-    (out / "stream.json").write_text(json.dumps(names))
-    rows: dict[str, list] = {f: [] for f in FIELDS}
-    chunk = 0
     while not learner.done:
+        writer.add(batch)
         batch = session.step(learner.act(batch), during=learner.digest).batch
-        for f in FIELDS:  # copies: the session reuses its buffers
-            value = getattr(batch, f)
-            rows[f].append(tasks.index(value) if f == "task" else np.array(value, copy=True))
-        if len(rows["step_id"]) == CHUNK_BATCHES or learner.done:
-            np.savez(out / f"chunk_{chunk:04d}.npz", **{f: np.stack(v) for f, v in rows.items()})
-            rows, chunk = {f: [] for f in FIELDS}, chunk + 1
+    writer.close()
 
 
 def print_row(stats) -> None:
     if stats.update % 20 == 0:
         print(f"{stats.env_steps:>8} {stats.task:>8} return {stats.episode_return_mean}", flush=True)
-
-
-def stream(folder: Path, limit: int = 0) -> Iterator[StepBatch]:
-    names = json.loads((folder / "stream.json").read_text())
-    for path in sorted(folder.glob("chunk_*.npz"))[: limit or None]:
-        with np.load(path, allow_pickle=False) as chunk:
-            data = {f: chunk[f] for f in FIELDS}
-        n, act_dim = data["obs"].shape[1], data["action"].shape[2]
-        for i in range(len(data["step_id"])):
-            yield StepBatch(
-                step_id=int(data["step_id"][i]),
-                obs=data["obs"][i],
-                final_obs=data["final_obs"][i],
-                action=data["action"][i],
-                reward=np.zeros(n),
-                reward_parts=np.zeros((n, 1)),
-                terminated=np.zeros(n, bool),
-                truncated=np.zeros(n, bool),
-                flipped=np.zeros(n, bool),
-                pitch=np.zeros(n),
-                is_reset=bool(data["is_reset"][i]),
-                task=names["tasks"][int(data["task"][i])],
-                env_steps=int(data["env_steps"][i]),
-                obs_names=tuple(names["obs_names"]),
-                action_names=tuple(names["action_names"][:act_dim]),
-            )
 
 
 def replay(args: argparse.Namespace) -> None:
@@ -114,7 +74,7 @@ def replay(args: argparse.Namespace) -> None:
     blocks: list[tuple[int, str]] = []  # (env-steps, body) where each body's block starts
     changes: list[tuple[int, str]] = []  # (env-steps, label) of each reported change
     batch = None
-    for batch in stream(Path(args.folder), args.chunks):
+    for batch in read_stream(Path(args.folder), args.chunks):
         if not blocks or batch.task != blocks[-1][1]:
             blocks.append((0 if not blocks else batch.env_steps, batch.task))
         was_confirming = detector.phase == CONFIRM

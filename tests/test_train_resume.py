@@ -1,5 +1,6 @@
 """`dpa train --resume`: a run killed with SIGKILL goes on from its checkpoint with the numbers
-it would have had, and bad output folders are refused without losing anything."""
+it would have had, and bad output folders are refused without losing anything. Also
+`--record-stream`, whose test shares the detector-following run."""
 
 import json
 import random
@@ -224,3 +225,48 @@ def test_a_second_dpa_train_on_a_folder_in_use_is_refused_and_the_first_run_goes
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
+
+
+def test_a_recorded_stream_replays_to_the_runs_own_task_changes_and_leaves_its_numbers(tmp_path, repo_root):
+    """`--record-stream` saves what the detector read: a fresh detector fed the saved stream
+    reports the very changes the run logged, and the run's numbers are those without it."""
+    from dpa_detector.config import load_detector_config
+    from dpa_detector.detection_session import make_detector
+    from dpa_detector.recorded_stream import read_stream
+
+    config = tmp_path / "following.yaml"
+    config.write_text(yaml.safe_dump(following(tmp_path, repo_root)))
+    train = ["train", "--config", str(config), "--quiet", "--out"]
+    recorded = dpa(*train, str(tmp_path / "recorded"), "--record-stream", str(tmp_path / "stream"))
+    assert recorded.returncode == 0, recorded.stderr
+    plain = dpa(*train, str(tmp_path / "plain"))
+    assert plain.returncode == 0, plain.stderr
+    metrics = rows(tmp_path / "recorded" / contract.METRICS_FILE)
+    assert metrics == rows(tmp_path / "plain" / contract.METRICS_FILE)
+
+    batches = list(read_stream(tmp_path / "stream"))
+    assert batches[-1].env_steps == metrics[-1]["env_steps"]  # the whole run, in order
+    assert [b.step_id for b in batches] == sorted({b.step_id for b in batches})
+    switch = next(b.env_steps for b in batches if b.task == "longlegs")  # the sim's true task
+    assert {b.task for b in batches if b.env_steps < switch} == {"vanilla"} and switch == 12_288
+    detector = make_detector("dynamics", load_detector_config(config))
+    replayed = [
+        {"from_task": c.from_task, "to_task": c.to_task, "env_steps": c.env_steps}
+        for batch in batches
+        for c in detector.observe(batch)
+    ]
+    logged = changes(tmp_path / "recorded")
+    assert replayed == [{k: c[k] for k in ("from_task", "to_task", "env_steps")} for c in logged]
+    assert len(replayed) == 1
+
+
+def test_record_stream_refuses_a_resume_and_a_folder_that_exists(tmp_path):
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump(TINY))
+    out, stream = ["--out", str(tmp_path / "r")], ["--record-stream", str(tmp_path / "s")]
+    resume = dpa("train", "--config", str(config), *out, "--resume", *stream)
+    assert resume.returncode == 2 and "--record-stream" in resume.stderr
+    (tmp_path / "taken").mkdir()
+    taken = dpa("train", "--config", str(config), *out, "--quiet", "--record-stream", str(tmp_path / "taken"))
+    assert taken.returncode == 2 and "exists" in taken.stderr
+    assert not (tmp_path / "r").exists() and not list((tmp_path / "taken").iterdir())

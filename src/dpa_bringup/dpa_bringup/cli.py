@@ -133,6 +133,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     common = {"progress": not args.quiet, "detector_cfg": detector_cfg, "evaluator_cfg": evaluator_cfg}
     if args.ros and args.resume:
         return _error("train", "--resume goes on with in-process runs only (not --ros)")
+    if args.record_stream and (args.ros or args.resume):
+        return _error(
+            "train", "--record-stream records an in-process run from its start (not --ros, --resume)"
+        )
     # The folder's lock and checks before torch is imported: a refusal answers at once.
     return run_holding(Path(args.out), "dpa train", lambda: _train(args, sim_cfg, learner_cfg, common))
 
@@ -150,7 +154,10 @@ def _train(args: argparse.Namespace, sim_cfg: SimConfig, learner_cfg: LearnerCon
     if args.ros:
         return train_with_ros(sim_cfg, learner_cfg, Path(args.out), **common)
     try:
-        return train_in_process(sim_cfg, learner_cfg, Path(args.out), resume=args.resume, **common)
+        stream = Path(args.record_stream) if args.record_stream else None
+        return train_in_process(
+            sim_cfg, learner_cfg, Path(args.out), resume=args.resume, record_stream=stream, **common
+        )
     except KeyboardInterrupt:  # the run's checkpoint is whole (written atomically): say how to go on
         config = f"--config {args.config} " if args.config else ""
         print(
@@ -413,6 +420,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="go on with the interrupted run in --out from its last checkpoint (same numbers as unbroken)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument(
+        "--record-stream",
+        default=None,
+        metavar="DIR",
+        help="also save every step batch to DIR (a new folder) for replaying detectors over "
+        "(scripts/detector_probe.py replay DIR); the numbers are those of the run without it",
+    )
     p.set_defaults(func=_cmd_train)
 
     p = sub.add_parser(

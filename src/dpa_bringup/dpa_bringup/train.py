@@ -267,16 +267,25 @@ def train_in_process(
     detector_cfg: DetectorConfig | None = None,
     evaluator_cfg: EvaluatorConfig | None = None,
     resume: bool = False,
+    record_stream: Path | None = None,
 ) -> int:
     """`detector_cfg` configures the detector a `task_source: detector` run follows (default:
     its defaults); `evaluator_cfg` the evaluation of a run with `eval_every` > 0 (default: its
     defaults on the sim's bodies). With `resume`, an interrupted run in `out` goes on from its
     last checkpoint (taken at the first update `checkpoint_every_s` after the one before) with
-    the numbers it would have had. The run holds `out`'s lock (`run_lock`) while it runs."""
+    the numbers it would have had. With `record_stream`, a new folder, every batch the
+    learner (and a detector) reads is saved there too (`dpa_detector.recorded_stream`), from
+    the run's start: not with `resume`. The run holds `out`'s lock (`run_lock`) while it runs."""
+    if record_stream is not None and resume:
+        raise ValueError(
+            "a stream is recorded from a run's start: record_stream and resume exclude each other"
+        )
     return run_holding(
         out,
         "dpa train",
-        lambda: _train_in_process(sim_cfg, learner_cfg, out, progress, detector_cfg, evaluator_cfg, resume),
+        lambda: _train_in_process(
+            sim_cfg, learner_cfg, out, progress, detector_cfg, evaluator_cfg, resume, record_stream
+        ),
     )
 
 
@@ -288,9 +297,19 @@ def _train_in_process(
     detector_cfg: DetectorConfig | None,
     evaluator_cfg: EvaluatorConfig | None,
     resume: bool,
+    record_stream: Path | None,
 ) -> int:
     if (code := nothing_to_do(out, sim_cfg, learner_cfg, resume)) is not None:
         return code
+    stream = None
+    if record_stream is not None:
+        from dpa_detector.recorded_stream import StreamError, StreamWriter
+
+        try:
+            stream = StreamWriter(record_stream, list(sim_cfg.tasks))
+        except StreamError as err:
+            print(f"dpa train: {err}", file=sys.stderr)
+            return 2
     labeller = TaskLabeller(learner_cfg, detector_cfg, out / contract.TASK_CHANGES_FILE)
     if resume and not labeller.resumable:
         print(
@@ -352,6 +371,8 @@ def _train_in_process(
     updates_seen, last_checkpoint = learner.updates, t0
     try:
         while not learner.done:
+            if stream is not None:
+                stream.add(batch)
             # The learner's bookkeeping runs while the physics threads step.
             batch = session.step(learner.act(labeller(batch)), during=learner.digest).batch
             if evaluator is not None:
@@ -366,6 +387,8 @@ def _train_in_process(
     finally:
         writer.close()
         tensorboard.close()
+        if stream is not None:
+            stream.close()
         if evaluator is not None:
             evaluator.close()
     status.state, status.env_steps = FINISHED, learner.env_steps
