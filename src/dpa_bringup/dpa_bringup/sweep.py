@@ -44,6 +44,7 @@ from pathlib import Path
 
 import yaml
 
+from dpa_bringup.run_lock import RunInUse, hold_run_folder
 from dpa_bringup.run_status import FINISHED, read_status
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
@@ -254,13 +255,20 @@ def run_trial(trial: Trial) -> dict:
         resume = state == "interrupted"
         if resume and read_status(run_dir) is None:
             # Killed before it wrote its run.json: nothing to go on from; keep it aside, start again.
+            # Under the folder's lock: a run that holds it (another sweep's trial, starting) stays.
             aside = run_dir.with_name(f"{run_dir.name}.interrupted-{time.strftime('%Y%m%dT%H%M%S')}")
-            run_dir.rename(aside)
+            try:
+                with hold_run_folder(run_dir):
+                    run_dir.rename(aside)
+            except RunInUse as err:
+                with open(_trial_log(run_dir), "a") as log:
+                    log.write(f"--- not started: {err}\n")
+                return {"run": trial.run_dir, "state": "failed (2)", "attempts": attempts, "resumes": resumes}
             resume = False
         run_dir.mkdir(parents=True, exist_ok=True)
         attempts += 1
         resumes += resume
-        with open(run_dir.parent / f"{run_dir.name}.{TRIAL_LOG}", "a") as log:
+        with open(_trial_log(run_dir), "a") as log:
             log.write(f"--- attempt {attempts}: {' '.join(trial.command(resume))}\n")
             log.flush()
             code = subprocess.run(trial.command(resume), stdout=log, stderr=subprocess.STDOUT).returncode
@@ -273,6 +281,11 @@ def run_trial(trial: Trial) -> dict:
                 "attempts": attempts,
                 "resumes": resumes,
             }
+
+
+def _trial_log(run_dir: Path) -> Path:
+    """Where a trial's attempts and their output go: beside its folder, which a rerun may set aside."""
+    return run_dir.parent / f"{run_dir.name}.{TRIAL_LOG}"
 
 
 def _say(text: str) -> None:

@@ -51,3 +51,25 @@ def test_a_folder_the_run_created_and_left_empty_is_removed_and_one_with_files_k
     existing.mkdir()
     assert run_holding(existing, "dpa up", lambda: 0) == 0
     assert existing.exists()  # not the run's to remove
+
+
+def test_a_sweep_leaves_a_trial_folder_another_run_holds_where_it_is(tmp_path):
+    """A folder without run.json is set aside by a sweep and started again, unless a run
+    holds it (it may be one that has not written its run.json yet)."""
+    from dpa_bringup.sweep import Trial, run_trial
+
+    run = tmp_path / "lam-0" / "seed-1"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text("{}")
+    trial = Trial("lam-0", 1, str(run), str(tmp_path / "absent.yaml"), in_process=True, retries=0)
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(run)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline() == "held\n"
+        result = run_trial(trial)
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+    assert (result["state"], result["attempts"]) == ("failed (2)", 0)
+    assert sorted(p.name for p in run.iterdir()) == [RUN_LOCK_FILE, "config.json"]
+    assert [p.name for p in run.parent.iterdir() if ".interrupted-" in p.name] == []
+    assert f"in use by another run (pid {holder.pid})" in (run.parent / "seed-1.trial.log").read_text()
