@@ -43,6 +43,7 @@ from dpa_analysis.run_archive import read_training
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations, read_task_changes
 from dpa_msgs_py.records import task_label
+from dpa_msgs_py.run_status import read_status
 
 BASELINE = "lam-0"
 # A setting `ref-<task>` holds single-task reference runs of that task (one block, from
@@ -89,12 +90,12 @@ def blocks_of(config: dict) -> list[tuple[str, int]]:
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
     """A finished run's folder, evaluated (forward transfer against `references`, per task);
     None when it has not finished (or is not a run)."""
+    status = read_status(path)
+    if status is None or not status.finished:
+        return None
     try:
-        status = json.loads((path / contract.RUN_FILE).read_text())
         config = json.loads((path / contract.CONFIG_FILE).read_text())
     except (OSError, ValueError):
-        return None
-    if status.get("state") != contract.RUN_FINISHED:
         return None
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)
@@ -115,8 +116,8 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         training.train_flip_share,
         training.warm_starts,
         float(np.mean([e.flipped_share for e in last])) if last else None,
-        float(status.get("wall_s", 0.0)),
-        status.get("commit", ""),
+        status.wall_s,
+        status.commit,
         config,
         labels,
     )

@@ -28,6 +28,7 @@ import numpy as np
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import UpdateStats
+from dpa_msgs_py.run_status import read_status
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
 # A run folder's files that the archive copies as they are.
@@ -75,10 +76,8 @@ def read_training(run: Path) -> TrainingSummary:
 
 def finished(run: Path) -> bool:
     """Whether a run folder's run.json says it finished (an unreadable one: not finished)."""
-    try:
-        return json.loads((run / contract.RUN_FILE).read_text()).get("state") == contract.RUN_FINISHED
-    except (OSError, ValueError, AttributeError):
-        return False
+    status = read_status(run)
+    return status is not None and status.finished
 
 
 def archived_files(run: Path) -> dict[str, bytes]:

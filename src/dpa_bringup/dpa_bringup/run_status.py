@@ -1,4 +1,5 @@
-"""run.json: what state a run folder is in, so a sweep can skip what is finished.
+"""Writing run.json (the record and its reader: dpa_msgs_py.run_status), so a sweep can skip
+what is finished.
 
 Written atomically when a run starts ("running") and when it ends ("finished"), with the
 commit of the code that ran it (the report's protocol names it) and its env-steps.
@@ -9,24 +10,14 @@ from __future__ import annotations
 import json
 import subprocess
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 from dpa_learner.atomic_file import write_atomic
 from dpa_msgs_py import contract
+from dpa_msgs_py.run_status import RunStatus
 
 RUNNING, FINISHED = contract.RUN_RUNNING, contract.RUN_FINISHED
-
-
-@dataclass
-class RunStatus:
-    state: str  # RUNNING or FINISHED
-    commit: str  # `git describe --always --dirty` of the source tree, "" outside a checkout
-    env_steps: int = 0
-    total_env_steps: int = 0
-    wall_s: float = 0.0
-    resumes: int = 0  # times the run went on from its checkpoint
-    updated: str = ""  # UTC time of this write
 
 
 def source_commit() -> str:
@@ -42,15 +33,6 @@ def source_commit() -> str:
     except (OSError, subprocess.TimeoutExpired):
         return ""
     return done.stdout.strip() if done.returncode == 0 else ""
-
-
-def read_status(run_dir: Path) -> RunStatus | None:
-    """The folder's run.json, or None when it has none (or one that is not a run status)."""
-    try:
-        doc = json.loads((run_dir / contract.RUN_FILE).read_text())
-        return RunStatus(**doc)
-    except (OSError, ValueError, TypeError):
-        return None
 
 
 def write_status(run_dir: Path, status: RunStatus) -> None:
