@@ -33,7 +33,9 @@ dpa_detector:
       z_clip: 5.0
       confirm_steps: 1024
       veto_z: 1.0
+      rise_z: 1.5
       match_z: 5.0
+      drop_z: 3.0
       max_tasks: 8
     reward: {min_episode_steps: 1000, reference_episodes: 32, min_reference: 32, min_relative_spread: 0.01,
       cusum_k: 1.0, cusum_h: 24.0}

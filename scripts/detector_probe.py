@@ -82,6 +82,10 @@ def replay(args: argparse.Namespace) -> None:
         changes += [(batch.env_steps, c.to_task) for c in reported]
         if was_confirming and detector.phase != CONFIRM:
             fits = " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit.items())
+            if detector.last_fit_before:
+                fits += (
+                    " (before: " + " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit_before.items()) + ")"
+                )
             said = reported[0].to_task if reported else "nothing (a false alarm)"
             print(f"{batch.env_steps:>8} body {batch.task:>8}: misfits {fits} -> {said}")
     if batch is not None:

@@ -69,6 +69,16 @@ class DynamicsDetectorConfig:
         "the alarm is dropped when the current task's model has a misfit below this on the "
         "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
     )
+    # On A's streams of seed 5 (scripts/detector_probe.py; the table in the README), 12 alarms
+    # inside a body's block: the current model misfitted the window by -0.35 to 0.49 more
+    # than the batches before it, twice above veto_z (1.06, 1.77: two new labels for a body
+    # that had not changed). At the 15 switches it misfitted the window by 2.83 and more.
+    rise_z: float = option(
+        1.5,
+        "the alarm is also dropped when the current task's model misfits the confirm window by "
+        "less than this more than the batches before the alarm, and no other model takes it "
+        "(-.inf: never)",
+    )
     # A known body's model goes stale while its body is away: the policy moved on, and its
     # states are new to the model. On five recorded streams (scripts/detector_probe.py; the
     # table in src/dpa_detector/README.md) returning bodies scored up to 4.6 under their own
@@ -77,6 +87,15 @@ class DynamicsDetectorConfig:
     # score below 5, and would then be taken for it.
     match_z: float = option(
         5.0, "another known task's model fits the confirm window when its misfit is below this"
+    )
+    # With plain PPO, on A's stream of seed 5 (scripts/detector_probe.py), vanilla's own model
+    # misfitted the first return to it by 3.43, bigleg's (the body just left, its model fresh)
+    # by 1.68: the return got a new label. Vanilla's model had misfitted bigleg's batches just
+    # before the switch by 13.09: the window is its body, not the one left.
+    drop_z: float = option(
+        3.0,
+        "a known task's model below match_z also takes the confirm window when it misfits the "
+        "batches before the change by this much more than the window (.inf: never)",
     )
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
@@ -100,6 +119,7 @@ class DynamicsDetectorConfig:
             "confirm_steps",
             "veto_z",
             "match_z",
+            "drop_z",
             "max_tasks",
         ):
             value = getattr(self, name)
@@ -108,6 +128,8 @@ class DynamicsDetectorConfig:
         for name in ("learning_rate", "error_floor", "cusum_k", "cusum_h", "z_clip", "veto_z", "match_z"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"dynamics detector: {name} must be finite, got {getattr(self, name)!r}")
+        if math.isnan(self.rise_z):
+            raise ValueError("dynamics detector: rise_z must be a number (-.inf: never), got nan")
         if not self.cusum_k >= 0:
             raise ValueError(f"dynamics detector: cusum_k must be >= 0, got {self.cusum_k!r}")
         if self.holdout_every < 2:

@@ -39,7 +39,7 @@ from __future__ import annotations
 import copy
 import math
 from collections import OrderedDict, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import torch
@@ -145,13 +145,22 @@ class Rows:
     envs: np.ndarray
     num_envs: int
 
+    def state_dict(self) -> dict:
+        return {"x": self.x, "y": self.y, "envs": _tensor(self.envs), "num_envs": self.num_envs}
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> Rows:
+        return cls(state["x"], state["y"], state["envs"].numpy(), state["num_envs"])
+
 
 @dataclass
 class Checkpoint:
-    """A model's weights and score statistics at one time."""
+    """A model's weights and score statistics at one time, and the batches it had just seen
+    (its task's transitions from before a change that came after)."""
 
     weights: dict[str, torch.Tensor]
     stats: ScoreStats | None
+    rows: list[Rows] = field(default_factory=list)
 
 
 class Replay:
@@ -232,8 +241,10 @@ class DynamicsModel:
         twin.frozen = True
         return twin
 
-    def checkpoint(self) -> Checkpoint:
-        return Checkpoint({k: v.clone() for k, v in self.net.state_dict().items()}, copy.copy(self.stats))
+    def checkpoint(self, rows: list[Rows]) -> Checkpoint:
+        return Checkpoint(
+            {k: v.clone() for k, v in self.net.state_dict().items()}, copy.copy(self.stats), rows
+        )
 
     def restore(self, checkpoint: Checkpoint) -> None:
         self.net.load_state_dict(checkpoint.weights)
@@ -364,9 +375,11 @@ class DynamicsResidualDetector(ChangeDetector):
         self._calibration: list[np.ndarray] = []
         self._window: list[Rows] = []
         self._checkpoints: deque[Checkpoint] = deque(maxlen=2)  # of the current model, while testing
+        self._recent: deque[Rows] = deque()  # the current task's last batches: a checkpoint keeps them
         self._since_checkpoint = 0
         self._fired_score = 0.0
         self.last_fit: dict[str, float] = {}  # the confirm window's misfit under each task model
+        self.last_fit_before: dict[str, float] = {}  # the same for the batches before the change
 
     @property
     def model(self) -> DynamicsModel | None:
@@ -398,16 +411,20 @@ class DynamicsResidualDetector(ChangeDetector):
             "phase": self.phase,
             "phase_steps": self._phase_steps,
             "calibration": [_tensor(block) for block in self._calibration],
-            "window": [
-                {"x": r.x, "y": r.y, "envs": _tensor(r.envs), "num_envs": r.num_envs} for r in self._window
-            ],
+            "window": [r.state_dict() for r in self._window],
+            "recent": [r.state_dict() for r in self._recent],
             "checkpoints": [
-                {"weights": c.weights, "stats": None if c.stats is None else c.stats.state_dict()}
+                {
+                    "weights": c.weights,
+                    "stats": None if c.stats is None else c.stats.state_dict(),
+                    "rows": [r.state_dict() for r in c.rows],
+                }
                 for c in self._checkpoints
             ],
             "since_checkpoint": self._since_checkpoint,
             "fired_score": self._fired_score,
             "last_fit": dict(self.last_fit),
+            "last_fit_before": dict(self.last_fit_before),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -427,13 +444,23 @@ class DynamicsResidualDetector(ChangeDetector):
             self._models[m["label"]] = model
         self.phase, self._phase_steps = state["phase"], state["phase_steps"]
         self._calibration = [block.numpy() for block in state["calibration"]]
-        self._window = [Rows(r["x"], r["y"], r["envs"].numpy(), r["num_envs"]) for r in state["window"]]
+        self._window = [Rows.from_state_dict(r) for r in state["window"]]
+        # (a checkpoint of older code has no recent batches: its next decision sees none before)
+        self._recent = deque(Rows.from_state_dict(r) for r in state.get("recent", []))
         self._checkpoints = deque(
-            (Checkpoint(c["weights"], ScoreStats.from_state_dict(c["stats"])) for c in state["checkpoints"]),
+            (
+                Checkpoint(
+                    c["weights"],
+                    ScoreStats.from_state_dict(c["stats"]),
+                    [Rows.from_state_dict(r) for r in c.get("rows", [])],
+                )
+                for c in state["checkpoints"]
+            ),
             maxlen=self._checkpoints.maxlen,
         )
         self._since_checkpoint, self._fired_score = state["since_checkpoint"], state["fired_score"]
         self.last_fit = dict(state["last_fit"])
+        self.last_fit_before = dict(state.get("last_fit_before", {}))
         self._generator.set_state(state["generator"])  # last: making the models drew from it
 
     # --- the stream -----------------------------------------------------------------------
@@ -499,7 +526,16 @@ class DynamicsResidualDetector(ChangeDetector):
 
     # --- phases ---------------------------------------------------------------------------
 
+    def _remember(self, rows: Rows) -> None:
+        """Keep the current task's last confirm window's worth of batches (a block at least)."""
+        self._recent.append(rows)
+        while len(self._recent) > self.config.block_batches and (
+            sum(len(r.x) for r in self._recent) - len(self._recent[0].x) >= self.config.confirm_steps
+        ):
+            self._recent.popleft()
+
     def _warm_up(self, model: DynamicsModel, rows: Rows) -> None:
+        self._remember(rows)
         model.add(rows.x, rows.y)
         model.train(len(rows.x), self.config.warmup_train_every)
         if self._phase_steps >= self.config.warmup_steps:
@@ -509,6 +545,7 @@ class DynamicsResidualDetector(ChangeDetector):
     def _calibrate(self, model: DynamicsModel, rows: Rows) -> None:
         # Scored before it is learnt from, as every transition is while testing.
         self._calibration.append(self._blocks.add(model.scores(rows.x, rows.y), rows.envs, rows.num_envs))
+        self._remember(rows)
         model.add(rows.x, rows.y)
         model.train(len(rows.x), self.config.train_every)
         blocks = np.concatenate(self._calibration)
@@ -535,9 +572,10 @@ class DynamicsResidualDetector(ChangeDetector):
                 return
         model.add(rows.x, rows.y)
         model.train(len(rows.x), self.config.train_every)
+        self._remember(rows)
         self._since_checkpoint += len(rows.x)
         if not self._checkpoints or self._since_checkpoint >= self.config.rollback_steps:
-            self._checkpoints.append(model.checkpoint())
+            self._checkpoints.append(model.checkpoint(list(self._recent)))
             self._since_checkpoint = 0
 
     def _confirm(self, batch: StepBatch, rows: Rows) -> list[TaskChange]:
@@ -548,14 +586,19 @@ class DynamicsResidualDetector(ChangeDetector):
         window = self._window
         # The model kept learning during the detection delay, perhaps on a new task already:
         # judge (and keep) it as it was before.
+        before = []
         if self._checkpoints:
             self.model.restore(self._checkpoints[0])
-        self.last_fit = {label: m.misfit(window) for label, m in self._models.items() if m.stats is not None}
+            before = self._checkpoints[0].rows
+        judged = {label: m for label, m in self._models.items() if m.stats is not None}
+        self.last_fit = {label: m.misfit(window) for label, m in judged.items()}
+        enough = len(before) >= self.config.block_batches
+        self.last_fit_before = {label: m.misfit(before) for label, m in judged.items()} if enough else {}
         others = {label: fit for label, fit in self.last_fit.items() if label != self.task}
-        best = min(others, key=others.__getitem__, default=self.task)
-        # A known task is taken only when it fits, and fits better than the current one.
-        known = best != self.task and others[best] < min(self.config.match_z, self.last_fit[self.task])
-        if self.last_fit[self.task] < self.config.veto_z and not known:
+        fitting = [label for label, fit in others.items() if self._takes(label, fit)]
+        best = min(fitting, key=others.__getitem__, default=self.task)
+        known = best != self.task
+        if not known and self._unchanged():
             change = None  # a false alarm: the current model still explains the data, and no other does
             self._enter(TEST)
         elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
@@ -570,6 +613,30 @@ class DynamicsResidualDetector(ChangeDetector):
         self._models.move_to_end(self.task)
         while len(self._models) > self.config.max_tasks:
             self._models.popitem(last=False)
+        if change is not None:  # the window is the new task's first batches
+            self._recent.clear()
         for r in window:
             self.model.add(r.x, r.y)
+            self._remember(r)
         return [] if change is None else [change]
+
+    def _unchanged(self) -> bool:
+        """Whether the current task's model still explains the confirm window: it fits it
+        (below veto_z), or fits it nearly as well as the batches before the alarm (within
+        rise_z). The second is a model that drifted off its calibration while the policy
+        learnt: its CUSUM fires on a body that did not change."""
+        fit = self.last_fit[self.task]
+        rise = fit - self.last_fit_before.get(self.task, -math.inf)
+        return fit < self.config.veto_z or rise < self.config.rise_z
+
+    def _takes(self, label: str, fit: float) -> bool:
+        """Whether another known task's model takes the confirm window (misfit `fit`): it must
+        fit (below match_z), and fit better than the current task's model, or fit the window
+        by drop_z better than the batches before the change. The second is a returning body
+        whose model went stale while the policy moved on: the body just left (similar, its
+        model fresh) can fit the window better, but the stale model fits the window far better
+        than it fitted that body's batches, taken under the same policy, a moment before."""
+        if not fit < self.config.match_z:
+            return False
+        drop = self.last_fit_before.get(label, -math.inf) - fit
+        return fit < self.last_fit[self.task] or drop >= self.config.drop_z

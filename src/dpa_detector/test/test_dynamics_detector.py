@@ -8,6 +8,7 @@ LongLegs, a new body, a return to a known one, and a third body.
 import copy
 import dataclasses
 import io
+import math
 import os
 from pathlib import Path
 
@@ -112,6 +113,57 @@ def test_labels_a_new_task_recognises_the_first_one_again_and_labels_a_third_bod
     ]
 
 
+def test_the_decisions_keep_the_misfits_of_the_batches_before_the_change(switching):
+    """At the return to vanilla, vanilla's model misfits the batches taken just before the
+    change (bigleg's) far more than the window after it: the evidence `drop_z` reads."""
+    batches, switches, _, before_switch = switching
+    detector = copy.deepcopy(before_switch)
+    decisions = []
+    for batch in batches[next(i for i, b in enumerate(batches) if b.env_steps == switches[0]) :]:
+        was = detector.phase
+        if detector.observe(batch) or (was == "confirm" and detector.phase != "confirm"):
+            decisions.append((dict(detector.last_fit), dict(detector.last_fit_before)))
+    after, before = decisions[1]  # the return: task_1 (bigleg) is the current task
+    assert before["task_0"] - after["task_0"] > detector.config.drop_z
+    assert after["task_1"] > before["task_1"]  # the body just left fits the window worse
+
+
+@pytest.mark.parametrize(
+    ("fits", "fits_before", "takes"),
+    [
+        # A's stream, seed 5, plain PPO, the first return to vanilla (task_0; task_1 is bigleg)
+        ({"task_0": 3.43, "task_1": 1.68}, {"task_0": 13.09, "task_1": -1.15}, True),
+        ({"task_0": 3.43, "task_1": 1.68}, {}, False),  # nothing before to compare with
+        ({"task_0": 3.43, "task_1": 1.68}, {"task_0": 5.0, "task_1": -1.15}, False),  # no drop
+        ({"task_0": 6.0, "task_1": 1.68}, {"task_0": 13.09, "task_1": -1.15}, False),  # > match_z
+        ({"task_0": 1.0, "task_1": 1.68}, {}, True),  # fits better than the current one
+    ],
+)
+def test_a_stale_model_takes_a_window_it_fits_far_better_than_the_body_just_left(fits, fits_before, takes):
+    detector = DynamicsResidualDetector(small_config())
+    detector.task, detector.last_fit, detector.last_fit_before = "task_1", fits, fits_before
+    assert detector._takes("task_0", fits["task_0"]) is takes
+
+
+@pytest.mark.parametrize(
+    ("fit", "fit_before", "unchanged"),
+    [
+        (1.06, 1.21, True),  # A's stream, seed 5, plain PPO, inside a bigleg block: drift
+        (1.77, 1.28, True),  # the same with kl-0.2, inside a vanilla block
+        (1.68, -1.15, False),  # plain PPO's first return to vanilla: bigleg's model, a change
+        (1.06, None, False),  # nothing before to compare with: veto_z alone decides
+        (0.52, None, True),  # below veto_z
+    ],
+)
+def test_a_model_that_fits_the_window_as_it_fitted_the_batches_before_saw_no_change(
+    fit, fit_before, unchanged
+):
+    detector = DynamicsResidualDetector(small_config())
+    detector.task, detector.last_fit = "task_1", {"task_1": fit}
+    detector.last_fit_before = {} if fit_before is None else {"task_1": fit_before}
+    assert detector._unchanged() is unchanged
+
+
 def test_a_stream_without_a_switch_gives_no_event(switching):
     # The same seed and actions without the switch: up to it, the stream is the one above,
     # so the detector picks up from its state there instead of warming up again.
@@ -125,8 +177,11 @@ def test_a_stream_without_a_switch_gives_no_event(switching):
 
 
 def tiny_config(**changes) -> DynamicsDetectorConfig:
-    """Far too small to detect well; enough to run every phase quickly."""
+    """Far too small to detect well; enough to run every phase quickly. Its model fits the
+    batches before a switch hardly better than after it, so `rise_z` is off: the tests that
+    use it need an alarm that becomes a change."""
     config = DynamicsDetectorConfig(
+        rise_z=-math.inf,
         hidden_size=16,
         train_batch=64,
         buffer_size=4_096,
