@@ -33,7 +33,7 @@ dpa_detector:
       z_clip: 5.0
       confirm_steps: 1024
       veto_z: 1.0
-      rise_z: 1.5
+      rise_z: 2.0
       match_z: 5.0
       drop_z: 3.0
       max_tasks: 8

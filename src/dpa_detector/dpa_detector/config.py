@@ -69,12 +69,13 @@ class DynamicsDetectorConfig:
         "the alarm is dropped when the current task's model has a misfit below this on the "
         "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
     )
-    # On A's streams of seed 5 (scripts/detector_probe.py; the table in the README), 12 alarms
-    # inside a body's block: the current model misfitted the window by -0.35 to 0.49 more
-    # than the batches before it, twice above veto_z (1.06, 1.77: two new labels for a body
-    # that had not changed). At the 15 switches it misfitted the window by 2.83 and more.
+    # On A's streams of seed 5 and the three-body probe (scripts/detector_probe.py; the table
+    # in the README), 12 alarms came inside a body's block: the current model misfitted the
+    # window by -0.92 to 1.39 more than the batches before the alarm, three times above
+    # veto_z (1.06, 1.19, 1.77: new labels for a body that had not changed). At the 15
+    # switches, by 2.83 to 27.0. 2.0 lies between (picked on these streams).
     rise_z: float = option(
-        1.5,
+        2.0,
         "the alarm is also dropped when the current task's model misfits the confirm window by "
         "less than this more than the batches before the alarm, and no other model takes it "
         "(-.inf: never)",

@@ -150,6 +150,7 @@ def test_a_stale_model_takes_a_window_it_fits_far_better_than_the_body_just_left
     [
         (1.06, 1.21, True),  # A's stream, seed 5, plain PPO, inside a bigleg block: drift
         (1.77, 1.28, True),  # the same with kl-0.2, inside a vanilla block
+        (1.19, -0.20, True),  # kl-0.2, inside a bigleg block: the largest rise of a false alarm
         (1.68, -1.15, False),  # plain PPO's first return to vanilla: bigleg's model, a change
         (1.06, None, False),  # nothing before to compare with: veto_z alone decides
         (0.52, None, True),  # below veto_z
