@@ -72,8 +72,8 @@ class DynamicsDetectorConfig:
     # On A's streams of seed 5 and the three-body probe (scripts/detector_probe.py; the table
     # in the README), 12 alarms came inside a body's block: the current model misfitted the
     # window by -0.92 to 1.39 more than the batches before the alarm, three times above
-    # veto_z (1.06, 1.19, 1.77: new labels for a body that had not changed). At the 15
-    # switches, by 2.83 to 27.0. 2.0 lies between (picked on these streams).
+    # veto_z (1.06, 1.19, 1.77: veto_z alone gives a body that had not changed a new label).
+    # At the 15 switches, by 2.83 to 27.0. 2.0 lies between (picked on these streams).
     rise_z: float = option(
         2.0,
         "the alarm is also dropped when the current task's model misfits the confirm window by "
