@@ -7,7 +7,9 @@ import random
 import signal
 import subprocess
 import time
+from pathlib import Path
 
+import pytest
 import yaml
 
 from dpa_learner.anchor_store import INDEX_FILE
@@ -165,14 +167,25 @@ def following(tmp_path, repo_root):
     return doc
 
 
-def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_path, repo_root):
+@pytest.fixture(scope="module")
+def followed(tmp_path_factory):
+    """One whole detector-following run, its step stream recorded: (config, run, stream)."""
+    tmp = tmp_path_factory.mktemp("following")
+    config = tmp / "following.yaml"
+    config.write_text(yaml.safe_dump(following(tmp, Path(__file__).resolve().parents[1])))
+    run, stream = tmp / "whole", tmp / "stream"
+    done = dpa("train", "--config", str(config), "--quiet", "--out", str(run), "--record-stream", str(stream))
+    assert done.returncode == 0, done.stderr
+    return config, run, stream
+
+
+def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_path, followed):
     """Killed after the detector's warm-up, before the switch: without the detector's state
-    the resumed run would warm a new model up through the switch and miss it."""
-    config = tmp_path / "following.yaml"
-    config.write_text(yaml.safe_dump(following(tmp_path, repo_root)))
-    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    the resumed run would warm a new model up through the switch and miss it. (The whole
+    run recorded its stream, the killed one did not: recording leaves the numbers too.)"""
+    config, whole, _ = followed
+    cut = tmp_path / "cut"
     train = ["dpa", "train", "--config", str(config), "--quiet", "--out"]
-    subprocess.run([*train, str(whole)], check=True, timeout=300, capture_output=True)
     (change,) = changes(whole)
     assert (change["from_task"], change["to_task"]) == ("task_0", "task_1")
     assert 12_288 < change["env_steps"] <= 12_288 + 5_000
@@ -227,24 +240,17 @@ def test_a_second_dpa_train_on_a_folder_in_use_is_refused_and_the_first_run_goes
         first.wait()
 
 
-def test_a_recorded_stream_replays_to_the_runs_own_task_changes_and_leaves_its_numbers(tmp_path, repo_root):
+def test_a_recorded_stream_replays_to_the_runs_own_task_changes(followed):
     """`--record-stream` saves what the detector read: a fresh detector fed the saved stream
-    reports the very changes the run logged, and the run's numbers are those without it."""
+    reports the very changes the run logged. (That the run's numbers are those without
+    recording: the resume test above compares this run with one that did not record.)"""
     from dpa_detector.config import load_detector_config
     from dpa_detector.detection_session import make_detector
     from dpa_detector.recorded_stream import read_stream
 
-    config = tmp_path / "following.yaml"
-    config.write_text(yaml.safe_dump(following(tmp_path, repo_root)))
-    train = ["train", "--config", str(config), "--quiet", "--out"]
-    recorded = dpa(*train, str(tmp_path / "recorded"), "--record-stream", str(tmp_path / "stream"))
-    assert recorded.returncode == 0, recorded.stderr
-    plain = dpa(*train, str(tmp_path / "plain"))
-    assert plain.returncode == 0, plain.stderr
-    metrics = rows(tmp_path / "recorded" / contract.METRICS_FILE)
-    assert metrics == rows(tmp_path / "plain" / contract.METRICS_FILE)
-
-    batches = list(read_stream(tmp_path / "stream"))
+    config, run, stream = followed
+    metrics = rows(run / contract.METRICS_FILE)
+    batches = list(read_stream(stream))
     assert batches[-1].env_steps == metrics[-1]["env_steps"]  # the whole run, in order
     assert [b.step_id for b in batches] == sorted({b.step_id for b in batches})
     switch = next(b.env_steps for b in batches if b.task == "longlegs")  # the sim's true task
@@ -255,7 +261,7 @@ def test_a_recorded_stream_replays_to_the_runs_own_task_changes_and_leaves_its_n
         for batch in batches
         for c in detector.observe(batch)
     ]
-    logged = changes(tmp_path / "recorded")
+    logged = changes(run)
     assert replayed == [{k: c[k] for k in ("from_task", "to_task", "env_steps")} for c in logged]
     assert len(replayed) == 1
 

@@ -91,8 +91,17 @@ def switching():
     first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
     changes = run(detector, batches[:first_switch])
     before_switch = copy.deepcopy(detector)
-    changes += run(detector, batches[first_switch:])
+    for batch in batches[first_switch:]:
+        was = detector.phase
+        changes += detector.observe(batch)
+        if was == "confirm" and detector.phase != "confirm":  # a decision: keep what it weighed
+            DECISIONS.append((dict(detector.last_fit), dict(detector.last_fit_before)))
     return batches, switches, changes, before_switch
+
+
+DECISIONS: list[
+    tuple[dict, dict]
+] = []  # the switching stream's decisions after an alarm: misfits after, before
 
 
 def test_fires_after_each_switch_within_the_delay_goal(switching):
@@ -116,16 +125,13 @@ def test_labels_a_new_task_recognises_the_first_one_again_and_labels_a_third_bod
 def test_the_decisions_keep_the_misfits_of_the_batches_before_the_change(switching):
     """At the return to vanilla, vanilla's model misfits the batches taken just before the
     change (bigleg's) far more than the window after it: the evidence `drop_z` reads."""
-    batches, switches, _, before_switch = switching
-    detector = copy.deepcopy(before_switch)
-    decisions = []
-    for batch in batches[next(i for i, b in enumerate(batches) if b.env_steps == switches[0]) :]:
-        was = detector.phase
-        if detector.observe(batch) or (was == "confirm" and detector.phase != "confirm"):
-            decisions.append((dict(detector.last_fit), dict(detector.last_fit_before)))
-    after, before = decisions[1]  # the return: task_1 (bigleg) is the current task
-    assert before["task_0"] - after["task_0"] > detector.config.drop_z
-    assert after["task_1"] > before["task_1"]  # the body just left fits the window worse
+    _, _, changes, _ = switching
+    assert len(DECISIONS) == len(changes)  # no false alarm: each decision was a change
+    after, before = DECISIONS[1]  # the return: task_1 (bigleg) is the current task
+    assert before["task_0"] - after["task_0"] > small_config().drop_z
+    # The body just left fits the window worse, though by less than rise_z here (random
+    # actions): vanilla's model taking the window is what makes it a change.
+    assert after["task_1"] > before["task_1"]
 
 
 @pytest.mark.parametrize(
