@@ -13,10 +13,12 @@ mispredicts the other. Per detected task, the detector goes through four phases:
    is not;
 4. confirm: when a CUSUM fires, the model is rolled back to a checkpoint from before the
    change (it kept learning during the detection delay) and a short window is scored under
-   every stored task model. If another stored model fits, the stream went back to that
-   task and its label is reused. If none fits and the current model still does, it was a
-   false alarm and nothing is reported. Otherwise it is a new task, and a copy of the
-   closest model starts a new warm-up.
+   every stored task model, beside the batches the checkpoint kept from just before it
+   (same policy, the body before the change). If another stored model fits, the stream
+   went back to that task and its label is reused. If none fits and the current model
+   still does, or fits the window about as well as those batches (drift while the policy
+   learnt), it was a false alarm and nothing is reported. Otherwise it is a new task, and
+   a copy of the closest model starts a new warm-up.
 
 Scores. For a transition and a state dimension, with r the model's error (standardised
 units) and v its predicted error variance there, the score is log(r^2 / v + floor): the
