@@ -76,22 +76,30 @@ def read_stream(folder: Path, limit: int = 0) -> Iterator[StepBatch]:
                 data = {field: chunk[field] for field in FIELDS}
         except (OSError, ValueError, KeyError) as err:
             raise StreamError(f"{path}: unreadable chunk ({err})") from err
-        n = data["obs"].shape[1]
         for i in range(len(data["step_id"])):
-            yield StepBatch(
+            yield detector_batch(
                 step_id=int(data["step_id"][i]),
                 obs=data["obs"][i],
                 final_obs=data["final_obs"][i],
                 action=data["action"][i],
-                reward=np.zeros(n),
-                reward_parts=np.zeros((n, 1)),
-                terminated=np.zeros(n, bool),
-                truncated=np.zeros(n, bool),
-                flipped=np.zeros(n, bool),
-                pitch=np.zeros(n),
                 is_reset=bool(data["is_reset"][i]),
                 task=tasks[int(data["task"][i])],
                 env_steps=int(data["env_steps"][i]),
                 obs_names=tuple(obs_names),
                 action_names=tuple(action_names),
             )
+
+
+def detector_batch(**fields) -> StepBatch:
+    """A StepBatch of the fields a stream holds (FIELDS, the names); those it does not hold
+    (rewards, ends, flips, pitch: no detector of task changes reads them) are zeros."""
+    n = len(fields["obs"])
+    return StepBatch(
+        reward=np.zeros(n),
+        reward_parts=np.zeros((n, 1)),
+        terminated=np.zeros(n, bool),
+        truncated=np.zeros(n, bool),
+        flipped=np.zeros(n, bool),
+        pitch=np.zeros(n),
+        **fields,
+    )

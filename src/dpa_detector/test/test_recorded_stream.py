@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from dpa_detector import recorded_stream
-from dpa_detector.recorded_stream import StreamError, StreamWriter, read_stream
+from dpa_detector.recorded_stream import StreamError, StreamWriter, detector_batch, read_stream
 from dpa_msgs_py.records import StepBatch
 
 TASKS = ["vanilla", "bigleg"]
@@ -12,17 +12,11 @@ TASKS = ["vanilla", "bigleg"]
 
 def batch(i: int, rng: np.random.Generator) -> StepBatch:
     n = 3
-    return StepBatch(
+    return detector_batch(
         step_id=i,
         obs=rng.normal(size=(n, 2)),
         final_obs=rng.normal(size=(n, 2)),
         action=rng.normal(size=(n, 1)).astype(np.float32),
-        reward=np.zeros(n),
-        reward_parts=np.zeros((n, 1)),
-        terminated=np.zeros(n, bool),
-        truncated=np.zeros(n, bool),
-        flipped=np.zeros(n, bool),
-        pitch=np.zeros(n),
         is_reset=i == 0,
         task=TASKS[i // 4 % 2],
         env_steps=i * n,
