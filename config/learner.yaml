@@ -47,6 +47,12 @@ dpa_learner:
     warm_start:
       enabled: false
       rate_limit: 0.5
+    consolidation:            # Policy Consolidation (Kaplanis et al. 2019), the authors' settings
+      enabled: false
+      depth: 8
+      omega: 4.0
+      omega_12: 1.0
+      beta: 0.5
 dpa_sim:
   ros__parameters:
     num_envs: 16

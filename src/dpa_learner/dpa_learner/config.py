@@ -112,6 +112,38 @@ class FlipWarmStart:
 
 
 @dataclass
+class ConsolidationConfig:
+    """Policy Consolidation (Kaplanis et al. 2019), a baseline that needs no task boundaries:
+    the acting policy is the first of a cascade of policies, each held near its neighbours'
+    previous selves, the deeper ones by ever larger weights and ever smaller steps, so that
+    they remember the policy over ever longer times. The defaults are the authors' published
+    settings (their code's run_single.py: 8 policies, omega 4, omega_12 1, beta 0.5)."""
+
+    enabled: bool = option(
+        False, "train a cascade of hidden policies beside the acting one, with the KL-penalised PPO loss"
+    )
+    depth: int = option(8, "policies in the cascade, the acting one included")
+    omega: float = option(
+        4.0,
+        "omega: the weight of each hidden policy's KL to the one before it; also the ratio "
+        "by which beta grows and the learning rate shrinks from one policy to the next",
+    )
+    omega_12: float = option(1.0, "omega_1,2: the weight of the acting policy's KL to the first hidden one")
+    beta: float = option(0.5, "beta: the acting policy's KL(new || old) weight (PPO with a fixed KL penalty)")
+
+    def validate(self) -> None:
+        if self.depth < 2:
+            raise ValueError(
+                f"consolidation.depth must be >= 2 (an acting and a hidden policy), got {self.depth}"
+            )
+        if self.omega <= 0 or self.omega_12 < 0 or self.beta < 0:
+            raise ValueError(
+                f"consolidation: omega must be > 0, omega_12 and beta >= 0, got "
+                f"{self.omega}, {self.omega_12}, {self.beta}"
+            )
+
+
+@dataclass
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
@@ -136,6 +168,9 @@ class LearnerConfig:
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")
     warm_start: FlipWarmStart = option(FlipWarmStart(), "warm start from before a flip")
+    consolidation: ConsolidationConfig = option(
+        ConsolidationConfig(), "Policy Consolidation, the baseline that anchors without task changes"
+    )
 
     def validate(self) -> None:
         if self.total_env_steps < 1:
@@ -151,3 +186,4 @@ class LearnerConfig:
         self.ppo.validate()
         self.anchor.validate()
         self.warm_start.validate()
+        self.consolidation.validate()

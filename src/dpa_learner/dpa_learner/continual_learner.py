@@ -89,7 +89,7 @@ class ContinualLearner:
         self.num_envs = num_envs = shape.num_envs
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
-        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo)
+        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, config.consolidation)
         self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, shape.obs_dim, shape.act_dim)
         self.generator = torch.Generator().manual_seed(config.ppo.seed)
         self.reward_scaler = RewardScaler(num_envs, config.ppo.gamma, config.ppo.reward_clip)
@@ -411,6 +411,7 @@ class ContinualLearner:
             "good_returns": {task: list(r) for task, r in self.good._returns.items()},
             "last_scores": dict(self._last_scores),
             "pre_flip": self._pre_flip,
+            "cascade": None if self.ppo.cascade is None else self.ppo.cascade.checkpoint_state(),
             "in_flight": {
                 "pending": pending,
                 "returns": torch.as_tensor(self._returns),
@@ -426,8 +427,17 @@ class ContinualLearner:
         are not counted: they began before the restart."""
         if state["num_envs"] != self.num_envs:
             raise ValueError(f"checkpoint is for {state['num_envs']} envs, the sim has {self.num_envs}")
+        cascade = state.get("cascade")  # absent in checkpoints from before Policy Consolidation
+        if (cascade is None) != (self.ppo.cascade is None):
+            have = "has no" if cascade is None else "has a"
+            raise ValueError(
+                f"checkpoint {have} consolidation cascade, the config says enabled: "
+                f"{self.config.consolidation.enabled}"
+            )
         self.ppo.policy.load_state_dict(state["policy"])
         self.ppo.optimizer.load_state_dict(state["optimizer"])
+        if cascade is not None:
+            self.ppo.cascade.load_checkpoint_state(cascade)
         self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
         self.generator.set_state(state["act_rng"])
         self.reward_scaler.load_state_dict(state["reward_scaler"])

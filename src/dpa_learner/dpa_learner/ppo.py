@@ -7,6 +7,10 @@ The loss of each minibatch is
 The anchors the caller passes are all penalised: with `anchor.combine = "last"` the caller
 passes only the newest anchor, with "sum" all of them. With lam = 0 this is plain PPO.
 
+With a consolidation cascade (Policy Consolidation, `policy_cascade.py`) the clipped
+surrogate -L_CLIP becomes the authors' KL-penalised one, -mean(A * ratio), and the cascade's
+KL terms join the loss: beta KL(pi_theta || pi_theta,old) takes the clipping's place.
+
 The observation normaliser is fixed during a rollout and its update and takes in the
 rollout's observations at the end of `update`, so the log-probs and values stored at acting
 time are exactly what the update recomputes before its first gradient step.
@@ -17,10 +21,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from dpa_learner.config import PPOConfig
+from dpa_learner.config import ConsolidationConfig, PPOConfig
 from dpa_learner.policy import ActorCritic
+from dpa_learner.policy_cascade import PolicyCascade
 from dpa_learner.rollout_buffer import RolloutBuffer
-from dpa_learner.snapshot import PolicySnapshot, kl_anchor_to_policy
+from dpa_learner.snapshot import PolicySnapshot, gaussian_kl
 from dpa_msgs_py.records import PPOStats
 
 # The loss terms reported per update (each the mean over all its minibatches).
@@ -28,7 +33,9 @@ STAT_TERMS = ("policy_loss", "value_loss", "entropy", "kl_anchor", "approx_kl", 
 
 
 class PPO:
-    def __init__(self, obs_dim: int, act_dim: int, config: PPOConfig) -> None:
+    def __init__(
+        self, obs_dim: int, act_dim: int, config: PPOConfig, consolidation: ConsolidationConfig | None = None
+    ) -> None:
         config.validate()
         self.config = config
         self.policy = ActorCritic(
@@ -48,12 +55,19 @@ class PPO:
         )
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
+        self.cascade = (
+            PolicyCascade(self.policy, consolidation, config.learning_rate)
+            if consolidation is not None and consolidation.enabled
+            else None
+        )
 
     def set_progress(self, fraction: float) -> None:
         """With `anneal_lr`, lr = (1 - fraction) * learning_rate; fraction = share of the run done."""
         if self.config.anneal_lr:
             fraction = min(max(fraction, 0.0), 1.0)
-            self.optimizer.param_groups[0]["lr"] = (1.0 - fraction) * self.config.learning_rate
+            self.optimizer.param_groups[0]["lr"] = lr = (1.0 - fraction) * self.config.learning_rate
+            if self.cascade is not None:
+                self.cascade.set_learning_rate(lr)
 
     def snapshot(self) -> PolicySnapshot:
         return PolicySnapshot(self.policy)
@@ -75,12 +89,15 @@ class PPO:
         kl_anchor_before = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
         # The normaliser is fixed until the end of the update: normalise the rollout once.
         normalised_obs = self.policy.obs_normalizer(data.obs)
+        # With a cascade: every policy's distribution before the first step, pi_1 first.
+        old = self._cascade_before(data.obs, normalised_obs)
 
         # Every per-sample tensor side by side in one table: a minibatch is one gather, and its
         # fields are contiguous copies of its columns (strided views gave other last bits).
         fields = [normalised_obs, data.actions, data.log_probs, data.advantages, data.returns, data.values]
-        fields += anchor_means + anchor_stds
+        fields += anchor_means + anchor_stds + [m for m, _ in old] + [s for _, s in old]
         table, columns = _side_by_side(fields)
+        num_anchor_parts = 2 * len(anchors)
 
         terms: dict[str, list[torch.Tensor]] = {name: [] for name in STAT_TERMS}
         for _epoch in range(cfg.update_epochs):
@@ -88,9 +105,10 @@ class PPO:
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
             for idx in order.tensor_split(cfg.num_minibatches):
                 rows = table[idx]
-                obs, actions, old_log_probs, advantages, returns, old_values, *anchor_parts = (
+                obs, actions, old_log_probs, advantages, returns, old_values, *extra = (
                     rows[:, c].contiguous() for c in columns
                 )
+                anchor_parts, old_parts = extra[:num_anchor_parts], extra[num_anchor_parts:]
                 log_prob, entropy, value, mean, std = self.policy.evaluate_normalised(obs, actions)
                 log_ratio = log_prob - old_log_probs
                 ratio = log_ratio.exp()
@@ -102,11 +120,21 @@ class PPO:
                 if cfg.norm_adv:
                     advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
 
-                # Clipped surrogate: the pessimistic one of the two objectives.
-                policy_loss = torch.max(
-                    -advantages * ratio,
-                    -advantages * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
-                ).mean()
+                if self.cascade is None:
+                    # Clipped surrogate: the pessimistic one of the two objectives.
+                    policy_loss = torch.max(
+                        -advantages * ratio,
+                        -advantages * ratio.clamp(1 - cfg.clip_coef, 1 + cfg.clip_coef),
+                    ).mean()
+                    consolidation = torch.zeros(())
+                else:
+                    policy_loss = (-advantages * ratio).mean()
+                    depth = len(old_parts) // 2  # the old means, then the old stds
+                    consolidation = self.cascade.loss(
+                        (mean, std),
+                        self.cascade.distributions(obs),
+                        list(zip(old_parts[:depth], old_parts[depth:])),
+                    )
 
                 if cfg.clip_value_loss:
                     value_clipped = old_values + (value - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
@@ -119,19 +147,26 @@ class PPO:
                 entropy_mean = entropy.mean()
                 half = len(anchor_parts) // 2  # the anchors' means, then their stds
                 kl_anchor = sum(
-                    (
-                        kl_anchor_to_policy(m, s, mean, std)
-                        for m, s in zip(anchor_parts[:half], anchor_parts[half:])
-                    ),
+                    (gaussian_kl(m, s, mean, std) for m, s in zip(anchor_parts[:half], anchor_parts[half:])),
                     start=torch.zeros(()),
                 )
 
-                loss = policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy_mean + lam * kl_anchor
+                loss = (
+                    policy_loss
+                    + cfg.vf_coef * value_loss
+                    - cfg.ent_coef * entropy_mean
+                    + lam * kl_anchor
+                    + consolidation
+                )
 
                 self.optimizer.zero_grad()
+                if self.cascade is not None:
+                    self.cascade.optimizer.zero_grad()
                 loss.backward()
                 nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
                 self.optimizer.step()
+                if self.cascade is not None:
+                    self.cascade.step(cfg.max_grad_norm)
 
                 for name, term in zip(
                     STAT_TERMS, (policy_loss, value_loss, entropy_mean, kl_anchor, approx_kl, clip_fraction)
@@ -155,12 +190,22 @@ class PPO:
         )
 
     @torch.no_grad()
+    def _cascade_before(
+        self, obs: torch.Tensor, normalised_obs: torch.Tensor
+    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Each cascade policy's (means, stds) over the rollout before the update; [] without one."""
+        if self.cascade is None:
+            return []
+        acting = self.policy.distribution(obs)
+        return [(acting.mean, acting.stddev), *self.cascade.distributions(normalised_obs)]
+
+    @torch.no_grad()
     def _kl_to_anchors(
         self, obs: torch.Tensor, anchor_means: list[torch.Tensor], anchor_stds: list[torch.Tensor]
     ) -> float:
         dist = self.policy.distribution(obs)
         return float(
-            sum(kl_anchor_to_policy(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds))
+            sum(gaussian_kl(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds))
         )
 
 

@@ -1,4 +1,4 @@
-"""A frozen copy of a policy (an anchor) and the DPA penalty KL(pi_anchor || pi_theta).
+"""A frozen copy of a policy (an anchor), and the KL divergence of two diagonal Gaussians.
 
 A snapshot copies the weights AND the observation-normaliser statistics: the live
 normaliser keeps moving after a task switch, and the anchor must keep seeing states the way
@@ -34,17 +34,18 @@ class PolicySnapshot:
         return self.policy.distribution(raw_obs)
 
 
-def kl_anchor_to_policy(
-    anchor_mean: torch.Tensor, anchor_std: torch.Tensor, mean: torch.Tensor, std: torch.Tensor
+def gaussian_kl(
+    p_mean: torch.Tensor, p_std: torch.Tensor, q_mean: torch.Tensor, q_std: torch.Tensor
 ) -> torch.Tensor:
-    """KL(anchor || theta) of diagonal Gaussians: summed over action dims, averaged over states.
+    """KL(p || q) of diagonal Gaussians: summed over action dims, averaged over states.
 
-    Per dimension, KL(N(m_a, s_a) || N(m, s)) = log(s / s_a) + (s_a^2 + (m_a - m)^2) / (2 s^2) - 1/2
-                                          = ((s_a / s)^2 + (m_a - m)^2 / s^2 - 1 - log (s_a / s)^2) / 2.
-    The expectation is under the anchor: theta is pushed to cover every action the anchor
-    takes (mass-covering), which is the direction the DPA penalty asks for.
+    Per dimension, with p = N(m_p, s_p) and q = N(m_q, s_q),
+        KL(p || q) = log(s_q / s_p) + (s_p^2 + (m_p - m_q)^2) / (2 s_q^2) - 1/2
+                   = ((s_p / s_q)^2 + (m_p - m_q)^2 / s_q^2 - 1 - log (s_p / s_q)^2) / 2.
+    The DPA penalty is KL(anchor || theta): the expectation is under the anchor, so theta is
+    pushed to cover every action the anchor takes (mass-covering), the direction DPA asks for.
     """
-    variance_ratio = anchor_std.square() / std.square()
-    mean_gap = (anchor_mean - mean).square() / std.square()
+    variance_ratio = p_std.square() / q_std.square()
+    mean_gap = (p_mean - q_mean).square() / q_std.square()
     per_dim = 0.5 * (variance_ratio + mean_gap - 1.0 - torch.log(variance_ratio))
     return per_dim.sum(-1).mean()

@@ -6,20 +6,22 @@ import numpy as np
 import pytest
 import torch
 
-from dpa_learner.config import AnchorConfig, LearnerConfig, PPOConfig
+from dpa_learner.config import AnchorConfig, ConsolidationConfig, LearnerConfig, PPOConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_msgs_py.records import TIMING_FIELDS, BatchShape
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
 
-def config(total=1536, lam=1.0, tau=-1e9, eval_every=0, **anchor) -> LearnerConfig:
-    """eval_every 0: candidates scored by their training returns (the evaluated path is below)."""
+def config(total=1536, lam=1.0, tau=-1e9, eval_every=0, consolidation=False, **anchor) -> LearnerConfig:
+    """eval_every 0: candidates scored by their training returns (the evaluated path is below).
+    consolidation: a Policy Consolidation cascade of 3 policies."""
     return LearnerConfig(
         total_env_steps=total,
         eval_every=eval_every,
         ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
         anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2, **anchor),
+        consolidation=ConsolidationConfig(enabled=consolidation, depth=3),
     )
 
 
@@ -124,11 +126,13 @@ def test_wrong_batch_size_is_refused(tmp_path):
         learner.on_batch(SimSession(SimConfig(num_envs=4)).current.batch)
 
 
-def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
-    """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on."""
+@pytest.mark.parametrize("consolidation", [False, True], ids=["ppo", "policy-consolidation"])
+def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, consolidation):
+    """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on
+    (with Policy Consolidation, its hidden policies and their optimiser too)."""
     losses = {"orig": [], "resumed": []}
     original = ContinualLearner(
-        config(),
+        config(consolidation=consolidation),
         shape(4),
         tmp_path / "store",
         checkpoint_path=tmp_path / "ckpt.pt",
@@ -144,7 +148,7 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path):
     # with the anchor store as it was on disk then (as a node restarted after a kill finds it).
     shutil.copytree(tmp_path / "store", tmp_path / "store_at_kill")
     resumed = ContinualLearner(
-        config(),
+        config(consolidation=consolidation),
         shape(4),
         tmp_path / "store_at_kill",
         on_metrics=lambda r: losses["resumed"].append((r.update, r.policy_loss)),
@@ -165,6 +169,15 @@ def test_a_checkpoint_for_other_envs_is_refused(tmp_path):
     other = ContinualLearner(config(), shape(2), tmp_path / "b")
     with pytest.raises(ValueError, match="for 4 envs"):
         other.resume(tmp_path / "ckpt.pt")
+
+
+def test_a_checkpoint_with_or_without_a_cascade_is_refused_by_the_other_config(tmp_path):
+    for saved, loaded in ((False, True), (True, False)):
+        learner = ContinualLearner(config(consolidation=saved), shape(4), tmp_path / "a")
+        learner.checkpoint(tmp_path / "ckpt.pt")
+        other = ContinualLearner(config(consolidation=loaded), shape(4), tmp_path / "b")
+        with pytest.raises(ValueError, match="consolidation cascade"):
+            other.resume(tmp_path / "ckpt.pt")
 
 
 def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from dpa_learner.config import PPOConfig
+from dpa_learner.config import ConsolidationConfig, PPOConfig
 from dpa_learner.ppo import PPO
 from dpa_learner.rollout_buffer import RolloutBuffer
-from dpa_learner.snapshot import PolicySnapshot
+from dpa_learner.snapshot import PolicySnapshot, gaussian_kl
 
 OBS_DIM, ACT_DIM, NUM_STEPS, NUM_ENVS = 5, 2, 32, 4
 
@@ -15,14 +15,15 @@ def small_config(**overrides) -> PPOConfig:
     return PPOConfig(**{**small, **overrides})
 
 
-def rollout(ppo: PPO, seed: int = 0) -> RolloutBuffer:
-    """A synthetic rollout: the reward is for copying the first obs coordinates into the action."""
+def rollout(ppo: PPO, seed: int = 0, sign: float = 1.0) -> RolloutBuffer:
+    """A synthetic rollout: the reward is for copying the first obs coordinates, times `sign`,
+    into the action (two signs: two tasks)."""
     rng, generator = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
     buffer = RolloutBuffer(NUM_STEPS, NUM_ENVS, OBS_DIM, ACT_DIM)
     obs = rng.normal(size=(NUM_ENVS, OBS_DIM))
     for t in range(NUM_STEPS):
         actions, log_probs, values = ppo.policy.act(obs, generator)
-        rewards = -np.square(actions - obs[:, :ACT_DIM]).sum(axis=1)
+        rewards = -np.square(actions - sign * obs[:, :ACT_DIM]).sum(axis=1)
         truncated = np.full(NUM_ENVS, t % 10 == 9)
         terminated = np.arange(NUM_ENVS) == t % NUM_ENVS
         buffer.add(obs, actions, log_probs, values, rewards, terminated & ~truncated, truncated, values)
@@ -143,3 +144,44 @@ def test_learning_rate_anneals_only_when_asked():
     assert fixed.optimizer.param_groups[0]["lr"] == 3e-4
     with pytest.raises(ValueError):
         fixed.update(rollout(fixed), [], lam=-1.0)
+
+
+def consolidating(depth: int = 4, **change) -> PPO:
+    config = small_config(learning_rate=3e-3, update_epochs=4)
+    return PPO(OBS_DIM, ACT_DIM, config, ConsolidationConfig(enabled=True, depth=depth, **change))
+
+
+def test_each_policy_of_a_cascade_moves_less_than_the_one_before_it():
+    ppo = consolidating()
+    start = torch.cat([p.detach().flatten() for p in ppo.policy.actor_mean.parameters()])
+    for i in range(8):
+        stats = ppo.update(rollout(ppo, seed=i), [], lam=0.0)
+    assert np.isfinite(stats.policy_loss)
+    acting = torch.cat([p.detach().flatten() for p in ppo.policy.actor_mean.parameters()])
+    hidden = [torch.cat([p.detach().flatten() for p in m.parameters()]) for m in ppo.cascade.means]
+    moved = [float((w - start).norm()) for w in (acting, *hidden)]
+    assert moved[-1] > 0, moved  # even the deepest one learns
+    assert all(a > b for a, b in zip(moved, moved[1:])), moved
+
+
+def kl_on_task(ppo: PPO, before: PolicySnapshot, seed: int) -> float:
+    obs = rollout(ppo, seed=seed).transitions().obs
+    with torch.no_grad():
+        old, new = before.distribution(obs), ppo.policy.distribution(obs)
+        return float(gaussian_kl(old.mean, old.stddev, new.mean, new.stddev))
+
+
+def test_consolidation_holds_the_acting_policy_nearer_what_it_learned_before():
+    """A task (sign +1), then another (sign -1): with the cascade's pull (omega_12 = 1) the
+    acting policy ends nearer its policy at the end of the first task than without (omega_12 = 0:
+    PPO with a fixed KL penalty, the cascade trained beside it but never pulling)."""
+    drift = {}
+    for omega_12 in (1.0, 0.0):
+        ppo = consolidating(omega_12=omega_12)
+        for i in range(10):
+            ppo.update(rollout(ppo, seed=i), [], lam=0.0)
+        first_task = ppo.snapshot()
+        for i in range(10, 16):
+            ppo.update(rollout(ppo, seed=i, sign=-1.0), [], lam=0.0)
+        drift[omega_12] = kl_on_task(ppo, first_task, seed=99)
+    assert drift[1.0] < 0.5 * drift[0.0], drift  # ~0.2x for PPO seeds 0-3

@@ -5,7 +5,7 @@ import torch
 from torch.distributions import Normal
 
 from dpa_learner.policy import ActorCritic
-from dpa_learner.snapshot import PolicySnapshot, kl_anchor_to_policy
+from dpa_learner.snapshot import PolicySnapshot, gaussian_kl
 
 OBS = torch.as_tensor(np.random.default_rng(0).normal(size=(64, 17)), dtype=torch.float32)
 
@@ -13,7 +13,7 @@ OBS = torch.as_tensor(np.random.default_rng(0).normal(size=(64, 17)), dtype=torc
 def test_kl_is_zero_for_identical_distributions():
     mean = torch.randn(10, 6, generator=torch.Generator().manual_seed(0))
     std = torch.rand(10, 6, generator=torch.Generator().manual_seed(1)) + 0.1
-    assert kl_anchor_to_policy(mean, std, mean.clone(), std.clone()).abs() < 1e-6
+    assert gaussian_kl(mean, std, mean.clone(), std.clone()).abs() < 1e-6
 
 
 def test_kl_matches_a_monte_carlo_estimate_under_the_anchor():
@@ -25,7 +25,7 @@ def test_kl_matches_a_monte_carlo_estimate_under_the_anchor():
         400_000, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64
     )
     monte_carlo = (anchor.log_prob(x) - theta.log_prob(x)).sum(-1).mean()
-    closed_form = kl_anchor_to_policy(anchor_mean, anchor_std, mean, std)
+    closed_form = gaussian_kl(anchor_mean, anchor_std, mean, std)
     assert abs(closed_form.item() - monte_carlo.item()) < 0.01
     assert closed_form.item() > 0.5  # far from zero, so the comparison means something
 
@@ -34,8 +34,8 @@ def test_kl_is_asymmetric_in_the_anchors_direction():
     # A narrow anchor inside a wide policy is cheap (the policy covers it); the reverse is not.
     narrow = (torch.zeros(1, 1), torch.full((1, 1), 0.1))
     wide = (torch.zeros(1, 1), torch.full((1, 1), 1.0))
-    kl_narrow_anchor = kl_anchor_to_policy(*narrow, *wide)  # log 10 + 0.01/2 - 0.5 = 1.81
-    kl_wide_anchor = kl_anchor_to_policy(*wide, *narrow)  # log 0.1 + 1/0.02 - 0.5 = 47.2
+    kl_narrow_anchor = gaussian_kl(*narrow, *wide)  # log 10 + 0.01/2 - 0.5 = 1.81
+    kl_wide_anchor = gaussian_kl(*wide, *narrow)  # log 0.1 + 1/0.02 - 0.5 = 47.2
     assert abs(kl_narrow_anchor.item() - (np.log(10) + 0.005 - 0.5)) < 1e-5
     assert abs(kl_wide_anchor.item() - (np.log(0.1) + 50 - 0.5)) < 1e-4
 
@@ -44,7 +44,7 @@ def test_kl_sums_over_action_dims_and_averages_over_states():
     anchor_mean = torch.tensor([[1.0, 0.0], [0.0, 0.0]])
     ones = torch.ones(2, 2)
     # Only state 0, dim 0 differs: KL there is 1/2; summed over dims, averaged over 2 states.
-    assert abs(kl_anchor_to_policy(anchor_mean, ones, torch.zeros(2, 2), ones).item() - 0.25) < 1e-7
+    assert abs(gaussian_kl(anchor_mean, ones, torch.zeros(2, 2), ones).item() - 0.25) < 1e-7
 
 
 def anchor_and_policy() -> tuple[PolicySnapshot, ActorCritic]:
@@ -62,7 +62,7 @@ def test_the_penalty_gradient_pulls_theta_toward_the_anchor():
 
     def penalty() -> torch.Tensor:
         dist = policy.distribution(OBS)
-        return kl_anchor_to_policy(target.mean, target.stddev, dist.mean, dist.stddev)
+        return gaussian_kl(target.mean, target.stddev, dist.mean, dist.stddev)
 
     lam = 2.0
     mean_before = policy.distribution(OBS).mean.detach()

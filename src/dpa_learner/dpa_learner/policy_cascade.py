@@ -1,0 +1,103 @@
+"""Policy Consolidation's hidden policies and its loss (Kaplanis et al. 2019).
+
+The acting policy pi_1 is the first of a cascade pi_1, ..., pi_D. At every update each policy
+is held near its own previous self and its neighbours' previous selves ("old": their
+distributions over the rollout before the update's first step), with D = depth,
+w = omega, b = beta:
+
+    pi_1:             b KL(pi_1 || pi_1,old) + omega_12 KL(pi_1 || pi_2,old)      (beside -A * ratio)
+    pi_k, 1 < k < D:  b w^(k-1) KL(pi_k || pi_k,old) + w KL(pi_k || pi_k-1,old) + KL(pi_k || pi_k+1,old)
+    pi_D:             b w^(D-1) KL(pi_D || pi_D,old) + w KL(pi_D || pi_D-1,old)
+
+and pi_k steps with the learning rate lr w^-(k-1). The deeper a policy, the slower it moves,
+so it remembers the acting policy over longer times, and what it remembers flows back up to
+the acting policy. Nothing here knows of tasks or their changes.
+
+As in the authors' code (`full_kl`, `cross_kls = ['new', 'new']`, `var_init = 'equal'`): the
+same terms in the same directions, the hidden policies start as copies of the acting one,
+and each policy's gradient is clipped on its own. The hidden policies are actors only: they
+read the acting policy's normalised observations and are never acted with.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+from dpa_learner.config import ConsolidationConfig
+from dpa_learner.policy import ActorCritic
+from dpa_learner.snapshot import gaussian_kl
+
+# A policy's action distribution over a batch of states: (means (N, A), stds (N, A)).
+Gaussian = tuple[torch.Tensor, torch.Tensor]
+
+
+class PolicyCascade(nn.Module):
+    def __init__(self, acting: ActorCritic, config: ConsolidationConfig, learning_rate: float) -> None:
+        super().__init__()
+        config.validate()
+        self.config = config
+        self.learning_rate = learning_rate
+        hidden = config.depth - 1
+        self.means = nn.ModuleList(copy.deepcopy(acting.actor_mean) for _ in range(hidden))
+        self.log_stds = nn.ParameterList(
+            nn.Parameter(acting.actor_log_std.detach().clone()) for _ in range(hidden)
+        )
+        self.optimizer = torch.optim.Adam(
+            [
+                {"params": self.parameters_of(k), "lr": lr}
+                for k, lr in enumerate(self.learning_rates(learning_rate))
+            ],
+            eps=1e-5,
+            fused=True,
+        )
+
+    def parameters_of(self, k: int) -> list[nn.Parameter]:
+        """The parameters of hidden policy k (0: pi_2, the one next to the acting policy)."""
+        return [*self.means[k].parameters(), self.log_stds[k]]
+
+    def learning_rates(self, learning_rate: float) -> list[float]:
+        """lr w^-(k-1) for pi_2 ... pi_D (pi_1's is `learning_rate` itself)."""
+        return [learning_rate * self.config.omega ** -(k + 1) for k in range(self.config.depth - 1)]
+
+    def set_learning_rate(self, learning_rate: float) -> None:
+        """The acting policy's learning rate changed (annealing): the hidden ones keep their ratios."""
+        for group, lr in zip(self.optimizer.param_groups, self.learning_rates(learning_rate)):
+            group["lr"] = lr
+
+    def distributions(self, normalised_obs: torch.Tensor) -> list[Gaussian]:
+        """pi_2 ... pi_D at these states, with gradients."""
+        out = []
+        for mean_net, log_std in zip(self.means, self.log_stds):
+            mean = mean_net(normalised_obs)
+            out.append((mean, log_std.exp().expand_as(mean)))
+        return out
+
+    def loss(self, acting: Gaussian, hidden: list[Gaussian], old: list[Gaussian]) -> torch.Tensor:
+        """Every consolidation term of the cascade (the module docstring's table), summed:
+        `acting` is pi_1, `hidden` pi_2 ... pi_D (both with gradients), `old` all D before the update."""
+        cfg = self.config
+        current = [acting, *hidden]
+        total = torch.zeros(())
+        for k, policy in enumerate(current):  # k = 0 is pi_1
+            total = total + cfg.beta * cfg.omega**k * gaussian_kl(*policy, *old[k])
+            if k > 0:
+                total = total + cfg.omega * gaussian_kl(*policy, *old[k - 1])
+            if k + 1 < len(current):
+                total = total + (cfg.omega_12 if k == 0 else 1.0) * gaussian_kl(*policy, *old[k + 1])
+        return total
+
+    def step(self, max_grad_norm: float) -> None:
+        """One optimiser step of every hidden policy, each one's gradient clipped on its own."""
+        for k in range(self.config.depth - 1):
+            nn.utils.clip_grad_norm_(self.parameters_of(k), max_grad_norm)
+        self.optimizer.step()
+
+    def checkpoint_state(self) -> dict:
+        return {"policies": self.state_dict(), "optimizer": self.optimizer.state_dict()}
+
+    def load_checkpoint_state(self, state: dict) -> None:
+        self.load_state_dict(state["policies"])
+        self.optimizer.load_state_dict(state["optimizer"])
