@@ -2,13 +2,14 @@
 
 Modules, in the order a newcomer might read them:
 
-* config           the learner's typed configuration (PPOConfig, AnchorConfig, LearnerConfig)
+* config           the learner's typed configuration (PPOConfig, AnchorConfig, LearnerConfig, ...)
 * obs_normalizer   running mean / variance of observations
 * policy           the actor-critic (Gaussian actor, value critic) on raw observations
 * rollout_buffer   T steps x N envs of transitions, and GAE
-* snapshot         a frozen policy (weights + normaliser) and the anchor KL
+* snapshot         a frozen policy (weights + normaliser) and the KL of two Gaussians
 * anchor_schedule  lambda(t) after a task switch
-* ppo              the PPO update with the anchor penalty
+* policy_cascade   Policy Consolidation's hidden policies and their loss (a baseline)
+* ppo              the PPO update with the anchor penalty (and a cascade's terms)
 * good_policy      when a policy is good enough on a task to become an anchor
 * anchor_store     anchors kept on disk across restarts
 """

@@ -30,8 +30,9 @@ from dpa_learner.config import ConsolidationConfig
 from dpa_learner.policy import ActorCritic
 from dpa_learner.snapshot import gaussian_kl
 
-# A policy's action distribution over a batch of states: (means (N, A), stds (N, A)).
-Gaussian = tuple[torch.Tensor, torch.Tensor]
+# Action distributions over a batch of states: (means, stds), both (..., N, A); with a
+# leading policy dimension, (D, N, A), one per policy of the cascade.
+Gaussians = tuple[torch.Tensor, torch.Tensor]
 
 
 class PolicyCascade(nn.Module):
@@ -39,7 +40,6 @@ class PolicyCascade(nn.Module):
         super().__init__()
         config.validate()
         self.config = config
-        self.learning_rate = learning_rate
         hidden = config.depth - 1
         self.means = nn.ModuleList(copy.deepcopy(acting.actor_mean) for _ in range(hidden))
         self.log_stds = nn.ParameterList(
@@ -53,6 +53,11 @@ class PolicyCascade(nn.Module):
             eps=1e-5,
             fused=True,
         )
+        # The weights of each term of the loss, per policy (the module docstring's table).
+        d = torch.arange(config.depth, dtype=torch.float32)
+        self.own_weights = config.beta * config.omega**d  # KL(pi_k || pi_k,old)
+        self.next_weights = torch.ones(hidden)  # KL(pi_k || pi_k+1,old), k < D
+        self.next_weights[0] = config.omega_12
 
     def parameters_of(self, k: int) -> list[nn.Parameter]:
         """The parameters of hidden policy k (0: pi_2, the one next to the acting policy)."""
@@ -67,27 +72,37 @@ class PolicyCascade(nn.Module):
         for group, lr in zip(self.optimizer.param_groups, self.learning_rates(learning_rate)):
             group["lr"] = lr
 
-    def distributions(self, normalised_obs: torch.Tensor) -> list[Gaussian]:
-        """pi_2 ... pi_D at these states, with gradients."""
-        out = []
-        for mean_net, log_std in zip(self.means, self.log_stds):
-            mean = mean_net(normalised_obs)
-            out.append((mean, log_std.exp().expand_as(mean)))
-        return out
+    def distributions(self, normalised_obs: torch.Tensor) -> Gaussians:
+        """pi_2 ... pi_D at these states (N, obs_dim), with gradients: (D - 1, N, A) each.
 
-    def loss(self, acting: Gaussian, hidden: list[Gaussian], old: list[Gaussian]) -> torch.Tensor:
+        The hidden policies' layers are stacked and run as one batched matrix product per
+        layer: the cascade's cost is its arithmetic, not one small call per policy."""
+        x = normalised_obs.expand(len(self.means), *normalised_obs.shape)
+        linears = [i for i, layer in enumerate(self.means[0]) if isinstance(layer, nn.Linear)]
+        for i in linears:
+            weight = torch.stack([m[i].weight for m in self.means])  # (D - 1, out, in)
+            bias = torch.stack([m[i].bias for m in self.means])
+            x = torch.baddbmm(bias.unsqueeze(1), x, weight.transpose(1, 2))
+            if i != linears[-1]:
+                x = torch.tanh(x)
+        stds = torch.stack(list(self.log_stds)).exp().unsqueeze(1).expand_as(x)
+        return x, stds
+
+    def loss(self, acting: Gaussians, hidden: Gaussians, old: Gaussians) -> torch.Tensor:
         """Every consolidation term of the cascade (the module docstring's table), summed:
-        `acting` is pi_1, `hidden` pi_2 ... pi_D (both with gradients), `old` all D before the update."""
-        cfg = self.config
-        current = [acting, *hidden]
-        total = torch.zeros(())
-        for k, policy in enumerate(current):  # k = 0 is pi_1
-            total = total + cfg.beta * cfg.omega**k * gaussian_kl(*policy, *old[k])
-            if k > 0:
-                total = total + cfg.omega * gaussian_kl(*policy, *old[k - 1])
-            if k + 1 < len(current):
-                total = total + (cfg.omega_12 if k == 0 else 1.0) * gaussian_kl(*policy, *old[k + 1])
-        return total
+        `acting` is pi_1 (N, A), `hidden` pi_2 ... pi_D (D - 1, N, A), both with gradients,
+        `old` all D before the update (D, N, A)."""
+        means = torch.cat([acting[0].unsqueeze(0), hidden[0]])
+        stds = torch.cat([acting[1].unsqueeze(0), hidden[1]])
+        old_means, old_stds = old
+        own = gaussian_kl(means, stds, old_means, old_stds)  # (D,)
+        to_previous = gaussian_kl(means[1:], stds[1:], old_means[:-1], old_stds[:-1])  # pi_2 ... pi_D
+        to_next = gaussian_kl(means[:-1], stds[:-1], old_means[1:], old_stds[1:])  # pi_1 ... pi_D-1
+        return (
+            (self.own_weights * own).sum()
+            + self.config.omega * to_previous.sum()
+            + (self.next_weights * to_next).sum()
+        )
 
     def step(self, max_grad_norm: float) -> None:
         """One optimiser step of every hidden policy, each one's gradient clipped on its own."""

@@ -130,11 +130,8 @@ class PPO:
                 else:
                     policy_loss = (-advantages * ratio).mean()
                     depth = len(old_parts) // 2  # the old means, then the old stds
-                    consolidation = self.cascade.loss(
-                        (mean, std),
-                        self.cascade.distributions(obs),
-                        list(zip(old_parts[:depth], old_parts[depth:])),
-                    )
+                    old_dists = (torch.stack(old_parts[:depth]), torch.stack(old_parts[depth:]))
+                    consolidation = self.cascade.loss((mean, std), self.cascade.distributions(obs), old_dists)
 
                 if cfg.clip_value_loss:
                     value_clipped = old_values + (value - old_values).clamp(-cfg.clip_coef, cfg.clip_coef)
@@ -197,7 +194,8 @@ class PPO:
         if self.cascade is None:
             return []
         acting = self.policy.distribution(obs)
-        return [(acting.mean, acting.stddev), *self.cascade.distributions(normalised_obs)]
+        hidden_means, hidden_stds = self.cascade.distributions(normalised_obs)
+        return [(acting.mean, acting.stddev), *zip(hidden_means, hidden_stds)]
 
     @torch.no_grad()
     def _kl_to_anchors(

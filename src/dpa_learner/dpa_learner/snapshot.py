@@ -37,7 +37,8 @@ class PolicySnapshot:
 def gaussian_kl(
     p_mean: torch.Tensor, p_std: torch.Tensor, q_mean: torch.Tensor, q_std: torch.Tensor
 ) -> torch.Tensor:
-    """KL(p || q) of diagonal Gaussians: summed over action dims, averaged over states.
+    """KL(p || q) of diagonal Gaussians (..., N, A): summed over action dims, averaged over the
+    N states; one value per leading index (a scalar for (N, A)).
 
     Per dimension, with p = N(m_p, s_p) and q = N(m_q, s_q),
         KL(p || q) = log(s_q / s_p) + (s_p^2 + (m_p - m_q)^2) / (2 s_q^2) - 1/2
@@ -48,4 +49,4 @@ def gaussian_kl(
     variance_ratio = p_std.square() / q_std.square()
     mean_gap = (p_mean - q_mean).square() / q_std.square()
     per_dim = 0.5 * (variance_ratio + mean_gap - 1.0 - torch.log(variance_ratio))
-    return per_dim.sum(-1).mean()
+    return per_dim.sum(-1).mean(-1)

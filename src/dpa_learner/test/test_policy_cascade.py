@@ -14,6 +14,10 @@ def gaussians(seed: int, count: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
     return [(torch.randn(8, 3, generator=g), torch.rand(8, 3, generator=g) + 0.2) for _ in range(count)]
 
 
+def stacked(dists: list[tuple[torch.Tensor, torch.Tensor]]) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.stack([m for m, _ in dists]), torch.stack([s for _, s in dists])
+
+
 def test_the_loss_is_the_papers_sum_of_kl_terms_with_their_weights_and_directions():
     beta, omega, omega_12 = 0.5, 4.0, 1.5
     cascade = PolicyCascade(
@@ -30,7 +34,7 @@ def test_the_loss_is_the_papers_sum_of_kl_terms_with_their_weights_and_direction
             + beta * omega**2 * kl(c3, o3) + omega * kl(c3, o2)  # the deepest: no one after it
         ).item()  # fmt: skip
 
-    loss = cascade.loss(c1, [c2, c3], [o1, o2, o3]).item()
+    loss = cascade.loss(c1, stacked([c2, c3]), stacked([o1, o2, o3])).item()
     assert loss == pytest.approx(expected(lambda new, old: gaussian_kl(*new, *old)), rel=1e-6)
     # The directions matter: KL(new || old), not KL(old || new).
     assert loss != pytest.approx(expected(lambda new, old: gaussian_kl(*old, *new)), rel=1e-2)
@@ -42,10 +46,11 @@ def test_hidden_policies_start_as_copies_of_the_acting_one():
         acting.actor_log_std -= 0.7
     cascade = PolicyCascade(acting, ConsolidationConfig(enabled=True, depth=4), 3e-4)
     obs = torch.randn(16, 5)
-    for mean, std in cascade.distributions(obs):
+    means, stds = cascade.distributions(obs)
+    assert means.shape == stds.shape == (3, 16, 3)
+    for mean, std in zip(means, stds):
         torch.testing.assert_close(mean, acting.actor_mean(obs))
         torch.testing.assert_close(std, acting.actor_log_std.exp().expand_as(mean))
-    assert len(cascade.distributions(obs)) == 3
 
 
 def test_each_deeper_policy_steps_omega_times_slower_and_annealing_keeps_the_ratios():
