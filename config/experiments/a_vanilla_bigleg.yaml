@@ -13,6 +13,11 @@ dpa_sweep:
     # forward transfer's single-task reference (setting ref-bigleg: bigleg alone for one block);
     # vanilla needs none: every setting's first block is vanilla alone, the same for a seed
     references: [bigleg]
+    # F: Policy Consolidation (Kaplanis et al. 2019) with its authors' settings, no anchor;
+    # ~2x a PPO run's time (`dpa bench update`): run it on its own with
+    #   dpa sweep --config ... --lambdas --kl-targets --references --variants pc
+    variants:
+      - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:
