@@ -12,6 +12,10 @@ dpa_sweep:
     # forward transfer's single-task reference (setting ref-backward: backward alone for one block);
     # vanilla needs none: every setting's first block is vanilla alone, the same for a seed
     references: [backward]
+    # F: Policy Consolidation, as in experiment A (run it on its own with --lambdas
+    # --kl-targets --references --variants pc)
+    variants:
+      - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
     in_process: true
 dpa_sim:
   ros__parameters:

@@ -170,21 +170,29 @@ def _train(args: argparse.Namespace, sim_cfg: SimConfig, learner_cfg: LearnerCon
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from dpa_bringup.sweep import run_sweep
 
-    return run_sweep(
-        args.config,
-        args.out or _default_out("sweep"),
-        args.seeds,
-        args.lambdas,
-        args.total_steps,
-        args.switch_every,
-        kl_targets=args.kl_targets,
-        references=args.references,
-        variants=args.variants,
-        in_process=True if args.in_process else None,
-        max_parallel=args.max_parallel,
-        ray_address=args.ray_address,
-        serial=args.serial,
-    )
+    out = args.out or _default_out("sweep")
+    try:
+        return run_sweep(
+            args.config,
+            out,
+            args.seeds,
+            args.lambdas,
+            args.total_steps,
+            args.switch_every,
+            kl_targets=args.kl_targets,
+            references=args.references,
+            variants=args.variants,
+            in_process=True if args.in_process else None,
+            max_parallel=args.max_parallel,
+            ray_address=args.ray_address,
+            serial=args.serial,
+        )
+    except KeyboardInterrupt as stop:  # finished trials are kept, cut ones resume from their checkpoints
+        print(
+            f"\ndpa sweep: interrupted ({stop}); go on with the same command and --out {out}",
+            file=sys.stderr,
+        )
+        return 130
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
