@@ -90,7 +90,7 @@ class PPO:
         # The normaliser is fixed until the end of the update: normalise the rollout once.
         normalised_obs = self.policy.obs_normalizer(data.obs)
         # With a cascade: every policy's distribution before the first step, pi_1 first.
-        old = self._cascade_before(data.obs, normalised_obs)
+        old = self._cascade_distributions(data.obs, normalised_obs)
 
         # Every per-sample tensor side by side in one table: a minibatch is one gather, and its
         # fields are contiguous copies of its columns (strided views gave other last bits).
@@ -171,6 +171,10 @@ class PPO:
                     terms[name].append(term.detach())
 
         kl_anchor_after = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+        kl_hidden = None
+        if self.cascade is not None:
+            acting, first_hidden, *_ = self._cascade_distributions(data.obs, normalised_obs)
+            kl_hidden = float(gaussian_kl(*acting, *first_hidden))
         # Only now does the normaliser see this rollout (see the module docstring).
         self.policy.obs_normalizer.update(data.obs)
 
@@ -184,13 +188,14 @@ class PPO:
             num_anchors=len(anchors),
             learning_rate=float(self.optimizer.param_groups[0]["lr"]),
             explained_variance=_explained_variance(data.values, data.returns),
+            kl_hidden=kl_hidden,
         )
 
     @torch.no_grad()
-    def _cascade_before(
+    def _cascade_distributions(
         self, obs: torch.Tensor, normalised_obs: torch.Tensor
     ) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Each cascade policy's (means, stds) over the rollout before the update; [] without one."""
+        """Each cascade policy's (means, stds) over the rollout, pi_1 first; [] without a cascade."""
         if self.cascade is None:
             return []
         acting = self.policy.distribution(obs)

@@ -19,6 +19,7 @@ UPDATE_SCALARS = (
     "kl_anchor",
     "kl_anchor_before",
     "kl_anchor_after",
+    "kl_hidden",
     "approx_kl",
     "clip_fraction",
     "explained_variance",

@@ -62,6 +62,7 @@ def test_update_returns_the_promised_stats():
     ):
         assert np.isfinite(getattr(stats, name)), name
     assert stats.kl_anchor > 0 and stats.num_anchors == 1
+    assert stats.kl_hidden is None  # no cascade
 
 
 def test_uneven_minibatches_use_every_sample_and_too_few_samples_are_refused():
@@ -160,6 +161,7 @@ def test_each_policy_of_a_cascade_moves_less_than_the_one_before_it():
     acting = torch.cat([p.detach().flatten() for p in ppo.policy.actor_mean.parameters()])
     hidden = [torch.cat([p.detach().flatten() for p in m.parameters()]) for m in ppo.cascade.means]
     moved = [float((w - start).norm()) for w in (acting, *hidden)]
+    assert stats.kl_hidden > 0  # the acting policy has moved away from its memory
     assert moved[-1] > 0, moved  # even the deepest one learns
     assert all(a > b for a, b in zip(moved, moved[1:])), moved
 

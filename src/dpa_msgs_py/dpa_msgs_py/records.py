@@ -193,6 +193,9 @@ class PPOStats:
     num_anchors: int | None
     learning_rate: float | None
     explained_variance: float | None
+    # Policy Consolidation: KL(acting || first hidden policy) on the whole rollout after the
+    # last step, how far the acting policy is from its memory (None without a cascade)
+    kl_hidden: float | None = None
 
     @classmethod
     def skipped(cls) -> PPOStats:
