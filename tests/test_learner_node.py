@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import time
 
+import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -43,12 +44,18 @@ def rows(path):
     ]
 
 
-def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path):
+@pytest.mark.parametrize("consolidation", [False, True], ids=["dpa", "with-policy-consolidation"])
+def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path, consolidation):
     sim, learner = short_configs(repo_root)
+    if consolidation:  # its parameters reach the node through the parameter file too
+        learner = from_flat(
+            type(learner), {"consolidation.enabled": True, "consolidation.depth": 3}, base=learner
+        )
     assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
     assert train_with_ros(sim, learner, tmp_path / "ros", progress=False, timeout_s=240) == 0
     a, b = rows(tmp_path / "inproc" / "metrics.jsonl"), rows(tmp_path / "ros" / "metrics.jsonl")
     assert len(a) == 8 and a == b
+    assert all((r["kl_hidden"] is not None) == consolidation for r in a)
     evaluations = [read_evaluations(tmp_path / mode / "eval.jsonl") for mode in ("inproc", "ros")]
     assert len(evaluations[0]) == 4 * 2 and evaluations[0] == evaluations[1]  # every number identical
     assert {(e.eval_index, e.task) for e in evaluations[0]} == {
