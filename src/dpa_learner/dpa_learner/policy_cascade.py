@@ -16,7 +16,10 @@ the acting policy. Nothing here knows of tasks or their changes.
 As in the authors' code (`full_kl`, `cross_kls = ['new', 'new']`, `var_init = 'equal'`): the
 same terms in the same directions, the hidden policies start as copies of the acting one,
 and each policy's gradient is clipped on its own. The hidden policies are actors only: they
-read the acting policy's normalised observations and are never acted with.
+read the acting policy's normalised observations and are never acted with. One difference:
+the critic's loss is this project's PPO's (0.5 c_v times the clipped squared error); theirs
+was the plain squared error, unweighted. Everything else of the learner (batching, the
+tuned initial std, reward scaling) is the experiment's, as for every other setting.
 """
 
 from __future__ import annotations
