@@ -23,6 +23,7 @@ SUBCOMMANDS = (
     "events",
     "train",
     "sweep",
+    "progress",
     "archive",
     "report",
     "analyse",

@@ -137,11 +137,17 @@ def test_a_trial_killed_mid_run_is_resumed_by_the_sweep(tmp_path):
     while not (run_dir / contract.RUN_CHECKPOINT_FILE).exists() or (pid := _train_pid(run_dir)) is None:
         assert time.monotonic() < deadline and proc.poll() is None, "no checkpoint came"
         time.sleep(0.05)
+    # `dpa progress` names the process on the folder (the lock's holder, from the kernel)
+    look = subprocess.run(["dpa", "progress", str(out)], capture_output=True, text=True, timeout=60)
+    assert look.returncode == 0 and f"| lam-0/seed-3 | running (pid {pid}) |" in look.stdout, look
     os.kill(pid, signal.SIGKILL)
     output, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0, output
     status = json.loads((run_dir / contract.RUN_FILE).read_text())
     assert (status["state"], status["resumes"]) == ("finished", 1)
+    look = subprocess.run(["dpa", "progress", str(out)], capture_output=True, text=True, timeout=60)
+    assert "| lam-0/seed-3 | finished | 4,096 / 4,096 | 100 % |" in look.stdout, look
+    assert look.stdout.rstrip().endswith("1 run: 1 finished")
     log = (out / "lam-0" / "seed-3.trial.log").read_text()
     assert log.count("--- attempt") == 2 and "--resume" in log.split("--- attempt 2")[1]
     steps = [r["env_steps"] for r in rows(run_dir / contract.METRICS_FILE)]

@@ -8,6 +8,7 @@
     dpa events               print task-change and flip events as they come
     dpa train [flags]        a continual-learning run (in-process, or --ros through the nodes)
     dpa sweep --config FILE  an experiment over seeds x lambdas, with a summary across runs
+    dpa progress OUT [..]    where a sweep's runs stand: env-steps, rate, time left, stale ones
     dpa analyse BAG [..]     plots and tables from recorded runs
     dpa report NAME=DIR[=CFG] the results report from sweep folders (docs/results)
     dpa detect-eval [flags]  the task-change and flip detectors' scoreboard
@@ -193,6 +194,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
+
+
+def _cmd_progress(args: argparse.Namespace) -> int:
+    """0: shown; 2: an OUT is neither a sweep's folder nor a run's (nothing in it to show)."""
+    from dpa_bringup.run_progress import progress_table, sweep_progress
+
+    for out in args.out:
+        runs = sweep_progress(Path(out))
+        if not runs:
+            return _error("progress", f"{out}: no run here (expected a dpa sweep's --out or a run's folder)")
+        print(f"## {out}\n\n{progress_table(runs)}")
+    return 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -491,6 +504,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--total-steps", type=int, default=None, help="override every run's length")
     p.add_argument("--switch-every", type=int, default=None)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser(
+        "progress",
+        help="where a sweep's runs stand: env-steps, rate, time left, interrupted ones",
+        description="Per run of OUT (a dpa sweep's --out, or one run's folder): finished, running "
+        "(the pid holding its folder), interrupted (rerun the sweep to resume it) or new (planned, "
+        "not started); its env-steps, the rate of the attempt now running, the time it has left at "
+        "that rate and how long ago it last wrote. Reads the folders, changes nothing.",
+    )
+    p.add_argument("out", nargs="+", metavar="OUT", help="a sweep's --out or a run's folder")
+    p.set_defaults(func=_cmd_progress)
 
     p = sub.add_parser(
         "archive",

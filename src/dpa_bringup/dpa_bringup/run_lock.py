@@ -73,3 +73,21 @@ def run_holding(folder: Path, program: str, run: Callable[[], int]) -> int:
     except RunInUse as err:
         print(f"{program}: {err}", file=sys.stderr)
         return 2
+
+
+def lock_holder(folder: Path) -> int | None:
+    """The pid of the process holding `folder`'s lock, None when none does, read from the
+    kernel's table of locks (/proc/locks), not from the pid the file holds: that one stays
+    behind when its holder is killed. Taking the lock to find out is not an option: a run
+    starting in that instant would be refused."""
+    try:
+        inode = (folder / RUN_LOCK_FILE).stat().st_ino
+        table = Path("/proc/locks").read_text()
+    except OSError:
+        return None
+    for line in table.splitlines():
+        # "1: FLOCK  ADVISORY  WRITE 10733 fe:00:5483026 0 EOF"; a waiter's line has "->" second
+        parts = line.split()
+        if len(parts) >= 6 and parts[1] == "FLOCK" and parts[5].rsplit(":", 1)[-1] == str(inode):
+            return int(parts[4])
+    return None

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from dpa_bringup.run_lock import RUN_LOCK_FILE, RunInUse, hold_run_folder, run_holding
+from dpa_bringup.run_lock import RUN_LOCK_FILE, RunInUse, hold_run_folder, lock_holder, run_holding
 
 HOLD = (
     "import sys, time\n"
@@ -26,6 +26,7 @@ def test_a_folder_held_by_another_process_is_refused_until_that_process_is_kille
     holder = subprocess.Popen([sys.executable, "-c", HOLD, str(run)], stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline() == "held\n"
+        assert lock_holder(run) == holder.pid  # from the kernel's lock table
         with pytest.raises(RunInUse, match=rf"{run} is in use by another run \(pid {holder.pid}\)"):
             with hold_run_folder(run):
                 pass
@@ -36,6 +37,7 @@ def test_a_folder_held_by_another_process_is_refused_until_that_process_is_kille
         holder.send_signal(signal.SIGKILL)
         holder.wait()
     # SIGKILL left no chance to clean up: the kernel dropped the lock
+    assert lock_holder(run) is None and (run / RUN_LOCK_FILE).read_text() == f"{holder.pid}\n"
     assert run_holding(run, "dpa train", lambda: 7) == 7
     assert (run / RUN_LOCK_FILE).read_text() == f"{os.getpid()}\n"
 

@@ -87,3 +87,26 @@ def read_evaluations(path: str | Path) -> list[EvalResult]:
 def read_task_changes(path: str | Path) -> list[TaskChange]:
     """Every whole row of a task_changes.jsonl (none when the file does not exist)."""
     return MetricsFollower(path, TaskChange).new_rows()
+
+
+def last_rows(path: str | Path, record: type[R] = UpdateStats, max_bytes: int = 65536) -> list[R]:
+    """The whole rows in a log's last `max_bytes` (a few dozen metrics rows), without reading
+    the rest: a look at a long run's progress. [] when the file is missing. A line that is not
+    a record (a torn write) is passed over: a look must not fail where the run went on."""
+    try:
+        with open(path, "rb") as f:
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(size - max_bytes, 0))
+            chunk = f.read()
+    except OSError:
+        return []
+    if size > max_bytes:
+        chunk = chunk[chunk.find(b"\n") + 1 :]  # the first line is cut
+    names = set(record.__dataclass_fields__)
+    rows = []
+    for line in chunk[: chunk.rfind(b"\n") + 1].decode("utf-8", errors="replace").splitlines():
+        try:
+            rows.append(record(**{k: v for k, v in json.loads(line).items() if k in names}))
+        except (ValueError, TypeError, AttributeError):  # AttributeError: not an object
+            continue
+    return rows

@@ -1,6 +1,6 @@
 import json
 
-from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, read_metrics
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, last_rows, read_metrics
 from dpa_msgs_py.records import PPOStats, UpdateStats
 
 
@@ -34,3 +34,22 @@ def test_rows_are_strict_json_what_is_not_finite_is_null(tmp_path):
     log.close()
     row = json.loads(path.read_text(), parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
     assert row["policy_loss"] is None and row["episode_return_mean"] is None and row["update"] == 1
+
+
+def test_last_rows_reads_only_the_end_and_passes_over_what_is_not_a_whole_row(tmp_path):
+    path = tmp_path / "metrics.jsonl"
+    assert last_rows(path) == []  # not written yet
+    log = MetricsLog(path)
+    for update in range(1, 101):
+        log.write(stats(update))
+    log.close()
+    size = len(json.dumps(stats(100).as_row())) + 1
+    tail = last_rows(path, max_bytes=int(3.5 * size))  # 3 whole rows and a cut one
+    assert [s.update for s in tail] == [98, 99, 100]
+    assert [s.update for s in last_rows(path)] == list(range(1, 101))  # the file is smaller
+    with open(path, "a") as f:
+        newer = stats(102).as_row() | {"no_such_field": 1}  # a newer writer's row
+        f.write(f'not json\n[1, 2]\n{{"update": 101}}\n{json.dumps(newer)}\n')
+        f.write(json.dumps(stats(103).as_row())[:30])  # a writer caught mid-line
+    # lines that are not a whole record passed over; a row with a field this code does not know read
+    assert [s.update for s in last_rows(path)][-2:] == [100, 102]
