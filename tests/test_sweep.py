@@ -187,6 +187,20 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
     sim, learner = careful["dpa_sim"], careful["dpa_learner"]
     assert (sim["flip.terminate_on_flip"], learner["ppo.init_log_std"]) == (True, -1.0)
     assert (sim["seed"], learner["ppo.seed"], learner["total_env_steps"]) == (3, 3, 256)
+    # the report holds the runs against the experiment file's grid (settings x seeds)
+    from dpa_bringup.cli import main
+    from dpa_bringup.sweep import planned_runs
+
+    doc["dpa_sweep"]["ros__parameters"]["seeds"] = [3, 4]
+    wider = tmp_path / "wider.yaml"
+    wider.write_text(yaml.safe_dump(doc))
+    assert planned_runs(wider) == {"careful": [3, 4], "ref-bigleg": [3, 4]}
+    assert main(["report", f"T={tmp_path / 'out'}={wider}", "--out", str(tmp_path / "report")]) == 0
+    not_run = (
+        "* Not run, of the experiment file's grid (or not finished): careful seed [4]; ref-bigleg seed [4]."
+    )
+    assert not_run in (tmp_path / "report" / "README.md").read_text()
+    doc["dpa_sweep"]["ros__parameters"]["seeds"] = [3]
 
     for variant, says in (
         ("typo: {dpa_sim: {flip: {terminate_onflip: true}}}", "setting typo: unknown parameters"),

@@ -308,6 +308,14 @@ class ExperimentSpec:
     folder: Path  # the sweep's OUT
     config: str = ""  # the experiment file the sweep ran (for the protocol and the commands)
     baseline: str = BASELINE  # a setting of this experiment, or "EXPERIMENT/SETTING" of another
+    planned: dict[str, list[int]] | None = None  # the experiment file's grid: setting -> seeds
+
+
+def not_run(planned: dict[str, list[int]], result: dict) -> dict[str, list[int]]:
+    """The (setting, seed) cells of the planned grid that have no finished run here."""
+    finished = {name: s["seeds"] for name, s in result["settings"].items()} | result["references"]
+    missing = {name: [n for n in seeds if n not in finished.get(name, [])] for name, seeds in planned.items()}
+    return {name: seeds for name, seeds in missing.items() if seeds}
 
 
 def resolve_baseline(spec: ExperimentSpec, results: dict[str, dict]) -> tuple[dict | None, str]:
@@ -369,6 +377,7 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         f"--out OUT/<setting>/seed-<n>` (the file the sweep wrote for that run), then "
         f"`dpa archive OUT {result['folder']}` says whether its numbers are the archived ones.",
         *_reference_lines(result),
+        *_not_run_lines(result),
         "",
         f"![evaluated returns]({figure})",
         "",
@@ -412,6 +421,16 @@ def _reference_lines(result: dict) -> list[str]:
         f"* Forward transfer of a task over its first block, against the mean curve of its "
         f"single-task reference runs: {refs}."
     ]
+
+
+def _not_run_lines(result: dict) -> list[str]:
+    missing = result.get("not_run")
+    if missing is None:  # no experiment file given: no grid to hold the runs against
+        return []
+    if not missing:
+        return ["* Every run of the experiment file's grid (settings x seeds) is here."]
+    cells = "; ".join(f"{name} {plural(len(seeds), 'seed')} {seeds}" for name, seeds in missing.items())
+    return [f"* Not run, of the experiment file's grid (or not finished): {cells}."]
 
 
 def label_lines(result: dict) -> list[str]:
@@ -490,6 +509,8 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
     ]
     for spec in experiments:
         result = results[spec.name]
+        if spec.planned is not None:
+            result["not_run"] = not_run(spec.planned, result)
         base, no_baseline = resolve_baseline(spec, results)
         compare_settings(result, spec.baseline, base)
         figure = f"{spec.name}_curves.png"

@@ -100,13 +100,24 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     assert anchored["train_flip_share_verdict"] == "worse"  # more flipping
     assert [p["env_steps"] for p in plain["curves"]["vanilla"]] == [50, 100, 150, 200, 250, 300]
 
-    readme = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "report", "dpa report T=x")
+    planned = {"lam-0": [1, 2, 3], "lam-1": [1, 2, 3, 4], "lam-5": [1]}  # the file's grid
+    spec = ExperimentSpec("T", tmp_path, planned=planned)
+    readme = write_results([spec], tmp_path / "report", "dpa report T=x")
     text = readme.read_text()
+    # lam-1's seed 4 is still running; lam-5 never ran; lam-9 is not in the grid
+    assert (
+        "* Not run, of the experiment file's grid (or not finished): lam-1 seed [4]; lam-5 seed [1]." in text
+    )
     assert "## Experiment T" in text and "![evaluated returns](T_curves.png)" in text
     assert "forgetting vanilla -290 [" in text and "better" in text and "no difference" in text
     assert (tmp_path / "report" / "T_curves.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "report" / "results.json").read_text())
     assert saved["experiments"]["T"]["settings"]["lam-1"]["seeds"] == [1, 2, 3]
+    assert saved["experiments"]["T"]["not_run"] == {"lam-1": [4], "lam-5": [1]}
+    complete = write_results([ExperimentSpec("T", tmp_path, planned={"lam-0": [1, 3]})], tmp_path / "r2", "x")
+    assert "* Every run of the experiment file's grid (settings x seeds) is here." in complete.read_text()
+    without = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r3", "x").read_text()
+    assert "grid" not in without  # no experiment file, no grid to hold the runs against
 
 
 def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experiment(tmp_path):

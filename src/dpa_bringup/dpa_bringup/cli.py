@@ -213,7 +213,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     cannot be read (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
     from dpa_analysis.run_archive import ArchiveError
-    from dpa_bringup.sweep import SweepConfig
+    from dpa_bringup.sweep import SweepConfig, planned_runs
     from dpa_msgs_py.contract import SWEEP_SECTION
     from dpa_msgs_py.params import ConfigError, load_params
 
@@ -223,11 +223,14 @@ def _cmd_report(args: argparse.Namespace) -> int:
         folder, _, config = rest.partition("=")
         if not sep or not name or not Path(folder).is_dir():
             return _error("report", f"{item!r}: expected NAME=FOLDER[=CONFIG] with FOLDER a sweep's --out")
-        try:  # the experiment file names the setting the others are compared with
+        try:  # the experiment file names the setting the others are compared with, and its grid
             baseline = load_params(SweepConfig, config or None, SWEEP_SECTION).baseline
-        except ConfigError as err:
+            planned = planned_runs(config) if config else None
+        except ConfigError as err:  # it names the file
             return _error("report", err)
-        specs.append(ExperimentSpec(name, Path(folder), config, baseline))
+        except ValueError as err:  # a sweep section that `dpa sweep` would refuse
+            return _error("report", f"{config}: {err}")
+        specs.append(ExperimentSpec(name, Path(folder), config, baseline, planned))
     notes = ""
     if args.notes:
         try:

@@ -132,6 +132,15 @@ def settings_of(sweep: SweepConfig, block_steps: int) -> list[Setting]:
     return settings
 
 
+def planned_runs(config: str | Path) -> dict[str, list[int]]:
+    """The grid a plain `dpa sweep --config FILE` runs: each setting's name and its seeds.
+    ConfigError or ValueError for a file whose sweep section is malformed."""
+    sweep = load_params(SweepConfig, config, contract.SWEEP_SECTION)
+    sweep.validate()
+    block_steps = int(read_params_file(config, contract.SIM_NODE.name).get("switch_every", 0))
+    return {setting.name: list(sweep.seeds) for setting in settings_of(sweep, block_steps)}
+
+
 def setting_name(lam: float) -> str:
     return f"lam-{lam:g}"
 
