@@ -11,6 +11,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags and mcap: pip (requirements.txt); no rosdep keys -->
   <test_depend>python3-pytest</test_depend>
 

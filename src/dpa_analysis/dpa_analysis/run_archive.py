@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_metrics
@@ -102,13 +103,41 @@ def _content(path: Path) -> bytes | None:
     return path.read_bytes() if path.exists() else None
 
 
-def _differing(files: dict[str, bytes], trial_file: Path, archived: Path) -> list[str]:
+def repository_root(path: Path) -> Path | None:
+    """The git checkout that `path` lies in (None outside one)."""
+    for folder in (path.resolve(), *path.resolve().parents):
+        if (folder / ".git").exists():
+            return folder
+    return None
+
+
+def portable_trial_file(trial_file: Path, root: Path | None) -> bytes:
+    """The trial file as the archive keeps it: an absolute morphology_file becomes a path
+    relative to `root` (the archive's checkout), if `root` holds a file of the same bytes
+    there. The sweep writes absolute paths (its trials run wherever Ray puts them), which
+    name the machine that ran it; the archived file must rerun from any clone's root."""
+    content = trial_file.read_bytes()
+    try:
+        sim = yaml.safe_load(content)[contract.SIM_NODE.name]["ros__parameters"]
+        named = Path(sim["morphology_file"])
+    except (yaml.YAMLError, KeyError, TypeError):
+        return content
+    if root is None or not named.is_absolute() or not named.is_file():
+        return content
+    for k in range(1, len(named.parts)):  # the longest tail of the path that the checkout holds
+        tail = Path(*named.parts[k:])
+        if (root / tail).is_file() and (root / tail).read_bytes() == named.read_bytes():
+            return content.replace(str(named).encode(), str(tail).encode())
+    return content
+
+
+def _differing(files: dict[str, bytes], trial: bytes | None, archived: Path) -> list[str]:
     """The number files, and the trial's experiment file, in which a run and its archived
     copy differ. A run without a trial file (one `dpa train` run from the archived trial
     file, to check a cell) is compared on its numbers alone."""
     found = [name for name in NUMBER_FILES if files.get(name) != _content(archived / name)]
-    if trial_file.exists() and _content(trial_file) != _content(archived.with_suffix(".yaml")):
-        found.append(trial_file.name)
+    if trial is not None and trial != _content(archived.with_suffix(".yaml")):
+        found.append(archived.with_suffix(".yaml").name)
     return found
 
 
@@ -139,23 +168,24 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
     runs = sorted(p for p in sweep.glob("*/seed-*") if p.is_dir())
     if not runs:
         raise ArchiveError(f"{sweep} holds no run folder (<setting>/seed-<n>/): not a sweep's --out")
-    outcome = ArchiveOutcome()
+    outcome, root = ArchiveOutcome(), repository_root(archive)
     for run in runs:
         name = f"{run.parent.name}/{run.name}"
         if not finished(run):
             outcome.unfinished.append(name)
             continue
         files, target, trial_file = archived_files(run), archive / name, run.with_suffix(".yaml")
+        trial = portable_trial_file(trial_file, root) if trial_file.exists() else None
         if target.exists():
-            if found := _differing(files, trial_file, target):
+            if found := _differing(files, trial, target):
                 outcome.differ.append(f"{name} ({', '.join(found)})")
             else:
                 outcome.same.append(name)
             continue
         try:
-            if trial_file.exists():  # before the run: an archived run always has its trial file
+            if trial is not None:  # before the run: an archived run always has its trial file
                 target.parent.mkdir(parents=True, exist_ok=True)
-                _replace(target.with_suffix(".yaml"), trial_file.read_bytes())
+                _replace(target.with_suffix(".yaml"), trial)
             _write_beside(files, target)
         except OSError as err:
             raise ArchiveError(f"cannot write {target}: {err}") from err

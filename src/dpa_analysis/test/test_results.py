@@ -4,6 +4,7 @@ evaluations whose forgetting is known, read back by `dpa_analysis.results`."""
 import json
 
 import pytest
+import yaml
 
 from dpa_analysis.detection_scoring import score_labels
 from dpa_analysis.results import (
@@ -327,3 +328,33 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
         experiment_results(archive)
     with pytest.raises(ArchiveError, match="not a sweep"):
         archive_sweep(tmp_path / "archive" / "lam-0" / "seed-1", tmp_path / "elsewhere")
+
+
+def test_the_archived_trial_file_names_the_checkout_s_morphology_file_not_the_machine_s(tmp_path):
+    """A sweep writes absolute paths; the archive in a checkout keeps the path from its root
+    when the checkout holds the same file, so the cell reruns from any clone."""
+    machine, repo = tmp_path / "runs" / "lanes-repo", tmp_path / "clone"
+    for root in (machine, repo):
+        (root / "config").mkdir(parents=True)
+        (root / "config" / "morphologies.yaml").write_text(
+            "morphologies: {backward: {run_direction: -1.0}}\n"
+        )
+    (repo / ".git").mkdir()
+    (machine / "config" / "other.yaml").write_text("morphologies: {}\n")  # the clone has no such file
+    sweep, archive = tmp_path / "runs" / "B", repo / "docs" / "archive" / "B"
+
+    def trial(seed, morphologies):
+        write_run(sweep / "lam-0" / f"seed-{seed}", 300.0)
+        text = f"dpa_sim:\n  ros__parameters:\n    morphology_file: {morphologies}\n    seed: {seed}\n"
+        (sweep / "lam-0" / f"seed-{seed}.yaml").write_text(text)
+
+    trial(1, machine / "config" / "morphologies.yaml")
+    trial(2, machine / "config" / "other.yaml")
+    assert archive_sweep(sweep, archive).added == ["lam-0/seed-1", "lam-0/seed-2"]
+    kept = yaml.safe_load((archive / "lam-0" / "seed-1.yaml").read_text())["dpa_sim"]["ros__parameters"]
+    assert kept == {"morphology_file": "config/morphologies.yaml", "seed": 1}
+    other = yaml.safe_load((archive / "lam-0" / "seed-2.yaml").read_text())["dpa_sim"]["ros__parameters"]
+    assert other["morphology_file"] == str(machine / "config" / "other.yaml")  # nothing to name it by
+    assert archive_sweep(sweep, archive).same == ["lam-0/seed-1", "lam-0/seed-2"]  # compared the same way
+    (machine / "config" / "morphologies.yaml").write_text("morphologies: {}\n")  # not the clone's any more
+    assert archive_sweep(sweep, archive).differ == ["lam-0/seed-1 (seed-1.yaml)"]

@@ -22,7 +22,7 @@ dpa_learner:
 dpa_sim:
   ros__parameters:
     initial_task: backward
-    morphology_file: /work/runs/lanes-repo/config/morphologies.yaml
+    morphology_file: config/morphologies.yaml
     num_envs: 64
     physics_threads: 1
     switch_every: 0
