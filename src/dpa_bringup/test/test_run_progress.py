@@ -3,10 +3,6 @@ the rate of the attempt now running, and planned runs from the sweep's files."""
 
 from __future__ import annotations
 
-import signal
-import subprocess
-import sys
-
 import yaml
 
 from dpa_bringup.run_lock import RUN_LOCK_FILE, hold_run_folder
@@ -25,15 +21,6 @@ from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import PPOStats, UpdateStats
 from dpa_msgs_py.run_status import RunStatus
 
-HOLD = (
-    "import sys, time\n"
-    "from pathlib import Path\n"
-    "from dpa_bringup.run_lock import hold_run_folder\n"
-    "with hold_run_folder(Path(sys.argv[1])):\n"
-    "    print('held', flush=True)\n"
-    "    time.sleep(600)\n"
-)
-
 
 def logged(run_dir, *updates):
     """metrics.jsonl rows (env_steps, wall_s): wall_s starts again at each resume."""
@@ -43,7 +30,7 @@ def logged(run_dir, *updates):
     log.close()
 
 
-def test_each_run_of_a_sweep_folder_gets_its_state_steps_and_rate(tmp_path):
+def test_each_run_of_a_sweep_folder_gets_its_state_steps_and_rate(tmp_path, hold_elsewhere):
     out = tmp_path / "sweep"
     done, cut, held, old = (out / "lam-0" / f"seed-{n}" for n in (1, 2, 3, 4))
     with hold_run_folder(done):
@@ -59,16 +46,11 @@ def test_each_run_of_a_sweep_folder_gets_its_state_steps_and_rate(tmp_path):
     )
     (out / "lam-0" / "seed-2.interrupted-20261217T120000").mkdir()  # set aside: not a run
     (out / "lam-0" / "report").mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(held)], stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline() == "held\n"
-        write_status(held, RunStatus(contract.RUN_RUNNING, "abc", total_env_steps=1000))
-        logged(held, (100, 1.0), (300, 3.0))
-        runs = {r.run: r for r in sweep_progress(out)}
-        table = progress_table(list(runs.values()))
-    finally:
-        holder.send_signal(signal.SIGKILL)
-        holder.wait()
+    holder = hold_elsewhere(held)
+    write_status(held, RunStatus(contract.RUN_RUNNING, "abc", total_env_steps=1000))
+    logged(held, (100, 1.0), (300, 3.0))
+    runs = {r.run: r for r in sweep_progress(out)}
+    table = progress_table(list(runs.values()))
     assert list(runs) == [f"lam-0/seed-{n}" for n in (1, 2, 3, 4, 5)]
     assert [r.state for r in runs.values()] == [FINISHED, INTERRUPTED, RUNNING, UNLOCKED, NEW]
     assert (runs["lam-0/seed-1"].env_steps, runs["lam-0/seed-1"].resumes) == (1000, 2)
