@@ -116,7 +116,7 @@ class ContinualLearner:
         # Envs whose running episode began before a resume: its return is partial, not counted.
         self._partial = np.zeros(num_envs, dtype=bool)
         self._flip_steps = 0  # env-steps flipped in this rollout
-        self._pre_flip: dict | None = None  # policy and optimiser after the last flip-free rollout
+        self._pre_flip: dict | None = None  # the learning state that gathered the last upright rollout
         self.eval_index = 0  # policies published for evaluation so far
         self._next_eval_at = config.eval_every
         self._published_update = -1  # the update whose policy went out last (never twice)
@@ -333,23 +333,18 @@ class ContinualLearner:
         lam = self.schedule(self.steps_since_switch) if self.anchors else 0.0
         flip_rate = self._flip_steps / (self.buffer.num_steps * self.num_envs)
         warm_started = False
-        if (
-            self.config.warm_start.enabled
-            and flip_rate > self.config.warm_start.rate_limit
-            and self._pre_flip
-        ):
-            # This rollout flipped: forget it and go on from the last policy that did not.
-            self.ppo.policy.load_state_dict(self._pre_flip["policy"])
-            self.ppo.optimizer.load_state_dict(self._pre_flip["optimizer"])
-            warm_started = True
+        if self.config.warm_start.enabled:
+            if flip_rate <= self.config.warm_start.rate_limit:
+                # The policy that gathered this rollout ran upright: the one to go back to,
+                # taken before this update (whose result has not been seen to run yet).
+                self._pre_flip = self._learning_state()
+            elif self._pre_flip:
+                # This rollout flipped: forget it, and the update that made its policy.
+                self._restore_learning_state(self._pre_flip)
+                warm_started = True
         stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else PPOStats.skipped()
         if self.anchors:
             self.schedule.observe(stats.kl_anchor_after)
-        if self.config.warm_start.enabled and flip_rate <= self.config.warm_start.rate_limit:
-            self._pre_flip = {
-                "policy": copy.deepcopy(self.ppo.policy.state_dict()),
-                "optimizer": copy.deepcopy(self.ppo.optimizer.state_dict()),
-            }
         self._flip_steps = 0
         self.buffer.clear()
         self.updates += 1
@@ -383,6 +378,24 @@ class ContinualLearner:
         self.on_metrics(row)
         if self.checkpoint_path is not None:
             self.checkpoint(self.checkpoint_path)
+
+    def _learning_state(self) -> dict:
+        """A copy of what an update changes: the policy (with its observation statistics),
+        the optimiser and the consolidation cascade."""
+        cascade = None if self.ppo.cascade is None else self.ppo.cascade.checkpoint_state()
+        return copy.deepcopy(
+            {
+                "policy": self.ppo.policy.state_dict(),
+                "optimizer": self.ppo.optimizer.state_dict(),
+                "cascade": cascade,
+            }
+        )
+
+    def _restore_learning_state(self, state: dict) -> None:
+        self.ppo.policy.load_state_dict(state["policy"])
+        self.ppo.optimizer.load_state_dict(state["optimizer"])
+        if state.get("cascade") is not None:  # absent in checkpoints from before the cascade
+            self.ppo.cascade.load_checkpoint_state(state["cascade"])
 
     # --- checkpoints ------------------------------------------------------------------------
 

@@ -180,18 +180,29 @@ def test_a_checkpoint_with_or_without_a_cascade_is_refused_by_the_other_config(t
             other.resume(tmp_path / "ckpt.pt")
 
 
-def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
-    cfg = config(total=256 * 4)
+@pytest.mark.parametrize("consolidation", [False, True], ids=["ppo", "with-policy-consolidation"])
+def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path, consolidation):
+    """The policy restored is the one whose rollout ran upright (before the update that
+    made the policy that flipped), the hidden policies of a cascade with it."""
+    cfg = config(total=256 * 4, consolidation=consolidation)
     cfg.warm_start.enabled, cfg.warm_start.rate_limit = True, 0.2
     rows = []
     learner = ContinualLearner(cfg, shape(4), tmp_path / "w", on_metrics=rows.append)
     sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=1000))
     batch, k = sim.current.batch, 0
+
+    def learning_state():
+        cascade = learner.ppo.cascade
+        hidden = {} if cascade is None else {f"cascade.{n}": v for n, v in cascade.means.state_dict().items()}
+        return {n: v.clone() for n, v in (learner.ppo.policy.state_dict() | hidden).items()}
+
     while not learner.done:
         actions = learner.on_batch(batch)
         k += 1
+        if learner.updates == 1 and k == 64 + 1:  # the policy that will gather the upright 2nd rollout
+            kept = learning_state()
         if learner.updates == 2 and k == 2 * 64 + 1:  # after the 2nd update: flip every env over
-            kept = {n: v.clone() for n, v in learner.ppo.policy.state_dict().items()}
+            flipped = learning_state()
             for i in range(4):
                 q = sim.core.data(i).qpos.copy()
                 q[1], q[2] = -0.6, np.pi
@@ -200,10 +211,12 @@ def test_warm_start_restores_the_last_policy_before_a_flip(tmp_path):
     assert [r.warm_started for r in rows[:2]] == [False, False] and rows[1].flip_rate <= 0.2
     assert rows[2].flip_rate > 0.2 and rows[2].warm_started and rows[2].policy_loss is None
     assert rows[3].flip_rate > 0.2 and rows[3].warm_started  # still on its back: still flipping
-    restored = learner.ppo.policy.state_dict()
-    for name, value in kept.items():
-        if name.startswith(("actor", "critic")):
-            assert torch.equal(restored[name], value), name
+    restored = learning_state()
+    weights = [n for n in kept if n.startswith(("actor", "critic", "cascade"))]
+    assert any(n.startswith("cascade") for n in weights) == consolidation
+    for name in weights:
+        assert torch.equal(restored[name], kept[name]), name
+    assert not all(torch.equal(flipped[n], kept[n]) for n in weights)  # the 2nd update moved it
 
 
 def test_a_corrupt_anchor_file_is_skipped_and_learning_goes_on(tmp_path, caplog):
