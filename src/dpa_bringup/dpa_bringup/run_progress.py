@@ -83,16 +83,24 @@ def run_progress(run_dir: Path, name: str) -> RunProgress:
         env_steps=status.env_steps if state == FINISHED else (rows[-1].env_steps if rows else 0),
         total_env_steps=status.total_env_steps if status is not None else _planned_total(run_dir),
         env_steps_per_s=rate,
-        idle_s=time.time() - metrics.stat().st_mtime if rows else None,
+        idle_s=_age(metrics) if rows else None,
         resumes=status.resumes if status is not None else 0,
     )
+
+
+def _age(path: Path) -> float | None:
+    """Seconds since `path` was last written (None when it has gone meanwhile)."""
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return None
 
 
 def _planned_total(run_dir: Path) -> int | None:
     """The length the sweep's file for this run gives it (None without a readable one)."""
     try:
         return load_params(
-            LearnerConfig, run_dir.with_name(f"{run_dir.name}.yaml"), "dpa_learner"
+            LearnerConfig, run_dir.with_name(f"{run_dir.name}.yaml"), contract.LEARNER_NODE.name
         ).total_env_steps
     except (ConfigError, OSError):
         return None
