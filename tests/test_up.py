@@ -254,6 +254,13 @@ def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
     assert derived["dpa_learner"]["ros__parameters"]["ppo"]["seed"] == 2
     assert derived["dpa_learner"]["ros__parameters"]["anchor"]["lam"] == 1.0
     assert "lam-1" in (out / "sweep.md").read_text()
+    from dpa_bringup.run_progress import FINISHED, sweep_progress  # `dpa progress` of `dpa up` trials
+
+    runs = sweep_progress(out)
+    assert [(r.run, r.state, r.env_steps, r.total_env_steps) for r in runs] == [
+        (f"lam-1/seed-{n}", FINISHED, 4096, 4096) for n in (1, 2)
+    ]
+    assert all(r.env_steps_per_s for r in runs)  # read from the learner's own folder's metrics
 
 
 def test_a_run_folder_held_by_another_run_is_refused_before_any_node_starts(tmp_path):

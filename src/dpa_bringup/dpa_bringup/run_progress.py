@@ -62,6 +62,8 @@ def run_progress(run_dir: Path, name: str) -> RunProgress:
     else:
         state = INTERRUPTED
     metrics = run_dir / contract.METRICS_FILE
+    if not metrics.exists():  # a `dpa up` run's learner writes into its own folder
+        metrics = run_dir / contract.UP_LEARNER_DIR / contract.METRICS_FILE
     rows = last_rows(metrics)
     rate = None
     if rows:
@@ -109,7 +111,7 @@ def _planned_total(run_dir: Path) -> int | None:
 def sweep_progress(out: Path) -> list[RunProgress]:
     """Every run of a sweep's folder, planned ones included, by setting and seed; or the one
     run that `out` is. [] when there is none."""
-    if (out / contract.RUN_FILE).exists() or (out / contract.METRICS_FILE).exists():
+    if any((out / name).exists() for name in (contract.RUN_FILE, RUN_LOCK_FILE, contract.METRICS_FILE)):
         return [run_progress(out, out.name)]
     runs = []
     for setting in sorted(p for p in out.iterdir() if p.is_dir()) if out.is_dir() else []:

@@ -73,7 +73,7 @@ class RunFolders:
 
     @property
     def learner(self) -> Path:
-        return self.root / "learner"
+        return self.root / contract.UP_LEARNER_DIR
 
     @property
     def bag(self) -> Path:

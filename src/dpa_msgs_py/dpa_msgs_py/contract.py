@@ -154,6 +154,7 @@ TASK_CHANGES_FILE = "task_changes.jsonl"  # `dpa train` following a detector: on
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
+UP_LEARNER_DIR = "learner"  # `dpa up`: the learner's folder in the run's (metrics.jsonl, anchors)
 TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)
 SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each
 BAG_METADATA_FILE = "metadata.yaml"  # rosbag2's file in every complete bag folder
