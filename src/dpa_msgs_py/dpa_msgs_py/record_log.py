@@ -54,9 +54,12 @@ class MetricsFollower:
             chunk = f.read()
         complete = chunk[: chunk.rfind(b"\n") + 1]  # a line still being written waits
         self._offset += len(complete)
-        names = set(self.record.__dataclass_fields__)
-        rows = (json.loads(line) for line in complete.decode("utf-8").splitlines())
-        return [self.record(**{k: v for k, v in row.items() if k in names}) for row in rows]
+        return [_as_record(self.record, json.loads(line)) for line in complete.decode("utf-8").splitlines()]
+
+
+def _as_record(record: type[R], row: dict) -> R:
+    """A row as its record; the fields this code does not know (a newer writer's) left out."""
+    return record(**{k: v for k, v in row.items() if k in record.__dataclass_fields__})
 
 
 def keep_rows(path: str | Path, keep: Callable[[dict], bool]) -> int:
@@ -102,11 +105,10 @@ def last_rows(path: str | Path, record: type[R] = UpdateStats, max_bytes: int = 
         return []
     if size > max_bytes:
         chunk = chunk[chunk.find(b"\n") + 1 :]  # the first line is cut
-    names = set(record.__dataclass_fields__)
     rows = []
     for line in chunk[: chunk.rfind(b"\n") + 1].decode("utf-8", errors="replace").splitlines():
         try:
-            rows.append(record(**{k: v for k, v in json.loads(line).items() if k in names}))
+            rows.append(_as_record(record, json.loads(line)))
         except (ValueError, TypeError, AttributeError):  # AttributeError: not an object
             continue
     return rows
