@@ -15,13 +15,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dpa_bringup.run_lock import RUN_LOCK_FILE, lock_holder
+from dpa_bringup.sweep import trial_state
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params
 from dpa_msgs_py.record_log import last_rows
 from dpa_msgs_py.run_status import read_status
 
-FINISHED, RUNNING, INTERRUPTED, NEW = "finished", "running", "interrupted", "new"
+FINISHED, INTERRUPTED, NEW = "finished", "interrupted", "new"  # sweep.trial_state's states
+RUNNING = "running"
 UNLOCKED = "running or interrupted"  # run.json says running, and the code that ran it had no lock
 MOVING = (RUNNING, UNLOCKED)  # states of a run that may be going on now
 _SEED_DIR = re.compile(r"^seed-\d+$")
@@ -49,18 +51,12 @@ class RunProgress:
 
 def run_progress(run_dir: Path, name: str) -> RunProgress:
     """One run folder's progress (the folder may not exist yet: then it is a planned run)."""
-    status = read_status(run_dir)
-    pid = lock_holder(run_dir)
-    if status is not None and status.finished:
-        state = FINISHED
-    elif pid is not None:
+    status, pid = read_status(run_dir), lock_holder(run_dir)
+    state = trial_state(run_dir)  # what the sweep makes of it: finished, interrupted or new
+    if state != FINISHED and pid is not None:
         state = RUNNING
-    elif not run_dir.is_dir():
-        state = NEW
-    elif status is not None and not (run_dir / RUN_LOCK_FILE).exists():
+    elif state == INTERRUPTED and status is not None and not (run_dir / RUN_LOCK_FILE).exists():
         state = UNLOCKED
-    else:
-        state = INTERRUPTED
     metrics = run_dir / contract.METRICS_FILE
     if not metrics.exists():  # a `dpa up` run's learner writes into its own folder
         metrics = run_dir / contract.UP_LEARNER_DIR / contract.METRICS_FILE
@@ -156,5 +152,5 @@ def progress_table(runs: list[RunProgress]) -> str:
         # queued runs will get the cores the running ones free, so their summed rate is the pace
         pace = sum(r.env_steps_per_s for r in running)
         summary += f"; {left:,} env-steps to go, ~{_duration(left / pace)} at the running runs' {pace:,.0f}/s"
-    runs_word = "run" if len(runs) == 1 else "runs"
+    runs_word = "run" if len(runs) == 1 else "runs"  # not answers.count: dpa_analysis takes 0.7 s to import
     return "\n".join(lines) + f"\n\n{len(runs)} {runs_word}: {summary or 'none'}\n"
