@@ -12,18 +12,28 @@ IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 setup: $(STAMP)
 
 # The venv is (re)made whenever it is missing or older than the pinned requirements.
+# uv (pinned there too) installs them: 6 + 27 s against pip's 163 s for the same 219 packages,
+# measured one after the other into empty venvs here. uv reads no pip configuration, so it is
+# given pip's find-links (where a machine keeps wheels such as torch's CPU build); pip stays
+# the fallback where uv fails.
+FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(PYTHON) -m pip config get global.find-links 2>/dev/null))
 # Byte-compiled once here, on every core (pip's own compile step runs on one): where
 # PYTHONDONTWRITEBYTECODE is set, as on these machines, Python keeps nothing it compiles, so
 # every process that imports torch would compile ~1,900 modules again (import torch + Adam:
-# 18.6 s without the .pyc files, 5.2 s with, beside two training runs). compileall exits 1
-# for torch's one Python-3.12-only test helper; the rest is compiled.
+# 18.6 s without the .pyc files, 5.2 s with, beside two training runs). Left out, a third of
+# the bytes that no process here imports: packages' own tests, OpenGL, pip, pygments, docutils,
+# networkx and Ray's libraries above its core (RLlib, Data, Train, Tune, LLM, Serve).
+# compileall exits 1 for torch's one Python-3.12-only test helper; the rest is compiled.
+NOT_IMPORTED := '/(tests|OpenGL|pip|pygments|docutils|networkx)/|/ray/(rllib|data|train|tune|llm|serve)/'
 $(STAMP): requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "DPA-ROS needs Python 3.11 or newer")'
 	rm -rf $(VENV)
 	$(PYTHON) -m venv $(VENV)
 	touch $(VENV)/COLCON_IGNORE
-	$(VENV)/bin/pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
-	$(VENV)/bin/python -m compileall -qq -j 0 $(VENV)/lib || true
+	$(VENV)/bin/pip install --quiet --disable-pip-version-check $$(grep '^uv==' requirements.txt)
+	$(VENV)/bin/uv pip install --quiet --python $(VENV)/bin/python $(foreach f,$(FIND_LINKS),--find-links $(f)) \
+	  -r requirements.txt || $(VENV)/bin/pip install --quiet --disable-pip-version-check --no-compile -r requirements.txt
+	$(VENV)/bin/python -m compileall -qq -j 0 -x $(NOT_IMPORTED) $(VENV)/lib || true
 	touch $(STAMP)
 
 build: setup

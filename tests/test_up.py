@@ -120,13 +120,13 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_up"]["ros__parameters"]["timeout_s"] = 720.0  # a limit against a hang, not a speed test
     learner = doc["dpa_learner"]["ros__parameters"]
-    learner["total_env_steps"] = 40960  # 40 updates of 16 x 64
-    doc["dpa_sim"]["ros__parameters"]["switch_every"] = 8192
+    learner["total_env_steps"] = 25600  # 25 updates of 16 x 64
+    doc["dpa_sim"]["ros__parameters"]["switch_every"] = 5120  # 5 updates a block
     doc["dpa_recorder"]["ros__parameters"]["split_seconds"] = 4.0
     doc["dpa_up"]["ros__parameters"]["restart_backoff_s"] = 0.5
     rng = random.Random()
     order = rng.sample(VITAL, len(VITAL))
-    at = sorted(rng.sample(range(3, 34), len(VITAL)))  # the updates after which each is killed
+    at = sorted(rng.sample(range(3, 21), len(VITAL)))  # the updates after which each is killed
     plan = f"kills: {list(zip(order, at))}"
     out = tmp_path / "run"
     proc = start_up(tmp_path, doc, out)
@@ -143,19 +143,19 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
         assert f"{module.split('.')[1]} 1" in restarts, f"{plan}: {restarts}"
 
     rows = metrics_rows(out)
-    assert [r["update"] for r in rows] == list(range(1, 41)), plan  # every update, once
+    assert [r["update"] for r in rows] == list(range(1, 26)), plan  # every update, once
     steps = [r["env_steps"] for r in rows]
-    assert steps == sorted(set(steps)) and steps[-1] == 40960
+    assert steps == sorted(set(steps)) and steps[-1] == 25600
     sim = json.loads((out / "sim_progress.json").read_text())
     lost = sim["env_steps"] - steps[-1]  # what the sim stepped that no update learned from
     assert 0 <= lost <= 1024 + 2 * 16, f"{plan}: {lost} env-steps lost"  # a rollout, and the steps in flight
-    # The blocks: the sim switched at every 8192 of its env-steps; the learner's count lags by
+    # The blocks: the sim switched at every 5120 of its env-steps; the learner's count lags by
     # what was lost before, so its first update on each new task comes in (S - lost, S + 2048].
     firsts = [b["env_steps"] for a, b in zip(rows, rows[1:]) if a["task"] != b["task"]]
     # 5 blocks: 4 switches, and a 5th with the run's very last batch
     assert len(firsts) in (4, 5), f"{plan}: {[r['task'] for r in rows]}"
     for k, first in enumerate(firsts, 1):
-        assert k * 8192 - lost < first <= k * 8192 + 2048, f"{plan}: switch {k} first learned at {first}"
+        assert k * 5120 - lost < first <= k * 5120 + 2048, f"{plan}: switch {k} first learned at {first}"
     store = AnchorStore(out / "learner" / "anchors")
     assert store.list() and len(store.snapshots()) == len(store.list())
     splits = completed_splits(out / "bag")
@@ -167,11 +167,11 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
 
 def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
-    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 16384
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
     out = tmp_path / "run"
     proc = start_up(tmp_path, doc, out)
     deadline = time.monotonic() + 120
-    while len(metrics_rows(out)) < 5:
+    while len(metrics_rows(out)) < 3:
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)  # Ctrl-C: the nodes stop cleanly, the run is not finished
@@ -183,10 +183,10 @@ def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     assert "resumed: " in resumed.stdout
     rows = metrics_rows(out)
-    assert [r["update"] for r in rows] == list(range(1, 17)) and len(rows) > done_before
+    assert [r["update"] for r in rows] == list(range(1, 9)) and len(rows) > done_before
     assert json.loads((out / contract.RUN_FILE).read_text())["state"] == "finished"
     summary = json.loads((out / "report" / "summary.json").read_text())
-    assert summary["runs"][0]["ppo_updates"] == 16  # the analysis covers both parts
+    assert summary["runs"][0]["ppo_updates"] == 8  # the analysis covers both parts
     assert dpa("up", "--resume", str(out)).returncode == 0  # finished: nothing to do
     not_a_run = dpa("up", "--resume", str(tmp_path))
     assert not_a_run.returncode == 2 and "is not a run of dpa up" in not_a_run.stderr

@@ -35,14 +35,17 @@ episodes (every env restarts at a switch, and a body falls differently from the 
 from __future__ import annotations
 
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
-from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from dpa_detector.change_detector import ChangeDetector, TransitionTracker
 from dpa_detector.config import StateGmmConfig
 from dpa_msgs_py.records import StepBatch, TaskChange
+
+if TYPE_CHECKING:
+    from sklearn.mixture import GaussianMixture
 
 WARMUP, WATCH, PROBE = "warmup", "watch", "probe"
 
@@ -57,6 +60,11 @@ class TaskModel:
         self.mean = fit.mean(axis=0)
         self.scale = fit.std(axis=0) + 1e-6
         every = max(1, len(fit) // config.max_fit_states)
+        # Imported here: scikit-learn takes ~1.5 s of CPU to import, and every process that
+        # holds a detection session (each detector node, each run that follows a detector)
+        # would pay it whether or not it runs this method.
+        from sklearn.mixture import GaussianMixture
+
         gmm = GaussianMixture(
             config.n_components,
             covariance_type=config.covariance_type,
