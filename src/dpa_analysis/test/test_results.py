@@ -16,7 +16,7 @@ from dpa_analysis.results import (
     verdict,
     write_results,
 )
-from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep
+from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep, portable_trial_file
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog, append_record
 from dpa_msgs_py.records import EvalResult, PPOStats, TaskChange, UpdateStats
@@ -358,3 +358,24 @@ def test_the_archived_trial_file_names_the_checkout_s_morphology_file_not_the_ma
     assert archive_sweep(sweep, archive).same == ["lam-0/seed-1", "lam-0/seed-2"]  # compared the same way
     (machine / "config" / "morphologies.yaml").write_text("morphologies: {}\n")  # not the clone's any more
     assert archive_sweep(sweep, archive).differ == ["lam-0/seed-1 (seed-1.yaml)"]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "dpa_sim: [unclosed\n",  # not YAML
+        "- a list\n",  # YAML, not a parameter file
+        "dpa_learner:\n  ros__parameters: {seed: 1}\n",  # no sim section
+        "dpa_sim:\n  ros__parameters: {seed: 1}\n",  # no morphology file named
+        "dpa_sim:\n  ros__parameters: {morphology_file: config/morphologies.yaml}\n",  # relative already
+        "dpa_sim:\n  ros__parameters: {morphology_file: /nowhere/config/morphologies.yaml}\n",  # not here
+    ],
+)
+def test_a_trial_file_with_nothing_to_make_portable_is_archived_as_it_is(tmp_path, text):
+    repo = tmp_path / "clone"
+    (repo / "config").mkdir(parents=True)
+    (repo / "config" / "morphologies.yaml").write_text("morphologies: {}\n")
+    trial = tmp_path / "seed-1.yaml"
+    trial.write_text(text)
+    assert portable_trial_file(trial, repo) == text.encode()
+    assert portable_trial_file(trial, None) == text.encode()  # outside a checkout
