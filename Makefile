@@ -47,10 +47,11 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: most
-# tests wait on node start-up and DDS, so two workers share the cores well. Each worker keeps
-# to its own slice of the ROS domain ids (conftest.py).
-TEST_WORKERS ?= 2
+# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time. Two
+# workers left ~a quarter of the 2 cores idle (node start-ups, DDS discovery): three took the
+# suite from 846 to 772 s here, one run after the other (2026-12-17). Each worker keeps to its
+# own slice of the ROS domain ids (conftest.py).
+TEST_WORKERS ?= 3
 
 test: lint build
 	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile

@@ -1,6 +1,6 @@
 """`dpa sweep` with in-process trials: on a local Ray instance as one after another (and
 `dpa archive` finding them equal), resuming an interrupted sweep, and a trial killed mid-run
-resumed by the sweep, not restarted."""
+resumed by the sweep, not restarted; and a sweep of `dpa up` runs (every node, through ROS)."""
 
 import json
 import os
@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from test_up import TINY as UP_TINY  # dpa up's tiny experiment
 
 from dpa_msgs_py import contract
 
@@ -229,3 +230,34 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
     )
     assert "unknown variant(s) lowstd: the file has none, terminate, low-std" in capsys.readouterr().err
     assert not (tmp_path / "refused").exists()
+
+
+@pytest.mark.timeout(600)  # two whole runs of every node; against a hang, as the sweep call's limit
+def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
+    doc = yaml.safe_load(yaml.safe_dump(UP_TINY))
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 4096  # one block: what a sweep summarises
+    # What the sweep adds is the runs and their summary: each run without the detector and the
+    # evaluator (dpa up's own test runs them) starts two processes fewer on the two cores.
+    doc["dpa_learner"]["ros__parameters"]["eval_every"] = 0
+    doc["dpa_up"]["ros__parameters"]["detector"] = False
+    doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1, 2], "lambdas": [0.0, 1.0]}}
+    out = tmp_path / "sweep"
+    result = sweep(write(tmp_path, doc), out, "--lambdas", "1.0")  # dpa up runs: no in_process
+    assert result.returncode == 0, result.stdout + result.stderr
+    summary = json.loads((out / "sweep.json").read_text())
+    assert list(summary["settings"]) == ["lam-1"]  # the flag overrides the file's lambdas
+    setting = summary["settings"]["lam-1"]
+    assert setting["runs"] == 2 and [r["name"] for r in setting["runs_summary"]] == ["seed-1", "seed-2"]
+    first_block = setting["across_runs"]["blocks"][0]
+    assert first_block["task"] == "vanilla" and first_block["metrics"]["episodes"]["runs"] == 2
+    derived = yaml.safe_load((out / "lam-1" / "seed-2.yaml").read_text())
+    assert derived["dpa_learner"]["ros__parameters"]["ppo"]["seed"] == 2
+    assert derived["dpa_learner"]["ros__parameters"]["anchor"]["lam"] == 1.0
+    assert "lam-1" in (out / "sweep.md").read_text()
+    from dpa_bringup.run_progress import FINISHED, sweep_progress  # `dpa progress` of `dpa up` trials
+
+    runs = sweep_progress(out)
+    assert [(r.run, r.state, r.env_steps, r.total_env_steps) for r in runs] == [
+        (f"lam-1/seed-{n}", FINISHED, 4096, 4096) for n in (1, 2)
+    ]
+    assert all(r.env_steps_per_s for r in runs)  # read from the learner's own folder's metrics
