@@ -1,4 +1,5 @@
-"""`dpa up`, `dpa sweep` and `dpa events` as a user runs them: real processes, real bags."""
+"""`dpa up` and `dpa events` as a user runs them: real processes, real bags (`dpa sweep` of `dpa up`
+runs: test_sweep.py)."""
 
 import json
 import os
