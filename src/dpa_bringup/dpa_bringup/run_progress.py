@@ -15,6 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dpa_bringup.run_lock import RUN_LOCK_FILE, lock_holder
+from dpa_bringup.sweep import TRIAL_FINISHED as FINISHED
+from dpa_bringup.sweep import TRIAL_INTERRUPTED as INTERRUPTED
+from dpa_bringup.sweep import TRIAL_NEW as NEW
 from dpa_bringup.sweep import trial_state
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
@@ -22,8 +25,7 @@ from dpa_msgs_py.params import ConfigError, load_params
 from dpa_msgs_py.record_log import last_rows
 from dpa_msgs_py.run_status import read_status
 
-FINISHED, INTERRUPTED, NEW = "finished", "interrupted", "new"  # sweep.trial_state's states
-RUNNING = "running"
+RUNNING = "running"  # beside the sweep's trial states: a process holds the folder's lock
 UNLOCKED = "running or interrupted"  # run.json says running, and the code that ran it had no lock
 MOVING = (RUNNING, UNLOCKED)  # states of a run that may be going on now
 _SEED_DIR = re.compile(r"^seed-\d+$")

@@ -245,12 +245,16 @@ class Trial:
         return ["dpa", "up", "--config", self.experiment, "--out", self.run_dir]
 
 
+# A trial's states, as trial_state gives them (`dpa progress` reads them too).
+TRIAL_FINISHED, TRIAL_INTERRUPTED, TRIAL_NEW = "finished", "interrupted", "new"
+
+
 def trial_state(run_dir: Path) -> str:
-    """'finished', 'interrupted' (a run folder that did not finish) or 'new'."""
+    """TRIAL_FINISHED, TRIAL_INTERRUPTED (a run folder that did not finish) or TRIAL_NEW."""
     status = read_status(run_dir)
     if status is not None:
-        return "finished" if status.state == FINISHED else "interrupted"
-    return "interrupted" if run_dir.exists() and any(run_dir.iterdir()) else "new"
+        return TRIAL_FINISHED if status.state == FINISHED else TRIAL_INTERRUPTED
+    return TRIAL_INTERRUPTED if run_dir.exists() and any(run_dir.iterdir()) else TRIAL_NEW
 
 
 def run_trial(trial: Trial) -> dict:
@@ -260,9 +264,9 @@ def run_trial(trial: Trial) -> dict:
     attempts, resumes = 0, 0
     while True:
         state = trial_state(run_dir)
-        if state == "finished":
-            return {"run": trial.run_dir, "state": "finished", "attempts": attempts, "resumes": resumes}
-        resume = state == "interrupted"
+        if state == TRIAL_FINISHED:
+            return {"run": trial.run_dir, "state": state, "attempts": attempts, "resumes": resumes}
+        resume = state == TRIAL_INTERRUPTED
         if resume and read_status(run_dir) is None:
             # Killed before it wrote its run.json: nothing to go on from; keep it aside, start again.
             # Under the folder's lock: a run that holds it (another sweep's trial, starting) stays.
@@ -390,8 +394,8 @@ def run_sweep(
     parallel = max_parallel or max(1, (os.cpu_count() or 1) // cpus)
     states = [trial_state(Path(t.run_dir)) for t in trials]
     _say(
-        f"{len(trials)} trials ({states.count('finished')} finished, {states.count('interrupted')} "
-        f"to resume, {states.count('new')} new), "
+        f"{len(trials)} trials ({states.count(TRIAL_FINISHED)} finished, {states.count(TRIAL_INTERRUPTED)} "
+        f"to resume, {states.count(TRIAL_NEW)} new), "
         + ("one after another" if serial else f"on Ray, {cpus} CPU(s) each, up to {parallel} at once")
     )
     if serial:
@@ -486,7 +490,7 @@ def summarise_sweep(out: Path, settings: list[str]) -> dict:
     summary = {}
     for name in settings:
         bags = sorted((out / name).glob("seed-*/bag"), key=lambda b: int(b.parent.name.split("-")[1]))
-        bags = [b for b in bags if trial_state(b.parent) == "finished"]
+        bags = [b for b in bags if trial_state(b.parent) == TRIAL_FINISHED]
         if not bags:
             continue
         report = out / name / "report"
