@@ -6,6 +6,7 @@ dpa_learner:
     torch_threads: 1
     task_source: oracle       # or detector: follow /dpa/task_change of detector_method
     detector_method: dynamics
+    task_input: false         # true: the policy also sees the task, a one-hot over anchor.tasks
     eval_every: 50000         # publish the policy for evaluation (evaluator_node / dpa train); 0: never
     eval_wait_s: 120.0
     checkpoint_every_s: 60.0  # dpa train (in-process): how often the run checkpoints for --resume

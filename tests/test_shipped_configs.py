@@ -45,6 +45,7 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
         "experiments/paper_halfcheetah.yaml",
         "experiments/a_vanilla_bigleg.yaml",
         "experiments/b_forward_backward.yaml",
+        "experiments/b2_task_input.yaml",
         "experiments/d_flips.yaml",
         "experiments/e_unsupervised.yaml",
         "probes/three_bodies.yaml",
@@ -106,3 +107,28 @@ def test_the_evaluator_keeps_the_sims_reward_shaping_but_never_cuts_an_episode_a
     assert evaluator.flip == FlipOptions(
         head_contact_penalty=2.0, terminate_on_flip=False, head_height_bonus=0.5
     )
+
+
+@pytest.mark.parametrize(
+    "learner, message",
+    [
+        ({"task_input": True, "task_source": "detector"}, "task_input needs task_source 'oracle'"),
+        ({"task_input": True, "anchor": {"tasks": ["vanilla"], "tau": [1.0]}}, r"tasks \['bigleg'\]"),
+    ],
+)
+def test_a_policy_that_sees_the_task_needs_oracle_labels_and_a_slot_for_every_body(
+    tmp_path, learner, message
+):
+    import yaml
+
+    from dpa_bringup.run_config import TrainOverrides, load_run_config
+
+    path = tmp_path / "run.yaml"
+    sim = {"tasks": ["vanilla", "bigleg"]}
+    path.write_text(
+        yaml.safe_dump(
+            {SIM_NODE.name: {"ros__parameters": sim}, LEARNER_NODE.name: {"ros__parameters": learner}}
+        )
+    )
+    with pytest.raises(ValueError, match=message):
+        load_run_config(path, TrainOverrides())

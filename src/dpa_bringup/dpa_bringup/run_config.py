@@ -13,7 +13,7 @@ from pathlib import Path
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import from_flat, load_params
+from dpa_msgs_py.params import ConfigError, from_flat, load_params
 from dpa_sim.config import SimConfig
 
 
@@ -52,7 +52,19 @@ def load_run_config(path: str | Path | None, o: TrainOverrides) -> tuple[SimConf
     learner = from_flat(LearnerConfig, learner_over, base=learner)
     sim.validate()
     learner.validate()
+    check_task_input(sim, learner)
     return sim, learner
+
+
+def check_task_input(sim: SimConfig, learner: LearnerConfig) -> None:
+    """A policy that sees the task has a slot for each of anchor.tasks: every body the sim
+    runs (and the evaluator evaluates) must have one."""
+    missing = [t for t in sim.tasks if t not in learner.anchor.tasks]
+    if learner.task_input and missing:
+        raise ConfigError(
+            f"dpa_learner.task_input: the sim's tasks {missing} are not in anchor.tasks "
+            f"{list(learner.anchor.tasks)}, so the policy would have no input for them"
+        )
 
 
 def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:

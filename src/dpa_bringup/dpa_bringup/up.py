@@ -27,7 +27,7 @@ import yaml
 from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
-from dpa_bringup.run_config import load_evaluator_config
+from dpa_bringup.run_config import check_task_input, load_evaluator_config
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
 from dpa_learner.config import LearnerConfig
@@ -145,6 +145,7 @@ def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
     learner.validate()
     sim = load_params(SimConfig, path, contract.SIM_NODE.name)
     sim.validate()
+    check_task_input(sim, learner)
     load_evaluator_config(path, sim)  # refused here, before any node starts
     if learner.task_source == "detector" and not up.detector:
         raise ConfigError(

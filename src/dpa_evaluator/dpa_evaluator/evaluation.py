@@ -36,16 +36,18 @@ def snapshot_of(weights: PolicyWeights) -> PolicySnapshot:
 
 
 def run_episodes(
-    policy: PolicySnapshot, sim: CheetahBatch, generator: torch.Generator | None
+    policy: PolicySnapshot, sim: CheetahBatch, generator: torch.Generator | None, task: str
 ) -> list[EpisodeSummary]:
-    """One whole episode per env (the first one each env finishes); sampled when `generator`."""
+    """One whole episode per env (the first one each env finishes) of `task` (a policy that
+    sees the task is told it); sampled when `generator`."""
     batch, _ = sim.reset()
     first: dict[int, EpisodeSummary] = {}
     while len(first) < sim.num_envs:
+        obs = policy.policy.with_task(batch.obs, task)
         if generator is None:
-            actions = policy.distribution(torch.as_tensor(batch.obs, dtype=torch.float32)).mean.numpy()
+            actions = policy.distribution(torch.as_tensor(obs, dtype=torch.float32)).mean.numpy()
         else:
-            actions = policy.policy.sample(batch.obs, generator).actions.numpy()  # no values needed
+            actions = policy.policy.sample(obs, generator).actions.numpy()  # no values needed
         batch, ended = sim.step(np.clip(actions, -1.0, 1.0).astype(np.float64))
         for episode in ended:
             first.setdefault(episode.env, episode)
@@ -68,7 +70,7 @@ def evaluate_policy(weights: PolicyWeights, config: EvaluatorConfig) -> list[Eva
                 max_episode_steps=config.max_episode_steps,
             )
             generator = None if deterministic else torch.Generator().manual_seed(seed)
-            episodes = run_episodes(policy, sim, generator)
+            episodes = run_episodes(policy, sim, generator, task)
             returns = np.array([e.episode_return for e in episodes])
             results.append(
                 EvalResult(

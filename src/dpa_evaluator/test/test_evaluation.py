@@ -4,6 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import episode_seed, evaluate_policy, snapshot_of
@@ -93,3 +94,30 @@ def test_tensors_that_are_no_policy_are_refused():
     wrong.tensors["critic.0.weight"] = np.zeros((3, 3), np.float32)
     with pytest.raises(ValueError, match="actor-critic|ActorCritic"):
         evaluate_policy(wrong, CONFIG)
+
+
+def test_a_policy_that_sees_the_task_is_told_each_body_it_runs():
+    """Its first layer ignores vanilla's slot and is thrown far off by bigleg's: on vanilla it
+    runs as the same policy without task input, on bigleg it does not."""
+    blind = ActorCritic(17, 6, [16, 16], init_log_std=-1.0, seed=5)
+    seeing = ActorCritic(17, 6, [16, 16], init_log_std=-1.0, seed=5, task_names=("vanilla", "bigleg"))
+    state = {k: v.clone() for k, v in blind.state_dict().items()}
+    first = state["actor_mean.0.weight"]
+    state["actor_mean.0.weight"] = torch.cat([first, torch.zeros(16, 1), torch.full((16, 1), 5.0)], dim=1)
+    state["critic.0.weight"] = torch.cat([state["critic.0.weight"], torch.zeros(16, 2)], dim=1)
+    state["task_names_utf8"] = seeing.state_dict()["task_names_utf8"]
+    seeing.load_state_dict(state)
+
+    def as_weights(policy):
+        tensors = {k: v.detach().numpy().copy() for k, v in policy.state_dict().items()}
+        return PolicyWeights(0, 100_000, 49, "vanilla", 5, tensors)
+
+    config = dataclasses.replace(CONFIG, tasks=["vanilla", "bigleg"])
+    (blind_vanilla, blind_bigleg), (seeing_vanilla, seeing_bigleg) = (
+        evaluate_policy(policy_from_bytes(policy_to_bytes(as_weights(p))), config) for p in (blind, seeing)
+    )
+    assert seeing_vanilla == blind_vanilla
+    assert seeing_bigleg.return_mean != blind_bigleg.return_mean
+    other_tasks = ActorCritic(17, 6, [16, 16], seed=5, task_names=("vanilla", "backward"))
+    with pytest.raises(ValueError, match="not 'bigleg'"):
+        evaluate_policy(as_weights(other_tasks), config)

@@ -153,6 +153,11 @@ class LearnerConfig:
         "'detector': the labels of the detector's /dpa/task_change events (unsupervised)",
     )
     detector_method: str = option("dynamics", "with task_source 'detector': whose events to follow")
+    task_input: bool = option(
+        False,
+        "the policy also sees the task: a one-hot over anchor.tasks beside the state (task-incremental "
+        "learning; oracle labels only, as the evaluator must know each body's slot)",
+    )
     eval_every: int = option(
         50_000,
         "publish the policy for evaluation every K env-steps of training, and at the end (0: never); "
@@ -172,6 +177,11 @@ class LearnerConfig:
         ConsolidationConfig(), "Policy Consolidation, the baseline that anchors without task changes"
     )
 
+    @property
+    def policy_tasks(self) -> tuple[str, ...]:
+        """The tasks the policy sees as input (anchor.tasks with task_input, else none)."""
+        return tuple(self.anchor.tasks) if self.task_input else ()
+
     def validate(self) -> None:
         if self.total_env_steps < 1:
             raise ValueError(f"total_env_steps must be >= 1, got {self.total_env_steps}")
@@ -183,6 +193,11 @@ class LearnerConfig:
             )
         if self.task_source not in TASK_SOURCES:
             raise ValueError(f"task_source must be one of {TASK_SOURCES}, got {self.task_source!r}")
+        if self.task_input and self.task_source != "oracle":
+            raise ValueError(
+                "task_input needs task_source 'oracle': a detector's labels (task_0, ...) name no body, "
+                "so the evaluator could not tell the policy which task it runs"
+            )
         self.ppo.validate()
         self.anchor.validate()
         self.warm_start.validate()

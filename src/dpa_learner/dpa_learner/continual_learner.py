@@ -89,8 +89,9 @@ class ContinualLearner:
         self.num_envs = num_envs = shape.num_envs
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
-        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, config.consolidation)
-        self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, shape.obs_dim, shape.act_dim)
+        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, config.consolidation, config.policy_tasks)
+        # (what the policy is given: the state, and with task_input the task's one-hot)
+        self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, self.ppo.policy.input_dim, shape.act_dim)
         self.generator = torch.Generator().manual_seed(config.ppo.seed)
         self.reward_scaler = RewardScaler(num_envs, config.ppo.gamma, config.ppo.reward_clip)
         self.store = AnchorStore(store_dir, max_per_task=config.anchor.max_per_task)
@@ -103,6 +104,7 @@ class ContinualLearner:
         self.task = ""
         self.anchors: list[PolicySnapshot] = []
         self.anchor_ids: list[str] = []
+        self.anchor_tasks: list[str] = []  # the task each anchor was good at
         self.env_steps = 0
         self.steps_since_switch = 0
         self.updates = 0
@@ -153,8 +155,9 @@ class ContinualLearner:
             # This batch ends the rollout: its actions are the updated policy's. (And with
             # nothing to record, a task switch costs nothing to do now.)
             self.digest()
-        sample = self.ppo.policy.sample(batch.obs, self.generator)
-        self._sent = (batch.obs.copy(), sample)
+        obs = self.ppo.policy.with_task(batch.obs, batch.task)
+        sample = self.ppo.policy.sample(obs, self.generator)
+        self._sent = (obs.copy(), sample)
         # float64, as they travel in an action message: the sim's control cost is taken in
         # the actions' own precision, so in-process and ROS runs must hand over the same type.
         return np.clip(sample.actions.numpy(), -1.0, 1.0).astype(np.float64)
@@ -168,7 +171,7 @@ class ContinualLearner:
             if self._pending is not None and not batch.is_reset:
                 self._record(batch)
             if self.buffer.full:  # before any switch: this rollout was gathered on the old task
-                self._update(batch.obs)
+                self._update(self.ppo.policy.with_task(batch.obs, self.task))
             if batch.task != self.task:
                 self._switch_task(batch.task)
         sent, self._sent = self._sent, None
@@ -179,12 +182,16 @@ class ContinualLearner:
     # --- transitions ------------------------------------------------------------------------
 
     def _value(self, obs: np.ndarray) -> np.ndarray:
+        """V at policy inputs (the state, and the task's one-hot when the policy sees it)."""
         with torch.no_grad():
             return self.ppo.policy.value(torch.as_tensor(obs, dtype=torch.float32)).numpy()
 
     def _record(self, batch: StepBatch) -> None:
         p = self._pending
-        final_values = self._value(batch.final_obs) if batch.truncated.any() else np.zeros(self.num_envs)
+        if batch.truncated.any():  # the episodes the rollout's task ran, cut by the time limit
+            final_values = self._value(self.ppo.policy.with_task(batch.final_obs, self.task))
+        else:
+            final_values = np.zeros(self.num_envs)
         rewards = batch.reward
         if self.config.ppo.reward_scaling:
             rewards = self.reward_scaler.scale(batch.reward, batch.done)
@@ -275,13 +282,17 @@ class ContinualLearner:
 
     def _load_anchors(self, ids: list[str]) -> None:
         """Load the anchors to penalise against; a broken weight file is skipped, with a warning."""
-        self.anchors, self.anchor_ids = [], []
+        self.anchors, self.anchor_ids, self.anchor_tasks = [], [], []
+        tasks = {e.id: e.task for e in self.store.list()}
         for anchor_id in ids:
             try:
-                self.anchors.append(self.store.get(anchor_id))
-                self.anchor_ids.append(anchor_id)
+                snapshot, task = self.store.get(anchor_id), tasks[anchor_id]
             except (AnchorStoreError, KeyError) as err:
                 log.warning("anchor %s cannot be used, going on without it: %s", anchor_id, err)
+                continue
+            self.anchors.append(snapshot)
+            self.anchor_ids.append(anchor_id)
+            self.anchor_tasks.append(task)
 
     def save_candidate(self) -> str:
         """Save the current policy as an anchor candidate of the current task; says what happened."""
@@ -342,7 +353,11 @@ class ContinualLearner:
                 # This rollout flipped: forget it, and the update that made its policy.
                 self._restore_learning_state(self._pre_flip)
                 warm_started = True
-        stats = self.ppo.update(self.buffer, self.anchors, lam) if not warm_started else PPOStats.skipped()
+        stats = (
+            self.ppo.update(self.buffer, self.anchors, lam, self.anchor_tasks)
+            if not warm_started
+            else PPOStats.skipped()
+        )
         if self.anchors:
             self.schedule.observe(stats.kl_anchor_after)
         self._flip_steps = 0

@@ -6,6 +6,9 @@ The loss of each minibatch is
 
 The anchors the caller passes are all penalised: with `anchor.combine = "last"` the caller
 passes only the newest anchor, with "sum" all of them. With lam = 0 this is plain PPO.
+A policy that sees the task (`task_names`) is asked about each anchor's own task: the KL is
+taken at the rollout's states with that task's one-hot, so the penalty holds what the policy
+does on the old task and leaves what it does on the new one free to learn.
 
 With a consolidation cascade (Policy Consolidation, `policy_cascade.py`) the clipped
 surrogate -L_CLIP becomes the authors' KL-penalised one, -mean(A * ratio), and the cascade's
@@ -34,7 +37,12 @@ STAT_TERMS = ("policy_loss", "value_loss", "entropy", "kl_anchor", "approx_kl", 
 
 class PPO:
     def __init__(
-        self, obs_dim: int, act_dim: int, config: PPOConfig, consolidation: ConsolidationConfig | None = None
+        self,
+        obs_dim: int,
+        act_dim: int,
+        config: PPOConfig,
+        consolidation: ConsolidationConfig | None = None,
+        task_names: tuple[str, ...] = (),
     ) -> None:
         config.validate()
         self.config = config
@@ -45,6 +53,7 @@ class PPO:
             init_log_std=config.init_log_std,
             obs_clip=config.obs_clip,
             seed=config.seed,
+            task_names=task_names,
         )
         # eps 1e-5 as in CleanRL (PyTorch's default is 1e-8).
         # fused: one kernel per step for all tensors (the default per-tensor loop was a third
@@ -72,8 +81,17 @@ class PPO:
     def snapshot(self) -> PolicySnapshot:
         return PolicySnapshot(self.policy)
 
-    def update(self, buffer: RolloutBuffer, anchors: list[PolicySnapshot], lam: float) -> PPOStats:
-        """`update_epochs` passes of minibatch gradient steps over a full rollout with advantages."""
+    def update(
+        self,
+        buffer: RolloutBuffer,
+        anchors: list[PolicySnapshot],
+        lam: float,
+        anchor_tasks: list[str] | None = None,
+    ) -> PPOStats:
+        """`update_epochs` passes of minibatch gradient steps over a full rollout with advantages.
+
+        `anchor_tasks` (one per anchor) are the tasks the anchors were good at; a policy that
+        sees the task needs them."""
         if lam < 0:
             raise ValueError(f"lam must be >= 0, got {lam}")
         cfg = self.config
@@ -81,14 +99,23 @@ class PPO:
         n = len(data)
         if n < 2 * cfg.num_minibatches:  # a minibatch of one has no advantage std
             raise ValueError(f"{n} transitions are too few for {cfg.num_minibatches} minibatches")
+        sees_task = bool(self.policy.task_names) and bool(anchors)
+        if sees_task and (anchor_tasks is None or len(anchor_tasks) != len(anchors)):
+            raise ValueError("a policy that sees the task needs each anchor's task (anchor_tasks)")
 
+        # Where each anchor is asked: the rollout's states, on the anchor's own task.
+        anchor_obs = (
+            [self.policy.set_task(data.obs, t) for t in anchor_tasks]
+            if sees_task
+            else [data.obs] * len(anchors)
+        )
         # The anchors are frozen: their distributions over the rollout are computed once.
-        anchor_dists = [anchor.distribution(data.obs) for anchor in anchors]
+        anchor_dists = [anchor.distribution(obs) for anchor, obs in zip(anchors, anchor_obs)]
         anchor_means = [d.mean for d in anchor_dists]
         anchor_stds = [d.stddev for d in anchor_dists]
-        kl_anchor_before = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+        kl_anchor_before = self._kl_to_anchors(anchor_obs, anchor_means, anchor_stds)
         # The normaliser is fixed until the end of the update: normalise the rollout once.
-        normalised_obs = self.policy.obs_normalizer(data.obs)
+        normalised_obs = self.policy.normalise(data.obs)
         # With a cascade: every policy's distribution before the first step, pi_1 first.
         old = self._cascade_distributions(data.obs, normalised_obs)
 
@@ -143,8 +170,19 @@ class PPO:
 
                 entropy_mean = entropy.mean()
                 half = len(anchor_parts) // 2  # the anchors' means, then their stds
+                if sees_task:  # the policy at these states on each anchor's task, with gradients
+                    asked = [
+                        self.policy.normalised_distribution(self.policy.set_task(obs, t))
+                        for t in anchor_tasks
+                    ]
+                    theta = [(d.mean, d.stddev) for d in asked]
+                else:
+                    theta = [(mean, std)] * half
                 kl_anchor = sum(
-                    (gaussian_kl(m, s, mean, std) for m, s in zip(anchor_parts[:half], anchor_parts[half:])),
+                    (
+                        gaussian_kl(m, s, *policy_at)
+                        for m, s, policy_at in zip(anchor_parts[:half], anchor_parts[half:], theta)
+                    ),
                     start=torch.zeros(()),
                 )
 
@@ -170,13 +208,13 @@ class PPO:
                 ):
                     terms[name].append(term.detach())
 
-        kl_anchor_after = self._kl_to_anchors(data.obs, anchor_means, anchor_stds)
+        kl_anchor_after = self._kl_to_anchors(anchor_obs, anchor_means, anchor_stds)
         kl_hidden = None
         if self.cascade is not None:
             acting, first_hidden, *_ = self._cascade_distributions(data.obs, normalised_obs)
             kl_hidden = float(gaussian_kl(*acting, *first_hidden))
         # Only now does the normaliser see this rollout (see the module docstring).
-        self.policy.obs_normalizer.update(data.obs)
+        self.policy.update_normalizer(data.obs)
 
         # Every loss term is the mean over all minibatches of all epochs; in particular
         # kl_anchor is the (anchor-summed) penalty the optimiser saw, averaged over minibatches.
@@ -204,11 +242,15 @@ class PPO:
 
     @torch.no_grad()
     def _kl_to_anchors(
-        self, obs: torch.Tensor, anchor_means: list[torch.Tensor], anchor_stds: list[torch.Tensor]
+        self,
+        anchor_obs: list[torch.Tensor],
+        anchor_means: list[torch.Tensor],
+        anchor_stds: list[torch.Tensor],
     ) -> float:
-        dist = self.policy.distribution(obs)
+        """The summed KL(anchor || policy), each anchor at its own inputs (`anchor_obs`)."""
+        dists = [self.policy.distribution(obs) for obs in anchor_obs]
         return float(
-            sum(gaussian_kl(m, s, dist.mean, dist.stddev) for m, s in zip(anchor_means, anchor_stds))
+            sum(gaussian_kl(m, s, d.mean, d.stddev) for d, m, s in zip(dists, anchor_means, anchor_stds))
         )
 
 

@@ -13,12 +13,16 @@ from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 
 
-def config(total=1536, lam=1.0, tau=-1e9, eval_every=0, consolidation=False, **anchor) -> LearnerConfig:
+def config(
+    total=1536, lam=1.0, tau=-1e9, eval_every=0, consolidation=False, task_input=False, **anchor
+) -> LearnerConfig:
     """eval_every 0: candidates scored by their training returns (the evaluated path is below).
-    consolidation: a Policy Consolidation cascade of 3 policies."""
+    consolidation: a Policy Consolidation cascade of 3 policies. task_input: the policy sees
+    the task (vanilla or bigleg) beside the state."""
     return LearnerConfig(
         total_env_steps=total,
         eval_every=eval_every,
+        task_input=task_input,
         ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
         anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2, **anchor),
         consolidation=ConsolidationConfig(enabled=consolidation, depth=3),
@@ -30,13 +34,18 @@ def shape(num_envs: int) -> BatchShape:
     return SimSession(SimConfig(num_envs=num_envs)).current.batch.shape
 
 
-def run(tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None, drive="on_batch", **anchor):
+def run(
+    tmp_path, name, seed=0, lam=1.0, tau=-1e9, reset_at=None, drive="on_batch", task_input=False, **anchor
+):
     """drive: 'on_batch', 'act+digest' (learner_node's way: digest after the actions are out)
     or 'act' (digest left to the next act). `anchor`: more of the anchor's config."""
     rows = []
     sim = SimSession(SimConfig(num_envs=4, seed=seed, max_episode_steps=50, switch_every=768))
     learner = ContinualLearner(
-        config(lam=lam, tau=tau, **anchor), shape(4), tmp_path / name, on_metrics=rows.append
+        config(lam=lam, tau=tau, task_input=task_input, **anchor),
+        shape(4),
+        tmp_path / name,
+        on_metrics=rows.append,
     )
     batch, k = sim.current.batch, 0
     while not learner.done:
@@ -126,13 +135,18 @@ def test_wrong_batch_size_is_refused(tmp_path):
         learner.on_batch(SimSession(SimConfig(num_envs=4)).current.batch)
 
 
-@pytest.mark.parametrize("consolidation", [False, True], ids=["ppo", "policy-consolidation"])
-def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, consolidation):
+@pytest.mark.parametrize(
+    "options",
+    [{}, {"consolidation": True}, {"task_input": True}],
+    ids=["ppo", "policy-consolidation", "task-input"],
+)
+def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, options):
     """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on
-    (with Policy Consolidation, its hidden policies and their optimiser too)."""
+    (with Policy Consolidation, its hidden policies and their optimiser too; with the task in
+    the policy's input, through the switch to bigleg and its anchor)."""
     losses = {"orig": [], "resumed": []}
     original = ContinualLearner(
-        config(consolidation=consolidation),
+        config(**options),
         shape(4),
         tmp_path / "store",
         checkpoint_path=tmp_path / "ckpt.pt",
@@ -148,7 +162,7 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, consolidati
     # with the anchor store as it was on disk then (as a node restarted after a kill finds it).
     shutil.copytree(tmp_path / "store", tmp_path / "store_at_kill")
     resumed = ContinualLearner(
-        config(consolidation=consolidation),
+        config(**options),
         shape(4),
         tmp_path / "store_at_kill",
         on_metrics=lambda r: losses["resumed"].append((r.update, r.policy_loss)),
@@ -161,6 +175,21 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, consolidati
         actions = original.on_batch(batch)
         np.testing.assert_array_equal(resumed.on_batch(batch), actions)
     assert losses["resumed"] == losses["orig"][3:] and len(losses["resumed"]) == 2
+
+
+def test_a_policy_that_sees_the_task_is_told_the_batch_task_and_anchored_on_the_old_one(tmp_path):
+    rows, learner = run(tmp_path, "task-input", task_input=True)
+    blind, _ = run(tmp_path, "task-blind")
+    assert [r.task for r in rows] == ["vanilla"] * 3 + ["bigleg"] * 3
+    policy = learner.ppo.policy
+    assert policy.task_names == ("vanilla", "bigleg") and policy.input_dim == policy.obs_dim + 2
+    # The last rollouts were bigleg's: every stored input carries bigleg's one-hot.
+    stored = learner.buffer.obs.reshape(-1, policy.input_dim)
+    torch.testing.assert_close(stored[:, -2:], torch.tensor([0.0, 1.0]).expand(len(stored), 2))
+    # The anchor is vanilla's, a copy that knows the tasks too, and it penalises on bigleg.
+    assert learner.anchor_tasks == ["vanilla"] and learner.anchors[0].policy.task_names == policy.task_names
+    assert all(r.kl_anchor > 0 for r in rows[4:])
+    assert strip(rows) != strip(blind)  # the input is not ignored
 
 
 def test_a_checkpoint_for_other_envs_is_refused(tmp_path):

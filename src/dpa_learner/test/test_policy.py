@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch
 
 from dpa_learner.policy import ActorCritic
@@ -51,3 +52,38 @@ def test_from_state_dict_rebuilds_the_same_policy():
     obs = torch.as_tensor(OBS, dtype=torch.float32)
     assert torch.equal(copy.distribution(obs).mean, source.distribution(obs).mean)
     assert torch.equal(copy.value(obs), source.value(obs))
+
+
+def test_a_policy_that_sees_the_task_takes_its_one_hot_after_the_state_unnormalised():
+    policy = ActorCritic(17, 6, seed=0, task_names=("vanilla", "bigleg"))
+    inputs = policy.with_task(OBS, "bigleg")
+    assert inputs.shape == (8, 19) and policy.input_dim == 19
+    np.testing.assert_array_equal(inputs[:, :17], OBS)
+    np.testing.assert_array_equal(inputs[:, 17:], np.tile([0.0, 1.0], (8, 1)))
+    as_vanilla = policy.set_task(torch.as_tensor(inputs), "vanilla")
+    np.testing.assert_array_equal(as_vanilla.numpy(), policy.with_task(OBS, "vanilla"))
+    # The normaliser learns the states only, and the one-hot reaches the networks as it is.
+    policy.update_normalizer(torch.as_tensor(inputs) * 3.0 + 1.0)
+    assert policy.obs_normalizer.mean.shape == (17,) and float(policy.obs_normalizer.count) == 8
+    seen = policy.normalise(torch.as_tensor(inputs))
+    np.testing.assert_array_equal(seen[:, 17:].numpy(), inputs[:, 17:])
+    assert not torch.allclose(seen[:, :17], torch.as_tensor(OBS, dtype=torch.float32))
+    # The task changes what it does at the same states.
+    a = policy.distribution(torch.as_tensor(inputs, dtype=torch.float32)).mean
+    b = policy.distribution(as_vanilla.float()).mean
+    assert not torch.equal(a, b)
+    with pytest.raises(ValueError, match="not 'backward'"):
+        policy.with_task(OBS, "backward")
+
+
+def test_task_names_travel_in_the_state_dict_and_a_task_blind_one_is_unchanged():
+    policy = ActorCritic(17, 6, [32], seed=2, task_names=("vanilla", "backward"))
+    copy = ActorCritic.from_state_dict(policy.state_dict())
+    assert copy.task_names == ("vanilla", "backward") and copy.obs_dim == 17
+    inputs = torch.as_tensor(policy.with_task(OBS, "backward"), dtype=torch.float32)
+    torch.testing.assert_close(copy.distribution(inputs).mean, policy.distribution(inputs).mean)
+    blind = ActorCritic(17, 6, seed=2)
+    assert "task_names_utf8" not in blind.state_dict()  # weight files from before task input load as ever
+    assert blind.with_task(OBS, "anything") is OBS
+    with pytest.raises(ValueError, match="distinct"):
+        ActorCritic(17, 6, task_names=("vanilla", "vanilla"))

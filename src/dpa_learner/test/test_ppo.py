@@ -15,20 +15,22 @@ def small_config(**overrides) -> PPOConfig:
     return PPOConfig(**{**small, **overrides})
 
 
-def rollout(ppo: PPO, seed: int = 0, sign: float = 1.0) -> RolloutBuffer:
+def rollout(ppo: PPO, seed: int = 0, sign: float = 1.0, task: str = "") -> RolloutBuffer:
     """A synthetic rollout: the reward is for copying the first obs coordinates, times `sign`,
-    into the action (two signs: two tasks)."""
+    into the action (two signs: two tasks); a policy that sees the task is told `task`."""
     rng, generator = np.random.default_rng(seed), torch.Generator().manual_seed(seed)
-    buffer = RolloutBuffer(NUM_STEPS, NUM_ENVS, OBS_DIM, ACT_DIM)
+    buffer = RolloutBuffer(NUM_STEPS, NUM_ENVS, ppo.policy.input_dim, ACT_DIM)
     obs = rng.normal(size=(NUM_ENVS, OBS_DIM))
     for t in range(NUM_STEPS):
-        actions, log_probs, values = ppo.policy.act(obs, generator)
+        inputs = ppo.policy.with_task(obs, task)
+        actions, log_probs, values = ppo.policy.act(inputs, generator)
         rewards = -np.square(actions - sign * obs[:, :ACT_DIM]).sum(axis=1)
         truncated = np.full(NUM_ENVS, t % 10 == 9)
         terminated = np.arange(NUM_ENVS) == t % NUM_ENVS
-        buffer.add(obs, actions, log_probs, values, rewards, terminated & ~truncated, truncated, values)
+        buffer.add(inputs, actions, log_probs, values, rewards, terminated & ~truncated, truncated, values)
         obs = rng.normal(1.0, 2.0, size=(NUM_ENVS, OBS_DIM))
-    last_values = ppo.policy.value(torch.as_tensor(obs, dtype=torch.float32)).detach().numpy()
+    inputs = torch.as_tensor(ppo.policy.with_task(obs, task), dtype=torch.float32)
+    last_values = ppo.policy.value(inputs).detach().numpy()
     buffer.compute_advantages(last_values, ppo.config.gamma, ppo.config.gae_lambda)
     return buffer
 
@@ -121,6 +123,32 @@ def test_anchor_penalties_are_summed():
     one = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor], lam=0.0).kl_anchor_before
     two = PPO(OBS_DIM, ACT_DIM, small_config()).update(buffer, [anchor, anchor], lam=0.0).kl_anchor_before
     assert two == pytest.approx(2 * one, rel=1e-6) and one > 0
+
+
+def kl_at(anchor: PolicySnapshot, ppo: PPO, states: torch.Tensor, task: str) -> float:
+    """KL(anchor || policy) at raw states, both told `task`."""
+    inputs = torch.as_tensor(ppo.policy.with_task(states.numpy(), task))
+    with torch.no_grad():
+        p, q = anchor.distribution(inputs), ppo.policy.distribution(inputs)
+    return float(gaussian_kl(p.mean, p.stddev, q.mean, q.stddev))
+
+
+def test_a_policy_that_sees_the_task_is_held_on_the_anchor_task_and_learns_the_new_one():
+    """The anchor is asked about its own task (a) at the rollout's states of task b: the
+    penalty holds what the policy does on a, and what it does on b is free to move."""
+    config = small_config(learning_rate=1e-2, update_epochs=10)
+    held, free = (PPO(OBS_DIM, ACT_DIM, config, task_names=("a", "b")) for _ in range(2))
+    anchor = held.snapshot()  # both start here: the policy that was good at a
+    states = torch.as_tensor(np.random.default_rng(5).normal(1.0, 2.0, size=(256, OBS_DIM)))
+    for seed in range(4):  # learn b (the other sign) for a few updates
+        held.update(rollout(held, seed, sign=-1.0, task="b"), [anchor], lam=20.0, anchor_tasks=["a"])
+        free.update(rollout(free, seed, sign=-1.0, task="b"), [anchor], lam=0.0, anchor_tasks=["a"])
+    on_a, on_b = kl_at(anchor, held, states, "a"), kl_at(anchor, held, states, "b")
+    assert on_b > 0.05  # b was learnt
+    assert on_a < 0.2 * on_b  # a was held
+    assert on_a < 0.2 * kl_at(anchor, free, states, "a")  # by the anchor: without it, a drifts too
+    with pytest.raises(ValueError, match="anchor_tasks"):
+        held.update(rollout(held, 9, task="b"), [anchor], lam=1.0)
 
 
 def test_normaliser_is_fixed_during_the_update_and_takes_in_the_rollout_after():

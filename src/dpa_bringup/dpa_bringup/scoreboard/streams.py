@@ -40,8 +40,9 @@ def policy_actor(anchors: Path, seed: int) -> tuple[Actor, str]:
     policy = store.get(best.id).policy
     generator = torch.Generator().manual_seed(seed)
 
-    def act(batch):
-        return np.clip(policy.sample(batch.obs, generator).actions.numpy(), -1.0, 1.0).astype(np.float64)
+    def act(batch):  # (a policy that sees the task is told the one it was good at, on every body)
+        obs = policy.with_task(batch.obs, best.task)
+        return np.clip(policy.sample(obs, generator).actions.numpy(), -1.0, 1.0).astype(np.float64)
 
     return act, best.id
 
