@@ -25,7 +25,7 @@ import yaml
 
 from dpa_bringup.run_config import TrainOverrides, load_run_config
 from dpa_detector.config import DynamicsDetectorConfig
-from dpa_detector.dynamics_detector import CONFIRM, DynamicsResidualDetector
+from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_detector.recorded_stream import StreamWriter, read_stream
 from dpa_msgs_py.params import from_flat, to_flat
 
@@ -77,17 +77,10 @@ def replay(args: argparse.Namespace) -> None:
     for batch in read_stream(Path(args.folder), args.chunks):
         if not blocks or batch.task != blocks[-1][1]:
             blocks.append((0 if not blocks else batch.env_steps, batch.task))
-        was_confirming = detector.phase == CONFIRM
         reported = detector.observe(batch)
         changes += [(batch.env_steps, c.to_task) for c in reported]
-        if was_confirming and detector.phase != CONFIRM:
-            fits = " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit.items())
-            if detector.last_fit_before:
-                fits += (
-                    " (before: " + " ".join(f"{k}={v:.2f}" for k, v in detector.last_fit_before.items()) + ")"
-                )
-            said = reported[0].to_task if reported else "nothing (a false alarm)"
-            print(f"{batch.env_steps:>8} body {batch.task:>8}: misfits {fits} -> {said}")
+        for decision in detector.pop_decisions():
+            print(f"{decision.describe()}  [body {batch.task}]")
     if batch is not None:
         scores(blocks, changes, batch.env_steps)
 

@@ -199,6 +199,13 @@ def test_a_run_that_follows_the_detector_resumes_with_the_detectors_state(tmp_pa
     )
     assert changes(cut) == changes(whole)
     assert {r["task"] for r in rows(cut / contract.METRICS_FILE)} == {"task_0", "task_1"}
+    # What the detector concluded from each alarm, and why: the same rows, the change among them.
+    alarms = rows(whole / contract.ALARMS_FILE)
+    assert rows(cut / contract.ALARMS_FILE) == alarms
+    assert [(a["env_steps"], a["to_task"]) for a in alarms if a["outcome"] != "false alarm"] == [
+        (change["env_steps"], "task_1")
+    ]
+    assert set(alarms[-1]["misfits"]) == {"task_0"}  # the one model there was, judged on the window
 
 
 def test_a_run_that_follows_a_detector_without_a_checkpoint_is_not_resumed(tmp_path, repo_root):

@@ -32,10 +32,18 @@ from dpa_msgs_py.records import UpdateStats
 from dpa_msgs_py.run_status import read_status
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
-# A run folder's files that the archive copies as they are.
-COPIED_FILES = (contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
+# A run folder's files that the archive copies as they are (those it has: alarms.jsonl is a
+# detector-following run's since 2026-12-18).
+COPIED_FILES = (
+    contract.CONFIG_FILE,
+    contract.RUN_FILE,
+    contract.EVAL_FILE,
+    contract.TASK_CHANGES_FILE,
+    contract.ALARMS_FILE,
+)
 # What a rerun of the same (setting, seed) must give byte for byte; not run.json (its wall
-# time, commit and time stamps), nor config.json (the same trial file gives the same one).
+# time, commit and time stamps), nor config.json (the same trial file gives the same one), nor
+# alarms.jsonl (the evidence behind task_changes.jsonl; runs archived before it have none).
 NUMBER_FILES = (contract.EVAL_FILE, contract.TASK_CHANGES_FILE, TRAINING_FILE)
 
 

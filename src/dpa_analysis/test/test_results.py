@@ -284,13 +284,23 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
     write_run(sweep / "lam-1" / "seed-3", 0.0, state="running")
     (sweep / "lam-0" / "seed-1" / contract.RUN_CHECKPOINT_FILE).write_bytes(b"weights")
     (sweep / "lam-0" / "seed-1.yaml").write_text("dpa_learner: {}\n")  # the trial file of the sweep
+    alarms = '{"env_steps": 104, "outcome": "false alarm"}\n'
+    (sweep / "lam-1" / "seed-2" / contract.ALARMS_FILE).write_text(alarms)  # (a detector's run has it)
 
     outcome = archive_sweep(sweep, archive)
 
     assert outcome.added == ["lam-0/seed-1", "lam-0/seed-2", "lam-1/seed-1", "lam-1/seed-2"]
     assert outcome.unfinished == ["lam-1/seed-3"] and not outcome.same and not outcome.differ
     kept = {p.name for p in archive.glob("*/*/*")}
-    assert kept == {contract.CONFIG_FILE, contract.RUN_FILE, contract.EVAL_FILE, TRAINING_FILE}
+    assert kept == {
+        contract.CONFIG_FILE,
+        contract.RUN_FILE,
+        contract.EVAL_FILE,
+        TRAINING_FILE,
+        contract.ALARMS_FILE,
+    }
+    assert (archive / "lam-1" / "seed-2" / contract.ALARMS_FILE).read_text() == alarms
+    assert not (archive / "lam-1" / "seed-1" / contract.ALARMS_FILE).exists()
     assert [p.name for p in archive.glob("*/*.yaml")] == ["seed-1.yaml"]
     assert not list(archive.rglob(".*"))  # no staging left behind
     assert _without_folder(experiment_results(archive)) == _without_folder(experiment_results(sweep))

@@ -179,13 +179,15 @@ class TaskLabeller:
     """The task the learner is told. Oracle: each batch as the sim labels it. Detector: the
     detector runs on every batch first and the batch gets its label, as detector_node and
     learner_node do over DDS; with `changes_log`, every change it reports is appended there
-    (task_changes.jsonl: what the report scores against the true switches)."""
+    (task_changes.jsonl: what the report scores against the true switches), with
+    `alarms_log` what it concluded from each alarm and why (alarms.jsonl, AlarmDecision)."""
 
     def __init__(
         self,
         learner_cfg: LearnerConfig,
         detector_cfg: DetectorConfig | None = None,
         changes_log: Path | None = None,
+        alarms_log: Path | None = None,
     ) -> None:
         self.detector = None
         if learner_cfg.task_source == "oracle":
@@ -195,7 +197,7 @@ class TaskLabeller:
 
         self.detector = make_detector(learner_cfg.detector_method, detector_cfg or DetectorConfig())
         self.detected = DetectedTask(learner_cfg.detector_method)
-        self.changes_log = changes_log
+        self.changes_log, self.alarms_log = changes_log, alarms_log
         self.last_step_id = -1  # of the last batch the detector saw
 
     @property
@@ -210,6 +212,9 @@ class TaskLabeller:
             self.detected.on_change(change)
             if self.changes_log is not None:
                 append_record(self.changes_log, change)
+        for decision in self.detector.pop_decisions():
+            if self.alarms_log is not None:
+                append_record(self.alarms_log, decision)
         self.last_step_id = batch.step_id
         return self.detected.relabel(batch)
 
@@ -231,8 +236,9 @@ class TaskLabeller:
         self.detector.load_state_dict(state["detector"])
         self.detected.task, self.detected.changes = state["task"], state["changes"]
         self.last_step_id = state["last_step_id"]
-        if self.changes_log is not None:
-            keep_rows(self.changes_log, lambda row: row["step_id"] <= self.last_step_id)
+        for log in (self.changes_log, self.alarms_log):
+            if log is not None:
+                keep_rows(log, lambda row: row["step_id"] <= self.last_step_id)
 
 
 class InProcessEvaluator:
@@ -311,7 +317,9 @@ def _train_in_process(
         except StreamError as err:
             print(f"dpa train: {err}", file=sys.stderr)
             return 2
-    labeller = TaskLabeller(learner_cfg, detector_cfg, out / contract.TASK_CHANGES_FILE)
+    labeller = TaskLabeller(
+        learner_cfg, detector_cfg, out / contract.TASK_CHANGES_FILE, out / contract.ALARMS_FILE
+    )
     if resume and not labeller.resumable:
         print(
             f"dpa train: an in-process run that follows the {learner_cfg.detector_method} detector "
@@ -324,7 +332,7 @@ def _train_in_process(
     status = read_status(out) if resume else None
     resuming = status is not None and checkpoint_file.exists()
     if not resuming:
-        logs = (contract.METRICS_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE)
+        logs = (contract.METRICS_FILE, contract.EVAL_FILE, contract.TASK_CHANGES_FILE, contract.ALARMS_FILE)
         for stale in (*(out / name for name in logs), checkpoint_file):
             stale.unlink(missing_ok=True)
         (out / contract.CONFIG_FILE).write_text(json.dumps(config_doc(sim_cfg, learner_cfg), indent=2))

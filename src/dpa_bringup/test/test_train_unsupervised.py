@@ -6,6 +6,7 @@ real dynamics detector, switch for switch, never the sim's names.
 """
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -31,7 +32,7 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
         calibration_steps=2_048,
         confirm_steps=1_024,
     )
-    label = TaskLabeller(learner, detector)
+    label = TaskLabeller(learner, detector, tmp_path / "changes.jsonl", tmp_path / "alarms.jsonl")
     session = SimSession(SimConfig(num_envs=16, switch_every=SWITCH_EVERY, seed=4))
     rng = np.random.default_rng(4)
     seen = []
@@ -46,6 +47,12 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
     assert all(t == "vanilla" for s, t, lt in seen if lt == "task_0" and s < SWITCH_EVERY)
     back = min(s for s, _, lt in seen if lt == "task_0" and s > first)
     assert 2 * SWITCH_EVERY < back <= 2 * SWITCH_EVERY + 5_000
+    # Each change is logged, and beside it what the detector weighed to make it.
+    logged = [json.loads(line) for line in (tmp_path / "changes.jsonl").read_text().splitlines()]
+    alarms = [json.loads(line) for line in (tmp_path / "alarms.jsonl").read_text().splitlines()]
+    decided = [(a["env_steps"], a["to_task"], a["outcome"]) for a in alarms if a["outcome"] != "false alarm"]
+    assert decided == [(c["env_steps"], c["to_task"], o) for c, o in zip(logged, ("new task", "known task"))]
+    assert set(alarms[-1]["misfits"]) == {"task_0", "task_1"}
 
 
 def test_a_run_files_detector_section_reaches_both_settings(tmp_path):

@@ -9,6 +9,10 @@ Transitions: for env i, a stepped batch k (not `is_reset`) holds the transition
 (s = obs[i] of batch k-1, a = action[i] of batch k, s' = final_obs[i] of batch k). A batch
 whose step id does not follow the previous one (a lost message, a late start) or a reset
 batch carries no usable transition; `TransitionTracker` sorts that out once for all.
+
+A detector that checks an alarm before it reports a change (the dynamics detector) also
+keeps what it concluded from every alarm, with the evidence, for `pop_decisions`: the runs'
+alarms.jsonl, and what tells a false alarm's cause afterwards.
 """
 
 from __future__ import annotations
@@ -56,6 +60,36 @@ class TransitionTracker:
         self._last_step_id, self._last_obs = state["step_id"], state["obs"]
 
 
+# What an alarm came to (AlarmDecision.outcome).
+FALSE_ALARM, KNOWN_TASK, NEW_TASK = "false alarm", "known task", "new task"
+
+
+@dataclass
+class AlarmDecision:
+    """What the detector concluded after one alarm, with its evidence (a row of alarms.jsonl):
+    the confirm window's misfit under every task model, and the same models' misfit on the
+    batches just before the alarm."""
+
+    env_steps: int  # of the batch that ended the confirm window
+    step_id: int
+    task: str  # the label when the alarm fired
+    score: float  # the CUSUM statistic that fired
+    misfits: dict[str, float]  # the confirm window's misfit, per task model
+    misfits_before: dict[str, float]  # the batches before the alarm ({} when there were too few)
+    outcome: str  # FALSE_ALARM, KNOWN_TASK or NEW_TASK
+    to_task: str  # the label from here on
+
+    def describe(self) -> str:
+        """One line: where, the misfits, and what came of it."""
+        fits = " ".join(f"{k}={v:.2f}" for k, v in self.misfits.items())
+        if self.misfits_before:
+            fits += " (before: " + " ".join(f"{k}={v:.2f}" for k, v in self.misfits_before.items()) + ")"
+        said = (
+            "nothing (a false alarm)" if self.outcome == FALSE_ALARM else f"{self.to_task} ({self.outcome})"
+        )
+        return f"{self.env_steps:>8} alarm on {self.task} (score {self.score:.2f}): misfits {fits} -> {said}"
+
+
 class ChangeDetector(ABC):
     """Feed batches with `observe`; it returns the task changes that batch made it detect."""
 
@@ -67,6 +101,11 @@ class ChangeDetector(ABC):
 
     @abstractmethod
     def observe(self, batch: StepBatch) -> list[TaskChange]: ...
+
+    def pop_decisions(self) -> list[AlarmDecision]:
+        """The alarms decided since the last call, oldest first (none: this detector reports
+        every alarm as a change)."""
+        return []
 
     def _change(
         self, batch: StepBatch, score: float, threshold: float, to_task: str | None = None

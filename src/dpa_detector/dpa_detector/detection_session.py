@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from dpa_detector.change_detector import ChangeDetector
+from dpa_detector.change_detector import AlarmDecision, ChangeDetector
 from dpa_detector.config import DetectorConfig
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_detector.flip_detector import FlipDetector
@@ -73,6 +73,10 @@ class DetectionSession:
         c.flips += sum(f.kind == "flip" for f in flips)
         c.recoveries += sum(f.kind == "recovery" for f in flips)
         return changes, flips
+
+    def pop_decisions(self) -> list[AlarmDecision]:
+        """Every detector's alarm decisions since the last call (see `ChangeDetector`)."""
+        return [d for detector in self.detectors for d in detector.pop_decisions()]
 
     def tasks(self) -> dict[str, str]:
         """Each method's label of the current task."""

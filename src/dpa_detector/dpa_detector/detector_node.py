@@ -100,6 +100,8 @@ class DetectorNode(Node):
             self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
             return
         changes, flips = self.session.observe(batch)
+        for decision in self.session.pop_decisions():  # the evidence behind each alarm, in the log
+            self.get_logger().info(decision.describe())
         stamp = self.get_clock().now().to_msg()
         if changes:
             self._pub_change.publish(

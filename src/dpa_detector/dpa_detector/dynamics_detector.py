@@ -47,7 +47,14 @@ import numpy as np
 import torch
 from torch import nn
 
-from dpa_detector.change_detector import ChangeDetector, TransitionTracker
+from dpa_detector.change_detector import (
+    FALSE_ALARM,
+    KNOWN_TASK,
+    NEW_TASK,
+    AlarmDecision,
+    ChangeDetector,
+    TransitionTracker,
+)
 from dpa_detector.config import DynamicsDetectorConfig
 from dpa_detector.sequential_test import Cusum
 from dpa_msgs_py.records import StepBatch, TaskChange
@@ -382,10 +389,17 @@ class DynamicsResidualDetector(ChangeDetector):
         self._fired_score = 0.0
         self.last_fit: dict[str, float] = {}  # the confirm window's misfit under each task model
         self.last_fit_before: dict[str, float] = {}  # the same for the batches before the change
+        self._decisions: deque[AlarmDecision] = deque(maxlen=100)  # until `pop_decisions`
 
     @property
     def model(self) -> DynamicsModel | None:
         return self._models.get(self.task)
+
+    def pop_decisions(self) -> list[AlarmDecision]:
+        """The decisions taken since the last call (the last 100 at most), oldest first."""
+        decisions = list(self._decisions)
+        self._decisions.clear()
+        return decisions
 
     @property
     def statistic(self) -> float:
@@ -600,18 +614,37 @@ class DynamicsResidualDetector(ChangeDetector):
         fitting = [label for label, fit in others.items() if self._takes(label, fit)]
         best = min(fitting, key=others.__getitem__, default=self.task)
         known = best != self.task
+        alarmed_task = self.task
         if not known and self._unchanged():
-            change = None  # a false alarm: the current model still explains the data, and no other does
+            change, outcome = (
+                None,
+                FALSE_ALARM,
+            )  # the current model still explains the data, and no other does
             self._enter(TEST)
         elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
-            change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
+            change, outcome = (
+                self._change(batch, self._fired_score, self.config.cusum_h, to_task=best),
+                KNOWN_TASK,
+            )
             self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now
         else:
             closest = min(self.last_fit, key=self.last_fit.__getitem__)
             model = self._models[closest].copy()  # the closest body is the best starting point
-            change = self._change(batch, self._fired_score, self.config.cusum_h)
+            change, outcome = self._change(batch, self._fired_score, self.config.cusum_h), NEW_TASK
             self._models[change.to_task] = model
             self._enter(WARMUP)
+        self._decisions.append(
+            AlarmDecision(
+                batch.env_steps,
+                batch.step_id,
+                alarmed_task,
+                self._fired_score,
+                dict(self.last_fit),
+                dict(self.last_fit_before),
+                outcome,
+                self.task,
+            )
+        )
         self._models.move_to_end(self.task)
         while len(self._models) > self.config.max_tasks:
             self._models.popitem(last=False)

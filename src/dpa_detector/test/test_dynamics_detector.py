@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import torch
 
+from dpa_detector.change_detector import FALSE_ALARM, KNOWN_TASK, NEW_TASK, AlarmDecision
 from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
 from dpa_detector.detection_session import (
     DetectionSession,
@@ -91,17 +92,14 @@ def switching():
     first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
     changes = run(detector, batches[:first_switch])
     before_switch = copy.deepcopy(detector)
+    assert detector.pop_decisions() == []  # (no alarm before the first switch)
     for batch in batches[first_switch:]:
-        was = detector.phase
         changes += detector.observe(batch)
-        if was == "confirm" and detector.phase != "confirm":  # a decision: keep what it weighed
-            DECISIONS.append((dict(detector.last_fit), dict(detector.last_fit_before)))
+        DECISIONS.extend(detector.pop_decisions())
     return batches, switches, changes, before_switch
 
 
-DECISIONS: list[
-    tuple[dict, dict]
-] = []  # the switching stream's decisions after an alarm: misfits after, before
+DECISIONS: list[AlarmDecision] = []  # the switching stream's decisions after an alarm
 
 
 def test_fires_after_each_switch_within_the_delay_goal(switching):
@@ -127,8 +125,15 @@ def test_the_decisions_keep_the_misfits_of_the_batches_before_the_change(switchi
     change (bigleg's) far more than the window after it: the evidence `drop_z` reads."""
     _, _, changes, _ = switching
     assert len(DECISIONS) == len(changes)  # no false alarm: each decision was a change
-    after, before = DECISIONS[1]  # the return: task_1 (bigleg) is the current task
+    assert [(d.task, d.to_task, d.outcome) for d in DECISIONS] == [
+        (c.from_task, c.to_task, KNOWN_TASK if c.to_task == "task_0" else NEW_TASK) for c in changes
+    ]
+    assert [(d.env_steps, d.step_id, d.score) for d in DECISIONS] == [
+        (c.env_steps, c.step_id, c.score) for c in changes
+    ]
+    after, before = DECISIONS[1].misfits, DECISIONS[1].misfits_before  # the return: from task_1 (bigleg)
     assert before["task_0"] - after["task_0"] > small_config().drop_z
+    assert f"task_0={after['task_0']:.2f}" in DECISIONS[1].describe()
     # The body just left fits the window worse, though by less than rise_z here (random
     # actions): vanilla's model taking the window is what makes it a change.
     assert after["task_1"] > before["task_1"]
@@ -181,6 +186,16 @@ def test_a_stream_without_a_switch_gives_no_event(switching):
     assert detector.phase == "test" and detector.task == "task_0"
     assert run(detector, batches[first_switch:]) == []
     assert detector.phase == "test" and detector.task == "task_0"
+    assert detector.pop_decisions() == []
+    # A hair-trigger CUSUM fires on the same body: each alarm is weighed and dropped, and says why.
+    jumpy = copy.deepcopy(before_switch)
+    for test in jumpy._tests:
+        test.k, test.h = 0.0, 0.5
+    assert run(jumpy, batches[first_switch:]) == [] and jumpy.task == "task_0"
+    decisions = jumpy.pop_decisions()
+    assert decisions and all(d.outcome == FALSE_ALARM and d.to_task == d.task == "task_0" for d in decisions)
+    assert all(d.misfits["task_0"] < small_config().veto_z for d in decisions)
+    assert "nothing (a false alarm)" in decisions[0].describe()
 
 
 def tiny_config(**changes) -> DynamicsDetectorConfig:

@@ -151,6 +151,7 @@ CHECKPOINT_FILE = "checkpoint.pt"  # the learner: everything needed to go on aft
 RUN_CHECKPOINT_FILE = "run_checkpoint.pt"  # `dpa train`: sim, learner and anchors, for --resume
 EVAL_FILE = "eval.jsonl"  # `dpa train`: one JSON object (EvalResult) per evaluated task and policy
 TASK_CHANGES_FILE = "task_changes.jsonl"  # `dpa train` following a detector: one TaskChange a line
+ALARMS_FILE = "alarms.jsonl"  # `dpa train` following the dynamics detector: one AlarmDecision a line
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
