@@ -36,6 +36,7 @@ dpa_detector:
       rise_z: 2.0
       match_z: 5.0
       drop_z: 3.0
+      strict_takeover: false  # true: while the current model explains the window, a takeover needs both signs
       max_tasks: 8
     reward: {min_episode_steps: 1000, reference_episodes: 32, min_reference: 32, min_relative_spread: 0.01,
       cusum_k: 1.0, cusum_h: 24.0}

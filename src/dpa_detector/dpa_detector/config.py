@@ -98,6 +98,23 @@ class DynamicsDetectorConfig:
         "a known task's model below match_z also takes the confirm window when it misfits the "
         "batches before the change by this much more than the window (.inf: never)",
     )
+    # E's seed 3 (docs/results; its stream replayed with scripts/detector_probe.py): inside
+    # a vanilla block the CUSUM fired as every env began a new episode at once (the sim's
+    # episodes start together after a switch). Vanilla's model misfitted the window by 1.27,
+    # 1.30 more than the running states just before; bigleg's stale model misfitted those
+    # states by 8.46, the new episodes' first steps by 2.12: a drop of drop_z and more, from
+    # states that changed, not the body. So when the current model still explains the window
+    # (below veto_z, or risen by less than rise_z), one sign of a change is not enough:
+    # another model must both fit the window better than the current one and have dropped by
+    # drop_z. On A's streams of seed 5 and the three-body probe no decision differs (every
+    # takeover there came with the current model's misfit risen). Off by default until
+    # experiment E2's runs, its test, are in.
+    strict_takeover: bool = option(
+        False,
+        "true: while the current model still explains the confirm window, another takes it only "
+        "if it fits it better AND by drop_z better than the batches before (false: either is "
+        "enough, the rule of experiment E's runs)",
+    )
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
     def validate(self) -> None:

@@ -611,11 +611,12 @@ class DynamicsResidualDetector(ChangeDetector):
         enough = len(before) >= self.config.block_batches
         self.last_fit_before = {label: m.misfit(before) for label, m in judged.items()} if enough else {}
         others = {label: fit for label, fit in self.last_fit.items() if label != self.task}
-        fitting = [label for label, fit in others.items() if self._takes(label, fit)]
+        unchanged = self._unchanged()
+        fitting = [label for label, fit in others.items() if self._takes(label, fit, unchanged)]
         best = min(fitting, key=others.__getitem__, default=self.task)
         known = best != self.task
         alarmed_task = self.task
-        if not known and self._unchanged():
+        if not known and unchanged:
             change, outcome = (
                 None,
                 FALSE_ALARM,
@@ -664,14 +665,20 @@ class DynamicsResidualDetector(ChangeDetector):
         rise = fit - self.last_fit_before.get(self.task, -math.inf)
         return fit < self.config.veto_z or rise < self.config.rise_z
 
-    def _takes(self, label: str, fit: float) -> bool:
+    def _takes(self, label: str, fit: float, current_unchanged: bool) -> bool:
         """Whether another known task's model takes the confirm window (misfit `fit`): it must
         fit (below match_z), and fit better than the current task's model, or fit the window
         by drop_z better than the batches before the change. The second is a returning body
         whose model went stale while the policy moved on: the body just left (similar, its
         model fresh) can fit the window better, but the stale model fits the window far better
-        than it fitted that body's batches, taken under the same policy, a moment before."""
+        than it fitted that body's batches, taken under the same policy, a moment before.
+        With strict_takeover, while the current model still explains the window
+        (`current_unchanged`), it takes both: either alone also comes from states that
+        changed under one body (a new episode for every env at once)."""
         if not fit < self.config.match_z:
             return False
-        drop = self.last_fit_before.get(label, -math.inf) - fit
-        return fit < self.last_fit[self.task] or drop >= self.config.drop_z
+        fits_better = fit < self.last_fit[self.task]
+        dropped = self.last_fit_before.get(label, -math.inf) - fit >= self.config.drop_z
+        if self.config.strict_takeover and current_unchanged:
+            return fits_better and dropped
+        return fits_better or dropped

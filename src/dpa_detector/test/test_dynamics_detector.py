@@ -153,7 +153,30 @@ def test_the_decisions_keep_the_misfits_of_the_batches_before_the_change(switchi
 def test_a_stale_model_takes_a_window_it_fits_far_better_than_the_body_just_left(fits, fits_before, takes):
     detector = DynamicsResidualDetector(small_config())
     detector.task, detector.last_fit, detector.last_fit_before = "task_1", fits, fits_before
-    assert detector._takes("task_0", fits["task_0"]) is takes
+    assert detector._takes("task_0", fits["task_0"], detector._unchanged()) is takes
+
+
+@pytest.mark.parametrize(
+    ("fits", "before", "strict", "as_in_e_runs"),
+    [
+        # E's seed 3 at 2,961,664 env-steps, vanilla throughout (task_0): bigleg's model dropped
+        # from the running states to the new episodes' first ones, vanilla's hardly rose
+        ({"task_0": 1.27, "task_1": 2.12}, {"task_0": -0.03, "task_1": 8.46}, False, True),
+        ({"task_0": 1.27, "task_1": 0.9}, {"task_0": -0.03, "task_1": 1.0}, False, True),  # better, no drop
+        ({"task_0": 1.27, "task_1": 0.9}, {"task_0": -0.03, "task_1": 8.46}, True, True),  # both
+    ],
+)
+def test_while_the_current_model_explains_the_window_another_takes_it_only_by_both_signs(
+    fits, before, strict, as_in_e_runs
+):
+    """The current model (task_0) fits the window about as it fitted the batches before the
+    alarm. With strict_takeover another model (task_1) takes it only when it fits it better
+    and has dropped by drop_z; without (the default, E's runs) either is enough."""
+    for on, expected in ((True, strict), (False, as_in_e_runs)):
+        detector = DynamicsResidualDetector(small_config(strict_takeover=on))
+        detector.task, detector.last_fit, detector.last_fit_before = "task_0", fits, before
+        assert detector._unchanged()
+        assert detector._takes("task_1", fits["task_1"], detector._unchanged()) is expected
 
 
 @pytest.mark.parametrize(
