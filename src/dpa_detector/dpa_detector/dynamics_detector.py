@@ -616,22 +616,18 @@ class DynamicsResidualDetector(ChangeDetector):
         best = min(fitting, key=others.__getitem__, default=self.task)
         known = best != self.task
         alarmed_task = self.task
-        if not known and unchanged:
-            change, outcome = (
-                None,
-                FALSE_ALARM,
-            )  # the current model still explains the data, and no other does
+        if not known and unchanged:  # the current model still explains the data, and no other does
+            change, outcome = None, FALSE_ALARM
             self._enter(TEST)
         elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
-            change, outcome = (
-                self._change(batch, self._fired_score, self.config.cusum_h, to_task=best),
-                KNOWN_TASK,
-            )
+            change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
+            outcome = KNOWN_TASK
             self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now
         else:
             closest = min(self.last_fit, key=self.last_fit.__getitem__)
             model = self._models[closest].copy()  # the closest body is the best starting point
-            change, outcome = self._change(batch, self._fired_score, self.config.cusum_h), NEW_TASK
+            change = self._change(batch, self._fired_score, self.config.cusum_h)
+            outcome = NEW_TASK
             self._models[change.to_task] = model
             self._enter(WARMUP)
         self._decisions.append(
