@@ -95,6 +95,16 @@ class ActorCritic(nn.Module):
         policy.load_state_dict(state)  # strict: any missing, extra or mis-shaped tensor raises
         return policy
 
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        """As nn.Module's, refusing a state dict whose task slots mean other tasks (the names
+        are a buffer: strict loading alone would take any names of the same length)."""
+        names = _decode_names(state_dict["task_names_utf8"]) if "task_names_utf8" in state_dict else ()
+        if names and names != self.task_names:
+            raise ValueError(
+                f"the weights are for the tasks {list(names)}, this policy's are {list(self.task_names)}"
+            )
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
     @property
     def obs_dim(self) -> int:
         return self.obs_normalizer.mean.shape[0]

@@ -82,6 +82,8 @@ def test_task_names_travel_in_the_state_dict_and_a_task_blind_one_is_unchanged()
     assert copy.task_names == ("vanilla", "backward") and copy.obs_dim == 17
     inputs = torch.as_tensor(policy.with_task(OBS, "backward"), dtype=torch.float32)
     torch.testing.assert_close(copy.distribution(inputs).mean, policy.distribution(inputs).mean)
+    with pytest.raises(ValueError, match=r"for the tasks \['vanilla', 'backward'\]"):
+        ActorCritic(17, 6, [32], task_names=("backward", "vanilla")).load_state_dict(policy.state_dict())
     blind = ActorCritic(17, 6, seed=2)
     assert "task_names_utf8" not in blind.state_dict()  # weight files from before task input load as ever
     assert blind.with_task(OBS, "anything") is OBS
