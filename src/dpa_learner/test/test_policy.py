@@ -82,6 +82,9 @@ def test_task_names_travel_in_the_state_dict_and_a_task_blind_one_is_unchanged()
     assert copy.task_names == ("vanilla", "backward") and copy.obs_dim == 17
     inputs = torch.as_tensor(policy.with_task(OBS, "backward"), dtype=torch.float32)
     torch.testing.assert_close(copy.distribution(inputs).mean, policy.distribution(inputs).mean)
+    corrupt = {**policy.state_dict(), "task_names_utf8": torch.tensor([0xFF, 0xFE], dtype=torch.uint8)}
+    with pytest.raises(ValueError, match="not UTF-8"):
+        ActorCritic.from_state_dict(corrupt)
     with pytest.raises(ValueError, match=r"for the tasks \['vanilla', 'backward'\]"):
         ActorCritic(17, 6, [32], task_names=("backward", "vanilla")).load_state_dict(policy.state_dict())
     blind = ActorCritic(17, 6, seed=2)
