@@ -77,6 +77,10 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
     )
     steps.publish(encode_step(synthetic_batch(9, 2, None, 0.0)))  # and the detector goes on
     client.wait_for(lambda: detector_values(diags).get("batches") == "9", WAIT, "the batch after it")
+    assert detector_values(diags)["missed"] == "0"
+    steps.publish(encode_step(synthetic_batch(12, 2, None, 0.0)))  # batches 10 and 11 were lost
+    client.wait_for(lambda: detector_values(diags).get("batches") == "10", WAIT, "the batch after a gap")
+    assert detector_values(diags)["missed"] == "2"
 
 
 def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps(start_node, client):
@@ -111,13 +115,17 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     reply = client.call_trigger(contract.set_task_service("bigleg"))
     assert reply.success
     switch_at = next(b.env_steps for b in reversed(list(batches)) if b.task == "vanilla")
+
     # The sim does not wait for the detector: on a busy machine the detector works through a
-    # backlog, so the wait is for the detector to have seen 20k env-steps past the switch.
+    # backlog, and batches its queue had no room for are lost (counted as missed). So the wait
+    # is for the detector to have seen 20k env-steps past the switch: its last batch's env-step
+    # less every batch it missed, before the switch or after, is a lower bound.
+    def seen_past_switch() -> int:
+        values = detector_values(diags)
+        return int(values.get("env_steps", "0")) - 16 * int(values.get("missed", "0")) - switch_at
+
     client.wait_for(
-        lambda: (
-            [c for g in changes for c in g]
-            or int(detector_values(diags).get("env_steps", "0")) > switch_at + 20_000
-        ),
+        lambda: [c for g in changes for c in g] or seen_past_switch() > 20_000,
         180,
         "the detector to see 20k env-steps past the switch",
     )

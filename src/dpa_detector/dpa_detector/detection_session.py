@@ -45,6 +45,8 @@ class DetectorCheckpointError(ValueError):
 class DetectionCounters:
     batches: int = 0
     env_steps: int = 0  # of the last batch seen: how far the detectors are (behind the sim, if they lag)
+    step_id: int = -1  # of the last batch seen
+    missed: int = 0  # batches that never reached the detectors: gaps in the sim's step ids
     changes: Counter = field(default_factory=Counter)  # per method
     flips: int = 0
     recoveries: int = 0
@@ -68,7 +70,9 @@ class DetectionSession:
         c = self.counters
         c.busy_s += time.perf_counter() - t0
         c.batches += 1
-        c.env_steps = batch.env_steps
+        if c.step_id >= 0 and batch.step_id > c.step_id + 1:  # a smaller id: the sim started afresh
+            c.missed += batch.step_id - c.step_id - 1
+        c.env_steps, c.step_id = batch.env_steps, batch.step_id
         c.changes.update(ch.method for ch in changes)
         c.flips += sum(f.kind == "flip" for f in flips)
         c.recoveries += sum(f.kind == "recovery" for f in flips)

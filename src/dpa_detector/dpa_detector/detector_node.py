@@ -6,7 +6,9 @@
 
 Every configured method runs on the same batches; each event's status is named after its
 method (DESIGN.md §3), so all of them can be compared on one recorded run. A malformed
-batch is logged, counted and skipped; the detectors go on with the next one. With
+batch is logged, counted and skipped; the detectors go on with the next one. Batches lost
+before they reach the node (its queue overflowed: a gap in the sim's step ids) are counted as
+`missed` in the diagnostics and logged. With
 `checkpoint_file`, a restarted node goes on from its last checkpoint (a file it cannot read
 is logged, kept aside as <file>.corrupt-<time>, and the node starts afresh).
 """
@@ -99,7 +101,13 @@ class DetectorNode(Node):
             self.session.counters.malformed += 1
             self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
             return
+        missed = self.session.counters.missed
         changes, flips = self.session.observe(batch)
+        if self.session.counters.missed > missed:  # a queue overflowed: the detectors lag the sim
+            self.get_logger().warning(
+                f"{self.session.counters.missed} step batches missed so far (before step {batch.step_id})",
+                throttle_duration_sec=5.0,
+            )
         for decision in self.session.pop_decisions():  # the evidence behind each alarm, in the log
             self.get_logger().info(decision.describe())
         stamp = self.get_clock().now().to_msg()
@@ -119,6 +127,7 @@ class DetectorNode(Node):
         values = {
             "batches": str(c.batches),
             "env_steps": str(c.env_steps),
+            "missed": str(c.missed),
             "malformed": str(c.malformed),
             "flips": str(c.flips),
             "recoveries": str(c.recoveries),
