@@ -86,9 +86,10 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
 def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps(start_node, client):
     # A free-running sim does not wait: a detector slower than the sim falls behind, its queue
     # overflows and it misses batches (seen on a busy 2-core machine with the default model at
-    # 2,400 env-steps/s). A smaller model with a shorter warm-up keeps up at 1,600.
+    # 2,400 env-steps/s). A smaller model with a shorter warm-up keeps up at 1,600, but on a
+    # loaded machine it still misses some (520 of ~6,000 in one CI run).
     model = DynamicsDetectorConfig(hidden_size=64, warmup_steps=24_000, calibration_steps=8_192)
-    start_node(
+    detector = start_node(
         DETECTOR,
         {
             "methods": ["dynamics"],
@@ -105,11 +106,12 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     diags = client.collect(contract.DIAGNOSTICS)
     batches = client.collect(contract.STEP, decode_step)
     # The detector learns the vanilla body first (its warm-up and calibration), then is tested.
-    warm = model.warmup_steps + model.calibration_steps + 4_096
+    # Its phases count transitions, and a missed batch also costs the next one's (a transition
+    # needs two batches in a row), so the wait is for its phase, not for a count of batches.
     client.wait_for(
-        lambda: 16 * int(detector_values(diags).get("batches", "0")) > warm,
-        120,
-        "the dynamics model's warm-up",
+        lambda: detector_values(diags).get("phase.dynamics") == "test",
+        180,
+        "the dynamics model's warm-up and calibration",
     )
     assert not [c for g in changes for c in g], "a change was reported before any switch"
     reply = client.call_trigger(contract.set_task_service("bigleg"))
@@ -132,7 +134,8 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     client.wait_for(
         lambda: [c for g in changes for c in g],
         5,
-        f"a task change event (switch at {switch_at}; detector: {detector_values(diags)})",
+        f"a task change event (switch at {switch_at}; detector: {detector_values(diags)}; "
+        f"its log:\n{detector.log_tail()})",
     )
     (change,) = [c for g in changes for c in g]
     assert change.method == "dynamics" and (change.from_task, change.to_task) == ("task_0", "task_1")

@@ -94,6 +94,9 @@ class ChangeDetector(ABC):
     """Feed batches with `observe`; it returns the task changes that batch made it detect."""
 
     method: str = ""
+    # What the detector is doing now; those that learn the current task first (a warm-up)
+    # name their phases, and judge nothing until it is over.
+    phase: str = "watch"
 
     def __init__(self) -> None:
         self._tasks_seen = 1

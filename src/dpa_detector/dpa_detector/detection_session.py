@@ -86,6 +86,10 @@ class DetectionSession:
         """Each method's label of the current task."""
         return {d.method: d.task for d in self.detectors}
 
+    def phases(self) -> dict[str, str]:
+        """Each method's phase (a detector still warming up judges nothing yet)."""
+        return {d.method: d.phase for d in self.detectors}
+
     def resumable_methods(self) -> list[str]:
         """The methods whose detector a checkpoint holds."""
         return [d.method for d in self.detectors if hasattr(d, "state_dict")]

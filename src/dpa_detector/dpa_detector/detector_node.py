@@ -134,6 +134,7 @@ class DetectorNode(Node):
             "ms_per_batch": f"{1000 * c.busy_s / max(c.batches, 1):.3f}",
             **{f"changes.{m}": str(c.changes[m]) for m in self.session.config.methods},
             **{f"task.{m}": t for m, t in self.session.tasks().items()},
+            **{f"phase.{m}": p for m, p in self.session.phases().items()},
         }
         message = f"{c.batches} batches, {sum(c.changes.values())} task changes, {c.flips} flips"
         self._pub_diag.publish(
