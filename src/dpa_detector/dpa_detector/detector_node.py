@@ -6,9 +6,9 @@
 
 Every configured method runs on the same batches; each event's status is named after its
 method (DESIGN.md §3), so all of them can be compared on one recorded run. A malformed
-batch is logged, counted and skipped; the detectors go on with the next one. Batches lost
-before they reach the node (its queue overflowed: a gap in the sim's step ids) are counted as
-`missed` in the diagnostics and logged. With
+batch is logged, counted and skipped; the detectors go on with the next one. Batches that
+never reach the node (a node that lags a free-running sim loses some: gaps in the sim's step
+ids) are counted as `missed` in the diagnostics and logged. With
 `checkpoint_file`, a restarted node goes on from its last checkpoint (a file it cannot read
 is logged, kept aside as <file>.corrupt-<time>, and the node starts afresh).
 """
@@ -103,7 +103,7 @@ class DetectorNode(Node):
             return
         missed = self.session.counters.missed
         changes, flips = self.session.observe(batch)
-        if self.session.counters.missed > missed:  # a queue overflowed: the detectors lag the sim
+        if self.session.counters.missed > missed:  # lost on the way: the detectors lag the sim
             self.get_logger().warning(
                 f"{self.session.counters.missed} step batches missed so far (before step {batch.step_id})",
                 throttle_duration_sec=5.0,
