@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-import pytest
 
 from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
 from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
@@ -84,17 +85,17 @@ def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client
     assert detector_values(diags)["missed"] == "2"
 
 
-# One rerun: the stream is random (random actions, a switch at a wall-clock moment, batches
-# lost under load), and on it the detector's margin is thin. In one CI run it alarmed six
-# times after the switch and vetoed every alarm as drift (the window's misfit rose 1.46 over
-# the batches before, under rise_z 2.0; those were likely partly past the switch already).
-# A detector that cannot detect fails both tries; the in-process tests judge its power.
-@pytest.mark.flaky(reruns=1)
 def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps(start_node, client):
     # A free-running sim does not wait: a detector slower than the sim falls behind, its queue
     # overflows and it misses batches (seen on a busy 2-core machine with the default model at
     # 2,400 env-steps/s). A smaller model with a shorter warm-up keeps up at 1,600, but on a
     # loaded machine it still misses some (520 of ~6,000 in one CI run).
+    # Random actions: no policy learns, so no model drifts off its calibration, and the drift
+    # veto (rise_z), picked on learning policies' streams, is off. On this stream in-process
+    # (this model, 16 envs, a switch to bigleg 8k env-steps into testing, 30 seeds), the veto
+    # dropped every alarm after 6 of 29 switches (the first alarm's misfit rose 1.5-2.0);
+    # without it all 30 were reported within 4k env-steps, and 30 streams without a switch
+    # (100k env-steps each) gave no change.
     model = DynamicsDetectorConfig(hidden_size=64, warmup_steps=24_000, calibration_steps=8_192)
     detector = start_node(
         DETECTOR,
@@ -104,6 +105,7 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
             "dynamics.hidden_size": model.hidden_size,
             "dynamics.warmup_steps": model.warmup_steps,
             "dynamics.calibration_steps": model.calibration_steps,
+            "dynamics.rise_z": -math.inf,
         },
     )
     start_node("dpa_sim.sim_node", {"num_envs": 16, "autostep_hz": 100.0, "idle_action": "random"})

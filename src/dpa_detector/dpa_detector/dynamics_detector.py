@@ -531,11 +531,12 @@ class DynamicsResidualDetector(ChangeDetector):
         self._models[self.task] = model
         self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in range(model.channels)]
 
-    def _enter(self, phase: str) -> None:
+    def _enter(self, phase: str, keep_checkpoints: bool = False) -> None:
         self.phase, self._phase_steps = phase, 0
         self._blocks.clear()
         self._calibration, self._window = [], []
-        self._checkpoints.clear()
+        if not keep_checkpoints:  # (without one, the next batch in TEST takes a new one)
+            self._checkpoints.clear()
         self._since_checkpoint = 0
         for test in self._tests:
             test.reset()
@@ -618,7 +619,7 @@ class DynamicsResidualDetector(ChangeDetector):
         alarmed_task = self.task
         if not known and unchanged:  # the current model still explains the data, and no other does
             change, outcome = None, FALSE_ALARM
-            self._enter(TEST)
+            self._enter(TEST, keep_checkpoints=self.config.veto_keeps_baseline)
         elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
             change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
             outcome = KNOWN_TASK
