@@ -116,8 +116,12 @@ def test_a_policy_that_sees_the_task_is_told_each_body_it_runs():
     (blind_vanilla, blind_bigleg), (seeing_vanilla, seeing_bigleg) = (
         evaluate_policy(policy_from_bytes(policy_to_bytes(as_weights(p))), config) for p in (blind, seeing)
     )
-    assert seeing_vanilla == blind_vanilla
-    assert seeing_bigleg.return_mean != blind_bigleg.return_mean
+    # The same up to float rounding: the zero column changes the order of the first layer's
+    # sums on some CPUs (seen: returns 4e-10 apart), and the physics carries that on.
+    for field, value in dataclasses.asdict(blind_vanilla).items():
+        expected = pytest.approx(value, rel=1e-6) if isinstance(value, float) else value
+        assert getattr(seeing_vanilla, field) == expected, field
+    assert seeing_bigleg.return_mean != pytest.approx(blind_bigleg.return_mean, rel=1e-3)
     other_tasks = ActorCritic(17, 6, [16, 16], seed=5, task_names=("vanilla", "backward"))
     with pytest.raises(ValueError, match="not 'bigleg'"):
         evaluate_policy(as_weights(other_tasks), config)
