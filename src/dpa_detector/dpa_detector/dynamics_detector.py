@@ -611,24 +611,18 @@ class DynamicsResidualDetector(ChangeDetector):
         self.last_fit = {label: m.misfit(window) for label, m in judged.items()}
         enough = len(before) >= self.config.block_batches
         self.last_fit_before = {label: m.misfit(before) for label, m in judged.items()} if enough else {}
-        others = {label: fit for label, fit in self.last_fit.items() if label != self.task}
-        unchanged = self._unchanged()
-        fitting = [label for label, fit in others.items() if self._takes(label, fit, unchanged)]
-        best = min(fitting, key=others.__getitem__, default=self.task)
-        known = best != self.task
+        outcome, best = self.judge(self.task, self.last_fit, self.last_fit_before)
         alarmed_task = self.task
-        if not known and unchanged:  # the current model still explains the data, and no other does
-            change, outcome = None, FALSE_ALARM
+        if outcome == FALSE_ALARM:  # the current model still explains the data, and no other does
+            change = None
             self._enter(TEST, keep_checkpoints=self.config.veto_keeps_baseline)
-        elif known:  # the CUSUM's evidence says the current model stopped fitting: take the other
+        elif outcome == KNOWN_TASK:  # the CUSUM's evidence says the current model stopped fitting
             change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
-            outcome = KNOWN_TASK
             self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now
         else:
             closest = min(self.last_fit, key=self.last_fit.__getitem__)
             model = self._models[closest].copy()  # the closest body is the best starting point
             change = self._change(batch, self._fired_score, self.config.cusum_h)
-            outcome = NEW_TASK
             self._models[change.to_task] = model
             self._enter(WARMUP)
         self._decisions.append(
@@ -653,29 +647,48 @@ class DynamicsResidualDetector(ChangeDetector):
             self._remember(r)
         return [] if change is None else [change]
 
-    def _unchanged(self) -> bool:
-        """Whether the current task's model still explains the confirm window: it fits it
-        (below veto_z), or fits it nearly as well as the batches before the alarm (within
-        rise_z). The second is a model that drifted off its calibration while the policy
-        learnt: its CUSUM fires on a body that did not change."""
-        fit = self.last_fit[self.task]
-        rise = fit - self.last_fit_before.get(self.task, -math.inf)
-        return fit < self.config.veto_z or rise < self.config.rise_z
+    def judge(
+        self, task: str, misfits: dict[str, float], misfits_before: dict[str, float]
+    ) -> tuple[str, str]:
+        """The rule after an alarm, on the confirm window's misfit under each task model and
+        the same models' misfit on the batches before (an alarm's evidence, as alarms.jsonl
+        logs it; `task` the label when it fired): the outcome, and the known task that takes
+        the window (`task` itself after a false alarm or for a new task)."""
+        before = {label: misfits_before.get(label, -math.inf) for label in misfits}
+        unchanged = self._unchanged(misfits[task], before[task])
+        others = {label: fit for label, fit in misfits.items() if label != task}
+        fitting = [
+            label
+            for label, fit in others.items()
+            if self._takes(fit, before[label], misfits[task], unchanged)
+        ]
+        best = min(fitting, key=others.__getitem__, default=task)
+        if best != task:
+            return KNOWN_TASK, best
+        return (FALSE_ALARM if unchanged else NEW_TASK), task
 
-    def _takes(self, label: str, fit: float, current_unchanged: bool) -> bool:
-        """Whether another known task's model takes the confirm window (misfit `fit`): it must
-        fit (below match_z), and fit better than the current task's model, or fit the window
-        by drop_z better than the batches before the change. The second is a returning body
-        whose model went stale while the policy moved on: the body just left (similar, its
-        model fresh) can fit the window better, but the stale model fits the window far better
-        than it fitted that body's batches, taken under the same policy, a moment before.
-        With strict_takeover, while the current model still explains the window
-        (`current_unchanged`), it takes both: either alone also comes from states that
-        changed under one body (a new episode for every env at once)."""
+    def _unchanged(self, fit: float, fit_before: float) -> bool:
+        """Whether the current task's model still explains the confirm window (misfit `fit`):
+        it fits it (below veto_z), or fits it nearly as well as the batches before the alarm
+        (within rise_z). The second is a model that drifted off its calibration while the
+        policy learnt: its CUSUM fires on a body that did not change."""
+        return fit < self.config.veto_z or fit - fit_before < self.config.rise_z
+
+    def _takes(self, fit: float, fit_before: float, current_fit: float, current_unchanged: bool) -> bool:
+        """Whether another known task's model takes the confirm window (misfit `fit`, and
+        `fit_before` on the batches before): it must fit (below match_z), and fit better
+        than the current task's model, or fit the window by drop_z better than the batches
+        before the change. The second is a returning body whose model went stale while the
+        policy moved on: the body just left (similar, its model fresh) can fit the window
+        better, but the stale model fits the window far better than it fitted that body's
+        batches, taken under the same policy, a moment before. With strict_takeover, while
+        the current model still explains the window (`current_unchanged`), it takes both:
+        either alone also comes from states that changed under one body (a new episode for
+        every env at once)."""
         if not fit < self.config.match_z:
             return False
-        fits_better = fit < self.last_fit[self.task]
-        dropped = self.last_fit_before.get(label, -math.inf) - fit >= self.config.drop_z
+        fits_better = fit < current_fit
+        dropped = fit_before - fit >= self.config.drop_z
         if self.config.strict_takeover and current_unchanged:
             return fits_better and dropped
         return fits_better or dropped

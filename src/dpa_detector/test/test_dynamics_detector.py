@@ -151,9 +151,8 @@ def test_the_decisions_keep_the_misfits_of_the_batches_before_the_change(switchi
     ],
 )
 def test_a_stale_model_takes_a_window_it_fits_far_better_than_the_body_just_left(fits, fits_before, takes):
-    detector = DynamicsResidualDetector(small_config())
-    detector.task, detector.last_fit, detector.last_fit_before = "task_1", fits, fits_before
-    assert detector._takes("task_0", fits["task_0"], detector._unchanged()) is takes
+    outcome, to_task = DynamicsResidualDetector(small_config()).judge("task_1", fits, fits_before)
+    assert (outcome == KNOWN_TASK and to_task == "task_0") is takes
 
 
 @pytest.mark.parametrize(
@@ -172,11 +171,9 @@ def test_while_the_current_model_explains_the_window_another_takes_it_only_by_bo
     """The current model (task_0) fits the window about as it fitted the batches before the
     alarm. With strict_takeover another model (task_1) takes it only when it fits it better
     and has dropped by drop_z; without (the default, E's runs) either is enough."""
-    for on, expected in ((True, strict), (False, as_in_e_runs)):
-        detector = DynamicsResidualDetector(small_config(strict_takeover=on))
-        detector.task, detector.last_fit, detector.last_fit_before = "task_0", fits, before
-        assert detector._unchanged()
-        assert detector._takes("task_1", fits["task_1"], detector._unchanged()) is expected
+    for on, takes in ((True, strict), (False, as_in_e_runs)):
+        judged = DynamicsResidualDetector(small_config(strict_takeover=on)).judge("task_0", fits, before)
+        assert judged == ((KNOWN_TASK, "task_1") if takes else (FALSE_ALARM, "task_0"))
 
 
 @pytest.mark.parametrize(
@@ -193,10 +190,20 @@ def test_while_the_current_model_explains_the_window_another_takes_it_only_by_bo
 def test_a_model_that_fits_the_window_as_it_fitted_the_batches_before_saw_no_change(
     fit, fit_before, unchanged
 ):
+    before = {} if fit_before is None else {"task_1": fit_before}
+    outcome, _ = DynamicsResidualDetector(small_config()).judge("task_1", {"task_1": fit}, before)
+    assert outcome == (FALSE_ALARM if unchanged else NEW_TASK)
+
+
+@pytest.mark.usefixtures("switching")  # (it fills DECISIONS)
+def test_every_decision_of_the_stream_comes_again_from_its_logged_misfits():
+    """`judge` on an alarm's logged evidence gives the outcome the detector took (as
+    scripts/redecide_alarms.py does for a run's alarms.jsonl)."""
     detector = DynamicsResidualDetector(small_config())
-    detector.task, detector.last_fit = "task_1", {"task_1": fit}
-    detector.last_fit_before = {} if fit_before is None else {"task_1": fit_before}
-    assert detector._unchanged() is unchanged
+    assert DECISIONS
+    for d in DECISIONS:
+        outcome, to_task = detector.judge(d.task, d.misfits, d.misfits_before)
+        assert outcome == d.outcome and (to_task == d.to_task or outcome == NEW_TASK), d
 
 
 def test_a_stream_without_a_switch_gives_no_event(switching):
