@@ -1,7 +1,7 @@
 # Experiment E2 (docs/results): experiment E on new seeds (4-6), with the detector's rule as
 # mended after E's seed 3: another task's model that fits the confirm window better takes it
 # only when the current model no longer explains it (dpa_detector's strict_takeover:
-# true; off by default until these runs are in). E's runs found that rule, so E2's runs are
+# true; off by default). E's runs found that rule, so E2's runs are
 # its test. As in E, the learner
 # runs A's adaptive anchor (kl-0.2) told only the detector's labels (task_0, task_1, ...);
 # every change goes to task_changes.jsonl and every alarm's decision to alarms.jsonl in the

@@ -107,8 +107,9 @@ class DynamicsDetectorConfig:
     # (below veto_z, or risen by less than rise_z), one sign of a change is not enough:
     # another model must both fit the window better than the current one and have dropped by
     # drop_z. On A's streams of seed 5 and the three-body probe no decision differs (every
-    # takeover there came with the current model's misfit risen). Off by default until
-    # experiment E2's runs, its test, are in.
+    # takeover there came with the current model's misfit risen). Experiment E2's runs, its
+    # test, relabelled every return, but none of their 42 decisions turns on it
+    # (scripts/redecide_alarms.py), so it stays off by default: only seed 3's stream needs it.
     strict_takeover: bool = option(
         False,
         "true: while the current model still explains the confirm window, another takes it only "
