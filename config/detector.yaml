@@ -37,7 +37,6 @@ dpa_detector:
       match_z: 5.0
       drop_z: 3.0
       strict_takeover: false  # true: while the current model explains the window, a takeover needs both signs
-      veto_keeps_baseline: false  # true: a dropped alarm keeps the batches the next alarm is judged against
       max_tasks: 8
     reward: {min_episode_steps: 1000, reference_episodes: 32, min_reference: 32, min_relative_spread: 0.01,
       cusum_k: 1.0, cusum_h: 24.0}

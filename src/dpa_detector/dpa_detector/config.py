@@ -116,17 +116,6 @@ class DynamicsDetectorConfig:
         "if it fits it better AND by drop_z better than the batches before (false: either is "
         "enough, the rule of experiment E's runs)",
     )
-    # The free-running node test's stream (random actions, 16 envs, a small model): when the
-    # first alarm after a switch was dropped as drift, the next one was judged against the
-    # dropped alarm's window, already the new body's batches; every later alarm was then
-    # dropped too, and the switch was never reported. Off by default: the learned-policy
-    # streams the veto was picked on do not yet say what it does there.
-    veto_keeps_baseline: bool = option(
-        False,
-        "true: a dropped alarm keeps the rollback checkpoints, so the next alarm is judged against "
-        "the same batches before (false: they start again from the dropped alarm's window, the "
-        "rule of experiments E and E2)",
-    )
     max_tasks: int = option(8, "task models kept; beyond that the least recently used is forgotten")
 
     def validate(self) -> None:

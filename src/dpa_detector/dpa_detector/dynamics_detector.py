@@ -531,12 +531,11 @@ class DynamicsResidualDetector(ChangeDetector):
         self._models[self.task] = model
         self._tests = [Cusum(self.config.cusum_k, self.config.cusum_h) for _ in range(model.channels)]
 
-    def _enter(self, phase: str, keep_checkpoints: bool = False) -> None:
+    def _enter(self, phase: str) -> None:
         self.phase, self._phase_steps = phase, 0
         self._blocks.clear()
         self._calibration, self._window = [], []
-        if not keep_checkpoints:  # (without one, the next batch in TEST takes a new one)
-            self._checkpoints.clear()
+        self._checkpoints.clear()
         self._since_checkpoint = 0
         for test in self._tests:
             test.reset()
@@ -615,7 +614,7 @@ class DynamicsResidualDetector(ChangeDetector):
         alarmed_task = self.task
         if outcome == FALSE_ALARM:  # the current model still explains the data, and no other does
             change = None
-            self._enter(TEST, keep_checkpoints=self.config.veto_keeps_baseline)
+            self._enter(TEST)
         elif outcome == KNOWN_TASK:  # the CUSUM's evidence says the current model stopped fitting
             change = self._change(batch, self._fired_score, self.config.cusum_h, to_task=best)
             self._enter(CALIBRATE)  # a known task: re-learn what its errors look like now

@@ -228,24 +228,6 @@ def test_a_stream_without_a_switch_gives_no_event(switching):
     assert "nothing (a false alarm)" in decisions[0].describe()
 
 
-def test_with_veto_keeps_baseline_a_dropped_alarm_leaves_the_next_its_batches_before(switching):
-    """Hair-trigger alarms on an unchanged body, each dropped: with the option, the next
-    alarm's model goes back to the same checkpoint and is judged against the same batches
-    before (the same misfits there); without, against the dropped alarm's own window."""
-    _, switches, _, before_switch = switching
-    batches, _ = record([("vanilla", FIRST + 20_000)], seed=3)
-    first_switch = next(i for i, b in enumerate(batches) if b.env_steps == switches[0])
-    for keep in (False, True):
-        jumpy = copy.deepcopy(before_switch)
-        jumpy.config = dataclasses.replace(jumpy.config, veto_keeps_baseline=keep)
-        for test in jumpy._tests:
-            test.k, test.h = 0.0, 0.5
-        assert run(jumpy, batches[first_switch:]) == []
-        first, second, *_ = jumpy.pop_decisions()
-        assert first.outcome == second.outcome == FALSE_ALARM and first.misfits_before
-        assert (second.misfits_before == first.misfits_before) is keep
-
-
 def tiny_config(**changes) -> DynamicsDetectorConfig:
     """Far too small to detect well; enough to run every phase quickly. Its model fits the
     batches before a switch hardly better than after it, so `rise_z` is off: the tests that
