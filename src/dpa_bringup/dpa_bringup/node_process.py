@@ -6,7 +6,6 @@ parallel runs (tests, sweeps, a colleague's demo) never see each other's topics.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import subprocess
@@ -61,8 +60,6 @@ def ros_args(params: Mapping[str, Any] | None = None, params_file: str | Path | 
     for name, value in (params or {}).items():
         if isinstance(value, bool):
             text = "true" if value else "false"
-        elif isinstance(value, float) and not math.isfinite(value):  # YAML's spelling: -.inf
-            text = ("-.inf" if value < 0 else ".inf") if math.isinf(value) else ".nan"
         elif isinstance(value, (list, tuple)):
             text = "[" + ",".join(f"'{v}'" if isinstance(v, str) else str(v) for v in value) + "]"
         else:

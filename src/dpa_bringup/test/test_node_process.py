@@ -1,4 +1,3 @@
-import math
 import subprocess
 
 import pytest
@@ -16,16 +15,7 @@ from dpa_msgs_py.records import PPOStats, UpdateStats
 
 
 def test_ros_args_format_every_kind_of_value():
-    values = {
-        "n": 4,
-        "hz": 2.5,
-        "on": True,
-        "tasks": ["a", "b"],
-        "name": "x",
-        "low": -math.inf,
-        "high": math.inf,
-    }
-    args = ros_args(values, params_file="p.yaml")
+    args = ros_args({"n": 4, "hz": 2.5, "on": True, "tasks": ["a", "b"], "name": "x"}, params_file="p.yaml")
     assert args == [
         "--ros-args",
         "--params-file",
@@ -40,10 +30,6 @@ def test_ros_args_format_every_kind_of_value():
         "tasks:=['a','b']",
         "-p",
         "name:=x",
-        "-p",
-        "low:=-.inf",  # YAML's spelling, which rcl reads as a double
-        "-p",
-        "high:=.inf",
     ]
 
 
