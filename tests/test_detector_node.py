@@ -93,10 +93,9 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     # Random actions: no policy learns, so no model drifts off its calibration, and the drift
     # veto (rise_z), picked on learning policies' streams, is off. On this stream in-process
     # (scripts/first_switch_probe.py: this model, 16 envs, a switch to bigleg 8k env-steps into
-    # testing, 30 seeds), the veto
-    # dropped every alarm after 6 of 29 switches (the first alarm's misfit rose 1.5-2.0);
-    # without it all 30 were reported within 4k env-steps, and 30 streams without a switch
-    # (100k env-steps each) gave no change.
+    # testing, 30 seeds), the veto dropped every alarm after 6 of 29 switches (the first
+    # alarm's misfit rose 1.5-2.0); without it all 30 were reported within 4k env-steps, and
+    # 30 streams without a switch (100k env-steps each) gave no change.
     model = DynamicsDetectorConfig(hidden_size=64, warmup_steps=24_000, calibration_steps=8_192)
     detector = start_node(
         DETECTOR,
