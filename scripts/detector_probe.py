@@ -21,13 +21,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import yaml
-
 from dpa_bringup.run_config import TrainOverrides, load_run_config
-from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.config import dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_detector.recorded_stream import StreamWriter, read_stream
-from dpa_msgs_py.params import from_flat, to_flat
 
 MIN_BLOCK_STEPS = 20_000  # a block shorter than this at the stream's end is not scored
 
@@ -63,14 +60,10 @@ def replay(args: argparse.Namespace) -> None:
     import torch
 
     torch.set_num_threads(1)  # as detector_node: one core, reproducible
-    overrides = dict(kv.split("=", 1) for kv in args.set)
-    base = DynamicsDetectorConfig()
-    # values as YAML reads them (false, [v_rootx], 3.5), not type(default)(text): bool('false') is True
-    flat = {k: yaml.safe_load(overrides[k]) for k in to_flat(base) if k in overrides}
-    unknown = set(overrides) - set(flat)
-    if unknown:
-        raise SystemExit(f"unknown dynamics detector options: {sorted(unknown)}")
-    detector = DynamicsResidualDetector(from_flat(DynamicsDetectorConfig, flat, base=base))
+    try:
+        detector = DynamicsResidualDetector(dynamics_options(args.set))
+    except ValueError as exc:  # ConfigError too: an unknown name, a wrong type, a bad value
+        raise SystemExit(f"--set: {exc}") from exc
     blocks: list[tuple[int, str]] = []  # (env-steps, body) where each body's block starts
     changes: list[tuple[int, str]] = []  # (env-steps, label) of each reported change
     batch = None

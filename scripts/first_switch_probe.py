@@ -17,10 +17,9 @@ import argparse
 import time
 
 import torch
-import yaml
 
 from dpa_bringup.scoreboard.streams import random_actor
-from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.config import DynamicsDetectorConfig, dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import resolve_morphologies
@@ -65,8 +64,10 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="dynamics options")
     args = parser.parse_args()
     first, last = (int(s) for s in args.seeds.split("-"))
-    overrides = {k: yaml.safe_load(v) for k, v in (item.split("=", 1) for item in args.set)}
-    config = DynamicsDetectorConfig(**{**TEST_MODEL, **overrides})
+    try:
+        config = dynamics_options(args.set, base=DynamicsDetectorConfig(**TEST_MODEL))
+    except ValueError as exc:  # ConfigError too: an unknown name, a wrong type, a bad value
+        parser.error(f"--set: {exc}")
     torch.set_num_threads(1)  # as the node runs it
     for seed in range(first, last + 1):
         start = time.monotonic()

@@ -15,9 +15,7 @@ import argparse
 import json
 from pathlib import Path
 
-import yaml
-
-from dpa_detector.config import DynamicsDetectorConfig
+from dpa_detector.config import dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 
 
@@ -30,11 +28,11 @@ def main() -> None:
     parser.add_argument("--set", nargs="*", default=[], metavar="NAME=VALUE", help="the rule to compare")
     args = parser.parse_args()
 
-    def detector(pairs: list[str]) -> DynamicsResidualDetector:
-        options = {k: yaml.safe_load(v) for k, v in (p.split("=", 1) for p in pairs)}
-        return DynamicsResidualDetector(DynamicsDetectorConfig(**options))
-
-    logged, other = detector(args.logged), detector(args.logged + args.set)
+    try:
+        logged = DynamicsResidualDetector(dynamics_options(args.logged))
+        other = DynamicsResidualDetector(dynamics_options(args.logged + args.set))
+    except ValueError as exc:  # ConfigError too: an unknown name, a wrong type, a bad value
+        parser.error(str(exc))
     for path in args.alarms:
         rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
         again = [logged.judge(r["task"], r["misfits"], r["misfits_before"])[0] for r in rows]

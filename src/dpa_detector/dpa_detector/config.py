@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import load_params, option
+from dpa_msgs_py.params import from_assignments, load_params, option
 
 METHODS = ("dynamics", "reward", "state_gmm")
 COVARIANCE_TYPES = ("full", "diag")
@@ -317,5 +317,16 @@ def load_detector_config(path: str | Path | None) -> DetectorConfig:
     """The `dpa_detector` section of a parameter or run file (the defaults where it has none),
     validated. Raises ConfigError or ValueError with the reason."""
     config = load_params(DetectorConfig, path, contract.DETECTOR_NODE.name)
+    config.validate()
+    return config
+
+
+def dynamics_options(
+    assignments: list[str], base: DynamicsDetectorConfig | None = None
+) -> DynamicsDetectorConfig:
+    """The dynamics detector's options from command-line `NAME=VALUE` items (`rise_z=-.inf`)
+    over `base` (or the defaults), validated: what the probe scripts' `--set` takes.
+    Raises ConfigError or ValueError with the reason."""
+    config = from_assignments(DynamicsDetectorConfig, assignments, base=base)
     config.validate()
     return config

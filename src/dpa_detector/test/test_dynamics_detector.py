@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from dpa_detector.change_detector import FALSE_ALARM, KNOWN_TASK, NEW_TASK, AlarmDecision
-from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
+from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig, dynamics_options
 from dpa_detector.detection_session import (
     DetectionSession,
     DetectorCheckpointError,
@@ -400,3 +400,12 @@ def test_bad_config_values_are_refused(field, value, message):
 
 def test_default_config_is_valid():
     DynamicsDetectorConfig().validate()
+
+
+def test_command_line_options_start_from_their_base_and_are_validated():
+    base = DynamicsDetectorConfig(hidden_size=64)
+    options = dynamics_options(["rise_z=-.inf", "strict_takeover=true"], base=base)
+    assert options.rise_z == -math.inf and options.strict_takeover is True
+    assert options.hidden_size == 64 and base.rise_z != -math.inf
+    with pytest.raises(ValueError, match="hidden_size must be > 0"):
+        dynamics_options(["hidden_size=0"])

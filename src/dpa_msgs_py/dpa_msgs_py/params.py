@@ -99,6 +99,22 @@ def from_flat(cls: type[C], flat: dict[str, Any], base: C | None = None) -> C:
     return _build(cls, values, "")
 
 
+def from_assignments(cls: type[C], assignments: list[str], base: C | None = None) -> C:
+    """Build `cls` from command-line `NAME=VALUE` items (`--set rise_z=-.inf`), each value read
+    as YAML reads it (false, [v_rootx], 3.5, -.inf), starting from `base` (or the defaults).
+    Raises ConfigError for an item without `=`, an unknown name or a value of the wrong type."""
+    flat: dict[str, Any] = {}
+    for item in assignments:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise ConfigError(f"expected NAME=VALUE, got {item!r}")
+        try:
+            flat[name] = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"the value of {name!r} is not YAML: {text!r} ({exc})") from exc
+    return from_flat(cls, flat, base=base)
+
+
 def _build(cls: type, values: dict[str, Any], prefix: str) -> Any:
     hints = typing.get_type_hints(cls)
     kwargs = {}

@@ -9,6 +9,7 @@ from rclpy.parameter import Parameter
 from dpa_msgs_py.params import (
     ConfigError,
     declare_parameters,
+    from_assignments,
     from_flat,
     load_params,
     option,
@@ -73,6 +74,29 @@ def test_wildcard_section_applies(tmp_path):
 def test_bad_files_give_clear_errors(tmp_path, text, match):
     with pytest.raises(ConfigError, match=match):
         load_params(Outer, write(tmp_path, text), "node")
+
+
+def test_command_line_assignments_read_values_as_yaml_over_a_base():
+    base = Outer(count=9)
+    cfg = from_assignments(Outer, ["inner.enabled=false", "inner.gain=-.inf", "names=[c]"], base=base)
+    assert cfg.inner.enabled is False and cfg.inner.gain == float("-inf") and cfg.names == ["c"]
+    assert cfg.count == 9 and base.names == ["a", "b"]  # the base's other values, the base untouched
+    assert from_assignments(Outer, ["label=a=b"]).label == "a=b"  # only the first '=' splits
+
+
+@pytest.mark.parametrize(
+    "item,match",
+    [
+        ("count", "expected NAME=VALUE"),
+        ("=3", "expected NAME=VALUE"),
+        ("cuont=3", "unknown parameters.*cuont"),
+        ("inner.enabled=yes please", "'inner.enabled' must be bool"),
+        ("names=[a", "not YAML"),
+    ],
+)
+def test_bad_command_line_assignments_give_clear_errors(item, match):
+    with pytest.raises(ConfigError, match=match):
+        from_assignments(Outer, [item])
 
 
 def test_defaults_are_not_shared_between_instances():
