@@ -19,6 +19,9 @@ at every return):
   AUC = the trapezoid mean of p~ over the span (t measured from the block's start), and
   FT_i = (AUC - AUC_ref) / (1 - AUC_ref) (None without a reference, or when p_ref(end) <= 0
   or AUC_ref = 1). 0: no transfer; > 0: the continual run learned i faster.
+* **flip share while trained** of task i: the mean flipped share of i's evaluations during
+  the blocks that train i (does the policy learn i upside down?); `flipped_share` is the
+  mean over all of i's evaluations.
 * **across runs**: the mean and a 95 % bootstrap CI over runs (scipy.stats.bootstrap,
   percentile method, 10,000 resamples, seeded: the same runs give the same interval).
 """
@@ -73,6 +76,7 @@ class RunEvaluation:
     curves: dict[str, Curve]
     final: dict[str, float]  # p_i at the last evaluation
     flipped_share: dict[str, float]  # mean over the deterministic evaluations of each task
+    flipped_share_while_trained: dict[str, float]  # ... of each task, during the blocks that train it
     average_performance: float | None
     forgetting: list[TaskForgetting]
     forgetting_per_task: dict[str, float]  # means over the task's entries of `forgetting`
@@ -181,16 +185,20 @@ def evaluate_run(
         transfer[task] = forward_transfer(
             curve, starts[first], span_end - starts[first], (references or {}).get(task)
         )
-    flipped = {}
+    flipped, flipped_while_trained = {}, {}
     for task in per_task:
-        shares = [e.flipped_share for e in evaluations if e.deterministic and e.task == task]
-        flipped[task] = float(statistics.fmean(shares))
+        shares = [(e.flipped_share, e.env_steps) for e in evaluations if e.deterministic and e.task == task]
+        flipped[task] = float(statistics.fmean(share for share, _ in shares))
+        trained = [share for share, t in shares if blocks and blocks[_owner(t, starts)][0] == task]
+        if trained:
+            flipped_while_trained[task] = float(statistics.fmean(trained))
     return RunEvaluation(
         name=name,
         evaluations=len({e.eval_index for e in evaluations if e.deterministic}),
         curves=per_task,
         final=final,
         flipped_share=flipped,
+        flipped_share_while_trained=flipped_while_trained,
         average_performance=_mean(list(final.values())),
         forgetting=entries,
         forgetting_per_task=per("forgetting"),
@@ -243,6 +251,7 @@ PER_TASK_METRICS = (
     "worst_retention_per_task",
     "forward_transfer",
     "flipped_share",
+    "flipped_share_while_trained",
 )
 
 

@@ -55,6 +55,7 @@ TABLE_METRICS = (
     ("worst_retention_per_task", "worst-case retention", True),
     ("final", "final return", True),
     ("forward_transfer", "forward transfer", True),
+    ("flipped_share_while_trained", "evaluated flip share while trained", False),
 )
 
 
@@ -341,7 +342,7 @@ def _fmt(e: dict | None, digits: int = 0) -> str:
 
 
 def _digits(key: str) -> int:
-    if key in ("train_flip_share", "final_flip_share"):
+    if key in ("train_flip_share", "final_flip_share", "flipped_share_while_trained"):
         return 3
     return 2 if key in ("worst_retention_per_task", "forward_transfer") else 0
 

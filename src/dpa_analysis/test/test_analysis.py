@@ -31,6 +31,7 @@ from std_msgs.msg import String
 
 from dpa_analysis import NotABag, analyse_bags, write_report
 from dpa_analysis.bag_reading import read_run
+from dpa_analysis.continual_metrics import evaluate_run
 from dpa_analysis.metrics import score_detection
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import (
@@ -392,6 +393,31 @@ def test_two_runs_give_mean_and_spread_across_runs(bags, tmp_path):
     assert across["flips"]["flips_per_million_steps"]["mean"] == pytest.approx(150.0)
     assert "## Across runs (run_a, run_b)" in (out / "summary.md").read_text()
     assert (out / "returns.png").stat().st_size > 20_000 and (out / "flips.png").stat().st_size > 20_000
+
+
+def test_the_flip_share_while_trained_counts_only_the_blocks_that_train_the_task():
+    """Blocks vanilla 0-1000, bigleg 1000-2000, vanilla 2000-3000; bigleg upside down only
+    while it is trained, vanilla only while bigleg is."""
+    flips = {  # env-steps -> (vanilla's flipped share, bigleg's)
+        500: (0.0, 0.0),
+        1000: (0.2, 0.0),  # the evaluation at the switch belongs to the block before it
+        1500: (0.6, 1.0),
+        2000: (0.4, 0.8),
+        2500: (0.0, 0.2),
+        3000: (0.0, 0.0),
+    }
+    rows = [
+        EvalResult(k, t, k, "?", task, True, 5, 1.0, 0.0, 1.0, 1.0, 1.0, share)
+        for k, (t, shares) in enumerate(flips.items())
+        for task, share in zip(("vanilla", "bigleg"), shares)
+    ]
+    rows.append(EvalResult(9, 1500, 9, "?", "bigleg", False, 5, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0))  # stochastic
+    run = evaluate_run("r", rows, [("vanilla", 0), ("bigleg", 1000), ("vanilla", 2000)])
+    assert run.flipped_share_while_trained == {
+        "vanilla": pytest.approx((0.0 + 0.2 + 0.0 + 0.0) / 4),
+        "bigleg": pytest.approx((1.0 + 0.8) / 2),
+    }
+    assert run.flipped_share == {"vanilla": pytest.approx(1.2 / 6), "bigleg": pytest.approx(2.0 / 6)}
 
 
 def test_an_event_at_the_next_switch_point_still_detects_the_earlier_switch():
