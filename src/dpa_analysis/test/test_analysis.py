@@ -396,8 +396,8 @@ def test_two_runs_give_mean_and_spread_across_runs(bags, tmp_path):
 
 
 def test_the_flip_share_while_trained_counts_only_the_blocks_that_train_the_task():
-    """Blocks vanilla 0-1000, bigleg 1000-2000, vanilla 2000-3000; bigleg upside down only
-    while it is trained, vanilla only while bigleg is."""
+    """Blocks vanilla 0-1000, bigleg 1000-2000, vanilla 2000-3000; bigleg upside down mostly
+    while it is trained, vanilla mostly while bigleg is."""
     flips = {  # env-steps -> (vanilla's flipped share, bigleg's)
         500: (0.0, 0.0),
         1000: (0.2, 0.0),  # the evaluation at the switch belongs to the block before it
