@@ -27,6 +27,15 @@ SHORT_RUN = {
     "anchor.good_window": 2,
     "eval_every": 256,  # 4 policies evaluated on both bodies, and they choose the anchor
 }
+# A learner that runs until the test stops it, updating every 16 env-steps of each env.
+ENDLESS_RUN = {
+    "total_env_steps": 10_000_000,
+    "ppo.num_steps": 16,
+    "ppo.num_minibatches": 2,
+    "ppo.update_epochs": 1,
+}
+# Every policy a candidate, scored by its training returns: no evaluator in these tests.
+EVERY_POLICY_GOOD = {"anchor.tau": [-1e9, -1e9], "anchor.good_window": 1, "eval_every": 0}
 
 
 def short_configs(repo_root):
@@ -105,16 +114,7 @@ def test_anchor_store_services(start_node, client, tmp_path):
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
     start_node(
         "dpa_learner.learner_node",
-        {
-            "out_dir": str(tmp_path / "run"),
-            "total_env_steps": 10_000_000,
-            "ppo.num_steps": 16,
-            "ppo.num_minibatches": 2,
-            "ppo.update_epochs": 1,
-            "anchor.tau": [-1e9, -1e9],
-            "anchor.good_window": 1,
-            "eval_every": 0,  # candidates scored by their training returns: no evaluator here
-        },
+        {"out_dir": str(tmp_path / "run")} | ENDLESS_RUN | EVERY_POLICY_GOOD,
     )
     stats = client.collect(contract.LEARNER_STATS, lambda m: update_stats_from_event(decode_events(m)[0]))
     client.wait_for(lambda: any(s.saved_anchor for s in list(stats)), 60, "a saved anchor candidate")
@@ -150,16 +150,7 @@ def test_anchor_store_services(start_node, client, tmp_path):
 
 def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path):
     out = tmp_path / "run"
-    params = {
-        "out_dir": str(out),
-        "total_env_steps": 10_000_000,
-        "ppo.num_steps": 16,
-        "ppo.num_minibatches": 2,
-        "ppo.update_epochs": 1,
-        "anchor.tau": [-1e9, -1e9],
-        "anchor.good_window": 1,
-        "eval_every": 0,  # candidates scored by their training returns: no evaluator here
-    }
+    params = {"out_dir": str(out)} | ENDLESS_RUN | EVERY_POLICY_GOOD
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
     learner = start_node("dpa_learner.learner_node", params)
     metrics = out / "metrics.jsonl"
@@ -197,15 +188,8 @@ def test_unsupervised_learner_follows_the_detector_events_of_its_method(start_no
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
     start_node(
         "dpa_learner.learner_node",
-        {
-            "out_dir": str(tmp_path / "run"),
-            "total_env_steps": 10_000_000,
-            "ppo.num_steps": 16,
-            "ppo.num_minibatches": 2,
-            "ppo.update_epochs": 1,
-            "task_source": "detector",
-            "detector_method": "dynamics",
-        },
+        {"out_dir": str(tmp_path / "run"), "task_source": "detector", "detector_method": "dynamics"}
+        | ENDLESS_RUN,
     )
     stats = client.collect(contract.LEARNER_STATS, lambda m: update_stats_from_event(decode_events(m)[0]))
     client.wait_for(lambda: stats, 60, "a first PPO update")
