@@ -22,9 +22,9 @@ import argparse
 from pathlib import Path
 
 from dpa_bringup.run_config import TrainOverrides, load_run_config
-from dpa_detector.config import dynamics_options
+from dpa_detector.config import DynamicsDetectorConfig, dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
-from dpa_detector.recorded_stream import StreamWriter, read_stream
+from dpa_detector.recorded_stream import StreamError, StreamWriter, read_stream
 
 MIN_BLOCK_STEPS = 20_000  # a block shorter than this at the stream's end is not scored
 
@@ -56,14 +56,11 @@ def print_row(stats) -> None:
         print(f"{stats.env_steps:>8} {stats.task:>8} return {stats.episode_return_mean}", flush=True)
 
 
-def replay(args: argparse.Namespace) -> None:
+def replay(args: argparse.Namespace, options: DynamicsDetectorConfig) -> None:
     import torch
 
     torch.set_num_threads(1)  # as detector_node: one core, reproducible
-    try:
-        detector = DynamicsResidualDetector(dynamics_options(args.set))
-    except ValueError as exc:  # ConfigError too: an unknown name, a wrong type, a bad value
-        raise SystemExit(f"--set: {exc}") from exc
+    detector = DynamicsResidualDetector(options)
     blocks: list[tuple[int, str]] = []  # (env-steps, body) where each body's block starts
     changes: list[tuple[int, str]] = []  # (env-steps, label) of each reported change
     batch = None
@@ -122,7 +119,17 @@ def main() -> None:
     p.add_argument("--set", nargs="*", default=[], help="dynamics detector options, name=value")
     p.add_argument("--chunks", type=int, default=0, help="replay only the first N chunks (0: all)")
     args = parser.parse_args()
-    record(args) if args.command == "record" else replay(args)
+    if args.command == "record":
+        record(args)
+        return
+    try:
+        options = dynamics_options(args.set)
+    except ValueError as exc:  # ConfigError too: an unknown name, a wrong type, a bad value
+        p.error(f"--set: {exc}")
+    try:
+        replay(args, options)
+    except StreamError as exc:  # not a recorded stream, or a corrupt chunk: the reason, no traceback
+        raise SystemExit(f"detector_probe.py replay: {exc}") from exc
 
 
 if __name__ == "__main__":
