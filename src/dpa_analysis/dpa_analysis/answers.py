@@ -17,9 +17,14 @@ The rules are fixed here, not chosen per result:
   there is what the difference between the two costs;
 * a setting that followed a detector's labels also answers whether its returns to a known
   body got their label back in at least `RELABEL_GOAL` of the cases.
+
+`Answers.summary` is what the report's "In short" repeats of each experiment: the choice with
+the chosen setting's whole answer, costs included, so that a choice is never read without them.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
 
 ASKED_SEEDS = 3  # the fewest seeds a setting should have for an answer that is not provisional
 RELABEL_GOAL = 0.95  # the share of returns to a known body that must get that body's label back
@@ -27,6 +32,7 @@ RELABEL_GOAL = 0.95  # the share of returns to a known body that must get that b
 FORGETTING = ("forgetting_per_task", "")  # named by the task alone: "less: vanilla -1386 [...]"
 COSTS = (("final", "final return"), ("forward_transfer", "forward transfer"))
 FLIPS = (("final_flip_share", "evaluated flip share"), ("train_flip_share", "training flip share"))
+PROVISIONAL = f"a side has fewer than the {ASKED_SEEDS} seeds an answer asks for"
 
 
 def plural(n: int, noun: str) -> str:
@@ -110,7 +116,41 @@ def _labels(name: str, labels: dict) -> str | None:
     )
 
 
-def _choice(result: dict, compared: list[tuple[str, dict]]) -> str:
+@dataclass
+class Answers:
+    """An experiment's answers against its baseline, by the rules above."""
+
+    baseline: str
+    per_setting: dict[str, list[str]] = field(default_factory=dict)  # its answer, its labels
+    chosen: list[str] = field(default_factory=list)  # the settings the rule takes
+    choice: str | None = None  # the rule's sentence; None against another experiment's setting
+    provisional: bool = False
+
+    def lines(self) -> list[str]:
+        """The experiment section's Markdown."""
+        lines = [f"Answers (by the rules of `dpa_analysis.answers`), against {self.baseline}:", ""]
+        lines += [line for said in self.per_setting.values() for line in said]
+        if self.choice:
+            lines.append(f"* Which setting (of those compared): {self.choice}")
+        if self.provisional:
+            lines.append(f"* Provisional: {PROVISIONAL}.")
+        return lines
+
+    def summary(self) -> list[str]:
+        """The choice and the chosen setting's answer; every answer where there is no choice
+        (against another experiment's setting, or no setting answered yet)."""
+        head = f"against {self.baseline}: {self.choice}" if self.choice else f"against {self.baseline}:"
+        if self.provisional:
+            head += f" Provisional: {PROVISIONAL}."
+        if self.choice is None:
+            shown = [line for said in self.per_setting.values() for line in said]
+        else:
+            shown = [line for name in self.chosen for line in self.per_setting[name]]
+        return [head, *shown]
+
+
+def _choice(result: dict, compared: list[tuple[str, dict]]) -> tuple[list[str], str]:
+    """(the settings taken, the sentence that says so)."""
     if result["protocol"]["switch_every"]:
         scored = []
         for name, entry in compared:
@@ -120,14 +160,13 @@ def _choice(result: dict, compared: list[tuple[str, dict]]) -> str:
             if less and entry.get("average_performance_verdict") != "worse":
                 scored.append((less, reduction, name))
         if not scored:
-            return (
-                f"* Which setting (of those compared): no setting forgets less than {result['baseline']} "
-                "without a worse average performance."
+            return [], (
+                f"no setting forgets less than {result['baseline']} without a worse average performance."
             )
         less, _, best = max(scored)
-        return (
-            f"* Which setting (of those compared): {best}, which forgets less on {less} of "
-            f"{len(result['protocol']['tasks'])} tasks without a worse average performance."
+        return [best], (
+            f"{best}, which forgets less on {less} of {len(result['protocol']['tasks'])} tasks without "
+            "a worse average performance."
         )
     chosen = [
         name
@@ -136,39 +175,33 @@ def _choice(result: dict, compared: list[tuple[str, dict]]) -> str:
         and all(item.get("verdict") != "worse" for item in entry["metrics"].get("final", {}).values())
     ]
     if not chosen:
-        return (
-            f"* Which setting (of those compared): no setting flips less than {result['baseline']} in "
-            "evaluation at a return that is not lower."
+        return [], (
+            f"no setting flips less than {result['baseline']} in evaluation at a return that is not lower."
         )
-    return (
-        f"* Which setting (of those compared): {', '.join(chosen)}: fewer flips in evaluation at a "
-        "return that is not lower."
-    )
+    return chosen, f"{', '.join(chosen)}: fewer flips in evaluation at a return that is not lower."
 
 
-def answer_lines(result: dict, base_seeds: list[int] | None) -> list[str]:
-    """The experiment's answers as Markdown lines; [] without a baseline to compare with."""
+def answers(result: dict, base_seeds: list[int] | None) -> Answers | None:
+    """The experiment's answers; None without a baseline run or another setting to compare."""
     others = {name: e for name, e in result["settings"].items() if name != result["baseline"]}
     if base_seeds is None or not others:
-        return []
+        return None
     answer = _continual if result["protocol"]["switch_every"] else _single_task
-    lines = [f"Answers (by the rules of `dpa_analysis.answers`), against {result['baseline']}:", ""]
-    compared, provisional = [], False
+    found = Answers(result["baseline"])
+    compared = []
     for name, entry in others.items():
         seeds, enough = _seeds(entry, base_seeds)
         said = answer(name, entry, seeds)
         if said is None:
-            lines.append(f"* **{name}** ({seeds}): too few seeds to answer.")
+            found.per_setting[name] = [f"* **{name}** ({seeds}): too few seeds to answer."]
         else:
             compared.append((name, entry))
-            provisional |= not enough
-            lines.append(said)
+            found.provisional |= not enough
+            found.per_setting[name] = [said]
         if "labels" in entry and (labels := _labels(name, entry["labels"])):
-            lines.append(labels)  # a count over all its runs: it needs no second seed
+            found.per_setting[name].append(labels)  # a count over all its runs: it needs no second seed
     # Against another experiment's setting (E's detector against A's oracle) the question is
     # what the difference costs, not which setting to take.
     if compared and "/" not in result["baseline"]:
-        lines.append(_choice(result, compared))
-    if provisional:
-        lines.append(f"* Provisional: a side has fewer than the {ASKED_SEEDS} seeds an answer asks for.")
-    return lines
+        found.chosen, found.choice = _choice(result, compared)
+    return found

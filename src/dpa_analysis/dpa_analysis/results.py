@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dpa_analysis.answers import answer_lines, count, plural
+from dpa_analysis.answers import Answers, answers, count, plural
 from dpa_analysis.continual_metrics import (
     CI_LEVEL,
     CI_RESAMPLES,
@@ -361,7 +361,9 @@ def _protocol_line(p: dict) -> str:
     )
 
 
-def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_baseline: str = "") -> list[str]:
+def experiment_markdown(
+    spec: ExperimentSpec, result: dict, figure: str, found: Answers | None, no_baseline: str = ""
+) -> list[str]:
     settings = result["settings"]
     tasks = result["protocol"]["tasks"]
     runs = ", ".join(f"{n} {plural(len(s['seeds']), 'seed')} {s['seeds']}" for n, s in settings.items())
@@ -407,8 +409,8 @@ def experiment_markdown(spec: ExperimentSpec, result: dict, figure: str, no_base
         runs = "; ".join(f"{name} {counts}" for name, counts in warm.items())
         lines += ["", f"Rollouts dropped by the warm start (per run, in the order of the seeds): {runs}."]
     lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
-    if answers := answer_lines(result, result.get("baseline_seeds")):
-        lines += ["", *answers]
+    if found:
+        lines += ["", *found.lines()]
     return lines
 
 
@@ -483,6 +485,14 @@ def conclusion_lines(result: dict, no_baseline: str = "") -> list[str]:
     return lines
 
 
+def summary_lines(name: str, result: dict, found: Answers) -> list[str]:
+    """One experiment in the report's "In short": its tasks, the choice, the answers shown."""
+    tasks = result["protocol"]["tasks"]
+    pair = " <-> ".join(tasks) if result["protocol"]["switch_every"] else f"{tasks[0]} alone"
+    head, *shown = found.summary()
+    return [f"* **{name}** ({pair}), {head}", *(f"  {line}" for line in shown)]
+
+
 def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str, notes: str = "") -> Path:
     """results.json, <name>_curves.png per experiment and README.md in `out`; the README's path.
     Every experiment is read before any is compared: a baseline may be another experiment's."""
@@ -497,6 +507,19 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
         "ci": f"{CI_LEVEL:.0%} bootstrap, {CI_RESAMPLES} resamples",
         "experiments": results,
     }
+    sections, summary = [], []
+    for spec in experiments:
+        result = results[spec.name]
+        if spec.planned is not None:
+            result["not_run"] = not_run(spec.planned, result)
+        base, no_baseline = resolve_baseline(spec, results)
+        compare_settings(result, spec.baseline, base)
+        found = answers(result, result.get("baseline_seeds"))
+        figure = f"{spec.name}_curves.png"
+        plot_settings(result, f"Experiment {spec.name}", out / figure)
+        sections += experiment_markdown(spec, result, figure, found, no_baseline) + [""]
+        if found:
+            summary += summary_lines(spec.name, result, found)
     lines = [
         "# Results: does anchoring keep what was learned?",
         "",
@@ -508,15 +531,18 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
         "tasks of the last evaluation; CIs are over seeds).",
         "",
     ]
-    for spec in experiments:
-        result = results[spec.name]
-        if spec.planned is not None:
-            result["not_run"] = not_run(spec.planned, result)
-        base, no_baseline = resolve_baseline(spec, results)
-        compare_settings(result, spec.baseline, base)
-        figure = f"{spec.name}_curves.png"
-        plot_settings(result, f"Experiment {spec.name}", out / figure)
-        lines += experiment_markdown(spec, result, figure, no_baseline) + [""]
+    if summary:
+        lines += [
+            "## In short",
+            "",
+            "Each experiment's choice by the rules of `dpa_analysis.answers`, with the chosen "
+            "setting's whole answer (mean difference from the baseline [95 % CI]); its section "
+            "below has the evidence, and the seeds not run yet.",
+            "",
+            *summary,
+            "",
+        ]
+    lines += sections
     if notes:
         lines += [notes.rstrip(), ""]
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")

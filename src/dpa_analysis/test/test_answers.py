@@ -1,7 +1,7 @@
 """The report's answers follow their rules: effects only where the CI excludes 0, a choice by
 the stated criterion, provisional under three seeds."""
 
-from dpa_analysis.answers import answer_lines
+from dpa_analysis.answers import answers
 
 
 def diff(mean, low, high, verdict):
@@ -51,7 +51,7 @@ def test_a_setting_that_forgets_less_at_no_cost_is_chosen_over_one_with_a_worse_
             "lam-10": setting([1], forgetting={"a": {"vs_baseline": None, "verdict": "too few seeds"}}),
         }
     )
-    lines = answer_lines(result, [1, 2, 3])
+    lines = answers(result, [1, 2, 3]).lines()
     text = "\n".join(lines)
     assert lines[0].startswith("Answers") and "against lam-0" in lines[0]
     assert "**kl** (3 seeds against 3). Forgetting: less: a -900 [-1200, -600]; no difference: b -50" in text
@@ -67,12 +67,12 @@ def test_a_setting_that_forgets_less_at_no_cost_is_chosen_over_one_with_a_worse_
 
 def test_no_reduction_says_none_and_two_seeds_are_provisional():
     result = continual({"lam-0": setting([1, 2]), "kl": setting([1, 2], forgetting={"a": SAME, "b": SAME})})
-    lines = answer_lines(result, [1, 2])
+    lines = answers(result, [1, 2]).lines()
     assert "no setting forgets less than lam-0" in lines[-2]
     assert lines[-1] == "* Provisional: a side has fewer than the 3 seeds an answer asks for."
-    assert answer_lines(result, None) == []  # no baseline run: nothing to answer
+    assert answers(result, None) is None  # no baseline run: nothing to answer
     result["baseline"] = "A/lam-0"  # another experiment's: nothing to choose between
-    assert not any("Which setting" in line for line in answer_lines(result, [1, 2]))
+    assert not any("Which setting" in line for line in answers(result, [1, 2]).lines())
 
 
 def test_flip_counter_measures_and_a_detectors_labels():
@@ -91,7 +91,7 @@ def test_flip_counter_measures_and_a_detectors_labels():
             ),
         },
     }
-    text = "\n".join(answer_lines(result, [1, 2, 3]))
+    text = "\n".join(answers(result, [1, 2, 3]).lines())
     assert (
         "**terminate** (3 seeds against 3). Flips: fewer: evaluated flip share -0.500 [-0.700, -0.300]."
         in text
@@ -118,7 +118,44 @@ def test_no_counter_measure_chosen_when_evaluated_flips_do_not_differ():
             "terminate": setting([1, 2, 3], final={"a": diff(3000, 2000, 4000, "better")}),
         },
     }
-    assert answer_lines(result, [1, 2, 3])[-1] == (
+    assert answers(result, [1, 2, 3]).lines()[-1] == (
         "* Which setting (of those compared): no setting flips less than none in evaluation at a "
         "return that is not lower."
     )
+
+
+def test_the_summary_shows_every_chosen_setting_with_its_costs_and_only_those():
+    fewer = ({"mean": -0.5, "ci_low": -0.7, "ci_high": -0.3}, "better")
+    result = {
+        "protocol": {"switch_every": 0, "tasks": ["a"]},
+        "baseline": "none",
+        "settings": {
+            "none": setting([1, 2]),
+            "terminate": setting([1, 2], final={"a": SAME}, flips=fewer),
+            "low-std": setting([1, 2], final={"a": diff(3000, 2000, 4000, "better")}, flips=fewer),
+            "penalty": setting([1, 2], final={"a": LOWER}, flips=fewer),  # flips less, at a cost
+        },
+    }
+    head, *shown = answers(result, [1, 2]).summary()
+    assert head == (
+        "against none: terminate, low-std: fewer flips in evaluation at a return that is not lower. "
+        "Provisional: a side has fewer than the 3 seeds an answer asks for."
+    )
+    assert [line.split(")")[0] for line in shown] == [
+        "* **terminate** (2 seeds against 2",
+        "* **low-std** (2 seeds against 2",
+    ]
+    assert "Return: no difference: final return a -50 [-300, +200]." in shown[0]
+
+    continual_result = continual(
+        {"lam-0": setting([1, 2, 3]), "kl": setting([1, 2, 3], forgetting={"a": BETTER}, final={"a": LOWER})}
+    )
+    head, *shown = answers(continual_result, [1, 2, 3]).summary()
+    assert (
+        head.startswith("against lam-0: kl, which forgets less on 1 of 2 tasks") and "Provisional" not in head
+    )
+    assert shown == [
+        "* **kl** (3 seeds against 3). Forgetting: less: a -900 [-1200, -600]. "
+        "Learning: worse: final return a -800 [-1000, -600]."
+    ]
+    assert answers(continual_result, None) is None

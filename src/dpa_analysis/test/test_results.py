@@ -110,6 +110,11 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
         "* Not run, of the experiment file's grid (or not finished): lam-1 seed [4]; lam-5 seed [1]." in text
     )
     assert "## Experiment T" in text and "![evaluated returns](T_curves.png)" in text
+    # "In short", above the sections: the choice with the chosen setting's whole answer
+    short = text.split("## In short")[1].split("## Experiment T")[0]
+    assert "* **T** (vanilla <-> bigleg), against lam-0: lam-1, which forgets less on 1 of 2 tasks" in short
+    assert "\n  * **lam-1** (3 seeds against 3). Forgetting: less: vanilla -290 [" in short
+    assert "**lam-9**" not in short  # not chosen: its answer is in its section only
     assert "forgetting vanilla -290 [" in text and "better" in text and "no difference" in text
     assert (tmp_path / "report" / "T_curves.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "report" / "results.json").read_text())
@@ -193,6 +198,11 @@ def test_a_baseline_of_another_experiment_and_the_labels_of_runs_that_followed_a
     assert "max 12), 0 false alarms;" in text
     assert "2 of 3 returns to a known body got that body's label back (67%): misses the 95% asked" in text
     assert "Against the baseline A/kl-0.2" in text
+    # nothing is chosen against another experiment's setting: "In short" gives E's answers
+    short = text.split("## In short")[1].split("## Experiment")[0]
+    assert "* **E** (vanilla <-> bigleg), against A/kl-0.2:\n  * **kl-0.2** (3 seeds against 3)" in short
+    assert "  * **kl-0.2**'s labels: 2 of 3 returns" in short
+    assert "* **A**" not in short  # A has only its baseline: nothing answered
     assert "Only the baseline (kl-0.2) has finished runs" in text  # A itself: nothing to compare
 
     alone = write_results(specs[1:], tmp_path / "alone", "dpa report E=y").read_text()
