@@ -4,6 +4,7 @@ resumed by the sweep, not restarted; and a sweep of `dpa up` runs (every node, t
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import time
@@ -95,6 +96,25 @@ def test_trials_on_local_ray_give_the_numbers_of_one_after_another_and_a_rerun_s
     assert reported["archive"] == reported["sweep"] and reported["sweep"]["settings"]["kl-0.0001"][
         "seeds"
     ] == [2]
+
+    # a corrupt line in one run's log: archive and report name the file and line, lose nothing
+    corrupt = tmp_path / "corrupt"
+    shutil.copytree(tmp_path / "serial", corrupt)
+    evals = corrupt / "lam-0" / "seed-2" / contract.EVAL_FILE
+    lines = len(evals.read_text().splitlines())
+    with open(evals, "a") as f:
+        f.write('{"eval_index": 4, "env_steps"\n')
+    told = subprocess.run(["dpa", "archive", str(corrupt), str(archive)], capture_output=True, text=True)
+    assert told.returncode == 1, told.stdout + told.stderr
+    assert "already archived, the same numbers: kl-0.0001/seed-2" in told.stdout
+    assert f"cannot be read, left out: lam-0/seed-2 ({evals} line {lines + 1} is not a record" in told.stdout
+    refused = subprocess.run(
+        ["dpa", "report", f"T={corrupt}", "--out", str(tmp_path / "report-corrupt")],
+        capture_output=True,
+        text=True,
+    )
+    assert refused.returncode == 2 and f"{evals} line {lines + 1} is not a record" in refused.stderr
+    assert not (tmp_path / "report-corrupt" / "README.md").exists()
 
     kl = rows(tmp_path / "serial" / "kl-0.0001" / "seed-2" / contract.METRICS_FILE)
     assert {r["anchor_lambda"] for r in kl[4:]} != {0.0}  # the adaptive weight moved

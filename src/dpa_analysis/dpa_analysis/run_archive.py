@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_metrics
+from dpa_msgs_py.record_log import RecordLogError, read_evaluations, read_metrics, read_task_changes
 from dpa_msgs_py.records import UpdateStats
 from dpa_msgs_py.run_status import read_status
 
@@ -90,8 +90,11 @@ def finished(run: Path) -> bool:
 
 
 def archived_files(run: Path) -> dict[str, bytes]:
-    """The files of a finished run that its archive holds, by name."""
+    """The files of a finished run that its archive holds, by name. RecordLogError when one
+    of its logs has a line that is not a record: refused here, not found later by the report."""
     files = {name: (run / name).read_bytes() for name in COPIED_FILES if (run / name).exists()}
+    read_evaluations(run / contract.EVAL_FILE)
+    read_task_changes(run / contract.TASK_CHANGES_FILE)
     summary = read_training(run)
     files[TRAINING_FILE] = (json.dumps(asdict(summary), indent=2) + "\n").encode()
     return files
@@ -105,6 +108,7 @@ class ArchiveOutcome:
     same: list[str] = field(default_factory=list)  # already archived, with the same numbers
     differ: list[str] = field(default_factory=list)  # already archived with other numbers: left out
     unfinished: list[str] = field(default_factory=list)
+    unreadable: list[str] = field(default_factory=list)  # finished, a log corrupt: left out, and why
 
 
 def _content(path: Path) -> bytes | None:
@@ -182,7 +186,12 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
         if not finished(run):
             outcome.unfinished.append(name)
             continue
-        files, target, trial_file = archived_files(run), archive / name, run.with_suffix(".yaml")
+        try:
+            files = archived_files(run)
+        except RecordLogError as err:  # the other runs are still archived
+            outcome.unreadable.append(f"{name} ({err})")
+            continue
+        target, trial_file = archive / name, run.with_suffix(".yaml")
         trial = portable_trial_file(trial_file, root) if trial_file.exists() else None
         if target.exists():
             if found := _differing(files, trial, target):

@@ -209,13 +209,14 @@ def _cmd_progress(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    """0: written; 2: an EXPERIMENT is malformed, holds no finished run or an archived run that
+    """0: written; 2: an EXPERIMENT is malformed, holds no finished run or a run whose files
     cannot be read (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
     from dpa_analysis.run_archive import ArchiveError
     from dpa_bringup.sweep import SweepConfig, planned_runs
     from dpa_msgs_py.contract import SWEEP_SECTION
     from dpa_msgs_py.params import ConfigError, load_params
+    from dpa_msgs_py.record_log import RecordLogError
 
     specs = []
     for item in args.experiments:
@@ -241,7 +242,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     command += f" --notes {args.notes}" if args.notes else ""
     try:
         readme = write_results(specs, Path(args.out), command, notes)
-    except (NotAnExperiment, ArchiveError) as err:
+    except (NotAnExperiment, ArchiveError, RecordLogError) as err:  # each names the file
         return _error("report", err)
     print(f"dpa report: {readme} (and results.json, the figures)")
     return 0
@@ -249,8 +250,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_archive(args: argparse.Namespace) -> int:
     """0: every finished run archived or already there with the same numbers; 1: some run
-    differs from its archived copy (left out); 2: SWEEP is not a sweep's folder or ARCHIVE
-    cannot be written."""
+    differs from its archived copy, or has a log that cannot be read (left out, the others
+    archived); 2: SWEEP is not a sweep's folder or ARCHIVE cannot be written."""
     from dpa_analysis.run_archive import ArchiveError, archive_sweep
 
     try:
@@ -262,10 +263,11 @@ def _cmd_archive(args: argparse.Namespace) -> int:
         ("already archived, the same numbers", outcome.same),
         ("not finished, left out", outcome.unfinished),
         ("DIFFERENT numbers from the archived run, left out", outcome.differ),
+        ("cannot be read, left out", outcome.unreadable),
     ):
         if names:
             print(f"dpa archive: {label}: {', '.join(names)}")
-    return 1 if outcome.differ else 0
+    return 1 if outcome.differ or outcome.unreadable else 0
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:

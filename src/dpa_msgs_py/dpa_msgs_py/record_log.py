@@ -3,7 +3,9 @@
 metrics.jsonl holds one UpdateStats per PPO update; eval.jsonl one EvalResult per evaluated
 task and policy; task_changes.jsonl one TaskChange per change that a followed detector
 reported. A killed run keeps every line it wrote; a reader that follows the file while it
-grows (`MetricsFollower`) takes only whole lines, never one still being written.
+grows (`MetricsFollower`) takes only whole lines, never one still being written. A whole line
+that is not a record of its kind (a corrupt or hand-edited file) is a `RecordLogError` that
+names the file and the line.
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ from typing import Any, TypeVar
 from dpa_msgs_py.records import EvalResult, TaskChange, UpdateStats, record_row
 
 R = TypeVar("R")
+
+
+class RecordLogError(ValueError):
+    """A whole line of a log that is not a record of its kind; the message names file and line."""
 
 
 class MetricsLog:
@@ -45,6 +51,7 @@ class MetricsFollower:
         self.path = Path(path)
         self.record = record
         self._offset = 0
+        self._lines = 0  # whole lines read so far: where the next one is, for an error
 
     def new_rows(self) -> list[R]:
         if not self.path.exists():
@@ -53,8 +60,19 @@ class MetricsFollower:
             f.seek(self._offset)
             chunk = f.read()
         complete = chunk[: chunk.rfind(b"\n") + 1]  # a line still being written waits
+        rows = []
+        for number, line in enumerate(
+            complete.decode("utf-8", errors="replace").splitlines(), self._lines + 1
+        ):
+            try:
+                rows.append(_as_record(self.record, json.loads(line)))
+            except (ValueError, TypeError, AttributeError) as err:  # AttributeError: not an object
+                raise RecordLogError(
+                    f"{self.path} line {number} is not a record ({self.record.__name__}: {err})"
+                ) from err
         self._offset += len(complete)
-        return [_as_record(self.record, json.loads(line)) for line in complete.decode("utf-8").splitlines()]
+        self._lines += len(rows)
+        return rows
 
 
 def _as_record(record: type[R], row: dict) -> R:

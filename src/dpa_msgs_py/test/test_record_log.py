@@ -1,6 +1,9 @@
 import json
+import re
 
-from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, last_rows, read_metrics
+import pytest
+
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, RecordLogError, last_rows, read_metrics
 from dpa_msgs_py.records import PPOStats, UpdateStats
 
 
@@ -53,3 +56,21 @@ def test_last_rows_reads_only_the_end_and_passes_over_what_is_not_a_whole_row(tm
         f.write(json.dumps(stats(103).as_row())[:30])  # a writer caught mid-line
     # lines that are not a whole record passed over; a row with a field this code does not know read
     assert [s.update for s in last_rows(path)][-2:] == [100, 102]
+
+
+@pytest.mark.parametrize(
+    "line", ['{"update": 3', "[1, 2]", '{"update": 3}'], ids=["cut-json", "not-an-object", "missing-fields"]
+)
+def test_a_whole_line_that_is_not_a_record_names_its_file_and_line(tmp_path, line):
+    path = tmp_path / "metrics.jsonl"
+    log = MetricsLog(path)
+    log.write(stats(1))
+    log.close()
+    follower = MetricsFollower(path)
+    assert [s.update for s in follower.new_rows()] == [1]
+    with open(path, "a") as f:
+        f.write(json.dumps(stats(2).as_row()) + "\n" + line + "\n")
+    with pytest.raises(RecordLogError, match=re.escape(f"{path} line 3 is not a record (UpdateStats: ")):
+        follower.new_rows()
+    with pytest.raises(RecordLogError, match="line 3"):
+        read_metrics(path)
