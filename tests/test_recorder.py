@@ -11,13 +11,21 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
-from dpa_msgs_py.event_codec import decode_events, episode_from_event
+from dpa_msgs_py.event_codec import (
+    decode_events,
+    encode_events,
+    episode_from_event,
+    update_stats_event,
+    update_stats_from_event,
+)
+from dpa_msgs_py.records import PPOStats, UpdateStats
 from dpa_recorder.bag_writer import completed_splits
 from dpa_recorder.recorder_config import DEFAULT_TOPICS
 
@@ -107,6 +115,52 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
     health = [e.values for m in by_topic[contract.DIAGNOSTICS.name] for e in decode_events(m)]
     assert len(health) >= 5 and all(v["task"] == "vanilla" for v in health)
     assert [int(v["env_steps"]) for v in health] == sorted(int(v["env_steps"]) for v in health)
+
+
+def test_a_publisher_that_comes_later_loses_no_message_to_the_bag(start_node, client, tmp_path):
+    # No discovery tick in this test: what subscribes is the recorder's start, before any
+    # publisher, and DDS matches the publisher to it (a learner's first updates, at once).
+    out = tmp_path / "bag"
+    rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 3600.0})
+    client.wait_for(
+        lambda: all(client.node.count_subscribers(t) for t in DEFAULT_TOPICS),
+        WAIT,
+        f"the recorder's subscriptions, with no publisher yet; its log:\n{rec.log_tail()}",
+    )
+    stats = client.publisher(contract.LEARNER_STATS)
+    client.wait_for(lambda: stats.get_subscription_count() >= 1, WAIT, "the match with the recorder")
+    sent = [update_stats_event(UpdateStats(**vars(PPOStats.skipped()), update=k)) for k in range(1, 6)]
+    for event in sent:  # at once: a subscription made at a discovery tick would miss these
+        stats.publish(encode_events([event], "test"))
+    time.sleep(1.0)
+    assert rec.stop() == 0, rec.log_tail()
+
+    (split,) = completed_splits(out)
+    messages, meta = read_split(split)
+    assert set(meta) == {contract.LEARNER_STATS.name}  # a topic enters the bag with its first message
+    got = [update_stats_from_event(decode_events(as_ros(meta[t], raw))[0]).update for t, _, raw in messages]
+    assert got == [1, 2, 3, 4, 5]
+    assert meta[contract.LEARNER_STATS.name]["offered_qos_profiles"][0]["reliability"] == "reliable"
+
+
+def test_a_publisher_that_cannot_serve_the_contract_qos_is_recorded_too(start_node, client, tmp_path):
+    # /dpa/task is latched in the contract; a volatile publisher (`ros2 topic pub`'s kind)
+    # does not match that subscription, so the recorder subscribes again with what it offers.
+    out = tmp_path / "bag"
+    rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
+    volatile = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+    )
+    task = client.node.create_publisher(String, contract.TASK.name, volatile)
+    client.wait_for(lambda: task.get_subscription_count() >= 1, WAIT, f"a match; log:\n{rec.log_tail()}")
+    assert logged(rec, "recording /dpa/task (std_msgs/msg/String, reliable, volatile) again")
+    task.publish(String(data="bigleg"))
+    time.sleep(1.0)
+    assert rec.stop() == 0, rec.log_tail()
+    (split,) = completed_splits(out)
+    messages, meta = read_split(split)
+    assert [as_ros(meta[t], raw).data for t, _, raw in messages] == ["bigleg"]
+    assert meta[contract.TASK.name]["offered_qos_profiles"][0]["durability"] == "volatile"
 
 
 def test_sigterm_closes_the_bag_like_ctrl_c(start_node, client, tmp_path):

@@ -37,7 +37,10 @@ from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_para
 from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_recorder.recorder_config import RecorderConfig
 from dpa_sim.config import SimConfig
+
+RECORDER_WAIT_S = 60.0  # a recorder's start on a busy machine takes seconds, not this
 
 
 @dataclass
@@ -232,22 +235,23 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     respawn = Respawn(up.max_restarts, up.restart_backoff_s) if up.max_restarts else None
     with NodeGroup(folders.logs, respawn=respawn, on_restart=lambda line: _say(f"\n{line}")) as nodes:
         _say(f"ROS domain {nodes.domain_id} (localhost only); output in {folders.root}")
-        if up.record:  # first, so it is last to stop and records everything
-            nodes.start(contract.RECORDER_NODE, recorder_again if resume else args, recorder_again)
-        if up.detector:
-            nodes.start(contract.DETECTOR_NODE, args)
-        if learner_cfg.eval_every:  # before the learner: listening when the first policy goes out
-            nodes.start(contract.EVALUATOR_NODE, args)
-        learner = nodes.start(contract.LEARNER_NODE, args)
-        nodes.start(contract.SIM_NODE, sim_args)
-        _say(
-            ("resumed: " if resume else "started ")
-            + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes)
-            + f"; logs in {folders.logs}"
-        )
         with GraphClient("dpa_up", domain_id=nodes.domain_id) as client:
-            progress = Progress(client, learner_cfg.total_env_steps)
             try:
+                if up.record:  # first, so it is last to stop and records everything
+                    nodes.start(contract.RECORDER_NODE, recorder_again if resume else args, recorder_again)
+                    _wait_for_recorder(client, folders.params)
+                if up.detector:
+                    nodes.start(contract.DETECTOR_NODE, args)
+                if learner_cfg.eval_every:  # before the learner: listening when the first policy goes out
+                    nodes.start(contract.EVALUATOR_NODE, args)
+                learner = nodes.start(contract.LEARNER_NODE, args)
+                nodes.start(contract.SIM_NODE, sim_args)
+                _say(
+                    ("resumed: " if resume else "started ")
+                    + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes)
+                    + f"; logs in {folders.logs}"
+                )
+                progress = Progress(client, learner_cfg.total_env_steps)
                 nodes.wait(learner, progress.show, up.timeout_s or None, period_s=0.5)
                 print(file=sys.stderr)
                 _say(f"run complete in {time.monotonic() - t0:.0f} s")
@@ -284,6 +288,22 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
         _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
     return code
+
+
+def _wait_for_recorder(client: GraphClient, params: Path) -> None:
+    """Until the recorder has subscribed to the DPA topics it records, which it does at its
+    start (see recorder_node): the nodes started after it then lose no message to the bag.
+    A recorder that is not there in RECORDER_WAIT_S is said, and the run goes on."""
+    recorded = load_params(RecorderConfig, params, contract.RECORDER_NODE.name).topics
+    topics = [t for t in recorded if t in contract.TOPICS]
+    try:
+        client.wait_for(
+            lambda: all(client.node.count_subscribers(t) for t in topics),
+            RECORDER_WAIT_S,
+            f"the recorder's subscriptions to {topics}",
+        )
+    except TimeoutError as err:
+        _say(f"{err}: going on, but the bag may miss the first messages")
 
 
 def _learned_env_steps(folders: RunFolders) -> int:

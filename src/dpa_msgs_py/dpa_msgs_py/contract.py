@@ -104,6 +104,10 @@ POLICY = Topic("/dpa/policy", BYTES_TYPE, 4, True, "the learner's policy for eva
 EVAL = Topic(
     "/dpa/eval", DIAGNOSTICS_TYPE, 100, False, "one status per evaluated task of a policy (EvalResult)"
 )
+TOPICS = {
+    t.name: t
+    for t in (STEP, ACTION, TASK, EPISODE, TASK_CHANGE, FLIP, DIAGNOSTICS, LEARNER_STATS, POLICY, EVAL)
+}
 
 
 # --- nodes ------------------------------------------------------------------------------------

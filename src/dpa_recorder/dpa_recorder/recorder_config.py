@@ -35,7 +35,8 @@ _TOPIC_NAME = re.compile(r"^(/[A-Za-z_][A-Za-z0-9_]*)+$")
 @dataclass
 class RecorderConfig:
     topics: list[str] = option(
-        DEFAULT_TOPICS, "absolute names of the topics to record (subscribed once a publisher appears)"
+        DEFAULT_TOPICS,
+        "absolute names of the topics to record (DPA ones subscribed at start, others once published)",
     )
     out_dir: str = option(
         "", "run folder, one bag per split inside ('' = dpa_bag_<date>-<time> in the working directory)"

@@ -3,11 +3,18 @@
     ros2 run dpa_recorder recorder_node --ros-args --params-file config/recorder.yaml -p out_dir:=bags/run1
     ros2 bag info bags/run1/split_0000
 
-Every `discovery_period_s` it looks for the configured topics in the graph. A topic is
-subscribed once it has a publisher, with a QoS that publisher can serve (reliable and
-transient local where every publisher offers it, as rosbag2 adapts), raw, so the CDR bytes go
-to the bag as they came. Ctrl-C / SIGTERM closes the bag; see bag_writer for what a SIGKILL
-costs. A topic whose type cannot be loaded is logged and skipped, never fatal.
+The DPA topics it is configured with (those of `dpa_msgs_py.contract`, whose types and QoS are
+fixed) are subscribed at start, before any publisher exists: DDS matches a publisher that comes
+later at once, so its first messages reach the bag (a subscription made when a discovery tick
+finds the publisher would miss what it sent before, such as a learner's first updates). Every
+`discovery_period_s` it looks for the other configured topics in the graph: such a topic is
+subscribed once it has a publisher, with a QoS that publisher can serve (reliable and transient
+local where every publisher offers it, as rosbag2 adapts). A publisher that cannot serve a
+subscription's QoS (a volatile `ros2 topic pub` of /dpa/task) gets the topic subscribed again
+with what it offers. Messages go to the bag raw, the CDR bytes as they came; a topic enters the
+bag with its first message, with the offered QoS of its publishers then. Ctrl-C / SIGTERM
+closes the bag; see bag_writer for what a SIGKILL costs. A topic whose type cannot be loaded
+is logged and skipped, never fatal.
 """
 
 from __future__ import annotations
@@ -42,6 +49,16 @@ def import_message_type(type_name: str) -> type:
         raise ImportError(f"cannot import {type_name}: {err}") from None
 
 
+def serves(offered: QoSProfile, requested: QoSProfile) -> bool:
+    """Whether what publishers offer serves a subscription's request (DDS's matching rule for
+    reliability and durability: an offer at least as strong as the request)."""
+    reliable = offered.reliability == ReliabilityPolicy.RELIABLE
+    latched = offered.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    return (reliable or requested.reliability != ReliabilityPolicy.RELIABLE) and (
+        latched or requested.durability != DurabilityPolicy.TRANSIENT_LOCAL
+    )
+
+
 def subscription_qos(offered: list[Any]) -> QoSProfile:
     """The strongest QoS that every publisher serves: reliable / transient local only where all
     offer it (a stricter request than an offer gets nothing)."""
@@ -70,7 +87,7 @@ class RecorderNode(Node):
             on_split_closed=self._on_split_closed,
             append=cfg.append,
         )
-        self._recorded: dict[str, Any] = {}
+        self._recorded: dict[str, tuple[Any, QoSProfile]] = {}  # topic: (subscription, its QoS)
         self._skipped: set[str] = set()
         self._closed = False
         self._lock = threading.Lock()
@@ -89,6 +106,11 @@ class RecorderNode(Node):
             f"recording {cfg.topics} to {self.writer.out_dir} ({cfg.storage}, "
             f"new split after {' or '.join(limits) or 'never'})"
         )
+        for topic in cfg.topics:
+            if (known := contract.TOPICS.get(topic)) is not None:
+                qos = known.qos
+                qos.depth = max(MIN_DEPTH, qos.depth)  # room for bursts, as for a discovered topic
+                self._subscribe(topic, known.type_name, qos, "with the contract's QoS, before any publisher")
         self._discover()
 
     def _discover(self) -> None:
@@ -98,37 +120,60 @@ class RecorderNode(Node):
             self.writer.tick(time.time_ns())
         types = dict(self.get_topic_names_and_types())
         for topic in self.config.topics:
-            if topic in self._recorded or topic in self._skipped or topic not in types:
+            if topic in self._skipped:
+                if topic in self._recorded:  # refused by the bag on its first message
+                    self.destroy_subscription(self._recorded.pop(topic)[0])
+                continue
+            if topic not in types:
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
-            if publishers:  # their QoS decides ours; a topic with subscribers only waits
-                self._record(topic, types[topic], publishers)
+            if not publishers:  # their QoS decides ours; a topic with subscribers only waits
+                continue
+            type_name = types[topic][0]
+            if len(types[topic]) > 1:
+                self.get_logger().warning(f"{topic} has several types {types[topic]}; recording {type_name}")
+            served = subscription_qos([p.qos_profile for p in publishers if p.topic_type == type_name])
+            if topic not in self._recorded:
+                self._subscribe(topic, type_name, served, f"from {len(publishers)} publisher(s)")
+            elif not serves(served, self._recorded[topic][1]):
+                self.destroy_subscription(self._recorded.pop(topic)[0])
+                self._subscribe(topic, type_name, served, "again: a publisher cannot serve the QoS it had")
 
-    def _record(self, topic: str, type_names: list[str], publishers: list[Any]) -> None:
-        type_name = type_names[0]
-        if len(type_names) > 1:
-            self.get_logger().warning(f"{topic} has several types {type_names}; recording {type_name}")
-        offered = [p.qos_profile for p in publishers if p.topic_type == type_name]
-        type_hash = next((str(p.topic_type_hash) for p in publishers if p.topic_type == type_name), "")
+    def _subscribe(self, topic: str, type_name: str, qos: QoSProfile, why: str) -> None:
         try:
             msg_type = import_message_type(type_name)
-            self.writer.add_topic(topic, type_name, [bag_qos(q) for q in offered], type_hash)
-        except (ImportError, UnknownMessageType) as err:
+        except ImportError as err:
             self._skipped.add(topic)
             self.get_logger().error(f"skipping {topic}: {err}")
             return
-        qos = subscription_qos(offered)
 
         def on_message(data: bytes, info: dict) -> None:
             with self._lock:  # the bag may be closing in the shutdown callback
-                if not self._closed:
-                    self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
+                if self._closed or topic in self._skipped:
+                    return
+                if topic not in self.writer.topics and not self._add_to_bag(topic, type_name, qos):
+                    return
+                self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
 
-        self._recorded[topic] = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._recorded[topic] = (self.create_subscription(msg_type, topic, on_message, qos, raw=True), qos)
         self.get_logger().info(
-            f"recording {topic} ({type_name}, {qos.reliability.name.lower()}, {qos.durability.name.lower()}) "
-            f"from {len(offered)} publisher(s)"
+            f"recording {topic} ({type_name}, {qos.reliability.name.lower()}, "
+            f"{qos.durability.name.lower()}) {why}"
         )
+
+    def _add_to_bag(self, topic: str, type_name: str, qos: QoSProfile) -> bool:
+        """The topic into the bag at its first message, with its publishers' offered QoS and
+        type hash (our own QoS where the publisher is gone already); False: refused, skipped."""
+        publishers = [p for p in self.get_publishers_info_by_topic(topic) if p.topic_type == type_name]
+        offered = [p.qos_profile for p in publishers] or [qos]
+        type_hash = next((str(p.topic_type_hash) for p in publishers), "")
+        try:
+            self.writer.add_topic(topic, type_name, [bag_qos(q) for q in offered], type_hash)
+        except UnknownMessageType as err:
+            self._skipped.add(topic)
+            self.get_logger().error(f"skipping {topic}: {err}")
+            return False
+        return True
 
     def _log(self):
         # After Ctrl-C rclpy has shut the context down before we close the bag: the node's

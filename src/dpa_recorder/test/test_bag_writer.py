@@ -21,7 +21,7 @@ from dpa_msgs_py.event_codec import decode_events, encode_events
 from dpa_msgs_py.records import Event
 from dpa_recorder.bag_writer import SplitBagWriter, UnknownMessageType, bag_qos, completed_splits
 from dpa_recorder.recorder_config import DEFAULT_TOPICS, RecorderConfig
-from dpa_recorder.recorder_node import import_message_type, subscription_qos
+from dpa_recorder.recorder_node import import_message_type, serves, subscription_qos
 
 T0 = 1_700_000_000 * 10**9  # receive times: ns since the epoch
 FLOAT_TYPE, STRING_TYPE, DIAG_TYPE = (
@@ -274,6 +274,17 @@ def test_subscription_qos_asks_only_what_every_publisher_offers():
         mixed.durability == DurabilityPolicy.VOLATILE and mixed.reliability == ReliabilityPolicy.BEST_EFFORT
     )
     assert mixed.depth == 500
+
+
+def test_an_offer_serves_a_request_no_stronger_than_itself():
+    latched, volatile, best_effort = (
+        contract.TASK.qos,
+        contract.EPISODE.qos,
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+    )
+    assert serves(latched, latched) and serves(latched, volatile) and serves(volatile, volatile)
+    assert not serves(volatile, latched)  # a volatile `ros2 topic pub` of /dpa/task
+    assert not serves(best_effort, volatile) and serves(volatile, best_effort)
 
 
 # --- configuration --------------------------------------------------------------------------
