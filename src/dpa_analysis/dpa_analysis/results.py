@@ -39,11 +39,10 @@ from dpa_analysis.continual_metrics import (
     evaluate_run,
 )
 from dpa_analysis.detection_scoring import LabelScore, score_labels
-from dpa_analysis.run_archive import read_training
+from dpa_analysis.run_archive import ArchiveError, read_training, run_status
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations, read_task_changes
 from dpa_msgs_py.records import task_label
-from dpa_msgs_py.run_status import read_status
 
 BASELINE = "lam-0"
 # A setting `ref-<task>` holds single-task reference runs of that task (one block, from
@@ -90,14 +89,15 @@ def blocks_of(config: dict) -> list[tuple[str, int]]:
 
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
     """A finished run's folder, evaluated (forward transfer against `references`, per task);
-    None when it has not finished (or is not a run)."""
-    status = read_status(path)
+    None when it has not finished (or is not a run). ArchiveError, or RecordLogError, for a
+    finished run with a file that cannot be read."""
+    status = run_status(path)
     if status is None or not status.finished:
         return None
     try:
         config = json.loads((path / contract.CONFIG_FILE).read_text())
-    except (OSError, ValueError):
-        return None
+    except (OSError, ValueError) as err:
+        raise ArchiveError(f"{path / contract.CONFIG_FILE}: not the run's configuration ({err})") from err
     seed = int(path.name.removeprefix("seed-"))
     evaluations = read_evaluations(path / contract.EVAL_FILE)
     blocks = blocks_of(config)

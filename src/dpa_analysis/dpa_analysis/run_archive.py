@@ -29,7 +29,7 @@ import yaml
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import RecordLogError, read_evaluations, read_metrics, read_task_changes
 from dpa_msgs_py.records import UpdateStats
-from dpa_msgs_py.run_status import read_status
+from dpa_msgs_py.run_status import RunStatus, read_status
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
 # A run folder's files that the archive copies as they are (those it has: alarms.jsonl is a
@@ -83,9 +83,18 @@ def read_training(run: Path) -> TrainingSummary:
     return summarise_training(read_metrics(run / contract.METRICS_FILE))
 
 
-def finished(run: Path) -> bool:
-    """Whether a run folder's run.json says it finished (an unreadable one: not finished)."""
+def run_status(run: Path) -> RunStatus | None:
+    """A run folder's run.json (None: it has none). ArchiveError for one that is not a run
+    status: it is written atomically, so only a corrupt or hand-edited file is that."""
     status = read_status(run)
+    if status is None and (run / contract.RUN_FILE).exists():
+        raise ArchiveError(f"{run / contract.RUN_FILE} is not a run status")
+    return status
+
+
+def finished(run: Path) -> bool:
+    """Whether a run folder's run.json says it finished."""
+    status = run_status(run)
     return status is not None and status.finished
 
 
@@ -183,12 +192,12 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
     outcome, root = ArchiveOutcome(), repository_root(archive)
     for run in runs:
         name = f"{run.parent.name}/{run.name}"
-        if not finished(run):
-            outcome.unfinished.append(name)
-            continue
         try:
+            if not finished(run):
+                outcome.unfinished.append(name)
+                continue
             files = archived_files(run)
-        except RecordLogError as err:  # the other runs are still archived
+        except (ArchiveError, RecordLogError) as err:  # the other runs are still archived
             outcome.unreadable.append(f"{name} ({err})")
             continue
         target, trial_file = archive / name, run.with_suffix(".yaml")

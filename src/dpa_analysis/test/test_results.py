@@ -18,7 +18,7 @@ from dpa_analysis.results import (
 )
 from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep, portable_trial_file
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import MetricsLog, append_record
+from dpa_msgs_py.record_log import MetricsLog, RecordLogError, append_record
 from dpa_msgs_py.records import EvalResult, PPOStats, TaskChange, UpdateStats
 
 CONFIG = {
@@ -399,3 +399,30 @@ def test_a_trial_file_with_nothing_to_make_portable_is_archived_as_it_is(tmp_pat
     trial.write_text(text)
     assert portable_trial_file(trial, repo) == text.encode()
     assert portable_trial_file(trial, None) == text.encode()  # outside a checkout
+
+
+def test_a_finished_run_with_a_corrupt_file_is_left_out_of_the_archive_and_refused_by_the_report(tmp_path):
+    sweep, archive = tmp_path / "sweep", tmp_path / "archive"
+    for seed in (1, 2, 3):
+        write_run(sweep / "lam-0" / f"seed-{seed}", 300.0)
+    with open(sweep / "lam-0" / "seed-2" / contract.EVAL_FILE, "a") as f:
+        f.write("[1, 2]\n")  # a whole line that is not an evaluation
+    (sweep / "lam-0" / "seed-3" / contract.RUN_FILE).write_text('{"state": "fini')
+
+    outcome = archive_sweep(sweep, archive)
+
+    assert outcome.added == ["lam-0/seed-1"] and not outcome.unfinished
+    evals = sweep / "lam-0" / "seed-2" / contract.EVAL_FILE
+    assert outcome.unreadable == [
+        f"lam-0/seed-2 ({evals} line 13 is not a record "  # 12 evaluations, then the bad line
+        "(EvalResult: 'list' object has no attribute 'items'))",
+        f"lam-0/seed-3 ({sweep / 'lam-0' / 'seed-3' / contract.RUN_FILE} is not a run status)",
+    ]
+    with pytest.raises(ArchiveError, match="seed-3/run.json is not a run status"):
+        experiment_results(sweep)
+    (sweep / "lam-0" / "seed-3" / contract.RUN_FILE).unlink()  # no run.json: not a run, left out
+    with pytest.raises(RecordLogError, match="seed-2/eval.jsonl line 13 is not a record"):
+        experiment_results(sweep)
+    (sweep / "lam-0" / "seed-2" / contract.CONFIG_FILE).write_text("{")
+    with pytest.raises(ArchiveError, match="seed-2/config.json: not the run's configuration"):
+        experiment_results(sweep)

@@ -250,7 +250,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_archive(args: argparse.Namespace) -> int:
     """0: every finished run archived or already there with the same numbers; 1: some run
-    differs from its archived copy, or has a log that cannot be read (left out, the others
+    differs from its archived copy, or has a file that cannot be read (left out, the others
     archived); 2: SWEEP is not a sweep's folder or ARCHIVE cannot be written."""
     from dpa_analysis.run_archive import ArchiveError, archive_sweep
 
