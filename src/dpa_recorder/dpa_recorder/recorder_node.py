@@ -3,18 +3,19 @@
     ros2 run dpa_recorder recorder_node --ros-args --params-file config/recorder.yaml -p out_dir:=bags/run1
     ros2 bag info bags/run1/split_0000
 
-The DPA topics it is configured with (those of `dpa_msgs_py.contract`, whose types and QoS are
-fixed) are subscribed at start, before any publisher exists: DDS matches a publisher that comes
-later at once, so its first messages reach the bag (a subscription made when a discovery tick
-finds the publisher would miss what it sent before, such as a learner's first updates). Every
-`discovery_period_s` it looks for the other configured topics in the graph: such a topic is
-subscribed once it has a publisher, with a QoS that publisher can serve (reliable and transient
-local where every publisher offers it, as rosbag2 adapts). A publisher that cannot serve a
-subscription's QoS (a volatile `ros2 topic pub` of /dpa/task) gets the topic subscribed again
-with what it offers. Messages go to the bag raw, the CDR bytes as they came; a topic enters the
-bag with its first message, with the offered QoS of its publishers then. Ctrl-C / SIGTERM
-closes the bag; see bag_writer for what a SIGKILL costs. A topic whose type cannot be loaded
-is logged and skipped, never fatal.
+The DPA topics it is configured with (those of `dpa_msgs_py.contract`, whose types and QoS
+are fixed) are subscribed at start, before any publisher exists: DDS matches a publisher that
+comes later at once, so its first messages reach the bag (a subscription made when a
+discovery tick finds the publisher would miss what it sent before, such as a learner's first
+updates). Every `discovery_period_s` it looks at the configured topics in the graph. One not
+subscribed yet (not a DPA topic) is subscribed once it has a publisher, with a QoS that
+publisher can serve (reliable and transient local where every publisher offers it, as
+rosbag2 adapts). One whose publishers cannot serve its subscription's QoS or type (a
+volatile `ros2 topic pub` of /dpa/task) is subscribed again with what they offer. Messages go
+to the bag raw, the CDR bytes as they came; a topic enters the bag with its first message,
+with the offered QoS of its publishers then. Ctrl-C / SIGTERM closes the bag; see bag_writer
+for what a SIGKILL costs. A topic whose type cannot be loaded is logged and skipped, never
+fatal.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ class RecorderNode(Node):
             on_split_closed=self._on_split_closed,
             append=cfg.append,
         )
-        self._recorded: dict[str, tuple[Any, QoSProfile]] = {}  # topic: (subscription, its QoS)
+        self._recorded: dict[str, tuple[Any, str, QoSProfile]] = {}  # topic: (subscription, type, QoS)
         self._skipped: set[str] = set()
         self._closed = False
         self._lock = threading.Lock()
@@ -135,9 +136,11 @@ class RecorderNode(Node):
             served = subscription_qos([p.qos_profile for p in publishers if p.topic_type == type_name])
             if topic not in self._recorded:
                 self._subscribe(topic, type_name, served, f"from {len(publishers)} publisher(s)")
-            elif not serves(served, self._recorded[topic][1]):
+                continue
+            _, subscribed_type, subscribed_qos = self._recorded[topic]
+            if subscribed_type != type_name or not serves(served, subscribed_qos):
                 self.destroy_subscription(self._recorded.pop(topic)[0])
-                self._subscribe(topic, type_name, served, "again: a publisher cannot serve the QoS it had")
+                self._subscribe(topic, type_name, served, "again: its publishers cannot serve what it had")
 
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile, why: str) -> None:
         try:
@@ -155,7 +158,8 @@ class RecorderNode(Node):
                     return
                 self.writer.write(topic, data, info.get("received_timestamp") or time.time_ns())
 
-        self._recorded[topic] = (self.create_subscription(msg_type, topic, on_message, qos, raw=True), qos)
+        subscription = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self._recorded[topic] = (subscription, type_name, qos)
         self.get_logger().info(
             f"recording {topic} ({type_name}, {qos.reliability.name.lower()}, "
             f"{qos.durability.name.lower()}) {why}"
