@@ -89,10 +89,15 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
     out = tmp_path / "bag"
     started_ns = time.time_ns()
     rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
+    # The recorder subscribes at its start; what it waits for here is the first message of
+    # each (a match over DDS, which a loaded machine makes slowly).
     client.wait_for(
-        lambda: logged(rec, "recording /dpa/task (", "recording /dpa/episode (", "recording /diagnostics ("),
+        lambda: logged(
+            rec,
+            *(f"{t.name}: first message" for t in (contract.TASK, contract.EPISODE, contract.DIAGNOSTICS)),
+        ),
         WAIT,
-        f"the recorder to subscribe; its log:\n{rec.log_tail()}",
+        f"the recorder's first messages; its log:\n{rec.log_tail()}",
     )
     time.sleep(2.0)
     assert rec.stop() == 0, rec.log_tail()  # SIGINT: a clean close
@@ -132,7 +137,8 @@ def test_a_publisher_that_comes_later_loses_no_message_to_the_bag(start_node, cl
     sent = [update_stats_event(UpdateStats(**vars(PPOStats.skipped()), update=k)) for k in range(1, 6)]
     for event in sent:  # at once: a subscription made at a discovery tick would miss these
         stats.publish(encode_events([event], "test"))
-    time.sleep(1.0)
+    client.wait_for(lambda: logged(rec, "/dpa/learner/stats: first message"), WAIT, "the first message")
+    time.sleep(1.0)  # the other four came in the same burst
     assert rec.stop() == 0, rec.log_tail()
 
     (split,) = completed_splits(out)
@@ -155,7 +161,9 @@ def test_a_publisher_that_cannot_serve_the_contract_qos_is_recorded_too(start_no
     client.wait_for(lambda: task.get_subscription_count() >= 1, WAIT, f"a match; log:\n{rec.log_tail()}")
     assert logged(rec, "recording /dpa/task (std_msgs/msg/String, reliable, volatile) again")
     task.publish(String(data="bigleg"))
-    time.sleep(1.0)
+    client.wait_for(
+        lambda: logged(rec, "/dpa/task: first message"), WAIT, f"the message; log:\n{rec.log_tail()}"
+    )
     assert rec.stop() == 0, rec.log_tail()
     (split,) = completed_splits(out)
     messages, meta = read_split(split)

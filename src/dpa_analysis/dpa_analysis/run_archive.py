@@ -117,7 +117,7 @@ class ArchiveOutcome:
     same: list[str] = field(default_factory=list)  # already archived, with the same numbers
     differ: list[str] = field(default_factory=list)  # already archived with other numbers: left out
     unfinished: list[str] = field(default_factory=list)
-    unreadable: list[str] = field(default_factory=list)  # finished, a log corrupt: left out, and why
+    unreadable: list[str] = field(default_factory=list)  # finished, a file unreadable: left out, and why
 
 
 def _content(path: Path) -> bytes | None:

@@ -177,6 +177,7 @@ class RecorderNode(Node):
             self._skipped.add(topic)
             self.get_logger().error(f"skipping {topic}: {err}")
             return False
+        self.get_logger().info(f"{topic}: first message, into the bag")
         return True
 
     def _log(self):
