@@ -11,11 +11,13 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from std_msgs.msg import Float64MultiArray, String
 
+from dpa_bringup.graph_client import GraphClient
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import (
@@ -169,6 +171,45 @@ def test_a_publisher_that_cannot_serve_the_contract_qos_is_recorded_too(start_no
     messages, meta = read_split(split)
     assert [as_ros(meta[t], raw).data for t, _, raw in messages] == ["bigleg"]
     assert meta[contract.TASK.name]["offered_qos_profiles"][0]["durability"] == "volatile"
+
+
+def test_a_publisher_of_another_type_cannot_change_a_topics_type_in_the_bag(
+    start_node, client, domain_id, tmp_path
+):
+    # One bag connection has one type. A second publisher on /dpa/task with another type, whose
+    # name sorts first (graph queries list a topic's types sorted), must not make the recorder
+    # subscribe with that type and write its bytes under std_msgs/String.
+    out = tmp_path / "bag"
+    rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
+    task = client.publisher(contract.TASK)
+    client.wait_for(lambda: task.get_subscription_count() >= 1, WAIT, f"a match; log:\n{rec.log_tail()}")
+    task.publish(String(data="vanilla"))
+    client.wait_for(
+        lambda: logged(rec, "/dpa/task: first message"), WAIT, f"the message; log:\n{rec.log_tail()}"
+    )
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    # Fast DDS keeps one type per topic name in a participant: the other type needs its own.
+    with GraphClient("dpa_test_other_type", domain_id=domain_id) as other:
+        wrong = other.node.create_publisher(Float64MultiArray, contract.TASK.name, reliable)
+        client.wait_for(
+            lambda: logged(rec, "std_msgs/msg/Float64MultiArray"),
+            WAIT,
+            f"the recorder's discovery of the other type; log:\n{rec.log_tail()}",
+        )
+        for k in range(3):
+            wrong.publish(Float64MultiArray(data=[float(k)]))
+        assert wrong.wait_for_all_acked(Duration(seconds=WAIT))
+        task.publish(String(data="bigleg"))
+        assert task.wait_for_all_acked(Duration(seconds=WAIT))
+        time.sleep(0.5)  # acknowledged by DDS; the recorder's callback runs right after
+    assert rec.stop() == 0, rec.log_tail()
+    (split,) = completed_splits(out)
+    messages, meta = read_split(split)
+    assert meta[contract.TASK.name]["type"] == "std_msgs/msg/String"
+    assert [as_ros(meta[t], raw).data for t, _, raw in messages] == ["vanilla", "bigleg"]
+    assert logged(
+        rec, "/dpa/task also has type(s) ['std_msgs/msg/Float64MultiArray']; keeping std_msgs/msg/String"
+    )
 
 
 def test_sigterm_closes_the_bag_like_ctrl_c(start_node, client, tmp_path):

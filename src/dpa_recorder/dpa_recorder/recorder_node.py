@@ -10,8 +10,10 @@ discovery tick finds the publisher would miss what it sent before, such as a lea
 updates). Every `discovery_period_s` it looks at the configured topics in the graph. One not
 subscribed yet (not a DPA topic) is subscribed once it has a publisher, with a QoS that
 publisher can serve (reliable and transient local where every publisher offers it, as
-rosbag2 adapts). One whose publishers cannot serve its subscription's QoS or type (a
-volatile `ros2 topic pub` of /dpa/task) is subscribed again with what they offer. Messages go
+rosbag2 adapts). One whose publishers cannot serve its subscription's QoS (a volatile
+`ros2 topic pub` of /dpa/task) is subscribed again with what they offer. A topic's type never
+changes once known: a DPA topic has the contract's, another the one it entered the bag with; a
+publisher of another type is logged and left out. Messages go
 to the bag raw, the CDR bytes as they came; a topic enters the bag with its first message,
 with the offered QoS of its publishers then. Ctrl-C / SIGTERM closes the bag; see bag_writer
 for what a SIGKILL costs. A topic whose type cannot be loaded is logged and skipped, never
@@ -90,6 +92,7 @@ class RecorderNode(Node):
         )
         self._recorded: dict[str, tuple[Any, str, QoSProfile]] = {}  # topic: (subscription, type, QoS)
         self._skipped: set[str] = set()
+        self._warned: dict[str, list[str]] = {}  # topic: the other types last warned about
         self._closed = False
         self._lock = threading.Lock()
         # Ctrl-C shuts the context down first: the bag is closed right then, before any teardown.
@@ -130,9 +133,9 @@ class RecorderNode(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:  # their QoS decides ours; a topic with subscribers only waits
                 continue
-            type_name = types[topic][0]
-            if len(types[topic]) > 1:
-                self.get_logger().warning(f"{topic} has several types {types[topic]}; recording {type_name}")
+            type_name = self._type_to_record(topic, types[topic])
+            if type_name is None:
+                continue
             served = subscription_qos([p.qos_profile for p in publishers if p.topic_type == type_name])
             if topic not in self._recorded:
                 self._subscribe(topic, type_name, served, f"from {len(publishers)} publisher(s)")
@@ -141,6 +144,21 @@ class RecorderNode(Node):
             if subscribed_type != type_name or not serves(served, subscribed_qos):
                 self.destroy_subscription(self._recorded.pop(topic)[0])
                 self._subscribe(topic, type_name, served, "again: its publishers cannot serve what it had")
+
+    def _type_to_record(self, topic: str, published: list[str]) -> str | None:
+        """The type to subscribe `topic` with, of those its publishers have: a DPA topic's is
+        the contract's, and a topic in the bag keeps the type it entered with (one connection
+        has one type: another type's bytes under it would be unreadable). Another topic takes
+        the first. None: no publisher has the type kept; wait for one."""
+        with self._lock:
+            entered = self.writer.topics.get(topic)
+        known = contract.TOPICS.get(topic)
+        kept = entered.msgtype if entered else known.type_name if known else published[0]
+        others = [t for t in published if t != kept]
+        if others and self._warned.get(topic) != others:  # once per change, not every tick
+            self._warned[topic] = others
+            self.get_logger().warning(f"{topic} also has type(s) {others}; keeping {kept}")
+        return kept if kept in published else None
 
     def _subscribe(self, topic: str, type_name: str, qos: QoSProfile, why: str) -> None:
         try:
