@@ -12,6 +12,7 @@ dpa_sweep:
     kl_targets: []
     variants:
       - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
+    choose: false             # a control: the report shows the difference, it picks no setting
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:

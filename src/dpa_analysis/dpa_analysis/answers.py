@@ -13,8 +13,8 @@ The rules are fixed here, not chosen per result:
 * with one task (the flip counter-measures), they are: does a setting flip less (evaluated
   and training flip share), at what return, and which to take: fewer evaluated flips and a
   final return that is not worse;
-* against another experiment's setting (`EXPERIMENT/SETTING`) none is chosen: the question
-  there is what the difference between the two costs;
+* against another experiment's setting (`EXPERIMENT/SETTING`), and in a control experiment
+  (`dpa_sweep.choose: false`), none is chosen: the question there is the difference itself;
 * a setting that followed a detector's labels also answers whether its returns to a known
   body got their label back in at least `RELABEL_GOAL` of the cases.
 
@@ -181,8 +181,9 @@ def _choice(result: dict, compared: list[tuple[str, dict]]) -> tuple[list[str], 
     return chosen, f"{', '.join(chosen)}: fewer flips in evaluation at a return that is not lower."
 
 
-def answers(result: dict, base_seeds: list[int] | None) -> Answers | None:
-    """The experiment's answers; None without a baseline run or another setting to compare."""
+def answers(result: dict, base_seeds: list[int] | None, choose: bool = True) -> Answers | None:
+    """The experiment's answers; None without a baseline run or another setting to compare.
+    `choose`: whether the rules take a setting (False for a control experiment)."""
     others = {name: e for name, e in result["settings"].items() if name != result["baseline"]}
     if base_seeds is None or not others:
         return None
@@ -201,7 +202,7 @@ def answers(result: dict, base_seeds: list[int] | None) -> Answers | None:
         if "labels" in entry and (labels := _labels(name, entry["labels"])):
             found.per_setting[name].append(labels)  # a count over all its runs: it needs no second seed
     # Against another experiment's setting (E's detector against A's oracle) the question is
-    # what the difference costs, not which setting to take.
-    if compared and "/" not in result["baseline"]:
+    # what the difference costs, not which setting to take; so in a control (A1: no switch).
+    if compared and choose and "/" not in result["baseline"]:
         found.chosen, found.choice = _choice(result, compared)
     return found

@@ -310,6 +310,7 @@ class ExperimentSpec:
     config: str = ""  # the experiment file the sweep ran (for the protocol and the commands)
     baseline: str = BASELINE  # a setting of this experiment, or "EXPERIMENT/SETTING" of another
     planned: dict[str, list[int]] | None = None  # the experiment file's grid: setting -> seeds
+    choose: bool = True  # whether the answers take a setting (False: a control experiment)
 
 
 def not_run(planned: dict[str, list[int]], result: dict) -> dict[str, list[int]]:
@@ -514,7 +515,7 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
             result["not_run"] = not_run(spec.planned, result)
         base, no_baseline = resolve_baseline(spec, results)
         compare_settings(result, spec.baseline, base)
-        found = answers(result, result.get("baseline_seeds"))
+        found = answers(result, result.get("baseline_seeds"), spec.choose)
         figure = f"{spec.name}_curves.png"
         plot_settings(result, f"Experiment {spec.name}", out / figure)
         sections += experiment_markdown(spec, result, figure, found, no_baseline) + [""]

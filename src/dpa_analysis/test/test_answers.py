@@ -159,3 +159,22 @@ def test_the_summary_shows_every_chosen_setting_with_its_costs_and_only_those():
         "Learning: worse: final return a -800 [-1000, -600]."
     ]
     assert answers(continual_result, None) is None
+
+
+def test_a_control_experiment_chooses_nothing_and_its_summary_shows_every_answer():
+    # A1's question is the difference itself (does pc end higher with no switch?), not flips
+    result = {
+        "protocol": {"switch_every": 0, "tasks": ["a"]},
+        "baseline": "lam-0",
+        "settings": {"lam-0": setting([1, 2, 3]), "pc": setting([1, 2, 3], final={"a": LOWER})},
+    }
+    chosen = answers(result, [1, 2, 3])
+    assert chosen.choice.startswith("no setting flips less than lam-0")
+    assert chosen.summary() == [chosen.summary()[0]]  # the flip rule took nothing, so nothing shown
+    control = answers(result, [1, 2, 3], choose=False)
+    assert control.choice is None and control.chosen == []
+    assert not any("Which setting" in line for line in control.lines())
+    assert control.summary() == [
+        "against lam-0:",
+        "* **pc** (3 seeds against 3). Flips: n/a. Return: lower: final return a -800 [-1000, -600].",
+    ]

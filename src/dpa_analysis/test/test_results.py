@@ -242,6 +242,17 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
     assert "evaluated flip share -0.500 [-0.500, -0.500]: better" in text
     answers = text.split("Answers (by the rules of `dpa_analysis.answers`), against none:")[1]
     assert "**terminate** (3 seeds against 3). Flips: fewer: evaluated flip share -0.500" in answers
+    assert "* **D** (vanilla alone), against none: terminate: fewer flips" in text
+
+    # The same runs as a control experiment: no setting is taken, every answer is shown
+    spec = ExperimentSpec("D", tmp_path, baseline="none", choose=False)
+    control = write_results([spec], tmp_path / "r2", "x").read_text()
+    assert "Which setting" not in control
+    summary = control.split("## In short")[1].split("## Experiment D")[0]
+    assert (
+        "* **D** (vanilla alone), against none:\n  * **terminate** (3 seeds against 3). Flips: fewer"
+        in summary
+    )
 
 
 def write_reference(folder, at_50: float):

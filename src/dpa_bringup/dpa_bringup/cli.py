@@ -225,13 +225,13 @@ def _cmd_report(args: argparse.Namespace) -> int:
         if not sep or not name or not Path(folder).is_dir():
             return _error("report", f"{item!r}: expected NAME=FOLDER[=CONFIG] with FOLDER a sweep's --out")
         try:  # the experiment file names the setting the others are compared with, and its grid
-            baseline = load_params(SweepConfig, config or None, SWEEP_SECTION).baseline
+            sweep = load_params(SweepConfig, config or None, SWEEP_SECTION)
             planned = planned_runs(config) if config else None
         except ConfigError as err:  # it names the file
             return _error("report", err)
         except ValueError as err:  # a sweep section that `dpa sweep` would refuse
             return _error("report", f"{config}: {err}")
-        specs.append(ExperimentSpec(name, Path(folder), config, baseline, planned))
+        specs.append(ExperimentSpec(name, Path(folder), config, sweep.baseline, planned, sweep.choose))
     notes = ""
     if args.notes:
         try:

@@ -79,6 +79,11 @@ class SweepConfig:
         "the setting `dpa report` compares the others with: one of this sweep's, or "
         "EXPERIMENT/SETTING of another experiment in the same report",
     )
+    choose: bool = option(
+        True,
+        "whether `dpa report` takes a setting by the rules of dpa_analysis.answers (false for a "
+        "control experiment, whose question is the difference itself: every answer is shown)",
+    )
     in_process: bool = option(
         False, "each trial one in-process `dpa train` (resumable) instead of a `dpa up`"
     )
