@@ -6,10 +6,10 @@ its config.json, run.json, metrics.jsonl and eval.jsonl, or an archive of such r
 the continual-learning metrics of `continual_metrics` come from its evaluations, with the
 task blocks its config puts them in; per setting, their means and 95 % bootstrap CIs over
 seeds; per setting, its difference to the experiment's baseline (plain PPO, lambda 0, unless
-the experiment names another setting, or another experiment's) with a 95 % bootstrap CI of the
-difference of the two means (seeds resampled within each setting). A difference whose CI
-holds 0 is reported as "no difference". Runs that followed a detector's task labels are also
-scored on those labels (`detection_scoring.score_labels`).
+the experiment names another setting, or another experiment's) with the 95 % CI of Welch's t
+for the difference of the two means (see `difference` for why not the bootstrap). A
+difference whose CI holds 0 is reported as "no difference". Runs that followed a detector's
+task labels are also scored on those labels (`detection_scoring.score_labels`).
 
 Everything a README says with a number is read from the dict `experiment_results` returns,
 which is also what results.json holds.
@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,6 @@ from dpa_analysis.answers import Answers, answers, count, plural
 from dpa_analysis.continual_metrics import (
     CI_LEVEL,
     CI_RESAMPLES,
-    CI_SEED,
     Curve,
     Estimate,
     RunEvaluation,
@@ -159,16 +159,27 @@ def read_experiment(
 
 
 def difference(baseline: Sequence[float], other: Sequence[float]) -> Estimate | None:
-    """mean(other) - mean(baseline) with a 95 % bootstrap CI (each group resampled on its own)."""
+    """mean(other) - mean(baseline) with the 95 % CI of Welch's t (variances not assumed equal).
+
+    Not a bootstrap: with this project's 3-5 seeds a side, a percentile bootstrap interval of
+    the difference excluded 0 in 13-24 % of comparisons of two normal samples of one
+    distribution, Welch's in 3-6 % (`scripts/verdict_null_rate.py`): the bootstrap's verdicts
+    claimed effects that are not there three to five times as often as 95 % allows."""
+    from scipy.stats import ttest_ind
+
     a, b = np.asarray(baseline, dtype=float), np.asarray(other, dtype=float)
     if a.size == 0 or b.size == 0:
         return None
     result = Estimate(min(a.size, b.size), float(b.mean() - a.mean()))
     if a.size > 1 and b.size > 1:
-        rng = np.random.default_rng(CI_SEED)
-        draws = rng.choice(b, (CI_RESAMPLES, b.size)).mean(1) - rng.choice(a, (CI_RESAMPLES, a.size)).mean(1)
-        tail = (1 - CI_LEVEL) / 2 * 100
-        result.ci_low, result.ci_high = (float(x) for x in np.percentile(draws, [tail, 100 - tail]))
+        if a.var() == 0 and b.var() == 0:  # no spread on either side: the difference is exact
+            result.ci_low = result.ci_high = result.mean
+        else:
+            with warnings.catch_warnings():  # one side's equal values (B's flip shares of 0.909):
+                # scipy doubts a variance of 0, which is exact here and what Welch's t then uses
+                warnings.filterwarnings("ignore", "Precision loss", RuntimeWarning)
+                ci = ttest_ind(b, a, equal_var=False).confidence_interval(CI_LEVEL)
+            result.ci_low, result.ci_high = float(ci.low), float(ci.high)
     return result
 
 
@@ -470,7 +481,7 @@ def conclusion_lines(result: dict, no_baseline: str = "") -> list[str]:
     others = {name: s for name, s in settings.items() if name != baseline}
     if not others:
         return [f"Only the baseline ({baseline}) has finished runs: no comparison yet."]
-    lines = [f"Against the baseline {baseline}, difference of the means [95 % CI]:", ""]
+    lines = [f"Against the baseline {baseline}, difference of the means [95 % CI, Welch's t]:", ""]
     for name, s in others.items():
         parts = []
         for key, title, _ in TABLE_METRICS:
@@ -505,7 +516,8 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
     }
     doc: dict = {
         "generated_by": command,
-        "ci": f"{CI_LEVEL:.0%} bootstrap, {CI_RESAMPLES} resamples",
+        "ci": f"{CI_LEVEL:.0%} bootstrap over seeds, {CI_RESAMPLES} resamples",
+        "ci_of_differences": f"{CI_LEVEL:.0%} Welch's t",
         "experiments": results,
     }
     sections, summary = [], []
@@ -529,7 +541,13 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
         "[results.json](results.json). Definitions of the metrics: `dpa_analysis.continual_metrics` "
         "(forgetting is positive when a task's return fell while another was trained, negative "
         "when it rose; retention is the return after / before; average performance the mean over "
-        "tasks of the last evaluation; CIs are over seeds).",
+        "tasks of the last evaluation; CIs are over seeds). The tables' intervals are 95 % "
+        "percentile bootstrap intervals over seeds; with 3 and 5 seeds they held the true mean of "
+        "simulated normal samples in only about 73 % and 83 % of cases, so read them as narrower "
+        "than 95 %. Every difference from a baseline, and so every verdict and answer, uses "
+        "Welch's t interval instead, which claimed an effect between samples of one "
+        "distribution in 3-6 % of cases where the bootstrap did in 13-24 % "
+        "(`scripts/verdict_null_rate.py`).",
         "",
     ]
     if summary:
@@ -537,7 +555,7 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
             "## In short",
             "",
             "Each experiment's choice by the rules of `dpa_analysis.answers`, with the chosen "
-            "setting's whole answer (mean difference from the baseline [95 % CI]); its section "
+            "setting's whole answer (mean difference from the baseline [95 % CI, Welch's t]); its section "
             "below has the evidence, and the seeds not run yet.",
             "",
             *summary,

@@ -3,6 +3,7 @@ evaluations whose forgetting is known, read back by `dpa_analysis.results`."""
 
 import json
 
+import numpy as np
 import pytest
 import yaml
 
@@ -132,6 +133,27 @@ def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experimen
     assert verdict(difference([1.0, 1.1, 0.9], [5.0, 5.1, 4.9]), False) == "worse"
     with pytest.raises(NotAnExperiment, match="no finished run"):
         experiment_results(tmp_path)
+
+
+@pytest.mark.parametrize("n_base, n_other", [(5, 5), (5, 3), (3, 3)])
+def test_a_verdict_claims_an_effect_between_seeds_of_one_distribution_as_rarely_as_95_percent_allows(
+    n_base, n_other
+):
+    # The report's seed counts. A percentile bootstrap of the difference claimed an effect in
+    # 13-20 % of these null comparisons; a 95 % interval may do so in about 5 %.
+    rng = np.random.default_rng(7)
+    null = [difference(rng.normal(size=n_base), rng.normal(size=n_other)) for _ in range(400)]
+    assert sum(verdict(d, True) != "no difference" for d in null) / 400 <= 0.08
+    # and a real difference of 4 standard deviations is still found, nearly always
+    shifted = [difference(rng.normal(size=n_base), rng.normal(4.0, size=n_other)) for _ in range(100)]
+    assert sum(verdict(d, True) == "better" for d in shifted) >= 80
+
+
+def test_a_difference_without_spread_on_either_side_is_exact():
+    assert verdict(difference([0.0, 0.0, 0.0], [0.0, 0.0]), True) == "no difference"
+    assert verdict(difference([1.0, 1.0], [2.0, 2.0, 2.0]), True) == "better"
+    one_sided = difference([1.0, 1.0, 1.0], [2.0, 2.1, 1.9])  # Welch's interval from one side's spread
+    assert one_sided.ci_low < 1.0 < one_sided.ci_high and verdict(one_sided, True) == "better"
 
 
 def change(env_steps, to_task, from_task="?"):
