@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from dpa_bringup.run_status import this_machine
 from dpa_learner.anchor_store import INDEX_FILE
 from dpa_msgs_py import contract
 
@@ -83,6 +84,7 @@ def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
     assert anchors(cut) == anchors(whole) and len(anchors(whole)) == 4
     status = json.loads((cut / contract.RUN_FILE).read_text())
     assert (status["state"], status["env_steps"], status["resumes"]) == ("finished", 6144, 1)
+    assert status["machines"] == [this_machine()]  # resumed on the same machine: named once
     assert not (cut / contract.RUN_CHECKPOINT_FILE).exists()
 
     again = dpa("train", "--config", str(config), "--out", str(cut), "--resume", "--quiet")

@@ -73,6 +73,7 @@ class RunFolder:
     final_flip_share: float | None  # the last evaluation's share of episodes that flipped (all tasks)
     wall_s: float
     commit: str
+    machines: list[str]  # run.json's: empty for runs from before it recorded them
     config: dict  # config.json: the run's flat sim and learner configs
     labels: LabelScore | None  # a run that followed a detector: its labels against the schedule
 
@@ -119,6 +120,7 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         float(np.mean([e.flipped_share for e in last])) if last else None,
         status.wall_s,
         status.commit,
+        status.machines,
         config,
         labels,
     )
@@ -217,6 +219,12 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             "blocks": len(blocks_of(first_run.config)),
         },
         "commits": sorted({r.commit for r in every_run}),
+        # a seed repeats its numbers only on the same kind of machine (run_status.machines)
+        "machines": {
+            m: sum(m in r.machines for r in every_run)
+            for m in sorted({m for r in every_run for m in r.machines})
+        },
+        "runs_without_machine": sum(not r.machines for r in every_run),
         "wall_hours": sum(r.wall_s for r in every_run) / 3600,
         "references": {name: [r.seed for r in runs] for name, runs in references.items()},
         "settings": {},
@@ -344,6 +352,17 @@ def resolve_baseline(spec: ExperimentSpec, results: dict[str, dict]) -> tuple[di
     return entry, "" if entry is not None else f"the baseline {spec.baseline} has no finished run"
 
 
+def _machines_line(result: dict) -> str:
+    """Where the runs ran: the same seed gives the same numbers only on the same kind."""
+    ran = [f"{m} ({count(n, 'run')})" for m, n in result["machines"].items()]
+    if result["runs_without_machine"]:
+        ran.append(f"not recorded for {count(result['runs_without_machine'], 'run')} (older code)")
+    return (
+        f"* Machines: {'; '.join(ran)}. A cell repeats its numbers on a machine of its own kind; "
+        "another CPU's float kernels make another run of the same seed."
+    )
+
+
 def _fmt(e: dict | None, digits: int = 0) -> str:
     if e is None:
         return "n/a"
@@ -385,6 +404,7 @@ def experiment_markdown(
         _protocol_line(result["protocol"]),
         f"* Runs: {runs}; {result['wall_hours']:.1f} h of one core in all; "
         f"code {', '.join(result['commits'])}.",
+        _machines_line(result),
         f"* Experiment file: `{spec.config or 'not given'}`; the sweep: "
         f"`dpa sweep --config {spec.config or 'FILE'} --out OUT` (run again, it goes on where it "
         f"stopped), then `dpa archive OUT {result['folder']}` (its finished runs to those read here).",

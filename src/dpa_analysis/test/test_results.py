@@ -39,13 +39,23 @@ CONFIG = {
 
 
 def write_run(
-    folder, drop: float, state="finished", flip_rate=0.1, config=CONFIG, eval_flips=0.0, warm=False
+    folder,
+    drop: float,
+    state="finished",
+    flip_rate=0.1,
+    config=CONFIG,
+    eval_flips=0.0,
+    warm=False,
+    machines=None,
 ):
     """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
     their first blocks; while bigleg trains, vanilla falls by `drop`."""
     folder.mkdir(parents=True)
     (folder / "config.json").write_text(json.dumps(config))
-    (folder / contract.RUN_FILE).write_text(json.dumps({"state": state, "commit": "abc", "wall_s": 3600.0}))
+    status = {"state": state, "commit": "abc", "wall_s": 3600.0}
+    if machines is not None:  # run.json before it recorded machines has none
+        status["machines"] = machines
+    (folder / contract.RUN_FILE).write_text(json.dumps(status))
     metrics = MetricsLog(folder / contract.METRICS_FILE)
     for update in (1, 2):
         skipped = vars(PPOStats.skipped())
@@ -125,6 +135,20 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     assert "* Every run of the experiment file's grid (settings x seeds) is here." in complete.read_text()
     without = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r3", "x").read_text()
     assert "grid" not in without  # no experiment file, no grid to hold the runs against
+
+
+def test_the_protocol_names_the_machines_the_runs_ran_on(tmp_path):
+    epyc, xeon = "AMD EPYC; torch 2.13.0+cpu (AVX2)", "Intel Xeon; torch 2.13.0+cpu (AVX512)"
+    write_run(tmp_path / "lam-0" / "seed-1", 300.0, machines=[epyc])
+    write_run(tmp_path / "lam-0" / "seed-2", 300.0, machines=[xeon, epyc])  # resumed elsewhere
+    write_run(tmp_path / "lam-1" / "seed-1", 10.0)  # older code: run.json without machines
+    result = experiment_results(tmp_path)
+    assert result["machines"] == {epyc: 2, xeon: 1} and result["runs_without_machine"] == 1
+    text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
+    assert (
+        f"* Machines: {epyc} (2 runs); {xeon} (1 run); not recorded for 1 run (older code). "
+        "A cell repeats its numbers on a machine of its own kind" in text
+    )
 
 
 def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experiment(tmp_path):

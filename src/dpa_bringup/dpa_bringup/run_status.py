@@ -2,12 +2,14 @@
 what is finished.
 
 Written atomically when a run starts ("running") and when it ends ("finished"), with the
-commit of the code that ran it (the report's protocol names it) and its env-steps.
+commit of the code that ran it (the report's protocol names it), the machines it ran on and
+its env-steps.
 """
 
 from __future__ import annotations
 
 import json
+import platform
 import subprocess
 import time
 from dataclasses import asdict
@@ -35,7 +37,35 @@ def source_commit() -> str:
     return done.stdout.strip() if done.returncode == 0 else ""
 
 
+def this_machine() -> str:
+    """What makes a run's floating-point numbers besides its code, config (torch's threads
+    included) and seed: the CPU, the kernels torch chose for it, and the versions of torch,
+    MuJoCo and NumPy.
+    (Seen: A's plain PPO seed 1 of 4b8fc18 evaluated 3192 after 100k env-steps on the machine
+    that ran it, 2660 on an AMD EPYC with AVX2 kernels; each machine repeats its own runs.)"""
+    import mujoco
+    import numpy
+    import torch
+
+    cpu = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.partition(":")[2].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}; torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()}); "
+        f"mujoco {mujoco.__version__}; numpy {numpy.__version__}"
+    )
+
+
 def write_status(run_dir: Path, status: RunStatus) -> None:
+    """run.json, atomically; the machine writing it is added to its machines if it is not
+    the last one there (a run resumed elsewhere names both)."""
+    if status.machines[-1:] != [machine := this_machine()]:
+        status.machines.append(machine)
     status.updated = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     text = json.dumps(asdict(status), indent=2) + "\n"
     write_atomic(run_dir / contract.RUN_FILE, lambda f: f.write(text.encode()))

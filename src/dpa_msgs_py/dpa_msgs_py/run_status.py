@@ -7,7 +7,7 @@ finished, the archive and the report to take only finished runs.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from dpa_msgs_py import contract
@@ -22,6 +22,9 @@ class RunStatus:
     wall_s: float = 0.0
     resumes: int = 0  # times the run went on from its checkpoint
     updated: str = ""  # UTC time of this write
+    # Every machine it ran on, in order (dpa_bringup.run_status.this_machine). A seed gives the
+    # same numbers only on the same kind: another CPU's float kernels make another run.
+    machines: list[str] = field(default_factory=list)
 
     @property
     def finished(self) -> bool:
