@@ -162,6 +162,15 @@ def _differing(files: dict[str, bytes], trial: bytes | None, archived: Path) -> 
     return found
 
 
+def _machines_note(run: Path, archived: Path) -> str:
+    """The two runs' machines where they differ: a seed repeats its numbers only on its own
+    kind, so other numbers from another machine are no sign of a change in the code."""
+    ours, theirs = run_status(run).machines, run_status(archived).machines
+    if ours == theirs:
+        return ""
+    return f"; ran on {ours or 'unrecorded machines'}, the archived run on {theirs or 'unrecorded machines'}"
+
+
 def _replace(path: Path, content: bytes) -> None:
     """`path` holds `content` or what it held before, never a part (a crash mid-write)."""
     partial = path.with_name(f".{path.name}.partial")
@@ -204,7 +213,7 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
         trial = portable_trial_file(trial_file, root) if trial_file.exists() else None
         if target.exists():
             if found := _differing(files, trial, target):
-                outcome.differ.append(f"{name} ({', '.join(found)})")
+                outcome.differ.append(f"{name} ({', '.join(found)}{_machines_note(run, target)})")
             else:
                 outcome.same.append(name)
             continue

@@ -386,6 +386,8 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
     (first / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {ppo: {seed: 4}}\n")
     write_run(rerun / "lam-0" / "seed-4", 300.0)
     (rerun / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {}\n")  # run by another trial file
+    write_run(first / "lam-0" / "seed-5", 300.0, machines=["Intel Xeon; torch 2.13.0+cpu (AVX512)"])
+    write_run(rerun / "lam-0" / "seed-5", 301.0, machines=["AMD EPYC; torch 2.13.0+cpu (AVX2)"])
     archive_sweep(first, archive)
     archived = (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes()
 
@@ -396,6 +398,8 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
         f"lam-0/seed-2 ({contract.EVAL_FILE})",
         f"lam-0/seed-3 ({TRAINING_FILE})",
         "lam-0/seed-4 (seed-4.yaml)",
+        f"lam-0/seed-5 ({contract.EVAL_FILE}; ran on ['AMD EPYC; torch 2.13.0+cpu (AVX2)'], the archived "
+        "run on ['Intel Xeon; torch 2.13.0+cpu (AVX512)'])",
     ]
     assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
     write_run(tmp_path / "check" / "lam-0" / "seed-4", 300.0)  # a cell rerun from the archived trial file
