@@ -8,6 +8,7 @@ its env-steps.
 
 from __future__ import annotations
 
+import functools
 import json
 import platform
 import subprocess
@@ -37,6 +38,7 @@ def source_commit() -> str:
     return done.stdout.strip() if done.returncode == 0 else ""
 
 
+@functools.cache  # a process does not change machines; run.json is written every checkpoint
 def this_machine() -> str:
     """What makes a run's floating-point numbers besides its code, config (torch's threads
     included) and seed: the CPU, the kernels torch chose for it, and the versions of torch,
