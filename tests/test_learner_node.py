@@ -4,9 +4,11 @@ anchor-store services over DDS."""
 from __future__ import annotations
 
 import json
+import subprocess
 import time
 
 import pytest
+import yaml
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
@@ -14,9 +16,12 @@ from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_r
 from dpa_bringup.train import train_in_process, train_with_ros, write_params_file
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
-from dpa_msgs_py.params import from_flat
+from dpa_msgs_py.params import from_flat, nest, to_flat
 from dpa_msgs_py.record_log import read_evaluations
 from dpa_msgs_py.records import TIMING_FIELDS
+from dpa_msgs_py.run_status import read_status
+
+SIM, LEARNER = contract.SIM_NODE.name, contract.LEARNER_NODE.name
 
 SHORT_RUN = {
     "total_env_steps": 1024,
@@ -73,6 +78,41 @@ def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path, consolidation
     assert [e.env_steps for e in evaluations[0][::2]] == [256, 512, 768, 1024]
     assert {r["task"] for r in a} == {"vanilla", "bigleg"}
     assert any(r["kl_anchor"] > 0 and r["anchor_lambda"] == 1.0 for r in a)  # the anchor path ran too
+
+
+def test_portable_kernels_give_one_runs_numbers_in_process_and_through_ros_and_others_than_native(
+    repo_root, tmp_path
+):
+    """float_kernels reaches every process of a run, the nodes `dpa train --ros` starts too
+    (torch in this test process runs the native kernels already, so each run is a `dpa train`)."""
+    sim, learner = short_configs(repo_root)
+    runs = {}
+    for mode, ros in (("portable", False), ("portable", True), ("native", False)):
+        config = tmp_path / f"{mode}.yaml"
+        doc = {
+            name: {"ros__parameters": nest(to_flat(cfg))} for name, cfg in ((SIM, sim), (LEARNER, learner))
+        }
+        doc[LEARNER]["ros__parameters"]["float_kernels"] = mode
+        config.write_text(yaml.safe_dump(doc))
+        out = tmp_path / f"{mode}-{'ros' if ros else 'inproc'}"
+        args = [
+            "dpa",
+            "train",
+            "--config",
+            str(config),
+            "--out",
+            str(out),
+            "--quiet",
+            *(["--ros"] if ros else []),
+        ]
+        done = subprocess.run(args, capture_output=True, text=True, timeout=240)
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs[out.name] = (rows(out / "metrics.jsonl"), read_evaluations(out / "eval.jsonl"))
+    assert len(runs["portable-inproc"][0]) == 8 and runs["portable-inproc"] == runs["portable-ros"]
+    assert runs["portable-inproc"][0] != runs["native-inproc"][0]  # the kernels took: other sums
+    machines = {mode: read_status(tmp_path / f"{mode}-inproc").machines for mode in ("portable", "native")}
+    assert "(DEFAULT, MKL compatible)" in machines["portable"][0]
+    assert "DEFAULT, MKL" not in machines["native"][0]
 
 
 def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(

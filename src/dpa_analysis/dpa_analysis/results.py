@@ -21,6 +21,7 @@ import dataclasses
 import json
 import math
 import warnings
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -225,6 +226,13 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             for m in sorted({m for r in every_run for m in r.machines})
         },
         "runs_without_machine": sum(not r.machines for r in every_run),
+        # runs by float kernels: portable ones repeat on any x86-64 CPU (dpa_learner.float_kernels)
+        "float_kernels": dict(
+            Counter(
+                r.config[contract.LEARNER_NODE.name].get("float_kernels", contract.FLOAT_KERNELS_NATIVE)
+                for r in every_run
+            )
+        ),
         "wall_hours": sum(r.wall_s for r in every_run) / 3600,
         "references": {name: [r.seed for r in runs] for name, runs in references.items()},
         "settings": {},
@@ -353,14 +361,25 @@ def resolve_baseline(spec: ExperimentSpec, results: dict[str, dict]) -> tuple[di
 
 
 def _machines_line(result: dict) -> str:
-    """Where the runs ran: the same seed gives the same numbers only on the same kind."""
+    """Where the runs ran: with native float kernels the same seed gives the same numbers only
+    on the same kind of CPU; portable ones do not depend on the x86-64 CPU."""
     ran = [f"{m} ({count(n, 'run')})" for m, n in result["machines"].items()]
     if result["runs_without_machine"]:
         ran.append(f"not recorded for {count(result['runs_without_machine'], 'run')} (older code)")
-    return (
-        f"* Machines: {'; '.join(ran)}. A cell repeats its numbers on a machine of its own kind; "
-        "another CPU's float kernels make another run of the same seed."
-    )
+    portable = result["float_kernels"].get(contract.FLOAT_KERNELS_PORTABLE, 0)
+    native = result["float_kernels"].get(contract.FLOAT_KERNELS_NATIVE, 0)
+    line = f"* Machines: {'; '.join(ran)}."
+    if portable:
+        line += (
+            f" {'Every run' if not native else count(portable, 'run')} ran `float_kernels: portable`, "
+            "whose numbers do not depend on the x86-64 CPU (checked on one kind of CPU only)."
+        )
+    if native:
+        line += (
+            " A cell of native float kernels repeats its numbers on a machine of its own kind; "
+            "another CPU's kernels make another run of the same seed."
+        )
+    return line
 
 
 def _fmt(e: dict | None, digits: int = 0) -> str:

@@ -147,8 +147,23 @@ def test_the_protocol_names_the_machines_the_runs_ran_on(tmp_path):
     text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
     assert (
         f"* Machines: {epyc} (2 runs); {xeon} (1 run); not recorded for 1 run (older code). "
-        "A cell repeats its numbers on a machine of its own kind" in text
+        "A cell of native float kernels repeats its numbers on a machine of its own kind" in text
     )
+
+
+def test_the_protocol_says_which_runs_ran_portable_float_kernels(tmp_path):
+    epyc = "AMD EPYC; torch 2.13.0+cpu (DEFAULT, MKL compatible)"
+    learner = CONFIG[contract.LEARNER_NODE.name] | {"float_kernels": "portable"}
+    portable = CONFIG | {contract.LEARNER_NODE.name: learner}
+    write_run(tmp_path / "lam-0" / "seed-1", 300.0, config=portable, machines=[epyc])
+    write_run(tmp_path / "lam-0" / "seed-2", 300.0, config=portable, machines=[epyc])
+    only_portable = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
+    assert "Every run ran `float_kernels: portable`" in only_portable
+    assert "native float kernels" not in only_portable
+    write_run(tmp_path / "lam-1" / "seed-1", 300.0, machines=[epyc])  # no float_kernels: native
+    assert experiment_results(tmp_path)["float_kernels"] == {"portable": 2, "native": 1}
+    mixed = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r2", "x").read_text()
+    assert "2 runs ran `float_kernels: portable`" in mixed and "A cell of native float kernels" in mixed
 
 
 def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experiment(tmp_path):

@@ -340,7 +340,7 @@ def _cmd_detect_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-BENCHES = ("sim", "train", "update", "detect")  # `make bench`; `quality` (~30 min) only when named
+BENCHES = ("sim", "train", "update", "kernels", "detect")  # `make bench`; `quality` (~30 min) only when named
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -360,6 +360,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             from dpa_bringup.bench.update import run as run_update
 
             result = run_update(args.config or shipped_config(PAPER_EXPERIMENT))
+        elif name == "kernels":
+            from dpa_bringup.bench.kernels import run as run_kernels
+
+            result = run_kernels(args.config or shipped_config(PAPER_EXPERIMENT), args.train_steps)
         elif name == "detect":
             from dpa_bringup.scoreboard.evaluate import ScoreboardConfig, evaluate
 
@@ -627,10 +631,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--config",
         default=None,
-        help="run config of the train, update and quality benchmarks (default: "
-        f"the shipped {PAPER_EXPERIMENT} for train and update, {QUALITY_CONFIG} for quality)",
+        help="run config of the train, update, kernels and quality benchmarks (default: "
+        f"the shipped {PAPER_EXPERIMENT} for train, update and kernels, {QUALITY_CONFIG} for quality)",
     )
-    p.add_argument("--train-steps", type=int, default=65_536, help="env-steps of each train benchmark run")
+    p.add_argument(
+        "--train-steps", type=int, default=65_536, help="env-steps of each train and kernels benchmark run"
+    )
     p.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="seeds of the quality benchmark")
     p.set_defaults(func=_cmd_bench)
     return parser

@@ -16,6 +16,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+from dpa_learner import float_kernels
 from dpa_learner.atomic_file import write_atomic
 from dpa_msgs_py import contract
 from dpa_msgs_py.run_status import RunStatus
@@ -41,10 +42,8 @@ def source_commit() -> str:
 @functools.cache  # a process does not change machines; run.json is written every checkpoint
 def this_machine() -> str:
     """What makes a run's floating-point numbers besides its code, config (torch's threads
-    included) and seed: the CPU, the kernels torch chose for it, and the versions of torch,
-    MuJoCo and NumPy.
-    (Seen: A's plain PPO seed 1 of 4b8fc18 evaluated 3192 after 100k env-steps on the machine
-    that ran it, 2660 on an AMD EPYC with AVX2 kernels; each machine repeats its own runs.)"""
+    included) and seed: the CPU, the kernels torch runs on it (`dpa_learner.float_kernels`),
+    and the versions of torch, MuJoCo and NumPy."""
     import mujoco
     import numpy
     import torch
@@ -58,7 +57,7 @@ def this_machine() -> str:
     except OSError:
         pass
     return (
-        f"{cpu}; torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()}); "
+        f"{cpu}; torch {torch.__version__} ({float_kernels.describe()}); "
         f"mujoco {mujoco.__version__}; numpy {numpy.__version__}"
     )
 

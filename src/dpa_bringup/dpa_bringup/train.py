@@ -26,6 +26,7 @@ from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_statu
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
+from dpa_learner import float_kernels
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
@@ -132,6 +133,11 @@ def _train_with_ros(
     detector_cfg: DetectorConfig | None,
     evaluator_cfg: EvaluatorConfig | None,
 ) -> int:
+    try:
+        float_kernels.use(learner_cfg.float_kernels)  # the nodes inherit it
+    except float_kernels.FloatKernelsError as err:
+        print(f"dpa train: {err}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     params = out / contract.PARAMS_FILE
     follows_detector = learner_cfg.task_source == "detector"
@@ -308,6 +314,11 @@ def _train_in_process(
 ) -> int:
     if (code := nothing_to_do(out, sim_cfg, learner_cfg, resume)) is not None:
         return code
+    try:
+        float_kernels.use(learner_cfg.float_kernels)  # before a detector's model makes torch choose
+    except float_kernels.FloatKernelsError as err:
+        print(f"dpa train: {err}", file=sys.stderr)
+        return 2
     stream = None
     if record_stream is not None:
         from dpa_detector.recorded_stream import StreamError, StreamWriter

@@ -30,6 +30,7 @@ from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_config import check_task_input, load_evaluator_config
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
+from dpa_learner import float_kernels
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
@@ -216,6 +217,11 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
             f"dpa up: {folders.root} holds an earlier run; choose another --out (or --resume it)",
             file=sys.stderr,
         )
+        return 2
+    try:
+        float_kernels.use(learner_cfg.float_kernels)  # every node inherits it
+    except float_kernels.FloatKernelsError as err:
+        print(f"dpa up: {err}", file=sys.stderr)
         return 2
     folders.root.mkdir(parents=True, exist_ok=True)
     if resume:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dpa_learner import float_kernels
 from dpa_msgs_py.params import option
 
 ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step", "kl_target")
@@ -147,6 +148,11 @@ class ConsolidationConfig:
 class LearnerConfig:
     total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
+    float_kernels: str = option(
+        "native",
+        "torch's floating-point kernels: 'native' (the CPU's own, fastest; a seed repeats its numbers "
+        "on the same kind of CPU) or 'portable' (the same on every x86-64 CPU; dpa_learner.float_kernels)",
+    )
     task_source: str = option(
         "oracle",
         "'oracle': the sim's ground-truth task in each batch; "
@@ -190,6 +196,10 @@ class LearnerConfig:
         if self.eval_every < 0 or self.eval_wait_s < 0:
             raise ValueError(
                 f"eval_every and eval_wait_s must be >= 0, got {self.eval_every}, {self.eval_wait_s}"
+            )
+        if self.float_kernels not in float_kernels.MODES:
+            raise ValueError(
+                f"float_kernels must be one of {float_kernels.MODES}, got {self.float_kernels!r}"
             )
         if self.task_source not in TASK_SOURCES:
             raise ValueError(f"task_source must be one of {TASK_SOURCES}, got {self.task_source!r}")

@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dpa_learner import float_kernels
 from dpa_learner.anchor_schedule import AnchorSchedule
 from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.atomic_file import write_atomic
@@ -87,6 +88,7 @@ class ContinualLearner:
         self.config = config
         self.shape = shape  # the sim's batches: N envs, obs and action widths (from their layout)
         self.num_envs = num_envs = shape.num_envs
+        float_kernels.use(config.float_kernels)  # before this process's first torch operation
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
         self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, config.consolidation, config.policy_tasks)

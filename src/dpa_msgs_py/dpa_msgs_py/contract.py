@@ -159,6 +159,8 @@ ALARMS_FILE = "alarms.jsonl"  # `dpa train` following the dynamics detector: one
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
+# The learner's float_kernels (dpa_learner.float_kernels); the report reads them from config.json.
+FLOAT_KERNELS_NATIVE, FLOAT_KERNELS_PORTABLE = "native", "portable"
 UP_LEARNER_DIR = "learner"  # `dpa up`: the learner's folder in the run's (metrics.jsonl, anchors)
 TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)
 SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each

@@ -1,2 +1,2 @@
-"""The benchmarks of `dpa bench` (one JSON line each): `sim`, `train`, `quality`; the detectors'
-scoreboard (`detect`) is `dpa_bringup.scoreboard`."""
+"""The benchmarks of `dpa bench` (one JSON line each): `sim`, `train`, `update`, `kernels`,
+`quality`; the detectors' scoreboard (`detect`) is `dpa_bringup.scoreboard`."""

@@ -1,0 +1,101 @@
+"""Which floating-point kernels torch runs: the machine's own, or the same on every x86-64 CPU.
+
+A run's numbers depend on more than its code, config and seed. torch picks its vectorised
+kernels for the CPU it finds (AVX2, AVX-512, ...) and MKL, its matrix library, picks a code
+path for the CPU too; each pick adds and multiplies in another order. On one AMD EPYC, A's
+plain PPO seed 1 evaluated 2660 after 100k env-steps with the machine's picks, 2401 with
+torch's unvectorised kernels and 2695 with MKL's compatible path (the machine of 2026-12-17
+gave 3192): each machine repeats its own runs, none another's.
+
+`native` (the default, and what every run before this setting ran): the machine's picks,
+the fastest. `portable`: torch's unvectorised kernels (ATEN_CPU_CAPABILITY=default) and
+MKL's conditional-numerical-reproducibility path for every Intel and compatible CPU
+(MKL_CBWR=COMPATIBLE), so a run's numbers do not depend on which x86-64 CPU ran it. Not
+covered: the math library's own pick (glibc takes its FMA code on every CPU with AVX2, so
+machines of the last decade agree) and other CPU families (arm64 has no MKL).
+
+torch and MKL read their settings once, at the first operation that needs them, so `use`
+must come before a process's first torch operation; it sets them in os.environ, which the
+nodes a run starts inherit, and checks that they took.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+from pathlib import Path
+
+from dpa_msgs_py import contract
+
+NATIVE, PORTABLE = contract.FLOAT_KERNELS_NATIVE, contract.FLOAT_KERNELS_PORTABLE
+MODES = (NATIVE, PORTABLE)
+SETTINGS = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"}  # what `portable` sets
+_MKL_BRANCH_QUERY, _MKL_COMPATIBLE = 1, 3  # mkl_cbwr.h: MKL_CBWR_BRANCH, MKL_CBWR_COMPATIBLE
+_chosen: str | None = None  # this process's mode, once `use` has set it
+
+
+class FloatKernelsError(RuntimeError):
+    """The kernels asked for cannot be had in this process."""
+
+
+@functools.cache
+def _mkl():
+    """MKL inside torch's CPU library (x86-64 builds link it statically)."""
+    import torch
+
+    library = Path(torch.__file__).parent / "lib" / "libtorch_cpu.so"
+    try:
+        mkl = ctypes.CDLL(str(library))
+        return mkl.mkl_serv_cbwr_get
+    except (OSError, AttributeError) as err:
+        raise FloatKernelsError(
+            f"torch's MKL is not in {library}: portable kernels need x86-64 torch"
+        ) from err
+
+
+def mkl_compatible() -> bool:
+    """Whether MKL runs its compatible path in this process (settles MKL's choice)."""
+    return _mkl()(_MKL_BRANCH_QUERY) == _MKL_COMPATIBLE
+
+
+def use(mode: str) -> None:
+    """Run this process's torch (and the nodes it starts) on `mode`'s kernels. Call it before
+    the first torch operation; again with the same mode, it does nothing."""
+    global _chosen
+    if mode not in MODES:
+        raise FloatKernelsError(f"float_kernels must be one of {MODES}, got {mode!r}")
+    if _chosen is not None:
+        if mode != _chosen:
+            raise FloatKernelsError(
+                f"this process already runs {_chosen} float kernels; torch cannot change them to {mode}"
+            )
+        return
+    import torch
+
+    if mode == PORTABLE:
+        os.environ.update(SETTINGS)
+        if torch.backends.cpu.get_cpu_capability() != "DEFAULT" or not mkl_compatible():
+            raise FloatKernelsError(
+                "torch chose its kernels before float_kernels: portable was set (a torch operation "
+                "ran first in this process); start it with "
+                + " ".join(f"{k}={v}" for k, v in SETTINGS.items())
+                + " in its environment"
+            )
+    else:
+        for name in SETTINGS:  # the nodes this process starts pick their own kernels too
+            os.environ.pop(name, None)
+    _chosen = mode
+
+
+def describe() -> str:
+    """The kernels this process runs, for run.json's machines: torch's CPU capability, and MKL's
+    path where it is the compatible one (settles both choices)."""
+    import torch
+
+    capability = torch.backends.cpu.get_cpu_capability()
+    try:
+        compatible = mkl_compatible()
+    except FloatKernelsError:
+        compatible = False
+    return capability + (", MKL compatible" if compatible else "")
