@@ -1,0 +1,46 @@
+# Experiment A20 (docs/results): A at the paper's length, 20 blocks of 1M env-steps (20M per
+# run), vanilla <-> bigleg, A's learner and evaluator. Plain PPO (lam-0) against pc, A's
+# chosen setting: does what A found over 6 blocks hold over 20? The learning rate anneals
+# over the 20M, so the first blocks are not A's. Planned after A's results, with nothing
+# tuned on them. float_kernels: portable, so a run resumed on another x86-64 machine goes on
+# with the numbers it would have had (each run takes some 3 hours of one core here).
+#   dpa sweep --config config/experiments/a20_paper_length.yaml --out /work/runs/A20 --serial
+#   dpa report A20=/work/runs/A20=config/experiments/a20_paper_length.yaml --out /tmp/a20
+dpa_sweep:
+  ros__parameters:
+    seeds: [1, 2, 3]
+    lambdas: [0.0]
+    kl_targets: []
+    variants:
+      - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
+    in_process: true          # one core a trial, resumable: two side by side on two cores
+dpa_sim:
+  ros__parameters:
+    num_envs: 64
+    physics_threads: 1
+    tasks: [vanilla, bigleg]
+    initial_task: vanilla
+    switch_every: 1000000
+dpa_learner:
+  ros__parameters:
+    total_env_steps: 20000000
+    float_kernels: portable
+    task_source: oracle
+    eval_every: 100000
+    ppo:
+      num_steps: 32           # x 64 envs = 2048 per update, as in A
+      num_minibatches: 4      # of 512
+      init_log_std: -1.0
+    anchor:
+      schedule: constant
+      tasks: [vanilla, bigleg]
+      tau: [1000.0, 1000.0]
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 5
+dpa_up:
+  ros__parameters:
+    detector: false
+    record: true
+    analyse: true
+    timeout_s: 0.0
