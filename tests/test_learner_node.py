@@ -113,6 +113,12 @@ def test_portable_kernels_give_one_runs_numbers_in_process_and_through_ros_and_o
     machines = {mode: read_status(tmp_path / f"{mode}-inproc").machines for mode in ("portable", "native")}
     assert "(DEFAULT, MKL compatible)" in machines["portable"][0]
     assert "DEFAULT, MKL" not in machines["native"][0]
+    logs = {
+        node: (tmp_path / "portable-ros" / f"{node}.log").read_text()
+        for node in ("learner_node", "evaluator_node")
+    }
+    assert "float kernels: portable (DEFAULT, MKL compatible)" in logs["learner_node"]
+    assert "float kernels DEFAULT, MKL compatible" in logs["evaluator_node"]
 
 
 def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(

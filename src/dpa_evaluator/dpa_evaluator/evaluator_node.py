@@ -22,6 +22,7 @@ from rclpy.node import Node
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
+from dpa_learner import float_kernels
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
 from dpa_msgs_py.node_main import run_node
@@ -54,7 +55,7 @@ class EvaluatorNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             f"evaluating every policy on {contract.POLICY.name} on {self.config.tasks}, "
-            f"{self.config.eval_episodes} episodes each"
+            f"{self.config.eval_episodes} episodes each; float kernels {float_kernels.describe()}"
         )
 
     def _on_policy(self, msg) -> None:

@@ -30,6 +30,7 @@ from pathlib import Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 
+from dpa_learner import float_kernels
 from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
@@ -272,6 +273,7 @@ class LearnerNode(Node):
             checkpoint_path=checkpoint,
             on_policy=self._on_policy,
         )
+        self.get_logger().info(f"float kernels: {self.config.float_kernels} ({float_kernels.describe()})")
         if checkpoint.exists():
             learner.resume(checkpoint)
             # An update logged after the checkpoint (killed between the two writes) is made again.
