@@ -1,9 +1,9 @@
 # Experiment A20 (docs/results): A at the paper's length, 20 blocks of 1M env-steps (20M per
 # run), vanilla <-> bigleg, A's learner and evaluator. Plain PPO (lam-0) against pc, A's
-# chosen setting: does what A found over 6 blocks hold over 20? The learning rate anneals
-# over the 20M, so the first blocks are not A's. Planned after A's results, with nothing
-# tuned on them. float_kernels: portable, so a run resumed on another x86-64 machine goes on
-# with the numbers it would have had (each run takes some 3 hours of one core here).
+# chosen setting: does what A found over 6 blocks hold over 20? Planned after A's results,
+# with nothing tuned on them. float_kernels: portable, so a run resumed on another x86-64
+# machine goes on with the numbers it would have had (each run takes some 3 hours of one
+# core here); so its first 6 blocks are not A's runs, which ran native kernels.
 #   dpa sweep --config config/experiments/a20_paper_length.yaml --out /work/runs/A20 --serial
 #   dpa report A20=/work/runs/A20=config/experiments/a20_paper_length.yaml --out /tmp/a20
 dpa_sweep:

@@ -146,7 +146,9 @@ class ConsolidationConfig:
 
 @dataclass
 class LearnerConfig:
-    total_env_steps: int = option(20_000_000, "length of the run; the learning rate anneals over it")
+    total_env_steps: int = option(
+        20_000_000, "length of the run (with ppo.anneal_lr the learning rate anneals over it)"
+    )
     torch_threads: int = option(1, "torch intra-op threads (1: fastest for 2x64 nets, and bit-reproducible)")
     float_kernels: str = option(
         "native",
