@@ -10,6 +10,8 @@
     dpa sweep --config FILE  an experiment over seeds x lambdas, with a summary across runs
     dpa progress OUT [..]    where a sweep's runs stand: env-steps, rate, time left, stale ones
     dpa analyse BAG [..]     plots and tables from recorded runs
+    dpa archive SWEEP ARCHIVE a sweep's finished runs (kB each) into an archive for the repo
+    dpa recheck ARCHIVE [..] rerun archived cells for their first env-steps: the same numbers?
     dpa report NAME=DIR[=CFG] the results report from sweep folders (docs/results)
     dpa detect-eval [flags]  the task-change and flip detectors' scoreboard
     dpa bench [NAME ...]     benchmarks; one JSON line each
@@ -268,6 +270,24 @@ def _cmd_archive(args: argparse.Namespace) -> int:
         if names:
             print(f"dpa archive: {label}: {', '.join(names)}")
     return 1 if outcome.differ or outcome.unreadable else 0
+
+
+def _cmd_recheck(args: argparse.Namespace) -> int:
+    """0: every cell checked gave its archived evaluations; 1: some did not (or made none to
+    compare); 2: no such archive or cell, or a rerun failed."""
+    from dpa_bringup.recheck import RecheckError, recheck
+
+    if args.steps < 1:
+        return _error("recheck", "--steps must be >= 1")
+    try:
+        checks = recheck(
+            Path(args.archive), args.cells, args.steps, lambda c: print(f"dpa recheck: {c.line()}")
+        )
+    except RecheckError as err:
+        return _error("recheck", err)
+    same = sum(c.same for c in checks)
+    print(f"dpa recheck: {same} of {len(checks)} cells gave their archived numbers to {args.steps} env-steps")
+    return 0 if same == len(checks) else 1
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
@@ -537,6 +557,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("sweep", metavar="SWEEP", help="a dpa sweep's --out")
     p.add_argument("archive", metavar="ARCHIVE", help="the archive's folder (made if missing)")
     p.set_defaults(func=_cmd_archive)
+
+    p = sub.add_parser(
+        "recheck",
+        help="rerun archived cells for their first env-steps and compare their evaluations",
+        description="Each CELL (<setting>/seed-<n>; default: every cell of ARCHIVE) runs its trial file "
+        "(ARCHIVE/<setting>/seed-<n>.yaml) as a dpa train stopped after --steps env-steps; every "
+        "evaluation it made before then must equal the archived one in every field. Each line names "
+        "the machines of both runs: with native float kernels a seed repeats its numbers only on the "
+        "kind of CPU that ran it (dpa_learner.float_kernels).",
+    )
+    p.add_argument("archive", metavar="ARCHIVE", help="an archive (dpa archive's) or a sweep's --out")
+    p.add_argument("cells", nargs="*", metavar="CELL", help="<setting>/seed-<n> (default: all)")
+    p.add_argument("--steps", type=int, default=204_800, help="env-steps of each rerun (default: 204800)")
+    p.set_defaults(func=_cmd_recheck)
 
     p = sub.add_parser(
         "report",

@@ -1,0 +1,107 @@
+"""`dpa recheck`: rerun archived cells for their first env-steps and compare their evaluations.
+
+The report promises that a (setting, seed) reruns to its numbers. Rerunning a whole cell takes
+an hour; its first evaluations take a minute, and a run that is going to differ differs
+there already (a changed rounding anywhere reaches every later number). So each cell's trial
+file (ARCHIVE/<setting>/seed-<n>.yaml, what the sweep ran) runs as its own `dpa train`,
+stopped after `steps` env-steps, and every evaluation it made before then must equal the
+archived one in every field. The machine matters (`dpa_learner.float_kernels`): each check
+names the machines the archived run ran on beside this one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from dpa_msgs_py import contract
+from dpa_msgs_py.record_log import RecordLogError, read_evaluations
+from dpa_msgs_py.records import EvalResult
+from dpa_msgs_py.run_status import read_status
+
+
+class RecheckError(ValueError):
+    """A cell that cannot be rechecked: no such cell, no trial file, an unreadable archive."""
+
+
+@dataclass
+class CellCheck:
+    cell: str  # <setting>/seed-<n>
+    compared: int  # evaluations compared (every task's)
+    first_difference: str  # '' when every compared evaluation is the archived one
+    archived_on: list[str]  # the archived run's machines (none recorded before 2026-12-18)
+    rerun_on: list[str]  # the rerun's: this machine, with the kernels the cell's trial file asks for
+
+    @property
+    def same(self) -> bool:
+        return self.compared > 0 and not self.first_difference
+
+    def line(self) -> str:
+        archived_on = "; ".join(self.archived_on) or "a machine not recorded"
+        where = f"archived from {archived_on}, rerun on {'; '.join(self.rerun_on)}"
+        if self.same:
+            return f"{self.cell}: the same numbers ({self.compared} evaluations); {where}"
+        if not self.compared:
+            return f"{self.cell}: no evaluation before the stop to compare; {where}"
+        return f"{self.cell}: DIFFERENT numbers: {self.first_difference}; {where}"
+
+
+def cells_of(archive: Path) -> list[str]:
+    """Every archived cell with its trial file, as <setting>/seed-<n>."""
+    return sorted(
+        f"{trial.parent.name}/{trial.stem}"
+        for trial in archive.glob("*/seed-*.yaml")
+        if (trial.with_suffix("") / contract.EVAL_FILE).is_file()
+    )
+
+
+def _first_difference(archived: list[EvalResult], rerun: list[EvalResult]) -> str:
+    for old, new in zip(archived, rerun, strict=False):
+        if old != new:
+            changed = [
+                f.name for f in dataclasses.fields(old) if getattr(old, f.name) != getattr(new, f.name)
+            ]
+            return (
+                f"evaluation {old.eval_index} of {old.task} at {old.env_steps} env-steps: "
+                f"return {old.return_mean:.3f} archived, {new.return_mean:.3f} now ({', '.join(changed)})"
+            )
+    if len(rerun) < len(archived):
+        return f"the rerun made {len(rerun)} evaluations before the stop, the archive {len(archived)}"
+    return ""
+
+
+def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellCheck:
+    """Run `cell`'s trial file for `steps` env-steps in `scratch` and compare its evaluations
+    made before then with the archived ones."""
+    trial, archived_run = archive / f"{cell}.yaml", archive / cell
+    if not trial.is_file() or not (archived_run / contract.EVAL_FILE).is_file():
+        raise RecheckError(f"{archive}: no cell {cell} (its trial file {trial.name} and its evaluations)")
+    try:
+        archived = [e for e in read_evaluations(archived_run / contract.EVAL_FILE) if e.env_steps < steps]
+    except RecordLogError as err:
+        raise RecheckError(f"{archived_run}: {err}") from err
+    out = scratch / cell.replace("/", "-")
+    command = ["dpa", "train", "--config", str(trial), "--total-steps", str(steps), "--out", str(out)]
+    done = subprocess.run([*command, "--quiet"], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RecheckError(f"{cell}: dpa train failed: {done.stderr.strip()[-800:]}")
+    # The rerun's evaluation at its stop is one the archived run made later, or never.
+    rerun = [e for e in read_evaluations(out / contract.EVAL_FILE) if e.env_steps < steps]
+    machines = [status.machines if (status := read_status(run)) else [] for run in (archived_run, out)]
+    return CellCheck(cell, len(archived), _first_difference(archived, rerun), *machines)
+
+
+def recheck(archive: Path, cells: list[str], steps: int, on_check=lambda check: None) -> list[CellCheck]:
+    """Every cell of `cells` (all the archive's when empty), one after another."""
+    cells = cells or cells_of(archive)
+    if not cells:
+        raise RecheckError(f"{archive}: no archived cell with a trial file (<setting>/seed-<n>.yaml)")
+    checks = []
+    with tempfile.TemporaryDirectory(prefix="dpa-recheck-") as scratch:
+        for cell in cells:
+            checks.append(recheck_cell(archive, cell, steps, Path(scratch)))
+            on_check(checks[-1])
+    return checks

@@ -1,0 +1,77 @@
+"""`dpa recheck` on a real archived cell: a short run, rerun from its trial file."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+import yaml
+
+from dpa_msgs_py import contract
+
+# 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps.
+TRIAL = {
+    contract.SIM_NODE.name: {"ros__parameters": {"num_envs": 4, "max_episode_steps": 40, "seed": 5}},
+    contract.LEARNER_NODE.name: {
+        "ros__parameters": {
+            "total_env_steps": 1024,
+            "eval_every": 256,
+            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 5},
+        }
+    },
+    contract.EVALUATOR_NODE.name: {"ros__parameters": {"eval_episodes": 2}},
+}
+
+
+def dpa(*args):
+    return subprocess.run(["dpa", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def archive(tmp_path_factory):
+    """ARCHIVE/lam-0/seed-5.yaml and the run it made, ARCHIVE/lam-0/seed-5/, as dpa archive lays them out."""
+    root = tmp_path_factory.mktemp("archive")
+    trial = root / "lam-0" / "seed-5.yaml"
+    trial.parent.mkdir()
+    trial.write_text(yaml.safe_dump(TRIAL))
+    done = dpa("train", "--config", str(trial), "--out", str(root / "lam-0" / "seed-5"), "--quiet")
+    assert done.returncode == 0, done.stderr
+    return root
+
+
+def test_a_cell_rerun_on_the_machine_that_ran_it_gives_its_evaluations(archive):
+    done = dpa("recheck", str(archive), "--steps", "600")
+    assert done.returncode == 0, done.stderr
+    machine = json.loads((archive / "lam-0" / "seed-5" / contract.RUN_FILE).read_text())["machines"][0]
+    assert (
+        f"lam-0/seed-5: the same numbers (4 evaluations); archived from {machine}, rerun on {machine}"
+        in done.stdout
+    )
+    assert "1 of 1 cells gave their archived numbers to 600 env-steps" in done.stdout
+
+
+def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):
+    tampered = tmp_path / "archive"
+    subprocess.run(["cp", "-r", str(archive), str(tampered)], check=True)
+    evaluations = tampered / "lam-0" / "seed-5" / contract.EVAL_FILE
+    rows = [json.loads(line) for line in evaluations.read_text().splitlines()]
+    rows[3]["return_std"] += 1e-9  # the second evaluation's bigleg row, one field, in its last digits
+    evaluations.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    done = dpa("recheck", str(tampered), "lam-0/seed-5", "--steps", "600")
+    assert done.returncode == 1
+    assert (
+        f"DIFFERENT numbers: evaluation 1 of {rows[3]['task']} at {rows[3]['env_steps']} env-steps"
+        in done.stdout
+    )
+    assert "(return_std)" in done.stdout
+
+
+def test_a_stop_before_the_first_evaluation_compares_nothing_and_is_no_pass(archive):
+    done = dpa("recheck", str(archive), "--steps", "100")
+    assert done.returncode == 1 and "no evaluation before the stop to compare" in done.stdout
+
+
+def test_an_unknown_cell_is_refused_and_nothing_runs(archive):
+    done = dpa("recheck", str(archive), "lam-1/seed-5")
+    assert done.returncode == 2 and "no cell lam-1/seed-5" in done.stderr
