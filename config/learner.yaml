@@ -4,7 +4,7 @@ dpa_learner:
   ros__parameters:
     total_env_steps: 20000000
     torch_threads: 1
-    float_kernels: native     # or portable: kernels the same on every x86-64 CPU; ~13 % slower
+    float_kernels: native     # or portable: kernels the same on every x86-64 CPU; ~15 % slower
     task_source: oracle       # or detector: follow /dpa/task_change of detector_method
     detector_method: dynamics
     task_input: false         # true: the policy also sees the task, a one-hot over anchor.tasks
