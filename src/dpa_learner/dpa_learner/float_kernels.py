@@ -10,9 +10,10 @@ gave 3192): each machine repeats its own runs, none another's.
 `native` (the default, and what every run before this setting ran): the machine's picks,
 the fastest. `portable`: torch's unvectorised kernels (ATEN_CPU_CAPABILITY=default) and
 MKL's conditional-numerical-reproducibility path for every Intel and compatible CPU
-(MKL_CBWR=COMPATIBLE), so a run's numbers do not depend on which x86-64 CPU ran it. Not
-covered: the math library's own pick (glibc takes its FMA code on every CPU with AVX2, so
-machines of the last decade agree) and other CPU families (arm64 has no MKL).
+(MKL_CBWR=COMPATIBLE), so that a run's numbers do not depend on which x86-64 CPU ran it
+(checked on one kind of CPU only: docs/results/notes.md). Not covered: glibc's math, which
+picks its FMA code on every CPU with AVX2 and FMA (those of the last decade), other
+versions of the pinned libraries, and other CPU families (arm64 has no MKL).
 
 torch and MKL read their settings once, at the first operation that needs them, so `use`
 must come before a process's first torch operation; it sets them in os.environ, which the
