@@ -161,8 +161,9 @@ def read_experiment(
     return settings, references
 
 
-def difference(baseline: Sequence[float], other: Sequence[float]) -> Estimate | None:
-    """mean(other) - mean(baseline) with the 95 % CI of Welch's t (variances not assumed equal).
+def difference(baseline: Sequence[float], other: Sequence[float], share: bool = False) -> Estimate | None:
+    """mean(other) - mean(baseline) with the 95 % CI of Welch's t (variances not assumed equal);
+    of two `share`s (values in [0, 1]) the CI is cut to [-1, 1], where their difference lies.
 
     Not a bootstrap: with this project's 3-5 seeds a side, a percentile bootstrap interval of
     the difference excluded 0 in 13-24 % of comparisons of two normal samples of one
@@ -183,6 +184,8 @@ def difference(baseline: Sequence[float], other: Sequence[float]) -> Estimate | 
                 warnings.filterwarnings("ignore", "Precision loss", RuntimeWarning)
                 ci = ttest_ind(b, a, equal_var=False).confidence_interval(CI_LEVEL)
             result.ci_low, result.ci_high = float(ci.low), float(ci.high)
+            if share:  # Welch's interval assumes no bounds (D's ran to +-1.3)
+                result.ci_low, result.ci_high = max(result.ci_low, -1.0), min(result.ci_high, 1.0)
     return result
 
 
@@ -293,6 +296,8 @@ def _labels_json(scores: list[tuple[int, LabelScore]]) -> dict:
     return total
 
 
+# The figures that are shares of episodes or env-steps, in [0, 1].
+SHARES = ("train_flip_share", "final_flip_share", "flipped_share_while_trained")
 # Whole-setting figures compared with the baseline too: (key in a setting's entry, title, higher is better)
 SETTING_METRICS = (
     ("average_performance", "average performance", True),
@@ -316,11 +321,11 @@ def compare_settings(result: dict, baseline: str, base: dict | None) -> None:
             for task, item in entry["metrics"][key].items():
                 theirs = base["metrics"].get(key, {}).get(task)
                 if theirs is not None:
-                    diff = difference(theirs["estimate"]["values"], item["estimate"]["values"])
+                    diff = difference(theirs["estimate"]["values"], item["estimate"]["values"], key in SHARES)
                     item["vs_baseline"], item["verdict"] = _estimate_json(diff), verdict(diff, higher)
         for key, _, higher in SETTING_METRICS:
             if entry[key] is not None and base[key] is not None:
-                diff = difference(base[key]["values"], entry[key]["values"])
+                diff = difference(base[key]["values"], entry[key]["values"], key in SHARES)
                 entry[f"{key}_vs_baseline"], entry[f"{key}_verdict"] = (
                     _estimate_json(diff),
                     verdict(diff, higher),
@@ -392,7 +397,7 @@ def _fmt(e: dict | None, digits: int = 0) -> str:
 
 
 def _digits(key: str) -> int:
-    if key in ("train_flip_share", "final_flip_share", "flipped_share_while_trained"):
+    if key in SHARES:
         return 3
     return 2 if key in ("worst_retention_per_task", "forward_transfer") else 0
 

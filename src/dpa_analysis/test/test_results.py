@@ -195,6 +195,16 @@ def test_a_difference_without_spread_on_either_side_is_exact():
     assert one_sided.ci_low < 1.0 < one_sided.ci_high and verdict(one_sided, True) == "better"
 
 
+def test_the_interval_of_a_difference_of_shares_stays_within_what_shares_can_differ_by():
+    base, other = [0.0, 0.0, 0.9], [1.0, 0.1, 1.0]  # D-like: few seeds, far apart
+    open_ended = difference(base, other)
+    assert open_ended.ci_high > 1.0  # Welch's t knows no bounds
+    shares = difference(base, other, share=True)
+    assert (shares.mean, shares.ci_low, shares.ci_high) == (open_ended.mean, open_ended.ci_low, 1.0)
+    narrow = difference([0.1, 0.12, 0.11], [0.3, 0.31, 0.29], share=True)
+    assert narrow.ci_low == difference([0.1, 0.12, 0.11], [0.3, 0.31, 0.29]).ci_low  # inside: unchanged
+
+
 def change(env_steps, to_task, from_task="?"):
     return TaskChange("dynamics", env_steps, env_steps // 4, from_task, to_task, 9.0, 5.0)
 
