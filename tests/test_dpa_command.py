@@ -25,6 +25,7 @@ SUBCOMMANDS = (
     "sweep",
     "progress",
     "archive",
+    "recheck",
     "report",
     "analyse",
     "detect-eval",
