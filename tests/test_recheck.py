@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 
 import pytest
 import yaml
 
 from dpa_msgs_py import contract
+from dpa_msgs_py.record_log import read_rechecks
 
 # 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps.
 TRIAL = {
@@ -49,11 +51,13 @@ def test_a_cell_rerun_on_the_machine_that_ran_it_gives_its_evaluations(archive):
         in done.stdout
     )
     assert "1 of 1 cells gave their archived numbers to 600 env-steps" in done.stdout
+    check = read_rechecks(archive / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1]  # the evidence, kept
+    assert check.same and (check.steps, check.compared, check.machines) == (600, 4, [machine])
 
 
 def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):
     tampered = tmp_path / "archive"
-    subprocess.run(["cp", "-r", str(archive), str(tampered)], check=True)
+    shutil.copytree(archive, tampered)
     evaluations = tampered / "lam-0" / "seed-5" / contract.EVAL_FILE
     rows = [json.loads(line) for line in evaluations.read_text().splitlines()]
     rows[3]["return_std"] += 1e-9  # the second evaluation's bigleg row, one field, in its last digits
@@ -65,6 +69,8 @@ def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):
         in done.stdout
     )
     assert "(return_std)" in done.stdout
+    check = read_rechecks(tampered / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1]
+    assert not check.same and check.first_difference.startswith("evaluation 1 of")
 
 
 def test_a_stop_before_the_first_evaluation_compares_nothing_and_is_no_pass(archive):

@@ -42,8 +42,8 @@ from dpa_analysis.continual_metrics import (
 from dpa_analysis.detection_scoring import LabelScore, score_labels
 from dpa_analysis.run_archive import ArchiveError, read_training, run_status
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_evaluations, read_task_changes
-from dpa_msgs_py.records import task_label
+from dpa_msgs_py.record_log import read_evaluations, read_rechecks, read_task_changes
+from dpa_msgs_py.records import Recheck, task_label
 
 BASELINE = "lam-0"
 # A setting `ref-<task>` holds single-task reference runs of that task (one block, from
@@ -77,6 +77,7 @@ class RunFolder:
     machines: list[str]  # run.json's: empty for runs from before it recorded them
     config: dict  # config.json: the run's flat sim and learner configs
     labels: LabelScore | None  # a run that followed a detector: its labels against the schedule
+    rechecks: list[Recheck]  # `dpa recheck`'s reruns of its first env-steps, oldest first
 
 
 def blocks_of(config: dict) -> list[tuple[str, int]]:
@@ -124,7 +125,24 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
         status.machines,
         config,
         labels,
+        read_rechecks(path / contract.RECHECKS_FILE),
     )
+
+
+def _rechecks(runs: Sequence[RunFolder]) -> dict[str, dict[str, list[str]]]:
+    """Per machine that reran cells (`dpa recheck`), the cells whose first evaluations came out
+    the same and those that did not, by each cell's last recheck there."""
+    last: dict[tuple[str, str], Recheck] = {}
+    for run in runs:
+        for check in run.rechecks:
+            if check.compared:  # a rerun stopped before the first evaluation checked nothing
+                last[("; ".join(check.machines), f"{run.setting}/seed-{run.seed}")] = check
+    out: dict[str, dict[str, list[str]]] = {}
+    for (machine, cell), check in sorted(last.items()):
+        out.setdefault(machine, {"same": [], "different": []})["same" if check.same else "different"].append(
+            cell
+        )
+    return out
 
 
 def _read_setting(setting_dir: Path, references: dict[str, Curve] | None = None) -> list[RunFolder]:
@@ -229,6 +247,7 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
             for m in sorted({m for r in every_run for m in r.machines})
         },
         "runs_without_machine": sum(not r.machines for r in every_run),
+        "rechecks": _rechecks(every_run),
         # runs by float kernels: portable ones repeat on any x86-64 CPU (dpa_learner.float_kernels)
         "float_kernels": dict(
             Counter(
@@ -383,6 +402,14 @@ def _machines_line(result: dict) -> str:
         line += (
             " A cell of native float kernels repeats its numbers on a machine of its own kind; "
             "another CPU's kernels make another run of the same seed."
+        )
+    for machine, cells in result["rechecks"].items():
+        checked = len(cells["same"]) + len(cells["different"])
+        line += (
+            f" Rerun by `dpa recheck` on {machine}: {len(cells['same'])} of {checked} cells gave their "
+            "archived evaluations"
+            + (f" (not {', '.join(cells['different'])})" if cells["different"] else "")
+            + "."
         )
     return line
 

@@ -20,7 +20,7 @@ from dpa_analysis.results import (
 from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep, portable_trial_file
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog, RecordLogError, append_record
-from dpa_msgs_py.records import EvalResult, PPOStats, TaskChange, UpdateStats
+from dpa_msgs_py.records import EvalResult, PPOStats, Recheck, TaskChange, UpdateStats
 
 CONFIG = {
     contract.SIM_NODE.name: {
@@ -164,6 +164,26 @@ def test_the_protocol_says_which_runs_ran_portable_float_kernels(tmp_path):
     assert experiment_results(tmp_path)["float_kernels"] == {"portable": 2, "native": 1}
     mixed = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r2", "x").read_text()
     assert "2 runs ran `float_kernels: portable`" in mixed and "A cell of native float kernels" in mixed
+
+
+def test_the_protocol_counts_the_cells_dpa_recheck_reran_by_machine(tmp_path):
+    epyc, xeon = "AMD EPYC; torch 2.13.0+cpu (AVX2)", "Intel Xeon; torch 2.13.0+cpu (AVX512)"
+    for seed in (1, 2, 3):
+        write_run(tmp_path / "lam-0" / f"seed-{seed}", 300.0)
+    cell = {seed: tmp_path / "lam-0" / f"seed-{seed}" / contract.RECHECKS_FILE for seed in (1, 2, 3)}
+    append_record(cell[1], Recheck(204800, 4, "", [epyc], "abc"))
+    append_record(cell[2], Recheck(204800, 4, "evaluation 0 of vanilla ...", [epyc], "abc"))
+    append_record(cell[2], Recheck(204800, 4, "", [xeon], "abc"))  # the same again, on another machine
+    append_record(cell[3], Recheck(100, 0, "", [epyc], "abc"))  # stopped before an evaluation: not counted
+    assert experiment_results(tmp_path)["rechecks"] == {
+        epyc: {"same": ["lam-0/seed-1"], "different": ["lam-0/seed-2"]},
+        xeon: {"same": ["lam-0/seed-2"], "different": []},
+    }
+    text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
+    assert (
+        f"Rerun by `dpa recheck` on {epyc}: 1 of 2 cells gave their archived evaluations (not lam-0/seed-2). "
+        f"Rerun by `dpa recheck` on {xeon}: 1 of 1 cells gave their archived evaluations." in text
+    )
 
 
 def test_a_difference_needs_two_seeds_a_side_and_an_empty_folder_is_no_experiment(tmp_path):

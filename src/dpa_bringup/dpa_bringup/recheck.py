@@ -6,7 +6,8 @@ there already (a changed rounding anywhere reaches every later number). So each 
 file (ARCHIVE/<setting>/seed-<n>.yaml, what the sweep ran) runs as its own `dpa train`,
 stopped after `steps` env-steps, and every evaluation it made before then must equal the
 archived one in every field. The machine matters (`dpa_learner.float_kernels`): each check
-names the machines the archived run ran on beside this one.
+names the machines the archived run ran on beside this one, and is appended to the cell's
+rechecks.jsonl (a `Recheck`), which the report counts.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from dpa_bringup.run_status import source_commit
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import RecordLogError, read_evaluations
-from dpa_msgs_py.records import EvalResult
+from dpa_msgs_py.record_log import RecordLogError, append_record, read_evaluations
+from dpa_msgs_py.records import EvalResult, Recheck
 from dpa_msgs_py.run_status import read_status
 
 
@@ -30,23 +32,21 @@ class RecheckError(ValueError):
 @dataclass
 class CellCheck:
     cell: str  # <setting>/seed-<n>
-    compared: int  # evaluations compared (every task's)
-    first_difference: str  # '' when every compared evaluation is the archived one
     archived_on: list[str]  # the archived run's machines (none recorded before 2026-12-18)
-    rerun_on: list[str]  # the rerun's: this machine, with the kernels the cell's trial file asks for
+    result: Recheck  # what is appended to the cell's rechecks.jsonl
 
     @property
     def same(self) -> bool:
-        return self.compared > 0 and not self.first_difference
+        return self.result.same
 
     def line(self) -> str:
         archived_on = "; ".join(self.archived_on) or "a machine not recorded"
-        where = f"archived from {archived_on}, rerun on {'; '.join(self.rerun_on)}"
+        where = f"archived from {archived_on}, rerun on {'; '.join(self.result.machines)}"
         if self.same:
-            return f"{self.cell}: the same numbers ({self.compared} evaluations); {where}"
-        if not self.compared:
+            return f"{self.cell}: the same numbers ({self.result.compared} evaluations); {where}"
+        if not self.result.compared:
             return f"{self.cell}: no evaluation before the stop to compare; {where}"
-        return f"{self.cell}: DIFFERENT numbers: {self.first_difference}; {where}"
+        return f"{self.cell}: DIFFERENT numbers: {self.result.first_difference}; {where}"
 
 
 def cells_of(archive: Path) -> list[str]:
@@ -90,8 +90,12 @@ def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellChe
         raise RecheckError(f"{cell}: dpa train failed: {done.stderr.strip()[-800:]}")
     # The rerun's evaluation at its stop is one the archived run made later, or never.
     rerun = [e for e in read_evaluations(out / contract.EVAL_FILE) if e.env_steps < steps]
-    machines = [status.machines if (status := read_status(run)) else [] for run in (archived_run, out)]
-    return CellCheck(cell, len(archived), _first_difference(archived, rerun), *machines)
+    archived_on, rerun_on = (
+        status.machines if (status := read_status(run)) else [] for run in (archived_run, out)
+    )
+    result = Recheck(steps, len(archived), _first_difference(archived, rerun), rerun_on, source_commit())
+    append_record(archived_run / contract.RECHECKS_FILE, result)  # the evidence goes with the cell
+    return CellCheck(cell, archived_on, result)
 
 
 def recheck(archive: Path, cells: list[str], steps: int, on_check=lambda check: None) -> list[CellCheck]:

@@ -158,6 +158,7 @@ TASK_CHANGES_FILE = "task_changes.jsonl"  # `dpa train` following a detector: on
 ALARMS_FILE = "alarms.jsonl"  # `dpa train` following the dynamics detector: one AlarmDecision a line
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
+RECHECKS_FILE = "rechecks.jsonl"  # an archived cell's: one Recheck a line, appended by `dpa recheck`
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
 # The learner's float_kernels (dpa_learner.float_kernels); the report reads them from config.json.
 FLOAT_KERNELS_NATIVE, FLOAT_KERNELS_PORTABLE = "native", "portable"

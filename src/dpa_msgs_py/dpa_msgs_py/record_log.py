@@ -2,10 +2,11 @@
 
 metrics.jsonl holds one UpdateStats per PPO update; eval.jsonl one EvalResult per evaluated
 task and policy; task_changes.jsonl one TaskChange per change that a followed detector
-reported. A killed run keeps every line it wrote; a reader that follows the file while it
-grows (`MetricsFollower`) takes only whole lines, never one still being written. A whole line
-that is not a record of its kind (a corrupt or hand-edited file) is a `RecordLogError` that
-names the file and the line.
+reported; an archived cell's rechecks.jsonl one Recheck per `dpa recheck`. A killed run
+keeps every line it wrote; a reader that follows the file while it grows (`MetricsFollower`)
+takes only whole lines, never one still being written. A whole line that is not a record
+of its kind (a corrupt or hand-edited file) is a `RecordLogError` that names the file and
+the line.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
-from dpa_msgs_py.records import EvalResult, TaskChange, UpdateStats, record_row
+from dpa_msgs_py.records import EvalResult, Recheck, TaskChange, UpdateStats, record_row
 
 R = TypeVar("R")
 
@@ -108,6 +109,11 @@ def read_evaluations(path: str | Path) -> list[EvalResult]:
 def read_task_changes(path: str | Path) -> list[TaskChange]:
     """Every whole row of a task_changes.jsonl (none when the file does not exist)."""
     return MetricsFollower(path, TaskChange).new_rows()
+
+
+def read_rechecks(path: str | Path) -> list[Recheck]:
+    """Every whole row of an archived cell's rechecks.jsonl (none when it was never rechecked)."""
+    return MetricsFollower(path, Recheck).new_rows()
 
 
 def last_rows(path: str | Path, record: type[R] = UpdateStats, max_bytes: int = 65536) -> list[R]:

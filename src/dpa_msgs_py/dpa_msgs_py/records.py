@@ -277,3 +277,19 @@ class EvalResult:
     return_max: float
     unshaped_return_mean: float  # Gymnasium's HalfCheetah return: run + ctrl
     flipped_share: float  # episodes with any step on head or back / episodes
+
+
+@dataclass
+class Recheck:
+    """One `dpa recheck` of an archived cell: its trial file rerun for its first env-steps,
+    every evaluation made before then compared with the archived one."""
+
+    steps: int  # env-steps of the rerun
+    compared: int  # archived evaluations before `steps` (every task's)
+    first_difference: str  # '' when the rerun gave every one of them, field for field
+    machines: list[str]  # the rerun's, from its run.json: CPU and float kernels
+    commit: str  # of the code that reran it
+
+    @property
+    def same(self) -> bool:
+        return self.compared > 0 and not self.first_difference
