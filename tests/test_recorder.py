@@ -161,7 +161,9 @@ def test_a_publisher_that_cannot_serve_the_contract_qos_is_recorded_too(start_no
     )
     task = client.node.create_publisher(String, contract.TASK.name, volatile)
     client.wait_for(lambda: task.get_subscription_count() >= 1, WAIT, f"a match; log:\n{rec.log_tail()}")
-    assert logged(rec, "recording /dpa/task (std_msgs/msg/String, reliable, volatile) again")
+    # the recorder logs its new subscription just after making it: the match can come first
+    again = "recording /dpa/task (std_msgs/msg/String, reliable, volatile) again"
+    client.wait_for(lambda: logged(rec, again), WAIT, f"the new subscription's line; log:\n{rec.log_tail()}")
     task.publish(String(data="bigleg"))
     client.wait_for(
         lambda: logged(rec, "/dpa/task: first message"), WAIT, f"the message; log:\n{rec.log_tail()}"
