@@ -50,9 +50,16 @@ def test_a_cell_rerun_on_the_machine_that_ran_it_gives_its_evaluations(archive):
         f"lam-0/seed-5: the same numbers (4 evaluations); archived from {machine}, rerun on {machine}"
         in done.stdout
     )
-    assert "1 of 1 cells gave their archived numbers to 600 env-steps" in done.stdout
+    assert "1 of 1 cells gave their archived numbers (their first 600 env-steps" in done.stdout
     check = read_rechecks(archive / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1]  # the evidence, kept
     assert check.same and (check.steps, check.compared, check.machines) == (600, 4, [machine])
+
+
+def test_more_steps_than_the_cell_ran_rerun_it_whole_and_compare_every_evaluation(archive):
+    done = dpa("recheck", str(archive), "lam-0/seed-5", "--steps", "100000")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "lam-0/seed-5: the same numbers (8 evaluations)" in done.stdout  # its last one too
+    assert read_rechecks(archive / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1].steps == 1024
 
 
 def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):

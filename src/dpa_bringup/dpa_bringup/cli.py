@@ -286,7 +286,10 @@ def _cmd_recheck(args: argparse.Namespace) -> int:
     except RecheckError as err:
         return _error("recheck", err)
     same = sum(c.same for c in checks)
-    print(f"dpa recheck: {same} of {len(checks)} cells gave their archived numbers to {args.steps} env-steps")
+    print(
+        f"dpa recheck: {same} of {len(checks)} cells gave their archived numbers "
+        f"(their first {args.steps} env-steps, or all of a shorter run)"
+    )
     return 0 if same == len(checks) else 1
 
 

@@ -13,6 +13,7 @@ rechecks.jsonl (a `Recheck`), which the report counts.
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -80,16 +81,23 @@ def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellChe
     if not trial.is_file() or not (archived_run / contract.EVAL_FILE).is_file():
         raise RecheckError(f"{archive}: no cell {cell} (its trial file {trial.name} and its evaluations)")
     try:
-        archived = [e for e in read_evaluations(archived_run / contract.EVAL_FILE) if e.env_steps < steps]
-    except RecordLogError as err:
+        config = json.loads((archived_run / contract.CONFIG_FILE).read_text())
+        steps = min(steps, config[contract.LEARNER_NODE.name]["total_env_steps"])  # at most all of it
+        every = read_evaluations(archived_run / contract.EVAL_FILE)
+    except (OSError, ValueError, KeyError, TypeError, RecordLogError) as err:
         raise RecheckError(f"{archived_run}: {err}") from err
+    whole = steps == config[contract.LEARNER_NODE.name]["total_env_steps"]
+
+    def compared(e: EvalResult) -> bool:  # a shortened rerun's last one the archive made later, or never
+        return whole or e.env_steps < steps
+
+    archived = [e for e in every if compared(e)]
     out = scratch / cell.replace("/", "-")
     command = ["dpa", "train", "--config", str(trial), "--total-steps", str(steps), "--out", str(out)]
     done = subprocess.run([*command, "--quiet"], capture_output=True, text=True)
     if done.returncode != 0:
         raise RecheckError(f"{cell}: dpa train failed: {done.stderr.strip()[-800:]}")
-    # The rerun's evaluation at its stop is one the archived run made later, or never.
-    rerun = [e for e in read_evaluations(out / contract.EVAL_FILE) if e.env_steps < steps]
+    rerun = [e for e in read_evaluations(out / contract.EVAL_FILE) if compared(e)]
     archived_on, rerun_on = (
         status.machines if (status := read_status(run)) else [] for run in (archived_run, out)
     )
