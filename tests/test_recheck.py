@@ -85,6 +85,17 @@ def test_a_stop_before_the_first_evaluation_compares_nothing_and_is_no_pass(arch
     assert done.returncode == 1 and "no evaluation before the stop to compare" in done.stdout
 
 
+def test_a_corrupt_archived_evaluation_log_is_refused_by_name_and_nothing_is_recorded(archive, tmp_path):
+    broken = tmp_path / "archive"
+    shutil.copytree(archive, broken)
+    cell = broken / "lam-0" / "seed-5"
+    (cell / contract.EVAL_FILE).write_text((cell / contract.EVAL_FILE).read_text() + "not json\n")
+    before = (cell / contract.RECHECKS_FILE).read_text()
+    done = dpa("recheck", str(broken), "lam-0/seed-5", "--steps", "600")
+    assert done.returncode == 2 and "eval.jsonl line 9 is not a record" in done.stderr
+    assert (cell / contract.RECHECKS_FILE).read_text() == before
+
+
 def test_an_unknown_cell_is_refused_and_nothing_runs(archive):
     done = dpa("recheck", str(archive), "lam-1/seed-5")
     assert done.returncode == 2 and "no cell lam-1/seed-5" in done.stderr

@@ -462,8 +462,8 @@ def experiment_markdown(
         f"* One cell again: `dpa train --config {result['folder']}/<setting>/seed-<n>.yaml "
         f"--out OUT/<setting>/seed-<n>` (the file the sweep wrote for that run), then "
         f"`dpa archive OUT {result['folder']}` says whether its numbers are the archived ones; "
-        f"`dpa recheck {result['folder']} <setting>/seed-<n>` reruns its first 204,800 env-steps "
-        "(a minute) and compares those evaluations.",
+        f"`dpa recheck {result['folder']} <setting>/seed-<n>` reruns its first "
+        f"{contract.RECHECK_STEPS:,} env-steps (a minute) and compares those evaluations.",
         *_reference_lines(result),
         *_not_run_lines(result),
         "",

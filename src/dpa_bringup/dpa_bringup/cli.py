@@ -401,6 +401,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from dpa_detector.config import METHODS
+    from dpa_msgs_py.contract import RECHECK_STEPS
 
     parser = argparse.ArgumentParser(
         prog="dpa", description="DPA-ROS: continual RL with Dynamic Policy Anchoring on ROS 2."
@@ -572,7 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("archive", metavar="ARCHIVE", help="an archive (dpa archive's) or a sweep's --out")
     p.add_argument("cells", nargs="*", metavar="CELL", help="<setting>/seed-<n> (default: all)")
-    p.add_argument("--steps", type=int, default=204_800, help="env-steps of each rerun (default: 204800)")
+    p.add_argument(
+        "--steps", type=int, default=RECHECK_STEPS, help=f"env-steps of each rerun ({RECHECK_STEPS})"
+    )
     p.set_defaults(func=_cmd_recheck)
 
     p = sub.add_parser(

@@ -159,6 +159,7 @@ ALARMS_FILE = "alarms.jsonl"  # `dpa train` following the dynamics detector: one
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RECHECKS_FILE = "rechecks.jsonl"  # an archived cell's: one Recheck a line, appended by `dpa recheck`
+RECHECK_STEPS = 204_800  # `dpa recheck`'s default rerun: 2 evaluations of every task in A-E2, a minute
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
 # The learner's float_kernels (dpa_learner.float_kernels); the report reads them from config.json.
 FLOAT_KERNELS_NATIVE, FLOAT_KERNELS_PORTABLE = "native", "portable"
