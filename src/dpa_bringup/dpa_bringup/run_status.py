@@ -48,18 +48,28 @@ def this_machine() -> str:
     import numpy
     import torch
 
-    cpu = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.partition(":")[2].strip()
-                break
-    except OSError:
-        pass
+    cpu = _cpu()
     return (
         f"{cpu}; torch {torch.__version__} ({float_kernels.describe()}); "
         f"mujoco {mujoco.__version__}; numpy {numpy.__version__}"
     )
+
+
+def _cpu() -> str:
+    """The CPU's model name with its family, model and stepping: a virtual machine may name
+    two kinds of CPU alike ("AMD EPYC"), and their kernels give a seed other numbers."""
+    fields: dict[str, str] = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if not line.strip():
+                break  # the first processor's block is enough
+            key, _, value = line.partition(":")
+            fields.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    name = fields.get("model name", platform.machine())
+    ids = [f"{key} {fields[key]}" for key in ("cpu family", "model", "stepping") if key in fields]
+    return f"{name} ({', '.join(ids)})" if ids else name
 
 
 def write_status(run_dir: Path, status: RunStatus) -> None:

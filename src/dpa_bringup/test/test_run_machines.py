@@ -1,6 +1,8 @@
 """run.json names every machine a run ran on: a seed repeats its numbers only on its own kind."""
 
 import json
+import re
+from pathlib import Path
 
 from dpa_bringup.run_status import this_machine, write_status
 from dpa_msgs_py import contract
@@ -14,6 +16,10 @@ def test_this_machine_names_the_cpu_torchs_kernels_and_the_numeric_libraries():
     here = this_machine()
     assert f"torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()})" in here
     assert f"mujoco {mujoco.__version__}" in here and "numpy " in here
+    # Two kinds of CPU that both call themselves "AMD EPYC" gave one seed other numbers.
+    family = re.search(r"^cpu family\s*:\s*(\d+)", Path("/proc/cpuinfo").read_text(), re.M)
+    if family:  # x86-64 names its family; arm64's /proc/cpuinfo has no such line
+        assert f"(cpu family {family.group(1)}, model " in here
 
 
 def test_a_machine_is_added_once_and_a_run_resumed_elsewhere_names_both(tmp_path):
