@@ -1,16 +1,19 @@
 # Experiment A20 (docs/results): A at the paper's length, 20 blocks of 1M env-steps (20M per
-# run), vanilla <-> bigleg, A's learner and evaluator. Plain PPO (lam-0) against pc, A's
-# chosen setting: does what A found over 6 blocks hold over 20? Planned after A's results,
-# with nothing tuned on them. float_kernels: portable, so a run resumed on another x86-64
-# machine goes on with the numbers it would have had (each run takes some 3 hours of one
-# core here); so its first 6 blocks are not A's runs, which ran native kernels.
+# run), vanilla <-> bigleg, A's learner and evaluator. Plain PPO (lam-0) against kl-0.2 and
+# pc, A's anchored settings that forgot less on both tasks without a worse average
+# performance: does what A found over 6 blocks hold over 20? Planned after A's results, with
+# nothing tuned on them. float_kernels: portable, so its numbers do not depend on the x86-64
+# CPU; so its first 6 blocks are not A's runs, which ran native kernels.
+# pc was planned first; a pc run takes about 2.9 h of one core here under portable kernels,
+# more than a 3-hour session leaves, and a run folder did not outlive its session (2026-12-23):
+# kl-0.2 (about 1.2 h a run) was added then, when only lam-0 seed 1 had finished.
 #   dpa sweep --config config/experiments/a20_paper_length.yaml --out /work/runs/A20 --serial
 #   dpa report A20=/work/runs/A20=config/experiments/a20_paper_length.yaml --out /tmp/a20
 dpa_sweep:
   ros__parameters:
     seeds: [1, 2, 3]
     lambdas: [0.0]
-    kl_targets: []
+    kl_targets: [0.2]         # A's: chosen before any result of A
     variants:
       - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
     in_process: true          # one core a trial, resumable: two side by side on two cores
