@@ -6,6 +6,7 @@ dpa_detector:
   ros__parameters:
     methods: [dynamics, reward, state_gmm]
     torch_threads: 1
+    float_kernels: ''         # the environment's (dpa up, dpa train: the learner's); native or portable on its own
     step_queue_depth: 1000
     diagnostics_period_s: 1.0
     checkpoint_file: ''       # the detectors' state, to go on after a restart ('' = none; dpa up sets it)

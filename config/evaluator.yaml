@@ -16,4 +16,5 @@ dpa_evaluator:
       head_height_bonus: 0.0
     out_dir: ''               # eval.jsonl and TensorBoard scalars here ('' = none)
     torch_threads: 1
+    float_kernels: ''         # the environment's (dpa up, dpa train: the learner's); native or portable on its own
     nice: 10                  # below training's CPU priority: evaluates in what training leaves idle

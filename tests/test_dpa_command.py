@@ -126,3 +126,13 @@ def test_dpa_train_refuses_bad_settings_clearly(tmp_path):
     assert bad.returncode == 2 and "lam must be >= 0" in bad.stderr
     missing = dpa("train", "--config", str(tmp_path / "nope.yaml"), "--out", str(tmp_path / "y"))
     assert missing.returncode == 2 and "cannot read parameter file" in missing.stderr
+    # a detector or evaluator section may not ask for other float kernels than the learner's
+    for section in ("dpa_evaluator", "dpa_detector"):
+        other = tmp_path / f"{section}.yaml"
+        other.write_text(
+            f"dpa_learner:\n  ros__parameters:\n    task_source: detector\n"
+            f"{section}:\n  ros__parameters:\n    float_kernels: portable\n"
+        )
+        refused = dpa("train", "--config", str(other), "--out", str(tmp_path / section))
+        assert refused.returncode == 2 and "every node of a run runs the learner's" in refused.stderr
+        assert not (tmp_path / section).exists()

@@ -130,7 +130,9 @@ def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(
     sim, learner = short_configs(repo_root)
     assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
     params = tmp_path / "params.yaml"
-    write_params_file(params, sim, learner, tmp_path / "ros", evaluator_cfg=load_evaluator_config(None, sim))
+    write_params_file(
+        params, sim, learner, tmp_path / "ros", evaluator_cfg=load_evaluator_config(None, sim, learner)
+    )
     start_node("dpa_sim.sim_node", params_file=params)
     node = start_node("dpa_learner.learner_node", params_file=params)
     deadline = time.monotonic() + 60

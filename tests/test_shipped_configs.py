@@ -104,9 +104,9 @@ def test_the_evaluator_keeps_the_sims_reward_shaping_but_never_cuts_an_episode_a
     flip = {"head_contact_penalty": 2.0, "terminate_on_flip": True, "head_height_bonus": 0.5}
     path = tmp_path / "run.yaml"
     path.write_text(yaml.safe_dump({SIM_NODE.name: {"ros__parameters": {"flip": flip}}}))
-    sim, _ = load_run_config(path, TrainOverrides())
+    sim, learner = load_run_config(path, TrainOverrides())
     assert sim.flip.terminate_on_flip  # the training episodes end at a flip
-    evaluator = load_evaluator_config(path, sim)
+    evaluator = load_evaluator_config(path, sim, learner)
     assert evaluator.flip == FlipOptions(
         head_contact_penalty=2.0, terminate_on_flip=False, head_height_bonus=0.5
     )

@@ -15,6 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from dpa_bringup.node_process import isolated_env
 from dpa_bringup.run_lock import hold_run_folder
+from dpa_bringup.up import RunFolders
 from dpa_learner.anchor_store import AnchorStore
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, task_change_event
@@ -61,6 +62,10 @@ def test_dpa_up_runs_every_node_and_leaves_a_bag_and_a_report(tmp_path):
     assert (out / "learner" / "metrics.jsonl").exists() and list((out / "logs").glob("*.log"))
     stopped = result.stdout.split("stopped: ")[1].splitlines()[0]
     assert "recorder_node (0)" in stopped and "sim_node (0)" in stopped  # clean exits
+    # every node of the run is given the learner's float kernels (the evaluator's own default: none)
+    params = yaml.safe_load(RunFolders(out).params.read_text())
+    nodes = (contract.LEARNER_NODE, contract.EVALUATOR_NODE, contract.DETECTOR_NODE)
+    assert [params[n.name]["ros__parameters"]["float_kernels"] for n in nodes] == ["native"] * 3
 
 
 def node_pid(tmp_path, module: str) -> int | None:
@@ -233,11 +238,14 @@ def test_a_run_folder_held_by_another_run_is_refused_before_any_node_starts(tmp_
         assert not (out / "logs").exists() and not (out / contract.RUN_FILE).exists()
 
 
-def test_bad_evaluation_settings_are_refused_before_any_node_starts(tmp_path):
+def test_bad_evaluation_or_kernel_settings_are_refused_before_any_node_starts(tmp_path):
     for section, params, reason in (
         ("dpa_evaluator", {"eval_episodes": 0}, "eval_episodes must be >= 1"),
         ("dpa_learner", {"eval_every": -5}, "eval_every and eval_wait_s must be >= 0"),
         ("dpa_sim", {"tasks": ["vanilla", "dragon"], "initial_task": "vanilla"}, "unknown task"),
+        # one run, one kind of kernels: the learner's (native here)
+        ("dpa_evaluator", {"float_kernels": "portable"}, "every node of a run runs the learner's"),
+        ("dpa_detector", {"float_kernels": "portable"}, "every node of a run runs the learner's"),
     ):
         doc = json.loads(json.dumps(TINY))
         doc.setdefault(section, {"ros__parameters": {}})["ros__parameters"].update(params)

@@ -111,9 +111,15 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+    from dpa_bringup.run_config import (
+        TrainOverrides,
+        load_evaluator_config,
+        load_run_config,
+        run_float_kernels,
+    )
     from dpa_bringup.run_lock import run_holding
     from dpa_detector.config import load_detector_config
+    from dpa_msgs_py import contract
     from dpa_msgs_py.params import ConfigError
 
     try:
@@ -130,7 +136,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
         )
         # The file's dpa_detector section configures the detector an unsupervised run follows.
         detector_cfg = load_detector_config(args.config) if learner_cfg.task_source == "detector" else None
-        evaluator_cfg = load_evaluator_config(args.config, sim_cfg)
+        if detector_cfg is not None:
+            detector_cfg.float_kernels = run_float_kernels(
+                contract.DETECTOR_NODE.name, detector_cfg.float_kernels, learner_cfg
+            )
+        evaluator_cfg = load_evaluator_config(args.config, sim_cfg, learner_cfg)
     except (ConfigError, ValueError) as err:
         return _error("train", err)
     common = {"progress": not args.quiet, "detector_cfg": detector_cfg, "evaluator_cfg": evaluator_cfg}
@@ -569,7 +579,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(ARCHIVE/<setting>/seed-<n>.yaml) as a dpa train stopped after --steps env-steps; every "
         "evaluation it made before then must equal the archived one in every field. Each line names "
         "the machines of both runs: with native float kernels a seed repeats its numbers only on the "
-        "kind of CPU that ran it (dpa_learner.float_kernels).",
+        "kind of CPU that ran it (dpa_msgs_py.float_kernels).",
     )
     p.add_argument("archive", metavar="ARCHIVE", help="an archive (dpa archive's) or a sweep's --out")
     p.add_argument("cells", nargs="*", metavar="CELL", help="<setting>/seed-<n> (default: all)")

@@ -5,7 +5,7 @@ an hour; its first evaluations take a minute, and a run that is going to differ 
 there already (a changed rounding anywhere reaches every later number). So each cell's trial
 file (ARCHIVE/<setting>/seed-<n>.yaml, what the sweep ran) runs as its own `dpa train`,
 stopped after `steps` env-steps, and every evaluation it made before then must equal the
-archived one in every field. The machine matters (`dpa_learner.float_kernels`): each check
+archived one in every field. The machine matters (`dpa_msgs_py.float_kernels`): each check
 names the machines the archived run ran on beside this one, and is appended to the cell's
 rechecks.jsonl (a `Recheck`), which the report counts.
 """

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_learner.config import LearnerConfig
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.params import ConfigError, from_flat, load_params
 from dpa_sim.config import SimConfig
 
@@ -67,11 +67,24 @@ def check_task_input(sim: SimConfig, learner: LearnerConfig) -> None:
         )
 
 
-def load_evaluator_config(path: str | Path | None, sim: SimConfig) -> EvaluatorConfig:
-    """The file's `dpa_evaluator` section, with the bodies the sim has: every task of the
-    experiment, its morphology file, episode length and reward shaping against flips."""
+def run_float_kernels(node: str, asked: str, learner: LearnerConfig) -> str:
+    """The float kernels of a run's `node`: the learner's, since one run runs one kind
+    (dpa_msgs_py.float_kernels). The node's own setting may leave them to the run or repeat them."""
+    if asked not in (float_kernels.FROM_ENVIRONMENT, learner.float_kernels):
+        raise ConfigError(
+            f"{node}.float_kernels is {asked!r} but {contract.LEARNER_NODE.name}.float_kernels is "
+            f"{learner.float_kernels!r}: every node of a run runs the learner's; set them there"
+        )
+    return learner.float_kernels
+
+
+def load_evaluator_config(path: str | Path | None, sim: SimConfig, learner: LearnerConfig) -> EvaluatorConfig:
+    """The file's `dpa_evaluator` section, with the bodies the sim has (every task of the
+    experiment, its morphology file, episode length and reward shaping against flips) and
+    the learner's float kernels."""
     config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
     config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
+    config.float_kernels = run_float_kernels(contract.EVALUATOR_NODE.name, config.float_kernels, learner)
     # The sim's reward shaping, but episodes never cut at a flip: every setting's evaluated
     # returns are whole episodes of the same task (experiment D compares termination with none).
     config.max_episode_steps = sim.max_episode_steps

@@ -16,9 +16,8 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from dpa_learner import float_kernels
 from dpa_learner.atomic_file import write_atomic
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.run_status import RunStatus
 
 RUNNING, FINISHED = contract.RUN_RUNNING, contract.RUN_FINISHED
@@ -42,7 +41,7 @@ def source_commit() -> str:
 @functools.cache  # a process does not change machines; run.json is written every checkpoint
 def this_machine() -> str:
     """What makes a run's floating-point numbers besides its code, config (torch's threads
-    included) and seed: the CPU, the kernels torch runs on it (`dpa_learner.float_kernels`),
+    included) and seed: the CPU, the kernels torch runs on it (`dpa_msgs_py.float_kernels`),
     and the versions of torch, MuJoCo and NumPy."""
     import mujoco
     import numpy

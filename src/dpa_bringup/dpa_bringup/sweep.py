@@ -437,7 +437,12 @@ RUN_SECTIONS = {
 def check_run_file(doc: dict) -> None:
     """ConfigError when a run's experiment file names a section or a parameter that no node
     has, or a value a config refuses: before any trial is written or started."""
-    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+    from dpa_bringup.run_config import (
+        TrainOverrides,
+        load_evaluator_config,
+        load_run_config,
+        run_float_kernels,
+    )
     from dpa_detector.config import DetectorConfig
 
     unknown = sorted(set(doc) - RUN_SECTIONS)
@@ -447,9 +452,11 @@ def check_run_file(doc: dict) -> None:
         yaml.safe_dump(doc, f)
         f.flush()
         try:
-            sim, _ = load_run_config(f.name, TrainOverrides())
-            load_evaluator_config(f.name, sim)
-            load_params(DetectorConfig, f.name, contract.DETECTOR_NODE.name).validate()
+            sim, learner = load_run_config(f.name, TrainOverrides())
+            load_evaluator_config(f.name, sim, learner)
+            detector = load_params(DetectorConfig, f.name, contract.DETECTOR_NODE.name)
+            detector.validate()
+            run_float_kernels(contract.DETECTOR_NODE.name, detector.float_kernels, learner)
         except ValueError as err:  # ConfigError too; the temporary file's name says nothing
             raise ConfigError(str(err).replace(f"{f.name}: ", "")) from None
 

@@ -26,12 +26,11 @@ from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_statu
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
-from dpa_learner import float_kernels
 from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.params import nest, to_flat
 from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, append_record, keep_rows
 from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
@@ -142,7 +141,9 @@ def _train_with_ros(
     params = out / contract.PARAMS_FILE
     follows_detector = learner_cfg.task_source == "detector"
     evaluates = learner_cfg.eval_every > 0
-    evaluator_cfg = (evaluator_cfg or load_evaluator_config(None, sim_cfg)) if evaluates else None
+    evaluator_cfg = (
+        (evaluator_cfg or load_evaluator_config(None, sim_cfg, learner_cfg)) if evaluates else None
+    )
     write_params_file(
         params, sim_cfg, learner_cfg, out, detector_cfg if follows_detector else None, evaluator_cfg
     )
@@ -377,7 +378,9 @@ def _train_in_process(
     tensorboard = TensorBoardLog(out / contract.TENSORBOARD_DIR / "learner", purge)
     evaluator = None
     if learner_cfg.eval_every:
-        evaluator = InProcessEvaluator(evaluator_cfg or load_evaluator_config(None, sim_cfg), out, purge)
+        evaluator = InProcessEvaluator(
+            evaluator_cfg or load_evaluator_config(None, sim_cfg, learner_cfg), out, purge
+        )
         learner.on_policy = evaluator.publish
 
     def on_metrics(stats: UpdateStats) -> None:

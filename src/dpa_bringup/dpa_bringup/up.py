@@ -27,12 +27,11 @@ import yaml
 from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
-from dpa_bringup.run_config import check_task_input, load_evaluator_config
+from dpa_bringup.run_config import check_task_input, load_evaluator_config, run_float_kernels
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
-from dpa_learner import float_kernels
 from dpa_learner.config import LearnerConfig
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
 from dpa_msgs_py.record_log import read_metrics
@@ -143,6 +142,8 @@ class Progress:
 
 
 def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
+    from dpa_detector.config import load_detector_config
+
     up = load_params(UpConfig, path, contract.UP_SECTION)
     up.validate()
     learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
@@ -150,7 +151,9 @@ def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
     sim = load_params(SimConfig, path, contract.SIM_NODE.name)
     sim.validate()
     check_task_input(sim, learner)
-    load_evaluator_config(path, sim)  # refused here, before any node starts
+    # refused here, before any node starts
+    load_evaluator_config(path, sim, learner)
+    run_float_kernels(contract.DETECTOR_NODE.name, load_detector_config(path).float_kernels, learner)
     if learner.task_source == "detector" and not up.detector:
         raise ConfigError(
             f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false"
@@ -158,12 +161,13 @@ def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
     return up, learner
 
 
-def write_node_params(config: Path, folders: RunFolders) -> None:
-    """The experiment file, with the output paths of this run filled in, and the evaluator's
-    bodies taken from the sim's section (every task of the experiment, as the sim builds it)."""
+def write_node_params(config: Path, folders: RunFolders, learner: LearnerConfig) -> None:
+    """The experiment file, with the output paths of this run filled in, the evaluator's
+    bodies taken from the sim's section (every task of the experiment, as the sim builds it)
+    and every node's float kernels the learner's."""
     doc = yaml.safe_load(config.read_text()) or {}
     doc.pop(contract.UP_SECTION, None)  # not a node
-    evaluator = load_evaluator_config(config, load_params(SimConfig, config, contract.SIM_NODE.name))
+    evaluator = load_evaluator_config(config, load_params(SimConfig, config, contract.SIM_NODE.name), learner)
     doc[contract.EVALUATOR_NODE.name] = {"ros__parameters": nest(to_flat(evaluator))}
     for node, out in (
         (contract.LEARNER_NODE.name, folders.learner),
@@ -176,6 +180,7 @@ def write_node_params(config: Path, folders: RunFolders) -> None:
     # A detector restarted by the supervisor, or by --resume, goes on from its last state.
     detector = doc.setdefault(contract.DETECTOR_NODE.name, {}).setdefault("ros__parameters", {})
     detector["checkpoint_file"] = str(folders.detector_checkpoint)
+    detector["float_kernels"] = learner.float_kernels
     folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
@@ -231,7 +236,7 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
         status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
     status.commit = status.commit or source_commit()
     write_status(folders.root, status)
-    write_node_params(folders.experiment, folders)
+    write_node_params(folders.experiment, folders, learner_cfg)
     args = ros_args(params_file=folders.params)
     # Every start after the first (a restart, or this whole run resumed) goes on where it was.
     recorder_again = ros_args({"append": True}, folders.params)

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.params import from_assignments, load_params, option
 
 METHODS = ("dynamics", "reward", "state_gmm")
@@ -277,6 +277,7 @@ class DetectorConfig:
     torch_threads: int = option(
         1, "torch threads of the dynamics model (1: no contention with the sim's core, reproducible)"
     )
+    float_kernels: str = option(float_kernels.FROM_ENVIRONMENT, float_kernels.NODE_HELP)
     step_queue_depth: int = option(
         1000, "step batches the subscription may queue while the detectors catch up"
     )
@@ -308,6 +309,7 @@ class DetectorConfig:
             raise ValueError("step_queue_depth and torch_threads must be >= 1 and diagnostics_period_s > 0")
         if self.checkpoint_every_s <= 0:
             raise ValueError(f"checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
+        float_kernels.check_node_mode(self.float_kernels)
         for method in self.methods:
             getattr(self, method).validate()
         self.flip.validate()

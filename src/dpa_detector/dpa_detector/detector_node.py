@@ -29,7 +29,7 @@ from dpa_detector.detection_session import (
     load_checkpoint,
     save_checkpoint,
 )
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
 from dpa_msgs_py.node_main import run_node
@@ -42,6 +42,7 @@ class DetectorNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.DETECTOR_NODE.name, **node_kwargs)
         cfg = declare_parameters(self, DetectorConfig)
+        float_kernels.use_for_node(cfg.float_kernels)  # before the dynamics model's first torch operation
         self.session = self._restored(cfg) or DetectionSession(cfg)
         self._saved_batches = self.session.counters.batches
         # The sim's step topic is latched with depth 1; a deeper queue of our own keeps every
@@ -61,7 +62,10 @@ class DetectorNode(Node):
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         if cfg.checkpoint_file:
             self.create_timer(cfg.checkpoint_every_s, self._checkpoint)
-        self.get_logger().info(f"watching {contract.STEP.name} with {cfg.methods} and the flip detector")
+        self.get_logger().info(
+            f"watching {contract.STEP.name} with {cfg.methods} and the flip detector; "
+            f"float kernels {float_kernels.describe()}"
+        )
 
     def _restored(self, cfg: DetectorConfig) -> DetectionSession | None:
         if not cfg.checkpoint_file:

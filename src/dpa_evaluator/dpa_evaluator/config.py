@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dpa_msgs_py import float_kernels
 from dpa_msgs_py.params import option
 from dpa_sim.config import FlipOptions
 
@@ -20,6 +21,7 @@ class EvaluatorConfig:
     )
     out_dir: str = option("", "TensorBoard scalars go to OUT_DIR/tensorboard ('' = none)")
     torch_threads: int = option(1, "torch intra-op threads")
+    float_kernels: str = option(float_kernels.FROM_ENVIRONMENT, float_kernels.NODE_HELP)
     nice: int = option(
         10, "CPU priority below training's (os.nice): it evaluates in what training leaves idle; 0: equal"
     )
@@ -37,4 +39,5 @@ class EvaluatorConfig:
             raise ValueError(f"nice must be in [0, 19], got {self.nice}")
         if self.torch_threads < 1:
             raise ValueError(f"torch_threads must be >= 1, got {self.torch_threads}")
+        float_kernels.check_node_mode(self.float_kernels)
         resolve_morphologies(self.tasks, self.morphology_file)  # an unknown task is refused here

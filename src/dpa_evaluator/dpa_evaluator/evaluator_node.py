@@ -22,8 +22,7 @@ from rclpy.node import Node
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
-from dpa_learner import float_kernels
-from dpa_msgs_py import contract
+from dpa_msgs_py import contract, float_kernels
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
 from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
@@ -38,6 +37,7 @@ class EvaluatorNode(Node):
         super().__init__(NAME, **node_kwargs)
         self.config = declare_parameters(self, EvaluatorConfig)
         self.config.validate()
+        float_kernels.use_for_node(self.config.float_kernels)  # before its first torch operation
         torch.set_num_threads(self.config.torch_threads)
         os.nice(self.config.nice)  # training first: an evaluation may come back a little later
         self.evaluated = self.skipped = 0

@@ -35,7 +35,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dpa_learner import float_kernels
 from dpa_learner.anchor_schedule import AnchorSchedule
 from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.atomic_file import write_atomic
@@ -46,6 +45,7 @@ from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
+from dpa_msgs_py import float_kernels
 from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
 
 log = logging.getLogger(__name__)

@@ -17,7 +17,10 @@ versions of the pinned libraries, and other CPU families (arm64 has no MKL).
 
 torch and MKL read their settings once, at the first operation that needs them, so `use`
 must come before a process's first torch operation; it sets them in os.environ, which the
-nodes a run starts inherit, and checks that they took.
+nodes a run starts inherit, and checks that they took. The learner's `float_kernels` is the
+run's: `dpa train` and `dpa up` set it for every node they start. The evaluator and the
+detector have a `float_kernels` too, for a node started on its own (`ros2 run`); left empty
+it takes what its environment sets.
 """
 
 from __future__ import annotations
@@ -28,16 +31,22 @@ import os
 from pathlib import Path
 
 from dpa_msgs_py import contract
+from dpa_msgs_py.params import ConfigError
 
 NATIVE, PORTABLE = contract.FLOAT_KERNELS_NATIVE, contract.FLOAT_KERNELS_PORTABLE
 MODES = (NATIVE, PORTABLE)
+FROM_ENVIRONMENT = ""  # a node's float_kernels when it takes its environment's
+NODE_HELP = (
+    "'native' or 'portable' (dpa_msgs_py.float_kernels) for this node started on its own; "
+    "'': as its environment sets them (dpa up and dpa train give every node the learner's)"
+)
 SETTINGS = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"}  # what `portable` sets
 _MKL_BRANCH_QUERY, _MKL_COMPATIBLE = 1, 3  # mkl_cbwr.h: MKL_CBWR_BRANCH, MKL_CBWR_COMPATIBLE
 _chosen: str | None = None  # this process's mode, once `use` has set it
 
 
-class FloatKernelsError(RuntimeError):
-    """The kernels asked for cannot be had in this process."""
+class FloatKernelsError(ConfigError):
+    """The kernels asked for cannot be had in this process (a node exits with a configuration error)."""
 
 
 @functools.cache
@@ -87,6 +96,20 @@ def use(mode: str) -> None:
         for name in SETTINGS:  # the nodes this process starts pick their own kernels too
             os.environ.pop(name, None)
     _chosen = mode
+
+
+def check_node_mode(mode: str) -> None:
+    """A node's float_kernels parameter: one of MODES, or FROM_ENVIRONMENT."""
+    if mode not in (FROM_ENVIRONMENT, *MODES):
+        raise FloatKernelsError(
+            f"float_kernels must be one of {MODES} or '' (the environment's), got {mode!r}"
+        )
+
+
+def use_for_node(mode: str) -> None:
+    """`use(mode)`, or with FROM_ENVIRONMENT the kernels the environment sets (nothing to do)."""
+    if mode != FROM_ENVIRONMENT:
+        use(mode)
 
 
 def describe() -> str:
