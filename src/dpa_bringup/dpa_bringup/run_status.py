@@ -56,7 +56,7 @@ def this_machine() -> str:
 
 def _cpu() -> str:
     """The CPU's model name with its family, model and stepping: a virtual machine may name
-    two kinds of CPU alike ("AMD EPYC"), and their kernels give a seed other numbers."""
+    CPUs of several generations alike ("AMD EPYC"), whose kernels may give a seed other numbers."""
     fields: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

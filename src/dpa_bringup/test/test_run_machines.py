@@ -16,7 +16,7 @@ def test_this_machine_names_the_cpu_torchs_kernels_and_the_numeric_libraries():
     here = this_machine()
     assert f"torch {torch.__version__} ({torch.backends.cpu.get_cpu_capability()})" in here
     assert f"mujoco {mujoco.__version__}" in here and "numpy " in here
-    # Two kinds of CPU that both call themselves "AMD EPYC" gave one seed other numbers.
+    # A virtual machine's model name ("AMD EPYC") may be the same for CPUs whose kernels differ.
     family = re.search(r"^cpu family\s*:\s*(\d+)", Path("/proc/cpuinfo").read_text(), re.M)
     if family:  # x86-64 names its family; arm64's /proc/cpuinfo has no such line
         assert f"(cpu family {family.group(1)}, model " in here
