@@ -12,8 +12,11 @@ the fastest. `portable`: torch's unvectorised kernels (ATEN_CPU_CAPABILITY=defau
 MKL's conditional-numerical-reproducibility path for every Intel and compatible CPU
 (MKL_CBWR=COMPATIBLE), so that a run's numbers do not depend on which x86-64 CPU ran it
 (checked on one kind of CPU only: docs/results/notes.md). Not covered: glibc's math, which
-picks its FMA code on every CPU with AVX2 and FMA (those of the last decade), other
-versions of the pinned libraries, and other CPU families (arm64 has no MKL).
+picks its FMA code on every CPU with AVX2 and FMA (those of the last decade), OpenBLAS
+(NumPy's and SciPy's, so the state_gmm detector's scikit-learn: its Haswell and Sandybridge
+kernels gave one matrix product another last bit here; it loads with NumPy, before any run
+could choose), other versions of the pinned libraries, and other CPU families (arm64 has no
+MKL).
 
 torch and MKL read their settings once, at the first operation that needs them, so `use`
 must come before a process's first torch operation; it sets them in os.environ, which the
