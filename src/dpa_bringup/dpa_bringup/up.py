@@ -180,7 +180,9 @@ def write_node_params(config: Path, folders: RunFolders, learner: LearnerConfig)
     # A detector restarted by the supervisor, or by --resume, goes on from its last state.
     detector = doc.setdefault(contract.DETECTOR_NODE.name, {}).setdefault("ros__parameters", {})
     detector["checkpoint_file"] = str(folders.detector_checkpoint)
-    detector["float_kernels"] = learner.float_kernels
+    # One run, one kind of float kernels, named in every node's parameters.
+    for node in (contract.LEARNER_NODE, contract.DETECTOR_NODE):
+        doc[node.name]["ros__parameters"]["float_kernels"] = learner.float_kernels
     folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
