@@ -229,6 +229,7 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
         ("lam-0: {}", "a setting name is used twice"),
         ("bad/name: {}", "its name must be"),
         ("negative: {dpa_learner: {total_env_steps: -5}}", "total_env_steps must be >= 1"),
+        ("mixed: {dpa_detector: {float_kernels: portable}}", "every node of a run runs the learner's"),
         ("fine: {dpa_sim: {switch_every: 0}}", "references need the experiment's switch_every"),
     ):
         doc["dpa_sweep"]["ros__parameters"].update(lambdas=[0.0], variants=[variant])

@@ -115,11 +115,9 @@ def _cmd_train(args: argparse.Namespace) -> int:
         TrainOverrides,
         load_evaluator_config,
         load_run_config,
-        run_float_kernels,
+        load_run_detector_config,
     )
     from dpa_bringup.run_lock import run_holding
-    from dpa_detector.config import load_detector_config
-    from dpa_msgs_py import contract
     from dpa_msgs_py.params import ConfigError
 
     try:
@@ -135,11 +133,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
             ),
         )
         # The file's dpa_detector section configures the detector an unsupervised run follows.
-        detector_cfg = load_detector_config(args.config) if learner_cfg.task_source == "detector" else None
-        if detector_cfg is not None:
-            detector_cfg.float_kernels = run_float_kernels(
-                contract.DETECTOR_NODE.name, detector_cfg.float_kernels, learner_cfg
-            )
+        detector_cfg = (
+            load_run_detector_config(args.config, learner_cfg)
+            if learner_cfg.task_source == "detector"
+            else None
+        )
         evaluator_cfg = load_evaluator_config(args.config, sim_cfg, learner_cfg)
     except (ConfigError, ValueError) as err:
         return _error("train", err)

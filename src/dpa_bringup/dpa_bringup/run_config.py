@@ -10,6 +10,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+from dpa_detector.config import DetectorConfig, load_detector_config
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract, float_kernels
@@ -67,7 +68,7 @@ def check_task_input(sim: SimConfig, learner: LearnerConfig) -> None:
         )
 
 
-def run_float_kernels(node: str, asked: str, learner: LearnerConfig) -> str:
+def _run_float_kernels(node: str, asked: str, learner: LearnerConfig) -> str:
     """The float kernels of a run's `node`: the learner's, since one run runs one kind
     (dpa_msgs_py.float_kernels). The node's own setting may leave them to the run or repeat them."""
     if asked not in (float_kernels.FROM_ENVIRONMENT, learner.float_kernels):
@@ -84,10 +85,17 @@ def load_evaluator_config(path: str | Path | None, sim: SimConfig, learner: Lear
     the learner's float kernels."""
     config = load_params(EvaluatorConfig, path, contract.EVALUATOR_NODE.name)
     config.tasks, config.morphology_file = list(sim.tasks), sim.morphology_file
-    config.float_kernels = run_float_kernels(contract.EVALUATOR_NODE.name, config.float_kernels, learner)
+    config.float_kernels = _run_float_kernels(contract.EVALUATOR_NODE.name, config.float_kernels, learner)
     # The sim's reward shaping, but episodes never cut at a flip: every setting's evaluated
     # returns are whole episodes of the same task (experiment D compares termination with none).
     config.max_episode_steps = sim.max_episode_steps
     config.flip = dataclasses.replace(sim.flip, terminate_on_flip=False)
     config.validate()
+    return config
+
+
+def load_run_detector_config(path: str | Path | None, learner: LearnerConfig) -> DetectorConfig:
+    """The file's `dpa_detector` section, validated, with the learner's float kernels."""
+    config = load_detector_config(path)
+    config.float_kernels = _run_float_kernels(contract.DETECTOR_NODE.name, config.float_kernels, learner)
     return config

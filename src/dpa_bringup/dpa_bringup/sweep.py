@@ -441,9 +441,8 @@ def check_run_file(doc: dict) -> None:
         TrainOverrides,
         load_evaluator_config,
         load_run_config,
-        run_float_kernels,
+        load_run_detector_config,
     )
-    from dpa_detector.config import DetectorConfig
 
     unknown = sorted(set(doc) - RUN_SECTIONS)
     if unknown:
@@ -454,9 +453,7 @@ def check_run_file(doc: dict) -> None:
         try:
             sim, learner = load_run_config(f.name, TrainOverrides())
             load_evaluator_config(f.name, sim, learner)
-            detector = load_params(DetectorConfig, f.name, contract.DETECTOR_NODE.name)
-            detector.validate()
-            run_float_kernels(contract.DETECTOR_NODE.name, detector.float_kernels, learner)
+            load_run_detector_config(f.name, learner)
         except ValueError as err:  # ConfigError too; the temporary file's name says nothing
             raise ConfigError(str(err).replace(f"{f.name}: ", "")) from None
 

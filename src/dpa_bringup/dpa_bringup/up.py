@@ -27,7 +27,7 @@ import yaml
 from dpa_bringup.graph_client import GraphClient
 from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
-from dpa_bringup.run_config import check_task_input, load_evaluator_config, run_float_kernels
+from dpa_bringup.run_config import check_task_input, load_evaluator_config, load_run_detector_config
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
 from dpa_learner.config import LearnerConfig
@@ -142,8 +142,6 @@ class Progress:
 
 
 def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
-    from dpa_detector.config import load_detector_config
-
     up = load_params(UpConfig, path, contract.UP_SECTION)
     up.validate()
     learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
@@ -153,7 +151,7 @@ def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
     check_task_input(sim, learner)
     # refused here, before any node starts
     load_evaluator_config(path, sim, learner)
-    run_float_kernels(contract.DETECTOR_NODE.name, load_detector_config(path).float_kernels, learner)
+    load_run_detector_config(path, learner)
     if learner.task_source == "detector" and not up.detector:
         raise ConfigError(
             f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false"
