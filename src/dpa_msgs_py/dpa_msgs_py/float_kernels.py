@@ -15,8 +15,11 @@ MKL's conditional-numerical-reproducibility path for every Intel and compatible 
 picks its FMA code on every CPU with AVX2 and FMA (those of the last decade), OpenBLAS
 (NumPy's and SciPy's, so the state_gmm detector's scikit-learn: its Haswell and Sandybridge
 kernels gave one matrix product another last bit here; it loads with NumPy, before any run
-could choose), other versions of the pinned libraries, and other CPU families (arm64 has no
-MKL).
+could choose), NumPy's own kernels per CPU (X86_V3, X86_V4: with X86_V3 switched off,
+float64 tanh and float32 sin and exp gave other bits here; float64 sin, cos, exp, log, sums
+and einsum did not. Training and evaluation use only exact NumPy arithmetic; the pitch's sin
+and cos feed the flip events alone), other versions of the pinned libraries, and other CPU
+families (arm64 has no MKL).
 
 torch and MKL read their settings once, at the first operation that needs them, so `use`
 must come before a process's first torch operation; it sets them in os.environ, which the
