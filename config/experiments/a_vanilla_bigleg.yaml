@@ -8,7 +8,7 @@
 dpa_sweep:
   ros__parameters:
     seeds: [1, 2, 3, 4, 5]
-    lambdas: [0.0, 1.0, 0.1]
+    lambdas: [0.0, 1.0, 0.1, 10.0]  # 10: the issue's "if time allows", added after the others ran
     kl_targets: [0.2]         # chosen before any result: ~10x the KL that lambda 1 held in a probe
     # forward transfer's single-task reference (setting ref-bigleg: bigleg alone for one block);
     # vanilla needs none: every setting's first block is vanilla alone, the same for a seed
