@@ -17,7 +17,7 @@ from dpa_bringup.train import train_in_process, train_with_ros, write_params_fil
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat, nest, to_flat
-from dpa_msgs_py.record_log import read_evaluations
+from dpa_msgs_py.record_log import read_evaluations, read_metrics
 from dpa_msgs_py.records import TIMING_FIELDS
 from dpa_msgs_py.run_status import read_status
 
@@ -203,12 +203,10 @@ def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path
     learner = start_node("dpa_learner.learner_node", params)
     metrics = out / "metrics.jsonl"
 
-    def updates():
-        return [json.loads(line) for line in metrics.read_text().splitlines()] if metrics.exists() else []
+    def updates():  # whole lines only: the learner may be writing one as we read
+        return read_metrics(metrics)
 
-    client.wait_for(
-        lambda: len(updates()) >= 3 and any(r["saved_anchor"] for r in updates()), 60, "3 updates"
-    )
+    client.wait_for(lambda: len(updates()) >= 3 and any(r.saved_anchor for r in updates()), 60, "3 updates")
     learner.proc.kill()  # SIGKILL: no clean shutdown
     learner.proc.wait()
     done = updates()
@@ -220,8 +218,8 @@ def test_killed_learner_resumes_from_its_checkpoint(start_node, client, tmp_path
     # the run goes on from the last checkpoint (taken right after the last update logged, or the
     # one before it if the kill fell between the two writes)
     resumed, last = updates()[len(done)], done[-1]
-    assert resumed["update"] in (last["update"], last["update"] + 1)
-    assert resumed["env_steps"] >= last["env_steps"]
+    assert resumed.update in (last.update, last.update + 1)
+    assert resumed.env_steps >= last.env_steps
     # the anchor store is intact: its best anchor is still there
     best_before = max(anchors_before["anchors"], key=lambda e: e["score"])["id"]
     assert best_before in {

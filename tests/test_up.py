@@ -1,6 +1,7 @@
 """`dpa up` and `dpa events` as a user runs them: real processes, real bags (`dpa sweep` of `dpa up`
 runs: test_sweep.py)."""
 
+import dataclasses
 import json
 import os
 import random
@@ -19,6 +20,7 @@ from dpa_bringup.up import RunFolders
 from dpa_learner.anchor_store import AnchorStore
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, task_change_event
+from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import TaskChange
 from dpa_recorder.bag_writer import completed_splits
 
@@ -87,8 +89,8 @@ def start_up(tmp_path, doc, out) -> subprocess.Popen:
 
 
 def metrics_rows(run):
-    path = run / "learner" / contract.METRICS_FILE
-    return [json.loads(line) for line in path.read_text().splitlines()] if path.exists() else []
+    """The learner's whole rows so far, as dicts: a line it is still writing is not read."""
+    return [dataclasses.asdict(row) for row in read_metrics(run / "learner" / contract.METRICS_FILE)]
 
 
 def test_a_node_that_dies_with_restarts_off_ends_the_run_with_its_log(tmp_path):
