@@ -1,0 +1,32 @@
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 5
+dpa_learner:
+  ros__parameters:
+    anchor:
+      schedule: constant
+      tasks:
+      - vanilla
+      - backward
+      tau:
+      - 1000.0
+      - 1000.0
+    eval_every: 100000
+    ppo:
+      init_log_std: -1.0
+      num_minibatches: 4
+      num_steps: 32
+      seed: 5
+    task_source: oracle
+    total_env_steps: 1000000
+dpa_sim:
+  ros__parameters:
+    initial_task: backward
+    morphology_file: config/morphologies.yaml
+    num_envs: 64
+    physics_threads: 1
+    switch_every: 0
+    tasks:
+    - vanilla
+    - backward
+    seed: 5
