@@ -27,7 +27,7 @@ from pathlib import Path
 
 from dpa_bringup.node_process import DOMAIN_ID_RANGE, NodeProcess, ros_args
 from dpa_msgs_py import contract
-from dpa_msgs_py.sigint import take_sigint
+from dpa_runtime.sigint import take_sigint
 
 NODES = {  # in the order `dpa up` starts them (and stops them in reverse)
     "recorder": contract.RECORDER_NODE,

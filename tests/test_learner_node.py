@@ -19,7 +19,7 @@ from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import from_flat, nest, to_flat
 from dpa_msgs_py.record_log import read_evaluations, read_metrics
 from dpa_msgs_py.records import TIMING_FIELDS
-from dpa_msgs_py.run_status import read_status
+from dpa_runtime.run_status import read_status
 
 SIM, LEARNER = contract.SIM_NODE.name, contract.LEARNER_NODE.name
 

@@ -9,7 +9,8 @@ import time
 import pytest
 import torch
 
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
+from dpa_runtime import float_kernels
 
 EVALUATOR = contract.EVALUATOR_NODE.module
 DETECTOR = contract.DETECTOR_NODE.module

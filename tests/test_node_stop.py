@@ -1,6 +1,6 @@
 """Ctrl-C (SIGINT) and SIGTERM stop a node cleanly, exit 0, even while nothing arrives.
 
-The nodes install none of rclpy's signal handlers (see dpa_msgs_py.node_main): the signal
+The nodes install none of rclpy's signal handlers (see dpa_runtime.node_main): the signal
 is only noted, and the main thread must wake from its waits to see the note. A
 learner with no sim is the hardest case: its lockstep wait would never end on its own."""
 
@@ -48,7 +48,7 @@ def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path
     """take_sigint(defer=True): the first signal lets the code run on; the second raises."""
     script = (
         "import os, signal\n"
-        "from dpa_msgs_py.sigint import stop_requested, take_sigint\n"
+        "from dpa_runtime.sigint import stop_requested, take_sigint\n"
         "take_sigint(defer=True)\n"
         "os.kill(os.getpid(), signal.SIGTERM)\n"
         "print('noted', stop_requested(), flush=True)\n"

@@ -9,6 +9,9 @@ import pytest
 CORES = [
     "dpa_msgs_py.contract",
     "dpa_msgs_py.event_codec",
+    "dpa_runtime.atomic_file",
+    "dpa_runtime.float_kernels",
+    "dpa_runtime.run_status",
     "dpa_sim.cheetah_batch",
     "dpa_sim.sim_session",
     "dpa_learner.continual_learner",

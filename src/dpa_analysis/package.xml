@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>dpa_runtime</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

@@ -12,6 +12,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>dpa_runtime</exec_depend>
   <exec_depend>dpa_sim</exec_depend>
   <exec_depend>dpa_learner</exec_depend>
   <exec_depend>dpa_detector</exec_depend>

@@ -15,6 +15,7 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>dpa_runtime</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>

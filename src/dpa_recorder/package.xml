@@ -9,6 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
+  <exec_depend>dpa_runtime</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags and mcap: pip (requirements.txt); no rosdep keys -->
   <test_depend>python3-pytest</test_depend>

@@ -248,7 +248,7 @@ def experiment_results(folder: Path, first: str = BASELINE) -> dict:
         },
         "runs_without_machine": sum(not r.machines for r in every_run),
         "rechecks": _rechecks(every_run),
-        # runs by float kernels: portable ones repeat on any x86-64 CPU (dpa_msgs_py.float_kernels)
+        # runs by float kernels: portable ones repeat on any x86-64 CPU (dpa_runtime.float_kernels)
         "float_kernels": dict(
             Counter(
                 r.config[contract.LEARNER_NODE.name].get("float_kernels", contract.FLOAT_KERNELS_NATIVE)

@@ -29,7 +29,7 @@ import yaml
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import RecordLogError, read_evaluations, read_metrics, read_task_changes
 from dpa_msgs_py.records import UpdateStats
-from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_runtime.run_status import RunStatus, read_status
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
 # A run folder's files that the archive copies as they are (those it has: alarms.jsonl is a

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from dpa_bringup.shipped_config import DEFAULT_EXPERIMENT, PAPER_EXPERIMENT, QUALITY_CONFIG, shipped_config
-from dpa_msgs_py.sigint import take_sigint
+from dpa_runtime.sigint import take_sigint
 
 if TYPE_CHECKING:  # the commands import what they use when they run: `dpa --help` stays quick
     from dpa_learner.config import LearnerConfig
@@ -577,7 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(ARCHIVE/<setting>/seed-<n>.yaml) as a dpa train stopped after --steps env-steps; every "
         "evaluation it made before then must equal the archived one in every field. Each line names "
         "the machines of both runs: with native float kernels a seed repeats its numbers only on the "
-        "kind of CPU that ran it (dpa_msgs_py.float_kernels).",
+        "kind of CPU that ran it (dpa_runtime.float_kernels).",
     )
     p.add_argument("archive", metavar="ARCHIVE", help="an archive (dpa archive's) or a sweep's --out")
     p.add_argument("cells", nargs="*", metavar="CELL", help="<setting>/seed-<n> (default: all)")

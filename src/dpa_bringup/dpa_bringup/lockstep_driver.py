@@ -19,10 +19,10 @@ from rclpy.node import Node
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
-from dpa_msgs_py.lockstep import LockstepEndpoint
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters, option
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
+from dpa_runtime.lockstep import LockstepEndpoint
+from dpa_runtime.node_main import run_node
 
 
 @dataclass

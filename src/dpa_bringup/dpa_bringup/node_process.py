@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from dpa_msgs_py.sigint import PARENT_PID_ENV
+from dpa_runtime.sigint import PARENT_PID_ENV
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 DOMAIN_ID_RANGE = range(1, 102)  # 1..101: valid for every RMW, and clear of the default 0
@@ -71,7 +71,7 @@ def ros_args(params: Mapping[str, Any] | None = None, params_file: str | Path | 
 class NodeProcess:
     """One node as a child process (`python -m module --ros-args ...`), its log in a file.
 
-    The module must take the stop signals with `dpa_msgs_py.sigint.take_sigint` (every DPA
+    The module must take the stop signals with `dpa_runtime.sigint.take_sigint` (every DPA
     node does, in `run_node`): it starts with them blocked (see below). It stops cleanly by
     itself when this process is gone (`PARENT_PID_ENV`)."""
 

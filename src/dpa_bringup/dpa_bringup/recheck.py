@@ -5,7 +5,7 @@ an hour; its first evaluations take a minute, and a run that is going to differ 
 there already (a changed rounding anywhere reaches every later number). So each cell's trial
 file (ARCHIVE/<setting>/seed-<n>.yaml, what the sweep ran) runs as its own `dpa train`,
 stopped after `steps` env-steps, and every evaluation it made before then must equal the
-archived one in every field. The machine matters (`dpa_msgs_py.float_kernels`): each check
+archived one in every field. The machine matters (`dpa_runtime.float_kernels`): each check
 names the machines the archived run ran on beside this one, and is appended to the cell's
 rechecks.jsonl (a `Recheck`), which the report counts.
 """
@@ -19,11 +19,10 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from dpa_bringup.run_status import source_commit
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import RecordLogError, append_record, read_evaluations
 from dpa_msgs_py.records import EvalResult, Recheck
-from dpa_msgs_py.run_status import read_status
+from dpa_runtime.run_status import read_status, source_commit
 
 
 class RecheckError(ValueError):

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from dpa_learner.atomic_file import write_atomic
 from dpa_learner.continual_learner import ContinualLearner
+from dpa_runtime.atomic_file import write_atomic
 from dpa_sim.sim_session import SimSession
 
 if TYPE_CHECKING:

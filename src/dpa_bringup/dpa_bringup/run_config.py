@@ -13,8 +13,9 @@ from pathlib import Path
 from dpa_detector.config import DetectorConfig, load_detector_config
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_learner.config import LearnerConfig
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, from_flat, load_params
+from dpa_runtime import float_kernels
 from dpa_sim.config import SimConfig
 
 
@@ -70,7 +71,7 @@ def check_task_input(sim: SimConfig, learner: LearnerConfig) -> None:
 
 def _run_float_kernels(node: str, asked: str, learner: LearnerConfig) -> str:
     """The float kernels of a run's `node`: the learner's, since one run runs one kind
-    (dpa_msgs_py.float_kernels). The node's own setting may leave them to the run or repeat them."""
+    (dpa_runtime.float_kernels). The node's own setting may leave them to the run or repeat them."""
     if asked not in (float_kernels.FROM_ENVIRONMENT, learner.float_kernels):
         raise ConfigError(
             f"{node}.float_kernels is {asked!r} but {contract.LEARNER_NODE.name}.float_kernels is "

@@ -12,11 +12,10 @@ import json
 import sys
 from pathlib import Path
 
-from dpa_bringup.run_status import FINISHED
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import to_flat
-from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_runtime.run_status import FINISHED, RunStatus, read_status
 from dpa_sim.config import SimConfig
 
 

@@ -23,7 +23,7 @@ from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params
 from dpa_msgs_py.record_log import last_rows
-from dpa_msgs_py.run_status import read_status
+from dpa_runtime.run_status import read_status
 
 RUNNING = "running"  # beside the sweep's trial states: a process holds the folder's lock
 UNLOCKED = "running or interrupted"  # run.json says running, and the code that ran it had no lock

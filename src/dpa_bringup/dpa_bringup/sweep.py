@@ -45,10 +45,9 @@ from pathlib import Path
 import yaml
 
 from dpa_bringup.run_lock import RunInUse, hold_run_folder
-from dpa_bringup.run_status import FINISHED
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
-from dpa_msgs_py.run_status import read_status
+from dpa_runtime.run_status import FINISHED, read_status
 
 TRIAL_LOG = "trial.log"  # a trial's own output, beside its run folder's files
 

@@ -22,7 +22,6 @@ from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, 
 from dpa_bringup.run_config import load_evaluator_config
 from dpa_bringup.run_folder import config_doc, nothing_to_do
 from dpa_bringup.run_lock import run_holding
-from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
@@ -30,11 +29,13 @@ from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import nest, to_flat
-from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, append_record, keep_rows
+from dpa_msgs_py.record_log import MetricsFollower, MetricsLog, append_record
 from dpa_msgs_py.records import PolicyWeights, StepBatch, UpdateStats
-from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_runtime import float_kernels
+from dpa_runtime.atomic_file import keep_rows
+from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_sim.config import SimConfig
 from dpa_sim.sim_session import SimSession
 

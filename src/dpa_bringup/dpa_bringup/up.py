@@ -29,15 +29,15 @@ from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
 from dpa_bringup.node_process import ros_args
 from dpa_bringup.run_config import check_task_input, load_evaluator_config, load_run_detector_config
 from dpa_bringup.run_lock import run_holding
-from dpa_bringup.run_status import FINISHED, RUNNING, source_commit, write_status
 from dpa_learner.config import LearnerConfig
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
 from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
 from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import MalformedRecord, UpdateStats
-from dpa_msgs_py.run_status import RunStatus, read_status
 from dpa_recorder.recorder_config import RecorderConfig
+from dpa_runtime import float_kernels
+from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 from dpa_sim.config import SimConfig
 
 RECORDER_WAIT_S = 60.0  # a recorder's start on a busy machine takes seconds, not this

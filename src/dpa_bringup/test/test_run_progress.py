@@ -15,11 +15,10 @@ from dpa_bringup.run_progress import (
     progress_table,
     sweep_progress,
 )
-from dpa_bringup.run_status import write_status
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import PPOStats, UpdateStats
-from dpa_msgs_py.run_status import RunStatus
+from dpa_runtime.run_status import RunStatus, write_status
 
 
 def logged(run_dir, *updates):

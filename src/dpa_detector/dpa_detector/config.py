@@ -12,8 +12,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import from_assignments, load_params, option
+from dpa_runtime import float_kernels
 
 METHODS = ("dynamics", "reward", "state_gmm")
 COVARIANCE_TYPES = ("full", "diag")

@@ -10,7 +10,6 @@ a state (reward, state_gmm) and the flip detector start again from nothing.
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections import Counter
 from dataclasses import dataclass, field
@@ -25,6 +24,7 @@ from dpa_detector.flip_detector import FlipDetector
 from dpa_detector.reward_detector import RewardDeclineDetector
 from dpa_detector.state_gmm_detector import StateGmmDetector
 from dpa_msgs_py.records import FlipEvent, StepBatch, TaskChange
+from dpa_runtime.atomic_file import write_atomic
 
 DETECTOR_CLASSES: dict[str, type[ChangeDetector]] = {
     "dynamics": DynamicsResidualDetector,
@@ -118,10 +118,8 @@ class DetectionSession:
 
 def save_checkpoint(session: DetectionSession, path: str | Path) -> None:
     """The session's state to `path`, atomically: a crash mid-write leaves the last one whole."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    torch.save(session.state_dict(), tmp)
-    os.replace(tmp, path)
+    state = session.state_dict()
+    write_atomic(Path(path), lambda f: torch.save(state, f))
 
 
 def load_checkpoint(config: DetectorConfig, path: str | Path) -> DetectionSession | None:

@@ -29,13 +29,14 @@ from dpa_detector.detection_session import (
     load_checkpoint,
     save_checkpoint,
 )
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
-from dpa_msgs_py.sigint import stop_requested
+from dpa_runtime import float_kernels
+from dpa_runtime.node_main import run_node
+from dpa_runtime.sigint import stop_requested
 
 
 class DetectorNode(Node):

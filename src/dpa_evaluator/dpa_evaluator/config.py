@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dpa_msgs_py import float_kernels
 from dpa_msgs_py.params import option
+from dpa_runtime import float_kernels
 from dpa_sim.config import FlipOptions
 
 

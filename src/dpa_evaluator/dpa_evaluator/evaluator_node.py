@@ -22,12 +22,13 @@ from rclpy.node import Node
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.policy_codec import decode_policy
 from dpa_msgs_py.records import Event, MalformedRecord
+from dpa_runtime import float_kernels
+from dpa_runtime.node_main import run_node
 
 NAME = contract.EVALUATOR_NODE.name
 

@@ -28,9 +28,9 @@ from pathlib import Path
 
 import torch
 
-from dpa_learner.atomic_file import write_atomic
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.contract import check_task_name
+from dpa_runtime.atomic_file import write_atomic
 
 log = logging.getLogger(__name__)
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dpa_msgs_py import float_kernels
 from dpa_msgs_py.params import option
+from dpa_runtime import float_kernels
 
 ANCHOR_SCHEDULES = ("constant", "linear", "exponential", "step", "kl_target")
 ANCHOR_COMBINES = ("last", "sum")
@@ -153,7 +153,7 @@ class LearnerConfig:
     float_kernels: str = option(
         "native",
         "torch's floating-point kernels: 'native' (the CPU's own, fastest; a seed repeats its numbers "
-        "on the same kind of CPU) or 'portable' (the same on every x86-64 CPU; dpa_msgs_py.float_kernels)",
+        "on the same kind of CPU) or 'portable' (the same on every x86-64 CPU; dpa_runtime.float_kernels)",
     )
     task_source: str = option(
         "oracle",

@@ -37,7 +37,6 @@ import torch
 
 from dpa_learner.anchor_schedule import AnchorSchedule
 from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
-from dpa_learner.atomic_file import write_atomic
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
 from dpa_learner.policy import ActionSample
@@ -45,8 +44,9 @@ from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
-from dpa_msgs_py import float_kernels
 from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
+from dpa_runtime import float_kernels
+from dpa_runtime.atomic_file import write_atomic
 
 log = logging.getLogger(__name__)
 

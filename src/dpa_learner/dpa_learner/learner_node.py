@@ -35,7 +35,7 @@ from dpa_learner.config import LearnerConfig
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
-from dpa_msgs_py import contract, float_kernels
+from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
 from dpa_msgs_py.event_codec import (
     decode_events,
@@ -44,11 +44,9 @@ from dpa_msgs_py.event_codec import (
     task_change_from_event,
     update_stats_event,
 )
-from dpa_msgs_py.lockstep import LockstepEndpoint
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.policy_codec import encode_policy
-from dpa_msgs_py.record_log import MetricsLog, keep_rows
+from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import (
     ActionBatch,
     BatchShape,
@@ -57,6 +55,10 @@ from dpa_msgs_py.records import (
     StepBatch,
     UpdateStats,
 )
+from dpa_runtime import float_kernels
+from dpa_runtime.atomic_file import keep_rows
+from dpa_runtime.lockstep import LockstepEndpoint
+from dpa_runtime.node_main import run_node
 
 
 class LearnerNode(Node):

@@ -161,7 +161,7 @@ RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its 
 RECHECKS_FILE = "rechecks.jsonl"  # an archived cell's: one Recheck a line, appended by `dpa recheck`
 RECHECK_STEPS = 204_800  # `dpa recheck`'s default rerun: 2 evaluations of every task in A-E2, a minute
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
-# The learner's float_kernels (dpa_msgs_py.float_kernels); the report reads them from config.json.
+# The learner's float_kernels (dpa_runtime.float_kernels); the report reads them from config.json.
 FLOAT_KERNELS_NATIVE, FLOAT_KERNELS_PORTABLE = "native", "portable"
 UP_LEARNER_DIR = "learner"  # `dpa up`: the learner's folder in the run's (metrics.jsonl, anchors)
 TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdir runs`)

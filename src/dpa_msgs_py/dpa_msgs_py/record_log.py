@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -79,21 +78,6 @@ class MetricsFollower:
 def _as_record(record: type[R], row: dict) -> R:
     """A row as its record; the fields this code does not know (a newer writer's) left out."""
     return record(**{k: v for k, v in row.items() if k in record.__dataclass_fields__})
-
-
-def keep_rows(path: str | Path, keep: Callable[[dict], bool]) -> int:
-    """Rewrite a log (atomically) with only its whole rows that `keep` accepts; how many
-    are left. A resumed run drops what it logged after its checkpoint, since it logs it again."""
-    path = Path(path)
-    if not path.exists():
-        return 0
-    raw = path.read_bytes()
-    lines = raw[: raw.rfind(b"\n") + 1].decode("utf-8").splitlines()
-    kept = [line for line in lines if keep(json.loads(line))]
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text("".join(line + "\n" for line in kept), encoding="utf-8")
-    os.replace(tmp, path)
-    return len(kept)
 
 
 def read_metrics(path: str | Path) -> list[UpdateStats]:

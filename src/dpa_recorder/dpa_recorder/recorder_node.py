@@ -33,10 +33,10 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_recorder.bag_writer import SplitBagWriter, SplitInfo, UnknownMessageType, bag_qos
 from dpa_recorder.recorder_config import RecorderConfig
+from dpa_runtime.node_main import run_node
 
 MIN_DEPTH = 100  # the recorder's queue: room for bursts (an episode batch, a latched backlog)
 

@@ -8,8 +8,9 @@ not a machine that loses power, and it is written tens of times a second.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
+
+from dpa_runtime.atomic_file import write_atomic
 
 
 class ProgressFileError(ValueError):
@@ -17,9 +18,8 @@ class ProgressFileError(ValueError):
 
 
 def write_progress(path: Path, progress: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(progress))
-    os.replace(tmp, path)
+    text = json.dumps(progress).encode()
+    write_atomic(path, lambda f: f.write(text), durable=False)
 
 
 def read_progress(path: Path) -> dict | None:

@@ -22,10 +22,10 @@ from std_msgs.msg import String
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_action, encode_step
 from dpa_msgs_py.event_codec import encode_events, episode_event
-from dpa_msgs_py.lockstep import LockstepEndpoint
-from dpa_msgs_py.node_main import run_node
 from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
+from dpa_runtime.lockstep import LockstepEndpoint
+from dpa_runtime.node_main import run_node
 from dpa_sim.config import SimConfig
 from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
@@ -33,7 +33,7 @@ from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
 
 class SimNode(Node):
     """Services, parameters, task/episode/diagnostics topics. The step/action traffic runs on
-    `self.lockstep`, a lean node of its own (see dpa_msgs_py.lockstep); `_lock` guards the
+    `self.lockstep`, a lean node of its own (see dpa_runtime.lockstep); `_lock` guards the
     session between the two threads that spin them."""
 
     def __init__(self, **node_kwargs) -> None:

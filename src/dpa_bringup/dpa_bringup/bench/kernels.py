@@ -5,7 +5,7 @@
 
 The same in-process run of the config (default: the paper protocol's experiment file),
 shortened to `total_steps`, once with `float_kernels: native` and once with `portable`
-(`dpa_msgs_py.float_kernels`). A process keeps the kernels it starts with, so each run is a
+(`dpa_runtime.float_kernels`). A process keeps the kernels it starts with, so each run is a
 `dpa train` of its own. The rates are the median per-update rates (`bench.train.steady_rates`),
 the steady state of a long run; the modes alternate for `rounds` rounds and each keeps its
 best round, so a burst of load from elsewhere hits one round, not one mode.
@@ -21,7 +21,7 @@ import yaml
 
 from dpa_bringup.bench.train import steady_rates
 from dpa_msgs_py import contract
-from dpa_msgs_py.float_kernels import MODES
+from dpa_runtime.float_kernels import MODES
 
 
 def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2) -> dict:

@@ -3,7 +3,7 @@
 import json
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_runtime.run_status import RunStatus, read_status
 
 
 def test_a_status_is_read_back_and_fields_of_a_newer_writer_are_left_out(tmp_path):

@@ -43,7 +43,7 @@ NATIVE, PORTABLE = contract.FLOAT_KERNELS_NATIVE, contract.FLOAT_KERNELS_PORTABL
 MODES = (NATIVE, PORTABLE)
 FROM_ENVIRONMENT = ""  # a node's float_kernels when it takes its environment's
 NODE_HELP = (
-    "'native' or 'portable' (dpa_msgs_py.float_kernels) for this node started on its own; "
+    "'native' or 'portable' (dpa_runtime.float_kernels) for this node started on its own; "
     "'': as its environment sets them (dpa up and dpa train give every node the learner's)"
 )
 SETTINGS = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"}  # what `portable` sets

@@ -4,9 +4,8 @@ import json
 import re
 from pathlib import Path
 
-from dpa_bringup.run_status import this_machine, write_status
 from dpa_msgs_py import contract
-from dpa_msgs_py.run_status import RunStatus, read_status
+from dpa_runtime.run_status import RunStatus, read_status, this_machine, write_status
 
 
 def test_this_machine_names_the_cpu_torchs_kernels_and_the_numeric_libraries():

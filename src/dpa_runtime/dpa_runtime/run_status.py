@@ -1,9 +1,9 @@
-"""Writing run.json (the record and its reader: dpa_msgs_py.run_status), so a sweep can skip
-what is finished.
+"""run.json, a run folder's state: its typed record, its reader and its writer.
 
-Written atomically when a run starts ("running") and when it ends ("finished"), with the
-commit of the code that ran it (the report's protocol names it), the machines it ran on and
-its env-steps.
+`dpa train` and `dpa up` write it atomically when a run starts ("running"), at every
+checkpoint and when it ends ("finished"), with the commit of the code that ran it, the
+machines it ran on and its env-steps; sweeps read it to skip what is finished, the archive
+and the report to take only finished runs.
 """
 
 from __future__ import annotations
@@ -13,12 +13,43 @@ import json
 import platform
 import subprocess
 import time
-from dataclasses import asdict
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from dpa_learner.atomic_file import write_atomic
-from dpa_msgs_py import contract, float_kernels
-from dpa_msgs_py.run_status import RunStatus
+from dpa_msgs_py import contract
+from dpa_runtime import float_kernels
+from dpa_runtime.atomic_file import write_atomic
+
+
+@dataclass
+class RunStatus:
+    state: str  # contract.RUN_RUNNING or contract.RUN_FINISHED
+    commit: str  # `git describe --always --dirty` of the source tree, "" outside a checkout
+    env_steps: int = 0
+    total_env_steps: int = 0
+    wall_s: float = 0.0
+    resumes: int = 0  # times the run went on from its checkpoint
+    updated: str = ""  # UTC time of this write
+    # Every machine it ran on, in order (this_machine). A seed gives the
+    # same numbers only on the same kind: another CPU's float kernels make another run.
+    machines: list[str] = field(default_factory=list)
+
+    @property
+    def finished(self) -> bool:
+        return self.state == contract.RUN_FINISHED
+
+
+def read_status(run_dir: Path) -> RunStatus | None:
+    """The folder's run.json, or None when it has none (or one that is not a run status).
+    Fields this code does not know (a newer writer's) are left out, not refused: the report
+    reads archived runs of many commits."""
+    try:
+        doc = json.loads((run_dir / contract.RUN_FILE).read_text())
+        known = {f.name for f in fields(RunStatus)}
+        return RunStatus(**{k: v for k, v in doc.items() if k in known})
+    except (OSError, ValueError, TypeError, AttributeError):  # AttributeError: not an object
+        return None
+
 
 RUNNING, FINISHED = contract.RUN_RUNNING, contract.RUN_FINISHED
 
@@ -41,7 +72,7 @@ def source_commit() -> str:
 @functools.cache  # a process does not change machines; run.json is written every checkpoint
 def this_machine() -> str:
     """What makes a run's floating-point numbers besides its code, config (torch's threads
-    included) and seed: the CPU, the kernels torch runs on it (`dpa_msgs_py.float_kernels`),
+    included) and seed: the CPU, the kernels torch runs on it (`dpa_runtime.float_kernels`),
     and the versions of torch, MuJoCo and NumPy."""
     import mujoco
     import numpy

@@ -20,7 +20,7 @@ from rclpy.node import Node
 from rclpy.task import Future
 
 from dpa_msgs_py.contract import Topic
-from dpa_msgs_py.sigint import POLL_S, stop_requested
+from dpa_runtime.sigint import POLL_S, stop_requested
 
 
 class LockstepEndpoint:

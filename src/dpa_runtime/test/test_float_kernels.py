@@ -11,12 +11,12 @@ import sys
 import pytest
 
 from dpa_learner.config import LearnerConfig
-from dpa_msgs_py import float_kernels
+from dpa_runtime import float_kernels
 
 # What a process reports: torch's kernels, MKL's path, and those of a Python it then starts.
 REPORT = """
 import json, subprocess, sys
-from dpa_msgs_py import float_kernels
+from dpa_runtime import float_kernels
 import torch
 child = subprocess.run([sys.executable, "-c", "import torch; print(torch.backends.cpu.get_cpu_capability())"],
                        capture_output=True, text=True, check=True).stdout.strip()
@@ -46,21 +46,21 @@ def machine() -> dict:
 
 
 def test_portable_runs_the_unvectorised_kernels_and_mkls_compatible_path_here_and_in_the_nodes_it_starts():
-    got = report("from dpa_msgs_py import float_kernels; float_kernels.use('portable')\n")
+    got = report("from dpa_runtime import float_kernels; float_kernels.use('portable')\n")
     assert got == {"torch": "DEFAULT", "mkl_compatible": True, "child": "DEFAULT"}
 
 
 def test_native_is_what_the_machine_picks_even_where_the_environment_asked_for_portable(machine):
     portable_env = dict(float_kernels.SETTINGS)
     assert report("", portable_env)["torch"] == "DEFAULT"  # the environment alone does change torch
-    got = report("from dpa_msgs_py import float_kernels; float_kernels.use('native')\n", portable_env)
+    got = report("from dpa_runtime import float_kernels; float_kernels.use('native')\n", portable_env)
     assert got == {"torch": machine["torch"], "mkl_compatible": False, "child": machine["torch"]}
 
 
 def test_portable_after_a_torch_operation_is_refused_with_what_to_do():
     done = python(
         "import torch; torch.ones(3).exp()\n"
-        "from dpa_msgs_py import float_kernels; float_kernels.use('portable')"
+        "from dpa_runtime import float_kernels; float_kernels.use('portable')"
     )
     assert done.returncode != 0
     assert (
@@ -71,7 +71,7 @@ def test_portable_after_a_torch_operation_is_refused_with_what_to_do():
 
 def test_a_process_cannot_switch_modes_once_chosen():
     done = python(
-        "from dpa_msgs_py import float_kernels\n"
+        "from dpa_runtime import float_kernels\n"
         "float_kernels.use('native'); float_kernels.use('native')\n"  # the same again: nothing
         "float_kernels.use('portable')"
     )

@@ -29,9 +29,9 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from dpa_msgs_py.lockstep import spin
 from dpa_msgs_py.params import ConfigError
-from dpa_msgs_py.sigint import POLL_S, stop_requested, take_sigint
+from dpa_runtime.lockstep import spin
+from dpa_runtime.sigint import POLL_S, stop_requested, take_sigint
 
 
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
