@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_bringup.run_plan import RunOverrides, load_plan
 from dpa_detector.config import DynamicsDetectorConfig, dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_detector.recorded_stream import StreamError, StreamWriter, read_stream
@@ -33,10 +33,11 @@ def record(args: argparse.Namespace) -> None:
     from dpa_learner.continual_learner import ContinualLearner
     from dpa_sim.sim_session import SimSession
 
-    over = TrainOverrides(
+    over = RunOverrides(
         seed=args.seed, total_steps=args.total_steps, switch_every=args.switch_every, anchor_lambda=args.lam
     )
-    sim_cfg, learner_cfg = load_run_config(args.config, over)
+    plan = load_plan(args.config, over)
+    sim_cfg, learner_cfg = plan.sim, plan.learner
     learner_cfg.eval_every = 0
     out = Path(args.out)
     writer = StreamWriter(out, list(sim_cfg.tasks))

@@ -1,7 +1,8 @@
 """launch/dpa.launch.py, checked without `ros2 launch` (launch_ros is not on PyPI).
 
-Its Node actions must name console scripts the workspace installs, and its default
-experiment file must be installed where FindPackageShare looks.
+It starts what the run plan says, as `dpa up` does: every node of the plan must be a console
+script the workspace installs, the launch file must build its nodes from that plan, and its
+default experiment file must be installed where FindPackageShare looks.
 """
 
 import ast
@@ -10,35 +11,43 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
-
-def node_actions(path: Path) -> list[dict[str, str]]:
-    tree = ast.parse(path.read_text())
-    found = []
-    for call in ast.walk(tree):
-        if isinstance(call, ast.Call) and getattr(call.func, "id", "") == "Node":
-            found.append(
-                {kw.arg: kw.value.value for kw in call.keywords if isinstance(kw.value, ast.Constant)}
-            )
-    return found
+from dpa_bringup.run_plan import RunFolders, up_plan
+from dpa_msgs_py import contract
 
 
-def test_every_node_of_the_launch_file_is_an_installed_executable():
-    share = Path(get_package_share_directory("dpa_bringup"))
-    nodes = node_actions(share / "launch" / "dpa.launch.py")
-    assert {n["package"] for n in nodes} == {
-        "dpa_sim",
-        "dpa_learner",
-        "dpa_detector",
-        "dpa_evaluator",
-        "dpa_recorder",
+def share() -> Path:
+    return Path(get_package_share_directory("dpa_bringup"))
+
+
+def test_every_node_of_the_default_plan_is_an_installed_executable(tmp_path):
+    plan = up_plan(share() / "config" / "experiments" / "default.yaml", RunFolders(tmp_path))
+    nodes = plan.start_order()
+    assert nodes[0] == contract.RECORDER_NODE and nodes[-1] == contract.SIM_NODE
+    assert set(nodes) == {
+        contract.SIM_NODE,
+        contract.LEARNER_NODE,
+        contract.DETECTOR_NODE,
+        contract.EVALUATOR_NODE,
+        contract.RECORDER_NODE,
     }
     for n in nodes:
-        exe = Path(get_package_prefix(n["package"])) / "lib" / n["package"] / n["executable"]
+        exe = Path(get_package_prefix(n.package)) / "lib" / n.package / n.executable
         assert exe.exists() and os.access(exe, os.X_OK), f"{exe} (what `ros2 run` would start) is missing"
 
 
+def test_the_launch_file_starts_the_run_plans_nodes_with_its_parameter_file():
+    tree = ast.parse((share() / "launch" / "dpa.launch.py").read_text())
+    called = {
+        getattr(c.func, "id", getattr(c.func, "attr", "")) for c in ast.walk(tree) if isinstance(c, ast.Call)
+    }
+    assert {"up_plan", "start_order", "write_params", "Node"} <= called
+    node_calls = [
+        c for c in ast.walk(tree) if isinstance(c, ast.Call) and getattr(c.func, "id", "") == "Node"
+    ]
+    assert len(node_calls) == 1  # one per node of the plan, none written by hand
+
+
 def test_the_default_experiment_is_installed_where_the_launch_file_looks():
-    share = Path(get_package_share_directory("dpa_bringup"))
-    text = (share / "launch" / "dpa.launch.py").read_text()
+    text = (share() / "launch" / "dpa.launch.py").read_text()
     assert '"config", "experiments", "default.yaml"' in text
-    assert (share / "config" / "experiments" / "default.yaml").is_file()
+    assert (share() / "config" / "experiments" / "default.yaml").is_file()

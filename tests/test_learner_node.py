@@ -12,11 +12,11 @@ import yaml
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
-from dpa_bringup.train import train_in_process, train_with_ros, write_params_file
+from dpa_bringup.run_plan import RunOverrides, override, plan_for_training, plan_from_doc, read_experiment
+from dpa_bringup.train import train_in_process, train_with_ros
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
-from dpa_msgs_py.params import from_flat, nest, to_flat
+from dpa_msgs_py.params import nest, to_flat
 from dpa_msgs_py.record_log import read_evaluations, read_metrics
 from dpa_msgs_py.records import TIMING_FIELDS
 from dpa_runtime.run_status import read_status
@@ -43,12 +43,11 @@ ENDLESS_RUN = {
 EVERY_POLICY_GOOD = {"anchor.tau": [-1e9, -1e9], "anchor.good_window": 1, "eval_every": 0}
 
 
-def short_configs(repo_root):
-    sim, learner = load_run_config(
-        repo_root / "config" / "learner.yaml", TrainOverrides(seed=3, switch_every=512)
-    )
-    sim = from_flat(type(sim), {"num_envs": 4, "max_episode_steps": 40}, base=sim)
-    return sim, from_flat(type(learner), SHORT_RUN, base=learner)
+def short_plan(repo_root, learner: dict | None = None):
+    """config/learner.yaml, short: 4 envs, episodes of 40 steps, SHORT_RUN (and `learner`)."""
+    setting = {SIM: {"num_envs": 4, "max_episode_steps": 40}, LEARNER: nest(SHORT_RUN | (learner or {}))}
+    doc = override(read_experiment(repo_root / "config" / "learner.yaml"), RunOverrides(3, switch_every=512))
+    return plan_from_doc(override(doc, RunOverrides(setting=setting)))
 
 
 def rows(path):
@@ -60,13 +59,12 @@ def rows(path):
 
 @pytest.mark.parametrize("consolidation", [False, True], ids=["dpa", "with-policy-consolidation"])
 def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path, consolidation):
-    sim, learner = short_configs(repo_root)
-    if consolidation:  # its parameters reach the node through the parameter file too
-        learner = from_flat(
-            type(learner), {"consolidation.enabled": True, "consolidation.depth": 3}, base=learner
-        )
-    assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
-    assert train_with_ros(sim, learner, tmp_path / "ros", progress=False, timeout_s=240) == 0
+    # Policy Consolidation's parameters reach the node through the parameter file too.
+    plan = short_plan(
+        repo_root, {"consolidation.enabled": True, "consolidation.depth": 3} if consolidation else {}
+    )
+    assert train_in_process(plan, tmp_path / "inproc", progress=False) == 0
+    assert train_with_ros(plan, tmp_path / "ros", progress=False, timeout_s=240) == 0
     a, b = rows(tmp_path / "inproc" / "metrics.jsonl"), rows(tmp_path / "ros" / "metrics.jsonl")
     assert len(a) == 8 and a == b
     assert all((r["kl_hidden"] is not None) == consolidation for r in a)
@@ -85,12 +83,13 @@ def test_portable_kernels_give_one_runs_numbers_in_process_and_through_ros_and_o
 ):
     """float_kernels reaches every process of a run, the nodes `dpa train --ros` starts too
     (torch in this test process runs the native kernels already, so each run is a `dpa train`)."""
-    sim, learner = short_configs(repo_root)
+    plan = short_plan(repo_root)
     runs = {}
     for mode, ros in (("portable", False), ("portable", True), ("native", False)):
         config = tmp_path / f"{mode}.yaml"
         doc = {
-            name: {"ros__parameters": nest(to_flat(cfg))} for name, cfg in ((SIM, sim), (LEARNER, learner))
+            name: {"ros__parameters": nest(to_flat(cfg))}
+            for name, cfg in ((SIM, plan.sim), (LEARNER, plan.learner))
         }
         doc[LEARNER]["ros__parameters"]["float_kernels"] = mode
         config.write_text(yaml.safe_dump(doc))
@@ -127,12 +126,10 @@ def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(
     """With an evaluator expected (dpa up, dpa train --ros), the learner's first batch waits
     for it: otherwise the first policies, published before DDS matched it, are scored by their
     training return and the run differs from in-process (seen at update 2)."""
-    sim, learner = short_configs(repo_root)
-    assert train_in_process(sim, learner, tmp_path / "inproc", progress=False) == 0
+    plan = short_plan(repo_root)
+    assert train_in_process(plan, tmp_path / "inproc", progress=False) == 0
     params = tmp_path / "params.yaml"
-    write_params_file(
-        params, sim, learner, tmp_path / "ros", evaluator_cfg=load_evaluator_config(None, sim, learner)
-    )
+    plan_for_training(plan).placed(tmp_path / "ros").write_params(params)
     start_node("dpa_sim.sim_node", params_file=params)
     node = start_node("dpa_learner.learner_node", params_file=params)
     deadline = time.monotonic() + 60

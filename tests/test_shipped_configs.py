@@ -57,7 +57,7 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
     ],
 )
 def test_experiment_files_load_for_every_node(repo_root, file, monkeypatch):
-    from dpa_bringup.up import load_up_config
+    from dpa_bringup.run_plan import load_plan
     from dpa_learner.config import LearnerConfig
 
     monkeypatch.chdir(repo_root)  # the files name other files relative to it, as they are run
@@ -70,21 +70,16 @@ def test_experiment_files_load_for_every_node(repo_root, file, monkeypatch):
         (RECORDER_NODE.name, RecorderConfig),
     ):
         load_params(cls, path, node).validate()
-    if file.startswith("experiments/"):
-        load_up_config(path)
+    load_plan(path)  # and every node's section in the run plan of dpa up, dpa train and the launch file
 
 
 @pytest.mark.parametrize("file", sorted(p.name for p in EXPERIMENTS.glob("*.yaml")))
 def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file, monkeypatch):
     import yaml
 
-    from dpa_bringup.sweep import (
-        RunOverrides,
-        SweepConfig,
-        check_run_file,
-        derive_experiment,
-        settings_of,
-    )
+    from dpa_bringup.run_plan import plan_from_doc
+    from dpa_bringup.sweep import derive_experiment
+    from dpa_bringup.sweep_config import SweepConfig, settings_of
 
     monkeypatch.chdir(repo_root)
     path = EXPERIMENTS / file
@@ -92,22 +87,21 @@ def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file
     doc = yaml.safe_load(path.read_text())
     sim = doc.get(SIM_NODE.name, {}).get("ros__parameters", {})
     for setting in settings_of(sweep, sim.get("switch_every", 0)):
-        check_run_file(derive_experiment(doc, RunOverrides(sweep.seeds[0], setting.params)))
+        plan_from_doc(derive_experiment(doc, setting, sweep.seeds[0]), f"{file} {setting.name}")
 
 
 def test_the_evaluator_keeps_the_sims_reward_shaping_but_never_cuts_an_episode_at_a_flip(tmp_path):
     import yaml
 
-    from dpa_bringup.run_config import TrainOverrides, load_evaluator_config, load_run_config
+    from dpa_bringup.run_plan import load_plan
     from dpa_sim.config import FlipOptions
 
     flip = {"head_contact_penalty": 2.0, "terminate_on_flip": True, "head_height_bonus": 0.5}
     path = tmp_path / "run.yaml"
     path.write_text(yaml.safe_dump({SIM_NODE.name: {"ros__parameters": {"flip": flip}}}))
-    sim, learner = load_run_config(path, TrainOverrides())
-    assert sim.flip.terminate_on_flip  # the training episodes end at a flip
-    evaluator = load_evaluator_config(path, sim, learner)
-    assert evaluator.flip == FlipOptions(
+    plan = load_plan(path)
+    assert plan.sim.flip.terminate_on_flip  # the training episodes end at a flip
+    assert plan.evaluator.flip == FlipOptions(
         head_contact_penalty=2.0, terminate_on_flip=False, head_height_bonus=0.5
     )
 
@@ -124,7 +118,7 @@ def test_a_policy_that_sees_the_task_needs_oracle_labels_and_a_slot_for_every_bo
 ):
     import yaml
 
-    from dpa_bringup.run_config import TrainOverrides, load_run_config
+    from dpa_bringup.run_plan import load_plan
 
     path = tmp_path / "run.yaml"
     sim = {"tasks": ["vanilla", "bigleg"]}
@@ -134,4 +128,4 @@ def test_a_policy_that_sees_the_task_needs_oracle_labels_and_a_slot_for_every_bo
         )
     )
     with pytest.raises(ValueError, match=message):
-        load_run_config(path, TrainOverrides())
+        load_plan(path)

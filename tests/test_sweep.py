@@ -186,6 +186,7 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
     tmp_path, capsys
 ):
     from dpa_bringup.sweep import run_sweep
+    from dpa_bringup.sweep_config import SweepRunner
 
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_sweep"]["ros__parameters"].update(
@@ -210,7 +211,7 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
     assert (sim["seed"], learner["ppo.seed"], learner["total_env_steps"]) == (3, 3, 256)
     # the report holds the runs against the experiment file's grid (settings x seeds)
     from dpa_bringup.cli import main
-    from dpa_bringup.sweep import planned_runs
+    from dpa_bringup.sweep_config import planned_runs
 
     doc["dpa_sweep"]["ros__parameters"]["seeds"] = [3, 4]
     wider = tmp_path / "wider.yaml"
@@ -235,19 +236,27 @@ def test_variants_and_references_make_their_runs_and_a_bad_setting_is_refused_be
         doc["dpa_sweep"]["ros__parameters"].update(lambdas=[0.0], variants=[variant])
         if variant.startswith("fine"):
             doc["dpa_sim"]["ros__parameters"]["switch_every"] = 0
-        assert run_sweep(write(tmp_path, doc), tmp_path / "refused", serial=True) == 2, variant
+        assert run_sweep(write(tmp_path, doc), tmp_path / "refused", runner=SweepRunner(serial=True)) == 2, (
+            variant
+        )
         assert says in capsys.readouterr().err, variant
         assert not (tmp_path / "refused").exists(), variant
 
     # --variants picks settings of the file by name, in the file's order; an unknown one is refused
-    from dpa_bringup.sweep import chosen_variants
+    from dpa_bringup.sweep_config import chosen_variants
 
     texts = ["none: {}", "terminate: {dpa_sim: {flip: {terminate_on_flip: true}}}", "low-std: {}"]
     assert chosen_variants(texts, ["low-std", "none"]) == [texts[0], texts[2]]
     assert chosen_variants(texts, None) == texts and chosen_variants(texts, []) == []
     doc["dpa_sweep"]["ros__parameters"].update(variants=texts)
     assert (
-        run_sweep(write(tmp_path, doc), tmp_path / "refused", variants=["none", "lowstd"], serial=True) == 2
+        run_sweep(
+            write(tmp_path, doc),
+            tmp_path / "refused",
+            variants=["none", "lowstd"],
+            runner=SweepRunner(serial=True),
+        )
+        == 2
     )
     assert "unknown variant(s) lowstd: the file has none, terminate, low-std" in capsys.readouterr().err
     assert not (tmp_path / "refused").exists()

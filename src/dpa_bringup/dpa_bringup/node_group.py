@@ -16,9 +16,14 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from dpa_bringup.node_process import NodeProcess, pick_domain_id
+from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
+from dpa_msgs_py import contract
 from dpa_msgs_py.contract import NodeInfo
+
+if TYPE_CHECKING:
+    from dpa_bringup.run_plan import RunPlan
 
 
 class NodeDied(RuntimeError):
@@ -125,3 +130,25 @@ class NodeGroup:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def start_plan(
+    nodes: NodeGroup,
+    plan: RunPlan,
+    params: Path,
+    resume: bool = False,
+    after_recorder: Callable[[], None] | None = None,
+) -> dict[NodeInfo, NodeProcess]:
+    """The plan's nodes in its order, each with the parameter file `params`; a recorder
+    started again (restarted, or the whole run resumed) adds splits to its bag.
+    `after_recorder` runs once the recorder is started (`dpa up` waits there until it records,
+    so the nodes after it lose no message to the bag)."""
+    args = ros_args(params_file=params)
+    append = ros_args({"append": True}, params)
+    started = {}
+    for node in plan.start_order():
+        again = append if node == contract.RECORDER_NODE else None
+        started[node] = nodes.start(node, again if resume and again else args, again)
+        if node == contract.RECORDER_NODE and after_recorder is not None:
+            after_recorder()
+    return started

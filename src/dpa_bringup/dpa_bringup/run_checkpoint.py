@@ -20,7 +20,7 @@ from dpa_runtime.atomic_file import write_atomic
 from dpa_sim.sim_session import SimSession
 
 if TYPE_CHECKING:
-    from dpa_bringup.train import TaskLabeller
+    from dpa_bringup.task_labeller import TaskLabeller
 
 VERSION = 1
 

@@ -26,18 +26,10 @@ class RunInUse(RuntimeError):
     """Another process holds the run folder; the message names it."""
 
 
-_held: set[Path] = set()  # the folders this process holds: taking one again is a no-op
-
-
 @contextmanager
 def hold_run_folder(folder: Path) -> Iterator[None]:
     """Create `folder` if need be and hold its lock until the block ends; RunInUse at once
-    (no waiting) when another process holds it. Within the block, this process may take it
-    again (`dpa train` takes it before importing torch, then `train_in_process` does)."""
-    key = folder.resolve()
-    if key in _held:
-        yield
-        return
+    (no waiting) when another process (or another block of this one) holds it."""
     created = not folder.exists()
     folder.mkdir(parents=True, exist_ok=True)
     lock = folder / RUN_LOCK_FILE
@@ -52,11 +44,7 @@ def hold_run_folder(folder: Path) -> Iterator[None]:
             ) from None
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
-        _held.add(key)
-        try:
-            yield
-        finally:
-            _held.discard(key)
+        yield
         if created and [p.name for p in folder.iterdir()] == [RUN_LOCK_FILE]:
             lock.unlink()
             folder.rmdir()

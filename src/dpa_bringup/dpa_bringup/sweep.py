@@ -29,15 +29,12 @@ side by side.
 
 from __future__ import annotations
 
-import copy
 import json
 import os
-import re
 import socket
 import statistics
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,178 +42,24 @@ from pathlib import Path
 import yaml
 
 from dpa_bringup.run_lock import RunInUse, hold_run_folder
+from dpa_bringup.run_overrides import RunOverrides
+from dpa_bringup.run_plan import override, plan_from_doc, read_experiment
+from dpa_bringup.sweep_config import Setting, SweepConfig, SweepRunner, load_sweep, settings_of
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import ConfigError, load_params, option, read_params_file
+from dpa_msgs_py.params import ConfigError
 from dpa_runtime.run_status import FINISHED, read_status
+from dpa_sim.config import SimConfig
 
 TRIAL_LOG = "trial.log"  # a trial's own output, beside its run folder's files
 
 
-@dataclass
-class SweepConfig:
-    seeds: list[int] = option([1, 2, 3], "a run per seed (the sim's and PPO's seed) and setting")
-    lambdas: list[float] = option(
-        [0.0, 0.1, 1.0, 10.0], "fixed anchor weights lambda0 to compare (0: plain PPO)"
-    )
-    kl_targets: list[float] = option(
-        [], "KL budgets of adaptive-weight settings (anchor schedule kl_target, lambda from 0)"
-    )
-    variants: list[str] = option(
-        [],
-        "named settings that change any parameters, each one YAML mapping 'NAME: {node: {param: "
-        "value}}' (nested as in an experiment file, without ros__parameters); 'none: {}' runs the "
-        "file as it is",
-    )
-    references: list[str] = option(
-        [],
-        "tasks also trained alone, from scratch, for one block of switch_every env-steps (setting "
-        "ref-<task>): the single-task reference runs that `dpa report` computes forward transfer "
-        "against",
-    )
-    baseline: str = option(
-        "lam-0",
-        "the setting `dpa report` compares the others with: one of this sweep's, or "
-        "EXPERIMENT/SETTING of another experiment in the same report",
-    )
-    choose: bool = option(
-        True,
-        "whether `dpa report` takes a setting by the rules of dpa_analysis.answers (false for a "
-        "control experiment, whose question is the difference itself: every answer is shown)",
-    )
-    in_process: bool = option(
-        False, "each trial one in-process `dpa train` (resumable) instead of a `dpa up`"
-    )
-    retries: int = option(2, "a failed trial is tried again this many times (in-process: resumed)")
-
-    def validate(self) -> None:
-        if not self.seeds or not (self.lambdas or self.kl_targets or self.variants or self.references):
-            raise ValueError(
-                "seeds must not be empty, nor all of lambdas, kl_targets, variants and references"
-            )
-        if any(lam < 0 for lam in self.lambdas):
-            raise ValueError(f"lambdas must be >= 0, got {self.lambdas}")
-        if any(kl <= 0 for kl in self.kl_targets):
-            raise ValueError(f"kl_targets must be > 0, got {self.kl_targets}")
-        if self.retries < 0:
-            raise ValueError(f"retries must be >= 0, got {self.retries}")
-
-
-@dataclass(frozen=True)
-class Setting:
-    name: str
-    params: dict  # node name -> what it sets in that node's parameters (nested)
-
-
-def settings_of(sweep: SweepConfig, block_steps: int) -> list[Setting]:
-    """The sweep's settings in order: fixed weights, adaptive weights, variants, single-task
-    references (one block of `block_steps` env-steps each). ValueError for a malformed
-    variant, a name used twice, or references without blocks."""
-    learner, sim = contract.LEARNER_NODE.name, contract.SIM_NODE.name
-    if sweep.references and block_steps <= 0:
-        raise ValueError("references need the experiment's switch_every: a reference run is one block")
-    references = [
-        Setting(
-            f"ref-{task}",
-            {sim: {"initial_task": task, "switch_every": 0}, learner: {"total_env_steps": block_steps}},
-        )
-        for task in sweep.references
-    ]
-    fixed = [Setting(setting_name(lam), {learner: {"anchor": {"lam": float(lam)}}}) for lam in sweep.lambdas]
-    adaptive = [
-        Setting(
-            f"kl-{kl:g}",
-            {learner: {"anchor": {"schedule": "kl_target", "kl_target": float(kl), "lam": 0.0}}},
-        )
-        for kl in sweep.kl_targets
-    ]
-    settings = fixed + adaptive + [parse_variant(text) for text in sweep.variants] + references
-    names = [s.name for s in settings]
-    if len(set(names)) != len(names):
-        raise ValueError(f"a setting name is used twice: {names}")
-    return settings
-
-
-def planned_runs(config: str | Path) -> dict[str, list[int]]:
-    """The grid a plain `dpa sweep --config FILE` runs: each setting's name and its seeds.
-    ConfigError or ValueError for a file whose sweep section is malformed."""
-    sweep = load_params(SweepConfig, config, contract.SWEEP_SECTION)
-    sweep.validate()
-    block_steps = int(read_params_file(config, contract.SIM_NODE.name).get("switch_every", 0))
-    return {setting.name: list(sweep.seeds) for setting in settings_of(sweep, block_steps)}
-
-
-def setting_name(lam: float) -> str:
-    return f"lam-{lam:g}"
-
-
-VARIANT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]*")  # it names the setting's folder
-
-
-def parse_variant(text: str) -> Setting:
-    """'NAME: {node: {param: value}}' -> the Setting; ValueError saying what is wrong."""
-    try:
-        doc = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ValueError(f"variant {text!r} is not YAML: {err}") from None
-    if not isinstance(doc, dict) or len(doc) != 1:
-        raise ValueError(f"variant {text!r}: expected one 'NAME: {{node: {{param: value}}}}' mapping")
-    ((name, params),) = doc.items()
-    params = params or {}
-    if not isinstance(name, str) or not VARIANT_NAME.fullmatch(name):
-        raise ValueError(f"variant {text!r}: its name must be letters, digits, '.', '_' or '-'")
-    if not isinstance(params, dict) or not all(isinstance(v, dict) for v in params.values()):
-        raise ValueError(f"variant {name!r}: expected node names, each with a mapping of parameters")
-    return Setting(name, params)
-
-
-def chosen_variants(variants: list[str], names: list[str] | None) -> list[str]:
-    """The variants (as the file gives them) named in `names`, in the file's order; all of
-    them when `names` is None. ValueError for a name the file does not have."""
-    if names is None:
-        return variants
-    by_name = {parse_variant(text).name: text for text in variants}
-    unknown = [name for name in names if name not in by_name]
-    if unknown:
-        raise ValueError(
-            f"unknown variant(s) {', '.join(unknown)}: the file has {', '.join(by_name) or 'none'}"
-        )
-    return [text for name, text in by_name.items() if name in names]
-
-
-@dataclass
-class RunOverrides:
-    seed: int
-    setting: dict  # Setting.params
-    total_steps: int | None = None
-    switch_every: int | None = None
-
-
-def _params(doc: dict, node: str) -> dict:
-    return doc.setdefault(node, {}).setdefault("ros__parameters", {})
-
-
-def _merge(into: dict, changes: dict) -> None:
-    """`changes` written into `into`, mapping by mapping (copied: a setting serves every seed)."""
-    for key, value in changes.items():
-        if isinstance(value, dict) and isinstance(into.get(key), dict):
-            _merge(into[key], value)
-        else:
-            into[key] = copy.deepcopy(value)
-
-
-def derive_experiment(doc: dict, o: RunOverrides) -> dict:
-    """The experiment file of one run: the sweep's file with this run's setting and seed."""
-    doc = yaml.safe_load(yaml.safe_dump(doc))  # a deep copy of plain data
-    doc.pop(contract.SWEEP_SECTION, None)
-    sim, learner = _params(doc, contract.SIM_NODE.name), _params(doc, contract.LEARNER_NODE.name)
-    if o.total_steps is not None:
-        learner["total_env_steps"] = o.total_steps
-    if o.switch_every is not None:
-        sim["switch_every"] = o.switch_every
-    for node, params in o.setting.items():  # after the flags: a reference run is one block
-        _merge(_params(doc, node), params)
-    sim["seed"] = o.seed  # the sweep's seed, whatever a variant says
-    learner.setdefault("ppo", {})["seed"] = o.seed
+def derive_experiment(
+    doc: dict, setting: Setting, seed: int, total_steps: int | None = None, switch_every: int | None = None
+) -> dict:
+    """The experiment file of one trial: the sweep's file with this trial's setting and seed."""
+    overrides = RunOverrides(seed, total_steps, switch_every, setting=setting.params)
+    doc = override({k: v for k, v in doc.items() if k != contract.SWEEP_SECTION}, overrides)
+    sim = doc[contract.SIM_NODE.name]["ros__parameters"]
     if sim.get("morphology_file"):  # trials run wherever Ray puts them: no path relative to here
         sim["morphology_file"] = str(Path(sim["morphology_file"]).resolve())
     return doc
@@ -310,12 +153,10 @@ def _say(text: str) -> None:
     print(f"[dpa sweep] {text}", flush=True)
 
 
-def cores_per_trial(doc: dict, in_process: bool) -> int:
+def cores_per_trial(sim: SimConfig, in_process: bool) -> int:
     """In-process: the sim's physics threads (the learner runs beside them); a `dpa up`
     keeps two cores busy (sim and learner processes)."""
-    if not in_process:
-        return 2
-    return max(1, int(_params(doc, contract.SIM_NODE.name).get("physics_threads", 1)))
+    return max(1, sim.physics_threads) if in_process else 2
 
 
 def check_reachable(address: str, timeout_s: float = 5.0) -> None:
@@ -359,60 +200,34 @@ def execute(trials: list[Trial], max_parallel: int, cpus: int, ray_address: str 
 def run_sweep(
     config: str | Path,
     out: str | Path,
-    seeds: list[int] | None = None,
-    lambdas: list[float] | None = None,
-    total_steps: int | None = None,
-    switch_every: int | None = None,
-    kl_targets: list[float] | None = None,
-    references: list[str] | None = None,
+    changes: dict | None = None,
+    run: RunOverrides | None = None,
     variants: list[str] | None = None,
-    in_process: bool | None = None,
-    max_parallel: int | None = None,
-    ray_address: str | None = None,
-    serial: bool = False,
+    runner: SweepRunner | None = None,
 ) -> int:
+    """The sweep of the experiment file `config` into `out`: its dpa_sweep section with
+    `changes`, every trial's file with `run`'s total_steps and switch_every, only the
+    `variants` named, run as `runner` says. 0 every trial finished, 1 some failed, 2 refused
+    (nothing written)."""
     config, out = Path(config), Path(out).resolve()  # absolute: Ray's workers run elsewhere
+    run, runner = run or RunOverrides(), runner or SweepRunner()
     try:
-        sweep = load_params(SweepConfig, config, contract.SWEEP_SECTION)
-        sweep.seeds = seeds or sweep.seeds
-        sweep.lambdas = lambdas if lambdas is not None else sweep.lambdas
-        sweep.kl_targets = kl_targets if kl_targets is not None else sweep.kl_targets
-        sweep.references = references if references is not None else sweep.references
-        sweep.variants = chosen_variants(sweep.variants, variants)
-        sweep.in_process = sweep.in_process if in_process is None else in_process
-        sweep.validate()
-        if max_parallel is not None and max_parallel < 1:
-            raise ValueError(f"--max-parallel must be >= 1, got {max_parallel}")
-        doc = yaml.safe_load(config.read_text())
-        read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a trial
-        if ray_address and not serial:
-            check_reachable(ray_address)  # before anything is written
-        trials = _write_trials(doc, sweep, out, total_steps, switch_every)
+        sweep = load_sweep(config, changes or {}, variants)
+        runner.validate()
+        doc = read_experiment(config)
+        plan = plan_from_doc(doc, str(config))  # a broken file fails here, not in a trial
+        if runner.ray_address and not runner.serial:
+            check_reachable(runner.ray_address)  # before anything is written
+        trials = _write_trials(doc, sweep, out, run.total_steps, run.switch_every)
     except ConnectionError as err:
         print(f"dpa sweep: cannot reach the Ray cluster: {err}", file=sys.stderr)
         return 2
-    except (ConfigError, ValueError, OSError, yaml.YAMLError) as err:
+    except (ConfigError, ValueError, OSError) as err:
         print(f"dpa sweep: {err}", file=sys.stderr)
         return 2
-    cpus = cores_per_trial(doc, sweep.in_process)
-    parallel = max_parallel or max(1, (os.cpu_count() or 1) // cpus)
-    states = [trial_state(Path(t.run_dir)) for t in trials]
-    _say(
-        f"{len(trials)} trials ({states.count(TRIAL_FINISHED)} finished, {states.count(TRIAL_INTERRUPTED)} "
-        f"to resume, {states.count(TRIAL_NEW)} new), "
-        + ("one after another" if serial else f"on Ray, {cpus} CPU(s) each, up to {parallel} at once")
-    )
-    if serial:
-        results = []
-        for n, trial in enumerate(trials, 1):
-            _say(f"trial {n}/{len(trials)}: {trial.setting}, seed {trial.seed} -> {trial.run_dir}")
-            results.append(run_trial(trial))
-    else:
-        try:
-            results = execute(trials, parallel, cpus, ray_address)
-        except ConnectionError as err:
-            print(f"dpa sweep: cannot reach the Ray cluster at {ray_address}: {err}", file=sys.stderr)
-            return 2
+    results = _run_trials(trials, cores_per_trial(plan.sim, sweep.in_process), runner)
+    if results is None:
+        return 2
     (out / "trials.json").write_text(json.dumps(results, indent=2) + "\n")
     summary = summarise_sweep(out, list(dict.fromkeys(t.setting for t in trials)))
     (out / "sweep.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -424,37 +239,26 @@ def run_sweep(
     return 1 if failed else 0
 
 
-# The sections a run's experiment file may have: the nodes', `dpa up`'s, and ROS's wildcard.
-RUN_SECTIONS = {
-    *(n.name for n in (contract.SIM_NODE, contract.LEARNER_NODE, contract.DETECTOR_NODE)),
-    *(n.name for n in (contract.RECORDER_NODE, contract.EVALUATOR_NODE)),
-    contract.UP_SECTION,
-    "/**",
-}
-
-
-def check_run_file(doc: dict) -> None:
-    """ConfigError when a run's experiment file names a section or a parameter that no node
-    has, or a value a config refuses: before any trial is written or started."""
-    from dpa_bringup.run_config import (
-        TrainOverrides,
-        load_evaluator_config,
-        load_run_config,
-        load_run_detector_config,
+def _run_trials(trials: list[Trial], cpus: int, runner: SweepRunner) -> list[dict] | None:
+    """Every trial's result, one after another or on Ray; None when Ray cannot be reached."""
+    parallel = runner.max_parallel or max(1, (os.cpu_count() or 1) // cpus)
+    states = [trial_state(Path(t.run_dir)) for t in trials]
+    _say(
+        f"{len(trials)} trials ({states.count(TRIAL_FINISHED)} finished, {states.count(TRIAL_INTERRUPTED)} "
+        f"to resume, {states.count(TRIAL_NEW)} new), "
+        + ("one after another" if runner.serial else f"on Ray, {cpus} CPU(s) each, up to {parallel} at once")
     )
-
-    unknown = sorted(set(doc) - RUN_SECTIONS)
-    if unknown:
-        raise ConfigError(f"unknown sections {unknown}; known: {sorted(RUN_SECTIONS)}")
-    with tempfile.NamedTemporaryFile("w", suffix=".yaml") as f:
-        yaml.safe_dump(doc, f)
-        f.flush()
-        try:
-            sim, learner = load_run_config(f.name, TrainOverrides())
-            load_evaluator_config(f.name, sim, learner)
-            load_run_detector_config(f.name, learner)
-        except ValueError as err:  # ConfigError too; the temporary file's name says nothing
-            raise ConfigError(str(err).replace(f"{f.name}: ", "")) from None
+    if runner.serial:
+        results = []
+        for n, trial in enumerate(trials, 1):
+            _say(f"trial {n}/{len(trials)}: {trial.setting}, seed {trial.seed} -> {trial.run_dir}")
+            results.append(run_trial(trial))
+        return results
+    try:
+        return execute(trials, parallel, cpus, runner.ray_address)
+    except ConnectionError as err:
+        print(f"dpa sweep: cannot reach the Ray cluster at {runner.ray_address}: {err}", file=sys.stderr)
+        return None
 
 
 def _write_trials(
@@ -471,10 +275,10 @@ def _write_trials(
         for setting in settings:
             run_dir = out / setting.name / f"seed-{seed}"
             experiment = run_dir.parent / f"seed-{seed}.yaml"
-            derived = derive_experiment(doc, RunOverrides(seed, setting.params, total_steps, switch_every))
-            if seed == sweep.seeds[0]:
+            derived = derive_experiment(doc, setting, seed, total_steps, switch_every)
+            if seed == sweep.seeds[0]:  # refused before any trial is written or started
                 try:
-                    check_run_file(derived)
+                    plan_from_doc(derived)
                 except ValueError as err:  # ConfigError too
                     raise ValueError(f"setting {setting.name}: {err}") from None
             if experiment.exists() and yaml.safe_load(experiment.read_text()) != derived:

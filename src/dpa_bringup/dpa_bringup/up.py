@@ -19,84 +19,22 @@ import shutil
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from dpa_bringup.graph_client import GraphClient
-from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn
-from dpa_bringup.node_process import ros_args
-from dpa_bringup.run_config import check_task_input, load_evaluator_config, load_run_detector_config
+from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn, start_plan
 from dpa_bringup.run_lock import run_holding
-from dpa_learner.config import LearnerConfig
+from dpa_bringup.run_plan import RunFolders, RunPlan, up_plan
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events, update_stats_from_event
-from dpa_msgs_py.params import ConfigError, load_params, nest, option, read_params_file, to_flat
+from dpa_msgs_py.params import ConfigError
 from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_recorder.recorder_config import RecorderConfig
 from dpa_runtime import float_kernels
 from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
-from dpa_sim.config import SimConfig
 
 RECORDER_WAIT_S = 60.0  # a recorder's start on a busy machine takes seconds, not this
-
-
-@dataclass
-class UpConfig:
-    detector: bool = option(True, "run detector_node (needed when the learner follows a detector)")
-    record: bool = option(True, "run recorder_node: the bag under OUT/bag")
-    analyse: bool = option(True, "when the run ends, turn the bag into OUT/report")
-    timeout_s: float = option(0.0, "stop the run after this many seconds (0: when the learner is done)")
-    max_restarts: int = option(
-        3, "a node that dies is started again up to this many times (0: the run ends with it)"
-    )
-    restart_backoff_s: float = option(1.0, "wait before a node's first restart, doubled for each further one")
-
-    def validate(self) -> None:
-        if self.timeout_s < 0 or self.max_restarts < 0 or self.restart_backoff_s < 0:
-            raise ValueError(
-                "timeout_s, max_restarts and restart_backoff_s must be >= 0, got "
-                f"{self.timeout_s}, {self.max_restarts}, {self.restart_backoff_s}"
-            )
-
-
-@dataclass
-class RunFolders:
-    root: Path
-
-    @property
-    def params(self) -> Path:
-        return self.root / contract.PARAMS_FILE
-
-    @property
-    def logs(self) -> Path:
-        return self.root / "logs"
-
-    @property
-    def learner(self) -> Path:
-        return self.root / contract.UP_LEARNER_DIR
-
-    @property
-    def bag(self) -> Path:
-        return self.root / "bag"
-
-    @property
-    def detector_checkpoint(self) -> Path:
-        return self.root / "detector_checkpoint.pt"
-
-    @property
-    def report(self) -> Path:
-        return self.root / "report"
-
-    @property
-    def experiment(self) -> Path:
-        return self.root / "experiment.yaml"  # the file the run was started with: `--resume` reads it
-
-    @property
-    def sim_progress(self) -> Path:
-        return self.root / "sim_progress.json"
 
 
 def _update_stats(msg) -> UpdateStats | None:
@@ -141,49 +79,6 @@ class Progress:
         )
 
 
-def load_up_config(path: str | Path) -> tuple[UpConfig, LearnerConfig]:
-    up = load_params(UpConfig, path, contract.UP_SECTION)
-    up.validate()
-    learner = load_params(LearnerConfig, path, contract.LEARNER_NODE.name)
-    learner.validate()
-    sim = load_params(SimConfig, path, contract.SIM_NODE.name)
-    sim.validate()
-    check_task_input(sim, learner)
-    # refused here, before any node starts
-    load_evaluator_config(path, sim, learner)
-    load_run_detector_config(path, learner)
-    if learner.task_source == "detector" and not up.detector:
-        raise ConfigError(
-            f"{path}: the learner follows a detector (task_source: detector) but dpa_up.detector is false"
-        )
-    return up, learner
-
-
-def write_node_params(config: Path, folders: RunFolders, learner: LearnerConfig) -> None:
-    """The experiment file, with the output paths of this run filled in, the evaluator's
-    bodies taken from the sim's section (every task of the experiment, as the sim builds it)
-    and every node's float kernels the learner's."""
-    doc = yaml.safe_load(config.read_text()) or {}
-    doc.pop(contract.UP_SECTION, None)  # not a node
-    evaluator = load_evaluator_config(config, load_params(SimConfig, config, contract.SIM_NODE.name), learner)
-    doc[contract.EVALUATOR_NODE.name] = {"ros__parameters": nest(to_flat(evaluator))}
-    for node, out in (
-        (contract.LEARNER_NODE.name, folders.learner),
-        (contract.EVALUATOR_NODE.name, folders.learner),  # eval.jsonl beside metrics.jsonl
-        (contract.RECORDER_NODE.name, folders.bag),
-    ):
-        doc.setdefault(node, {}).setdefault("ros__parameters", {})["out_dir"] = str(out)
-    # dpa up starts the evaluator whenever the learner publishes policies: every one is scored.
-    doc[contract.LEARNER_NODE.name]["ros__parameters"]["wait_for_evaluator"] = True
-    # A detector restarted by the supervisor, or by --resume, goes on from its last state.
-    detector = doc.setdefault(contract.DETECTOR_NODE.name, {}).setdefault("ros__parameters", {})
-    detector["checkpoint_file"] = str(folders.detector_checkpoint)
-    # One run, one kind of float kernels, named in every node's parameters.
-    for node in (contract.LEARNER_NODE, contract.DETECTOR_NODE):
-        doc[node.name]["ros__parameters"]["float_kernels"] = learner.float_kernels
-    folders.params.write_text(yaml.safe_dump(doc, sort_keys=False))
-
-
 def _say(text: str) -> None:
     print(f"[dpa up] {text}", flush=True)
 
@@ -201,68 +96,73 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     status = read_status(folders.root)
     if resume:
         if status is None or not folders.experiment.exists():
-            print(
-                f"dpa up: {folders.root} is not a run of dpa up (no {contract.RUN_FILE} and experiment.yaml)",
-                file=sys.stderr,
+            return _refuse(
+                f"{folders.root} is not a run of dpa up (no {contract.RUN_FILE} and experiment.yaml)"
             )
-            return 2
         if status.state == FINISHED:
             print(f"dpa up: {folders.root} is finished; nothing to resume", file=sys.stderr)
             return 0
         config = folders.experiment
     config = Path(config)
     try:
-        up, learner_cfg = load_up_config(config)
-        read_params_file(config, contract.SIM_NODE.name)  # a broken file fails here, not in a node
+        plan = up_plan(config, folders)
     except (ConfigError, ValueError) as err:
-        print(f"dpa up: {err}", file=sys.stderr)
-        return 2
+        return _refuse(err)
     if not resume and (folders.learner.exists() or folders.bag.exists()):
-        print(
-            f"dpa up: {folders.root} holds an earlier run; choose another --out (or --resume it)",
-            file=sys.stderr,
-        )
-        return 2
+        return _refuse(f"{folders.root} holds an earlier run; choose another --out (or --resume it)")
     try:
-        float_kernels.use(learner_cfg.float_kernels)  # every node inherits it
+        float_kernels.use(plan.learner.float_kernels)  # every node inherits it
     except float_kernels.FloatKernelsError as err:
-        print(f"dpa up: {err}", file=sys.stderr)
-        return 2
+        return _refuse(err)
     folders.root.mkdir(parents=True, exist_ok=True)
     if resume:
         status.resumes += 1
     else:
         shutil.copyfile(config, folders.experiment)
-        status = RunStatus(RUNNING, source_commit(), total_env_steps=learner_cfg.total_env_steps)
+        status = RunStatus(RUNNING, source_commit(), total_env_steps=plan.learner.total_env_steps)
     status.commit = status.commit or source_commit()
     write_status(folders.root, status)
-    write_node_params(folders.experiment, folders, learner_cfg)
-    args = ros_args(params_file=folders.params)
-    # Every start after the first (a restart, or this whole run resumed) goes on where it was.
-    recorder_again = ros_args({"append": True}, folders.params)
-    sim_args = ros_args({"progress_file": str(folders.sim_progress)}, folders.params)
+    plan.write_params(folders.params)
     t0 = time.monotonic()
-    code = 0
+    code = _supervise(plan, folders, resume)
+    status.wall_s += time.monotonic() - t0
+    status.env_steps = _learned_env_steps(folders)
+    rollout = plan.learner.ppo.num_steps * plan.sim.num_envs
+    if code == 0 and status.env_steps + rollout > plan.learner.total_env_steps:
+        status.state = FINISHED  # the learner stops once no whole rollout fits any more
+    write_status(folders.root, status)
+    if plan.up.record and plan.up.analyse and folders.bag.exists():
+        analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
+        code = code or analysed  # the first failure is the run's exit code
+    _say(f"bag: {folders.bag}" if plan.up.record else "no bag (record: false)")
+    if (folders.report / "summary.md").exists():
+        _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
+        _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
+    return code
+
+
+def _refuse(reason: object) -> int:
+    print(f"dpa up: {reason}", file=sys.stderr)
+    return 2
+
+
+def _supervise(plan: RunPlan, folders: RunFolders, resume: bool) -> int:
+    """The nodes from their start to the learner's end (or a stop); 0, 1 (failed) or 130 (Ctrl-C)."""
+    up = plan.up
     respawn = Respawn(up.max_restarts, up.restart_backoff_s) if up.max_restarts else None
+    code, t0 = 0, time.monotonic()
     with NodeGroup(folders.logs, respawn=respawn, on_restart=lambda line: _say(f"\n{line}")) as nodes:
         _say(f"ROS domain {nodes.domain_id} (localhost only); output in {folders.root}")
         with GraphClient("dpa_up", domain_id=nodes.domain_id) as client:
             try:
-                if up.record:  # first, so it is last to stop and records everything
-                    nodes.start(contract.RECORDER_NODE, recorder_again if resume else args, recorder_again)
-                    _wait_for_recorder(client, folders.params)
-                if up.detector:
-                    nodes.start(contract.DETECTOR_NODE, args)
-                if learner_cfg.eval_every:  # before the learner: listening when the first policy goes out
-                    nodes.start(contract.EVALUATOR_NODE, args)
-                learner = nodes.start(contract.LEARNER_NODE, args)
-                nodes.start(contract.SIM_NODE, sim_args)
+                recording = lambda: _wait_for_recorder(client, plan.recorder)  # noqa: E731
+                learner = start_plan(nodes, plan, folders.params, resume, recording)[contract.LEARNER_NODE]
                 _say(
                     ("resumed: " if resume else "started ")
                     + ", ".join(f"{n.name} (pid {n.proc.pid})" for n in nodes.nodes)
                     + f"; logs in {folders.logs}"
                 )
-                progress = Progress(client, learner_cfg.total_env_steps)
+                progress = Progress(client, plan.learner.total_env_steps)
                 nodes.wait(learner, progress.show, up.timeout_s or None, period_s=0.5)
                 print(file=sys.stderr)
                 _say(f"run complete in {time.monotonic() - t0:.0f} s")
@@ -270,43 +170,27 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
                 print(file=sys.stderr)
                 _say(f"interrupted: stopping the nodes (go on with: dpa up --resume {folders.root})")
                 code = 130
-            except TimeoutError as err:
+            except (TimeoutError, NodeDied) as err:
                 print(file=sys.stderr)
-                _say(f"{err}: stopping the nodes")
-                code = 1
-            except NodeDied as err:
-                print(file=sys.stderr)
-                _say(f"a node died for good: {err}")
+                _say(
+                    f"a node died for good: {err}"
+                    if isinstance(err, NodeDied)
+                    else f"{err}: stopping the nodes"
+                )
                 code = 1
         stopped = nodes.stop()
         _say("stopped: " + ", ".join(f"{name} ({rc})" for name, rc in stopped.items()))
         restarted = {name: n for name, n in nodes.restarts().items() if n}
         if restarted:
             _say("restarts: " + ", ".join(f"{name} {n}" for name, n in restarted.items()))
-    status.wall_s += time.monotonic() - t0
-    status.env_steps = _learned_env_steps(folders)
-    if (
-        code == 0
-        and status.env_steps + _rollout(folders.experiment, learner_cfg) > learner_cfg.total_env_steps
-    ):
-        status.state = FINISHED  # the learner stops once no whole rollout fits any more
-    write_status(folders.root, status)
-    if up.record and up.analyse and folders.bag.exists():
-        analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
-        code = code or analysed  # the first failure is the run's exit code
-    _say(f"bag: {folders.bag}" if up.record else "no bag (record: false)")
-    if (folders.report / "summary.md").exists():
-        _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
-        _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
     return code
 
 
-def _wait_for_recorder(client: GraphClient, params: Path) -> None:
+def _wait_for_recorder(client: GraphClient, recorder: RecorderConfig) -> None:
     """Until the recorder has subscribed to the DPA topics it records, which it does at its
     start (see recorder_node): the nodes started after it then lose no message to the bag.
     A recorder that is not there in RECORDER_WAIT_S is said, and the run goes on."""
-    recorded = load_params(RecorderConfig, params, contract.RECORDER_NODE.name).topics
-    topics = [t for t in recorded if t in contract.TOPICS]
+    topics = [t for t in recorder.topics if t in contract.TOPICS]
     try:
         client.wait_for(
             lambda: all(client.node.count_subscribers(t) for t in topics),
@@ -321,10 +205,6 @@ def _learned_env_steps(folders: RunFolders) -> int:
     """The env-steps of the learner's last logged update (0 before the first)."""
     rows = read_metrics(folders.learner / contract.METRICS_FILE) if folders.learner.exists() else []
     return rows[-1].env_steps if rows else 0
-
-
-def _rollout(config: Path, learner: LearnerConfig) -> int:
-    return learner.ppo.num_steps * load_params(SimConfig, config, contract.SIM_NODE.name).num_envs
 
 
 def _analyse(folders: RunFolders) -> int:

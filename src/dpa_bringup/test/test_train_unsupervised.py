@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 
-from dpa_bringup.train import TaskLabeller
+from dpa_bringup.task_labeller import TaskLabeller
 from dpa_detector.config import DetectorConfig
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py.params import from_flat
@@ -58,23 +58,24 @@ def test_in_process_batches_carry_the_detectors_labels(tmp_path):
 def test_a_run_files_detector_section_reaches_both_settings(tmp_path):
     import yaml
 
-    from dpa_bringup.train import write_params_file
+    from dpa_bringup.run_plan import RunOverrides, load_plan, plan_for_training
     from dpa_detector.config import load_detector_config
 
     run_file = tmp_path / "run.yaml"
     run_file.write_text(
         yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"hidden_size": 32}}}})
     )
-    detector = load_detector_config(run_file)  # what in-process training uses
+    follows = RunOverrides(setting={"dpa_learner": {"task_source": "detector"}})
+    detector = load_plan(run_file, follows).detector  # what in-process training uses
     assert (
         detector.dynamics.hidden_size == 32 and detector.dynamics.cusum_h == DetectorConfig().dynamics.cusum_h
     )
     params = tmp_path / "params.yaml"  # what detector_node gets with --ros
-    write_params_file(params, SimConfig(), LearnerConfig(), tmp_path, detector)
+    plan_for_training(load_plan(run_file, follows)).write_params(params)
     assert (
         yaml.safe_load(params.read_text())["dpa_detector"]["ros__parameters"]["dynamics"]["hidden_size"] == 32
     )
-    write_params_file(params, SimConfig(), LearnerConfig(), tmp_path)
+    plan_for_training(load_plan(run_file)).write_params(params)  # an oracle run: no detector
     assert "dpa_detector" not in yaml.safe_load(params.read_text())
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"dpa_detector": {"ros__parameters": {"dynamics": {"cusum_h": -1.0}}}}))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dpa_msgs_py import contract
 from dpa_msgs_py.params import option
 from dpa_runtime import float_kernels
 
@@ -177,6 +178,14 @@ class LearnerConfig:
     checkpoint_every_s: float = option(
         60.0,
         "in-process runs (dpa train): seconds between checkpoints for --resume (learner_node: every update)",
+    )
+    out_dir: str = option("runs/learner", "learner_node: metrics.jsonl, the anchor store and the checkpoint")
+    # Set by a launcher that starts an evaluator: without the wait, the first policies would be
+    # scored by their training return, as if no evaluator ran.
+    wait_for_evaluator: bool = option(
+        False,
+        f"learner_node: hold the first step batch until an evaluator listens on {contract.POLICY.name} "
+        "(at most eval_wait_s); the launchers set it when they start one",
     )
     ppo: PPOConfig = option(PPOConfig(), "PPO hyperparameters")
     anchor: AnchorConfig = option(AnchorConfig(), "the anchor penalty and the anchor store")

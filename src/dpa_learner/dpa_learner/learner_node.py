@@ -65,13 +65,8 @@ class LearnerNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.LEARNER_NODE.name, **node_kwargs)
         self.config = declare_parameters(self, LearnerConfig)
-        self.out_dir = Path(
-            self.declare_parameter(
-                "out_dir",
-                "runs/learner",
-                ParameterDescriptor(description="metrics.jsonl and the anchor store go here", read_only=True),
-            ).value
-        )
+        self.out_dir = Path(self.config.out_dir)
+        self.wait_for_evaluator = self.config.wait_for_evaluator
         self.declare_parameter(
             contract.ANCHOR_PIN_PARAMETER,
             "",
@@ -80,18 +75,6 @@ class LearnerNode(Node):
                 "('' = the best of the previous task)"
             ),
         )
-        # A driver that starts an evaluator says so: the first batch then waits for it to be
-        # matched, or the first policies would be scored by their training return, as if no
-        # evaluator were running (seen: a --ros run that differed from in-process at update 2).
-        self.wait_for_evaluator = self.declare_parameter(
-            "wait_for_evaluator",
-            False,
-            ParameterDescriptor(
-                description=f"hold the first step batch until an evaluator listens on {contract.POLICY.name} "
-                "(at most eval_wait_s): dpa up and dpa train --ros set it when they start one",
-                read_only=True,
-            ),
-        ).value
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._metrics = MetricsLog(self.out_dir / contract.METRICS_FILE)
         self._lock = threading.Lock()

@@ -151,6 +151,11 @@ def _flatten_yaml(tree: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def read_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
     """The dotted parameters for `node_name` in a ROS parameter YAML file ('/**' applies too)."""
+    return section_params(read_params_doc(path), node_name, str(path))
+
+
+def read_params_doc(path: str | Path) -> dict[str, Any]:
+    """A ROS parameter YAML file as its mapping of sections (node names)."""
     try:
         with open(path, encoding="utf-8") as f:
             doc = yaml.safe_load(f) or {}
@@ -158,13 +163,18 @@ def read_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
         raise ConfigError(f"cannot read parameter file {path}: {err}") from err
     if not isinstance(doc, dict):
         raise ConfigError(f"{path}: expected a mapping of node names")
+    return doc
+
+
+def section_params(doc: dict[str, Any], node_name: str, source: str) -> dict[str, Any]:
+    """The dotted parameters for `node_name` in a parameter file's mapping ('/**' applies too)."""
     flat: dict[str, Any] = {}
     for key in ("/**", node_name, f"/{node_name}"):
         section = doc.get(key)
         if section is None:
             continue
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters"), dict):
-            raise ConfigError(f"{path}: '{key}' needs a 'ros__parameters' mapping")
+            raise ConfigError(f"{source}: '{key}' needs a 'ros__parameters' mapping")
         flat.update(_flatten_yaml(section["ros__parameters"]))
     return flat
 

@@ -23,7 +23,7 @@ import time
 from pathlib import Path
 
 from dpa_bringup.bench.sim import bare_rate
-from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_bringup.run_plan import RunOverrides, load_plan
 from dpa_bringup.train import train_in_process, train_with_ros
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_metrics
@@ -47,11 +47,10 @@ def steady_rates(run_dir: Path) -> tuple[float, float]:
 
 def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_every: int = 50_000) -> dict:
     """In-process and ROS without evaluation, and ROS with the evaluator at `eval_every`."""
-    sim, learner = load_run_config(
-        config, TrainOverrides(total_steps=total_steps, switch_every=total_steps // 2)
-    )
-    plain = dataclasses.replace(learner, eval_every=0)
-    evaluated = dataclasses.replace(learner, eval_every=eval_every)
+    plan = load_plan(config, RunOverrides(total_steps=total_steps, switch_every=total_steps // 2))
+    sim, learner = plan.sim, plan.learner
+    plain = dataclasses.replace(plan, learner=dataclasses.replace(learner, eval_every=0))
+    evaluated = dataclasses.replace(plan, learner=dataclasses.replace(learner, eval_every=eval_every))
     modes = (
         ("inprocess", train_in_process, plain),
         ("ros", train_with_ros, plain),
@@ -61,10 +60,10 @@ def run(config: str | Path, total_steps: int = 65_536, rounds: int = 2, eval_eve
     best: dict[str, float] = {}
     for round_ in range(rounds):
         best["bare"] = max(best.get("bare", 0.0), bare_rate(seconds=3.0))
-        for name, train, learner_cfg in modes:
+        for name, train, run_plan in modes:
             run_dir = out / f"{name}-{round_}"
             t0 = time.monotonic()
-            if train(sim, learner_cfg, run_dir, progress=False) != 0:
+            if train(run_plan, run_dir, progress=False) != 0:
                 raise RuntimeError(f"the {name} run failed; see {run_dir}")
             rates = {name: total_steps / (time.monotonic() - t0)}
             rates[f"steady_{name}"], rates[f"mean_{name}"] = steady_rates(run_dir)

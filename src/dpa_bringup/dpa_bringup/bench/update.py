@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from dpa_bringup.run_config import TrainOverrides, load_run_config
+from dpa_bringup.run_plan import load_plan
 from dpa_learner.config import LearnerConfig
 from dpa_learner.ppo import PPO
 from dpa_learner.rollout_buffer import RolloutBuffer
@@ -58,7 +58,8 @@ def _ms_per_update(learner: LearnerConfig, shape: BatchShape, mode: str, updates
 
 
 def run(config: str | Path, rounds: int = 3, updates: int = 5) -> dict:
-    sim, learner = load_run_config(config, TrainOverrides())
+    plan = load_plan(config)
+    sim, learner = plan.sim, plan.learner
     shape = SimSession(sim).current.batch.shape
     torch.set_num_threads(learner.torch_threads)
     best: dict[str, float] = {}

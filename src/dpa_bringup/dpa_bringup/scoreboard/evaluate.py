@@ -6,46 +6,18 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
+from dpa_bringup.scoreboard.config import ScoreboardConfig
 from dpa_bringup.scoreboard.ground_truth import FlipTruth, TrueFlip
 from dpa_bringup.scoreboard.scoring import ChangeScore, FlipScore, score_changes, score_flips
 from dpa_bringup.scoreboard.streams import Actor, FlipStream, fresh_learner, random_actor, switch_stream
 from dpa_detector.change_detector import ChangeDetector
-from dpa_detector.config import METHODS, DetectorConfig, FlipDetectorConfig
+from dpa_detector.config import DetectorConfig, FlipDetectorConfig
 from dpa_detector.detection_session import make_detector
 from dpa_detector.flip_detector import FlipDetector
 from dpa_msgs_py.records import FlipEvent, StepBatch
-
-
-@dataclass
-class ScoreboardConfig:
-    """What `dpa detect-eval` runs (its flags, typed)."""
-
-    seed: int = 0  # seeds the sims, the actions and the scripted flips
-    switch_every: int = 100_000  # env-steps between task switches
-    switches: int = 5  # task switches per stream (vanilla <-> bigleg)
-    num_envs: int = 16  # cheetahs stepped together
-    max_delay: int = 50_000  # env-steps after a switch within which an event detects it
-    learning: bool = False  # add a stream acted by a PPO learner training from scratch on it
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
-    detector: DetectorConfig = field(default_factory=DetectorConfig)
-    flip_steps: int = 2000  # batches of the flip stream (0: none)
-    torch_threads: int = 1  # the policy and the dynamics detector; one each keeps runs comparable
-
-    def validate(self) -> None:
-        unknown = [m for m in self.methods if m not in METHODS]
-        if unknown:
-            raise ValueError(f"unknown methods {unknown}; known: {list(METHODS)}")
-        if self.num_envs < 1 or self.switches < 0 or self.switch_every < self.num_envs or self.max_delay < 1:
-            raise ValueError("need num_envs >= 1, switches >= 0, switch_every >= num_envs and max_delay >= 1")
-        if self.switch_every % self.num_envs:
-            raise ValueError(
-                f"switch_every ({self.switch_every}) must be a multiple of num_envs ({self.num_envs})"
-            )
-        if self.flip_steps < 0:
-            raise ValueError(f"flip_steps must be >= 0, got {self.flip_steps}")
 
 
 def detector_factories(methods: list[str], config: DetectorConfig) -> dict[str, Callable[[], ChangeDetector]]:
