@@ -5,7 +5,7 @@
 
 The report compares settings within an experiment, at the end of their runs. This compares
 any two archived (or sweep) setting folders at one evaluation, by the report's rule: the mean
-difference (second minus first) with Welch's t interval (`dpa_analysis.results.difference`)
+difference (second minus first) with Welch's t interval (`dpa_analysis.over_runs.difference`)
 and its verdict. A1 uses it for the first block, which A1's runs share with A's: before the
 first switch, an A1 run and the A run of the same setting and seed train the same task.
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dpa_analysis.results import difference, verdict
+from dpa_analysis.over_runs import difference, verdict
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations
 

@@ -7,9 +7,9 @@ Two questions, answered by simulation with normal samples (seeded):
 * a difference from the baseline: how often does its 95 % interval exclude 0 when both
   settings' seeds come from one distribution (a false "better" or "worse")? For the
   percentile bootstrap of the difference of means (each side resampled on its own, as the
-  report did before) and for Welch's t (`dpa_analysis.results.difference`, what it does now);
+  report did before) and for Welch's t (`dpa_analysis.over_runs.difference`, what it does now);
   a 95 % interval should do so in 5 % of the cases;
-* a table's interval (`dpa_analysis.continual_metrics.estimate`, percentile bootstrap of the
+* a table's interval (`dpa_analysis.over_runs.estimate`, percentile bootstrap of the
   mean): how often does it hold the true mean? It should in 95 %.
 """
 
@@ -19,8 +19,7 @@ import argparse
 
 import numpy as np
 
-from dpa_analysis.continual_metrics import CI_LEVEL, CI_RESAMPLES, estimate
-from dpa_analysis.results import difference
+from dpa_analysis.over_runs import CI_LEVEL, CI_RESAMPLES, difference, estimate
 
 SEEDS = ((5, 5), (5, 3), (3, 3), (5, 2))  # (baseline, other): the seed counts the report compares
 

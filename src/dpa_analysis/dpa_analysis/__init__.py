@@ -4,9 +4,12 @@
     analysis = analyse_bags(["runs/a/bag", "runs/b/bag"])   # one Analysis of two runs
     write_report(analysis, "runs/compare")                  # returns.png, flips.png, summary.md/json
 
-Modules by layer: `bag_reading` (rosbag2 files -> RunData), `metrics` (RunData -> Analysis),
-`report` (Analysis -> Markdown, JSON, files), `plots` (the figures), `detection_scoring`
-(events against true switches, shared with the detectors' scoreboard).
+Modules by layer: `bag_reading` (rosbag2 files -> RunData), `metrics` and `continual_metrics`
+(a run's metrics: RunData -> Analysis), `over_runs` (a metric over runs: spread, bootstrap CI,
+difference and verdict), `formatting` (how numbers are written), `report` (Analysis -> Markdown,
+JSON, files), `plots` (the figures), `detection_scoring` (events against true switches, shared
+with the detectors' scoreboard). The published results of sweeps: `results` (run folders ->
+`result_records`, compared; results.json), `answers` and `results_markdown` (the README).
 """
 
 from __future__ import annotations

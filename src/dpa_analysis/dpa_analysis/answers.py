@@ -2,7 +2,7 @@
 
 The rules are fixed here, not chosen per result:
 
-* an effect is claimed only where the verdict of `results.verdict` says so: the 95 % CI of
+* an effect is claimed only where the verdict of `over_runs.verdict` says so: the 95 % CI of
   the difference from the baseline excludes 0. Everything else is "no difference" (or "too
   few seeds" where a side has fewer than two);
 * an answer with fewer than `ASKED_SEEDS` seeds on either side is marked provisional;
@@ -26,42 +26,48 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from dpa_analysis import formatting as fmt
+from dpa_analysis.formatting import count
+from dpa_analysis.over_runs import BETTER, NO_DIFFERENCE, WORSE
+from dpa_analysis.result_records import (
+    KINDS,
+    ExperimentResult,
+    LabelSummary,
+    Metric,
+    MetricKind,
+    SettingResult,
+)
+
 ASKED_SEEDS = 3  # the fewest seeds a setting should have for an answer that is not provisional
 RELABEL_GOAL = 0.95  # the share of returns to a known body that must get that body's label back
 
-FORGETTING = ("forgetting_per_task", "")  # named by the task alone: "less: vanilla -1386 [...]"
-COSTS = (("final", "final return"), ("forward_transfer", "forward transfer"))
-FLIPS = (("final_flip_share", "evaluated flip share"), ("train_flip_share", "training flip share"))
+FORGETTING = "forgetting_per_task"  # named by the task alone: "less: vanilla -1386 [...]"
+COSTS = ("final", "forward_transfer")
+FLIPS = ("final_flip_share", "train_flip_share")
 PROVISIONAL = f"a side has fewer than the {ASKED_SEEDS} seeds an answer asks for"
 
 
-def plural(n: int, noun: str) -> str:
-    return noun if n == 1 else f"{noun}s"
+def _said(title: str, kind: MetricKind, metric: Metric) -> tuple[str, str]:
+    return metric.verdict, f"{title} {fmt.estimate(metric.vs_baseline, kind.digits, sign=True)}"
 
 
-def count(n: int, noun: str) -> str:
-    """'1 seed', '3 seeds'."""
-    return f"{n} {plural(n, noun)}"
+def _per_task(entry: SettingResult, key: str, title: str | None = None) -> list[tuple[str, str]]:
+    """(verdict, 'title task difference [CI]') of a per-task metric, for every task compared;
+    `title`: the metric's own unless given."""
+    kind = KINDS[key]
+    title = kind.title if title is None else title
+    return [
+        _said(f"{title} {task}".strip(), kind, m)
+        for task, m in entry.per_task.get(key, {}).items()
+        if m.vs_baseline is not None and m.vs_baseline.ci_low is not None
+    ]
 
 
-def _fmt(e: dict, digits: int) -> str:
-    return f"{e['mean']:+.{digits}f} [{e['ci_low']:+.{digits}f}, {e['ci_high']:+.{digits}f}]"
-
-
-def _per_task(entry: dict, key: str, title: str, digits: int = 0) -> list[tuple[str, str]]:
-    """(verdict, 'title task difference [CI]') of a per-task metric, for every task compared."""
-    out = []
-    for task, item in entry["metrics"].get(key, {}).items():
-        if item.get("vs_baseline") is not None and item["vs_baseline"]["ci_low"] is not None:
-            out.append((item["verdict"], f"{title} {task}".strip() + f" {_fmt(item['vs_baseline'], digits)}"))
-    return out
-
-
-def _setting_metric(entry: dict, key: str, title: str, digits: int) -> list[tuple[str, str]]:
-    diff = entry.get(f"{key}_vs_baseline")
-    if diff is None or diff["ci_low"] is None:
+def _setting_metric(entry: SettingResult, key: str) -> list[tuple[str, str]]:
+    m = entry.overall[key]
+    if m.vs_baseline is None or m.vs_baseline.ci_low is None:
         return []
-    return [(entry[f"{key}_verdict"], f"{title} {_fmt(diff, digits)}")]
+    return [_said(KINDS[key].title, KINDS[key], m)]
 
 
 def _sentence(findings: list[tuple[str, str]], effect: dict[str, str], none: str) -> str:
@@ -74,45 +80,43 @@ def _sentence(findings: list[tuple[str, str]], effect: dict[str, str], none: str
     return "; ".join(parts) if parts else none
 
 
-def _seeds(entry: dict, base_seeds: list[int]) -> tuple[str, bool]:
+def _seeds(entry: SettingResult, base_seeds: list[int]) -> tuple[str, bool]:
     """'3 seeds against 4' and whether both sides have the seeds an answer asks for."""
-    n, m = len(entry["seeds"]), len(base_seeds)
+    n, m = len(entry.seeds), len(base_seeds)
     return f"{count(n, 'seed')} against {m}", min(n, m) >= ASKED_SEEDS
 
 
-def _continual(name: str, entry: dict, seeds: str) -> str | None:
-    forgetting = _per_task(entry, *FORGETTING)
-    costs = [
-        f for key, title in COSTS for f in _per_task(entry, key, title, 2 if key == "forward_transfer" else 0)
-    ]
-    costs += _setting_metric(entry, "average_performance", "average performance", 0)
+def _continual(name: str, entry: SettingResult, seeds: str) -> str | None:
+    forgetting = _per_task(entry, FORGETTING, "")
+    costs = [f for key in COSTS for f in _per_task(entry, key)]
+    costs += _setting_metric(entry, "average_performance")
     if not forgetting and not costs:
         return None
-    said = _sentence(forgetting, {"better": "less", "worse": "more", "no difference": "no difference"}, "n/a")
+    said = _sentence(forgetting, {BETTER: "less", WORSE: "more", NO_DIFFERENCE: "no difference"}, "n/a")
     # Every cost metric is higher-is-better: its verdict reads as it is.
-    cost = _sentence(costs, {"worse": "worse", "better": "better", "no difference": "no difference"}, "n/a")
+    cost = _sentence(costs, {WORSE: "worse", BETTER: "better", NO_DIFFERENCE: "no difference"}, "n/a")
     return f"* **{name}** ({seeds}). Forgetting: {said}. Learning: {cost}."
 
 
-def _single_task(name: str, entry: dict, seeds: str) -> str | None:
-    flips = [f for key, title in FLIPS for f in _setting_metric(entry, key, title, 3)]
-    returns = _per_task(entry, "final", "final return")
+def _single_task(name: str, entry: SettingResult, seeds: str) -> str | None:
+    flips = [f for key in FLIPS for f in _setting_metric(entry, key)]
+    returns = _per_task(entry, "final")
     if not flips and not returns:
         return None
-    said = _sentence(flips, {"better": "fewer", "worse": "more", "no difference": "no difference"}, "n/a")
-    ret = _sentence(returns, {"better": "higher", "worse": "lower", "no difference": "no difference"}, "n/a")
+    said = _sentence(flips, {BETTER: "fewer", WORSE: "more", NO_DIFFERENCE: "no difference"}, "n/a")
+    ret = _sentence(returns, {BETTER: "higher", WORSE: "lower", NO_DIFFERENCE: "no difference"}, "n/a")
     return f"* **{name}** ({seeds}). Flips: {said}. Return: {ret}."
 
 
-def _labels(name: str, labels: dict) -> str | None:
-    if not labels["returns"]:
+def _labels(name: str, labels: LabelSummary) -> str | None:
+    if not labels.returns:
         return None
-    share = labels["returns_relabelled"] / labels["returns"]
+    share = labels.returns_relabelled / labels.returns
     met = "meets" if share >= RELABEL_GOAL else "misses"
     return (
-        f"* **{name}**'s labels: {labels['returns_relabelled']} of {labels['returns']} returns to a known "
-        f"body got that body's label back ({share:.0%}): {met} the {RELABEL_GOAL:.0%} asked, over "
-        f"{count(len(labels['per_run']), 'run')}."
+        f"* **{name}**'s labels: {labels.returns_relabelled} of {labels.returns} returns to a known "
+        f"body got that body's label back ({fmt.percent(share, 0)}): {met} the "
+        f"{fmt.percent(RELABEL_GOAL, 0)} asked, over {count(len(labels.per_run), 'run')}."
     )
 
 
@@ -149,49 +153,48 @@ class Answers:
         return [head, *shown]
 
 
-def _choice(result: dict, compared: list[tuple[str, dict]]) -> tuple[list[str], str]:
+def _choice(result: ExperimentResult, compared: list[tuple[str, SettingResult]]) -> tuple[list[str], str]:
     """(the settings taken, the sentence that says so)."""
-    if result["protocol"]["switch_every"]:
+    if result.protocol.switch_every:
         scored = []
         for name, entry in compared:
-            forgetting = entry["metrics"].get(FORGETTING[0], {}).values()
-            less = sum(item.get("verdict") == "better" for item in forgetting)
-            reduction = -sum(item["vs_baseline"]["mean"] for item in forgetting if item.get("vs_baseline"))
-            if less and entry.get("average_performance_verdict") != "worse":
+            forgetting = entry.per_task.get(FORGETTING, {}).values()
+            less = sum(m.verdict == BETTER for m in forgetting)
+            reduction = -sum(m.vs_baseline.mean for m in forgetting if m.vs_baseline is not None)
+            if less and entry.overall["average_performance"].verdict != WORSE:
                 scored.append((less, reduction, name))
         if not scored:
-            return [], (
-                f"no setting forgets less than {result['baseline']} without a worse average performance."
-            )
+            return [], f"no setting forgets less than {result.baseline} without a worse average performance."
         less, _, best = max(scored)
         return [best], (
-            f"{best}, which forgets less on {less} of {len(result['protocol']['tasks'])} tasks without "
+            f"{best}, which forgets less on {less} of {len(result.protocol.tasks)} tasks without "
             "a worse average performance."
         )
     chosen = [
         name
         for name, entry in compared
-        if entry.get("final_flip_share_verdict") == "better"
-        and all(item.get("verdict") != "worse" for item in entry["metrics"].get("final", {}).values())
+        if entry.overall["final_flip_share"].verdict == BETTER
+        and all(m.verdict != WORSE for m in entry.per_task.get("final", {}).values())
     ]
     if not chosen:
-        return [], (
-            f"no setting flips less than {result['baseline']} in evaluation at a return that is not lower."
+        return (
+            [],
+            f"no setting flips less than {result.baseline} in evaluation at a return that is not lower.",
         )
     return chosen, f"{', '.join(chosen)}: fewer flips in evaluation at a return that is not lower."
 
 
-def answers(result: dict, base_seeds: list[int] | None, choose: bool = True) -> Answers | None:
+def answers(result: ExperimentResult, choose: bool = True) -> Answers | None:
     """The experiment's answers; None without a baseline run or another setting to compare.
     `choose`: whether the rules take a setting (False for a control experiment)."""
-    others = {name: e for name, e in result["settings"].items() if name != result["baseline"]}
-    if base_seeds is None or not others:
+    others = {name: e for name, e in result.settings.items() if name != result.baseline}
+    if result.baseline_seeds is None or not others:
         return None
-    answer = _continual if result["protocol"]["switch_every"] else _single_task
-    found = Answers(result["baseline"])
+    answer = _continual if result.protocol.switch_every else _single_task
+    found = Answers(result.baseline)
     compared = []
     for name, entry in others.items():
-        seeds, enough = _seeds(entry, base_seeds)
+        seeds, enough = _seeds(entry, result.baseline_seeds)
         said = answer(name, entry, seeds)
         if said is None:
             found.per_setting[name] = [f"* **{name}** ({seeds}): too few seeds to answer."]
@@ -199,10 +202,10 @@ def answers(result: dict, base_seeds: list[int] | None, choose: bool = True) -> 
             compared.append((name, entry))
             found.provisional |= not enough
             found.per_setting[name] = [said]
-        if "labels" in entry and (labels := _labels(name, entry["labels"])):
+        if entry.labels is not None and (labels := _labels(name, entry.labels)):
             found.per_setting[name].append(labels)  # a count over all its runs: it needs no second seed
     # Against another experiment's setting (E's detector against A's oracle) the question is
     # what the difference costs, not which setting to take; so in a control (A1: no switch).
-    if compared and choose and "/" not in result["baseline"]:
+    if compared and choose and "/" not in result.baseline:
         found.chosen, found.choice = _choice(result, compared)
     return found

@@ -22,23 +22,19 @@ at every return):
 * **flip share while trained** of task i: the mean flipped share of i's evaluations during
   the blocks that train i (does the policy learn i upside down?); `flipped_share` is the
   mean over all of i's evaluations.
-* **across runs**: the mean and a 95 % bootstrap CI over runs (scipy.stats.bootstrap,
-  percentile method, 10,000 resamples, seeded: the same runs give the same interval).
+* **across runs**: the mean and a 95 % bootstrap CI over runs (`over_runs.estimate`).
 """
 
 from __future__ import annotations
 
 import statistics
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from dpa_analysis.over_runs import Estimate, estimate, mean
 from dpa_msgs_py.records import EvalResult
-
-CI_LEVEL = 0.95
-CI_RESAMPLES = 10_000
-CI_SEED = 0
 
 Curve = list[tuple[int, float]]  # (training env-steps, p_i)
 
@@ -95,11 +91,6 @@ def _owner(t: int, starts: Sequence[int]) -> int:
     return k
 
 
-def _mean(values: Sequence[float | None]) -> float | None:
-    xs = [v for v in values if v is not None]
-    return float(statistics.fmean(xs)) if xs else None
-
-
 def _ratio(a: float, b: float) -> float | None:
     return a / b if b > 0 else None
 
@@ -128,14 +119,8 @@ def forward_transfer(curve: Curve, start: int, span: int, reference: Curve | Non
     return (mine - ref) / (1.0 - ref)
 
 
-def evaluate_run(
-    name: str,
-    evaluations: Sequence[EvalResult],
-    blocks: Sequence[tuple[str, int]],
-    references: dict[str, Curve] | None = None,
-) -> RunEvaluation:
-    """`blocks`: (task, start env-step) of the run's ground-truth blocks, in order."""
-    per_task = curves(evaluations)
+def task_forgetting(per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]]) -> list[TaskForgetting]:
+    """Every (task, block) where block b trains another task after a block of the task."""
     starts = [s for _, s in blocks]
     by_block: dict[tuple[str, int], list[float]] = {}
     for task, curve in per_task.items():
@@ -143,7 +128,6 @@ def evaluate_run(
             by_block.setdefault((task, _owner(t, starts)), []).append(p)
     end = {key: values[-1] for key, values in by_block.items()}
     lowest = {key: min(values) for key, values in by_block.items()}
-
     entries = []
     for b, (trained, _) in enumerate(blocks):
         for task in per_task:
@@ -166,15 +150,14 @@ def evaluate_run(
                     _ratio(low, before),
                 )
             )
+    return entries
 
-    def per(attr: str) -> dict[str, float]:
-        return {
-            t: m
-            for t in per_task
-            if (m := _mean([getattr(e, attr) for e in entries if e.task == t])) is not None
-        }
 
-    final = {task: curve[-1][1] for task, curve in per_task.items() if curve}
+def _transfer(
+    per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]], references: dict[str, Curve]
+) -> dict[str, float | None]:
+    """Each task's forward transfer over its first block (None: no such block, or no reference)."""
+    starts = [s for _, s in blocks]
     transfer = {}
     for task, curve in per_task.items():
         first = next((k for k, (t, _) in enumerate(blocks) if t == task), None)
@@ -182,16 +165,45 @@ def evaluate_run(
             transfer[task] = None
             continue
         span_end = starts[first + 1] if first + 1 < len(starts) else (curve[-1][0] if curve else 0)
-        transfer[task] = forward_transfer(
-            curve, starts[first], span_end - starts[first], (references or {}).get(task)
-        )
+        span = span_end - starts[first]
+        transfer[task] = forward_transfer(curve, starts[first], span, references.get(task))
+    return transfer
+
+
+def _flip_shares(
+    evaluations: Sequence[EvalResult], tasks: Sequence[str], blocks: Sequence[tuple[str, int]]
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Per task, the mean flipped share of its evaluations, and of those during its own blocks."""
+    starts = [s for _, s in blocks]
     flipped, flipped_while_trained = {}, {}
-    for task in per_task:
+    for task in tasks:
         shares = [(e.flipped_share, e.env_steps) for e in evaluations if e.deterministic and e.task == task]
         flipped[task] = float(statistics.fmean(share for share, _ in shares))
         trained = [share for share, t in shares if blocks and blocks[_owner(t, starts)][0] == task]
         if trained:
             flipped_while_trained[task] = float(statistics.fmean(trained))
+    return flipped, flipped_while_trained
+
+
+def evaluate_run(
+    name: str,
+    evaluations: Sequence[EvalResult],
+    blocks: Sequence[tuple[str, int]],
+    references: dict[str, Curve] | None = None,
+) -> RunEvaluation:
+    """`blocks`: (task, start env-step) of the run's ground-truth blocks, in order."""
+    per_task = curves(evaluations)
+    entries = task_forgetting(per_task, blocks)
+
+    def per(attr: str) -> dict[str, float]:
+        return {
+            t: m
+            for t in per_task
+            if (m := mean([getattr(e, attr) for e in entries if e.task == t])) is not None
+        }
+
+    final = {task: curve[-1][1] for task, curve in per_task.items() if curve}
+    flipped, flipped_while_trained = _flip_shares(evaluations, list(per_task), blocks)
     return RunEvaluation(
         name=name,
         evaluations=len({e.eval_index for e in evaluations if e.deterministic}),
@@ -199,48 +211,14 @@ def evaluate_run(
         final=final,
         flipped_share=flipped,
         flipped_share_while_trained=flipped_while_trained,
-        average_performance=_mean(list(final.values())),
+        average_performance=mean(list(final.values())),
         forgetting=entries,
         forgetting_per_task=per("forgetting"),
         worst_forgetting_per_task=per("worst_forgetting"),
         retention_per_task=per("retention"),
         worst_retention_per_task=per("worst_retention"),
-        forward_transfer=transfer,
+        forward_transfer=_transfer(per_task, blocks, references or {}),
     )
-
-
-@dataclass
-class Estimate:
-    """One metric over runs: its mean and a 95 % bootstrap CI (None with fewer than 2 runs)."""
-
-    runs: int
-    mean: float
-    ci_low: float | None = None
-    ci_high: float | None = None
-    values: list[float] = field(default_factory=list)
-
-
-def estimate(values: Sequence[float | None]) -> Estimate | None:
-    xs = [float(v) for v in values if v is not None]
-    if not xs:
-        return None
-    result = Estimate(len(xs), float(np.mean(xs)), values=xs)
-    if len(xs) > 1:
-        if len(set(xs)) == 1:
-            result.ci_low = result.ci_high = xs[0]  # no spread: the bootstrap has nothing to resample
-        else:
-            from scipy.stats import bootstrap
-
-            ci = bootstrap(
-                (np.array(xs),),
-                np.mean,
-                confidence_level=CI_LEVEL,
-                n_resamples=CI_RESAMPLES,
-                method="percentile",
-                rng=np.random.default_rng(CI_SEED),
-            ).confidence_interval
-            result.ci_low, result.ci_high = float(ci.low), float(ci.high)
-    return result
 
 
 PER_TASK_METRICS = (

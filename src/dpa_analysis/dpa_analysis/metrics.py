@@ -1,6 +1,5 @@
-"""The metrics of recorded runs: task blocks, returns, forgetting, detection, flips, spread.
-
-Definitions (also written into summary.md)
+"""The metrics of recorded runs: task blocks, returns, forgetting, detection, flips; their
+spread across runs (`over_runs.spread`), and the evaluation's (`continual_metrics`).
 
 Definitions (also written into summary.md)
 
@@ -45,6 +44,7 @@ from dpa_analysis import continual_metrics
 from dpa_analysis.bag_reading import RunData
 from dpa_analysis.continual_metrics import EvaluationAcrossRuns, RunEvaluation
 from dpa_analysis.detection_scoring import match_switches
+from dpa_analysis.over_runs import Spread, mean, spread
 from dpa_msgs_py import contract
 from dpa_msgs_py.records import FLIP, EpisodeSummary, UpdateStats
 
@@ -137,17 +137,6 @@ class RunSummary:
 
 
 @dataclass
-class Spread:
-    """One metric across runs."""
-
-    runs: int
-    mean: float
-    std: float | None  # sample standard deviation (ddof 1); None for one run
-    min: float
-    max: float
-
-
-@dataclass
 class BlockAcrossRuns:
     index: int
     task: str  # "mixed" when the runs disagree
@@ -174,10 +163,6 @@ class Analysis:
 
 
 # --- metrics ------------------------------------------------------------------------------
-
-
-def _mean(values: Sequence[float]) -> float | None:
-    return float(statistics.fmean(values)) if values else None
 
 
 def ordered_episodes(episodes: Iterable[EpisodeSummary]) -> list[EpisodeSummary]:
@@ -223,7 +208,7 @@ def summarise_blocks(
         rows = [r for r in stats if _in_block(r.env_steps, k, start, end)]
 
         def stat_mean(key: str, rows: list[UpdateStats] = rows) -> float | None:
-            return _mean([v for r in rows if (v := getattr(r, key)) is not None])
+            return mean([v for r in rows if (v := getattr(r, key)) is not None])
 
         blocks.append(
             Block(
@@ -233,9 +218,9 @@ def summarise_blocks(
                 end_env_steps=end,
                 episodes=len(group),
                 cut_episodes=len(group) - len(returns),
-                return_mean=_mean(returns),
-                return_first_mean=_mean(first),
-                return_last_mean=_mean(last),
+                return_mean=mean(returns),
+                return_first_mean=mean(first),
+                return_last_mean=mean(last),
                 window_first=len(first),
                 window_last=len(last),
                 flipped_episodes=flipped,
@@ -272,8 +257,13 @@ def forgetting(blocks: Sequence[Block]) -> tuple[list[Forgetting], dict[str, flo
             last_of_task[block.task] = block
     per_task = {}
     for task in dict.fromkeys(f.task for f in returns):
-        per_task[task] = _mean([f.forgetting for f in returns if f.task == task])
+        per_task[task] = mean([f.forgetting for f in returns if f.task == task])
     return returns, per_task
+
+
+def last_returns(blocks: Sequence[Block]) -> dict[str, float | None]:
+    """Per task, the last-W mean of its last block: the training return it ended at."""
+    return {b.task: b.return_last_mean for b in blocks}
 
 
 def score_detection(method: str, event_steps: Sequence[int], switch_points: Sequence[int]) -> Detection:
@@ -354,19 +344,6 @@ def summarise_run(run: RunData, window: int = DEFAULT_WINDOW) -> RunSummary:
         malformed=dict(run.malformed),
         malformed_examples=list(run.malformed_examples),
         warnings=warnings,
-    )
-
-
-def spread(values: Iterable[float | None]) -> Spread | None:
-    xs = [float(v) for v in values if v is not None]
-    if not xs:
-        return None
-    return Spread(
-        runs=len(xs),
-        mean=statistics.fmean(xs),
-        std=statistics.stdev(xs) if len(xs) > 1 else None,
-        min=min(xs),
-        max=max(xs),
     )
 
 

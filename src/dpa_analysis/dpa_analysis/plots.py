@@ -27,6 +27,8 @@ from matplotlib.ticker import MaxNLocator
 
 from dpa_analysis.bag_reading import RunData
 from dpa_analysis.metrics import Analysis, Block, RunSummary, complete_episode, group_blocks
+from dpa_analysis.over_runs import Estimate
+from dpa_analysis.result_records import ExperimentResult
 from dpa_msgs_py.records import FLIP
 
 RUN_COLOURS = (
@@ -89,6 +91,43 @@ def _no_data(ax, what: str) -> None:
     ax.text(0.5, 0.5, what, ha="center", va="center", transform=ax.transAxes, color="gray")
 
 
+def _plot_episodes(ax, run: RunData, colour: str, rolling: int) -> bool:
+    """A run's episode returns as dots and their rolling mean per block; whether any was cut."""
+    longest = max((e.length for e in run.episodes), default=0)
+    cut = [e for e in run.episodes if not complete_episode(e, longest)]
+    if cut:  # shown, but not in the mean: a partial return is not comparable
+        x, y = [e.env_steps for e in cut], [e.unshaped_return for e in cut]
+        ax.scatter(x, y, s=12, marker="x", color=colour, alpha=0.35, lw=0.8, zorder=2)
+    groups = [
+        g for g in ([e for e in g if complete_episode(e, longest)] for g in group_blocks(run.episodes)) if g
+    ]
+    episodes = [e for g in groups for e in g]
+    if episodes:
+        x = np.array([e.env_steps for e in episodes], dtype=float)
+        y = np.array([e.unshaped_return for e in episodes], dtype=float)
+        ax.scatter(x, y, s=5, color=colour, alpha=0.25, lw=0, zorder=2)
+        smooth = rolling_mean_by_block(y, [len(g) for g in groups], rolling)
+        start = 0
+        for g in groups:  # one line per block: no line drawn across a switch
+            ax.plot(x[start : start + len(g)], smooth[start : start + len(g)], color=colour, lw=1.8, zorder=3)
+            start += len(g)
+    return bool(cut)
+
+
+def _plot_learner_stats(ax_kl, runs: Sequence[RunData]) -> None:
+    """The lower panel: the KL to the anchor (left axis) and lambda (right) per PPO update."""
+    ax_lam = ax_kl.twinx()
+    for i, run in enumerate(runs):
+        for axis, key, ls in ((ax_kl, "kl_anchor", "-"), (ax_lam, "anchor_lambda", "--")):
+            points = [(r.env_steps, v) for r in run.stats if (v := getattr(r, key)) is not None]
+            if points:
+                axis.plot(*zip(*points), color=run_colour(i), ls=ls, lw=1.2)
+    ax_kl.set_ylabel("KL to anchor (—)")
+    ax_lam.set_ylabel("lambda (- -)")
+    ax_kl.grid(alpha=0.3)
+    ax_kl.set_xlabel("env-steps")
+
+
 def plot_returns(
     runs: Sequence[RunData], summaries: Sequence[RunSummary], path: Path, rolling: int = 20
 ) -> Path:
@@ -107,37 +146,7 @@ def plot_returns(
     handles, any_cut = [], False
     for i, run in enumerate(runs):
         colour = run_colour(i)
-        longest = max((e.length for e in run.episodes), default=0)
-        cut = [e for e in run.episodes if not complete_episode(e, longest)]
-        any_cut |= bool(cut)
-        if cut:  # shown, but not in the mean: a partial return is not comparable
-            ax.scatter(
-                [e.env_steps for e in cut],
-                [e.unshaped_return for e in cut],
-                s=12,
-                marker="x",
-                color=colour,
-                alpha=0.35,
-                lw=0.8,
-                zorder=2,
-            )
-        groups = [
-            g
-            for g in ([e for e in g if complete_episode(e, longest)] for g in group_blocks(run.episodes))
-            if g
-        ]
-        episodes = [e for g in groups for e in g]
-        if episodes:
-            x = np.array([e.env_steps for e in episodes], dtype=float)
-            y = np.array([e.unshaped_return for e in episodes], dtype=float)
-            ax.scatter(x, y, s=5, color=colour, alpha=0.25, lw=0, zorder=2)
-            smooth = rolling_mean_by_block(y, [len(g) for g in groups], rolling)
-            start = 0
-            for g in groups:  # one line per block: no line drawn across a switch
-                ax.plot(
-                    x[start : start + len(g)], smooth[start : start + len(g)], color=colour, lw=1.8, zorder=3
-                )
-                start += len(g)
+        any_cut |= _plot_episodes(ax, run, colour, rolling)
         for change in run.changes:
             ax.axvline(change.env_steps, color=colour, ls=styles[change.method], lw=1.2, alpha=0.9, zorder=4)
         handles.append(Line2D([], [], color=colour, lw=1.8, label=f"{run.name} (rolling mean of {rolling})"))
@@ -154,20 +163,29 @@ def plot_returns(
 
     if ax_kl is not None:
         _shade(ax_kl, blocks, colours)
-        ax_lam = ax_kl.twinx()
-        for i, run in enumerate(runs):
-            for axis, key, ls in ((ax_kl, "kl_anchor", "-"), (ax_lam, "anchor_lambda", "--")):
-                points = [(r.env_steps, v) for r in run.stats if (v := getattr(r, key)) is not None]
-                if points:
-                    axis.plot(*zip(*points), color=run_colour(i), ls=ls, lw=1.2)
-        ax_kl.set_ylabel("KL to anchor (—)")
-        ax_lam.set_ylabel("lambda (- -)")
-        ax_kl.grid(alpha=0.3)
-        ax_kl.set_xlabel("env-steps")
+        _plot_learner_stats(ax_kl, runs)
     else:
         ax.set_xlabel("env-steps")
     fig.savefig(path, dpi=DPI)
     return path
+
+
+def _plot_block_flip_shares(ax, summaries: Sequence[RunSummary]) -> None:
+    """The share of flipped episodes in each block: one bar per run, side by side."""
+    for i, summary in enumerate(summaries):
+        n = len(summaries)
+        for b in summary.blocks:
+            width = (b.end_env_steps - b.start_env_steps) / n
+            ax.bar(
+                b.start_env_steps + (i + 0.5) * width,
+                100 * b.flipped_share,
+                width=0.9 * width,
+                color=run_colour(i),
+                alpha=0.85,
+                zorder=3,
+            )
+    if not any(s.blocks for s in summaries):
+        _no_data(ax, "no episode summaries recorded")
 
 
 def plot_flips(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: Path) -> Path:
@@ -213,20 +231,7 @@ def plot_flips(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: P
     ax_events.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
     ax_events.grid(alpha=0.3)
 
-    for i, summary in enumerate(summaries):
-        n = len(summaries)
-        for b in summary.blocks:
-            width = (b.end_env_steps - b.start_env_steps) / n
-            ax_share.bar(
-                b.start_env_steps + (i + 0.5) * width,
-                100 * b.flipped_share,
-                width=0.9 * width,
-                color=run_colour(i),
-                alpha=0.85,
-                zorder=3,
-            )
-    if not any(s.blocks for s in summaries):
-        _no_data(ax_share, "no episode summaries recorded")
+    _plot_block_flip_shares(ax_share, summaries)
     ax_share.set_ylabel("flipped episodes (%)")
     ax_share.set_xlabel("env-steps")
     ax_share.grid(alpha=0.3, axis="y")
@@ -241,6 +246,23 @@ def plot_flips(runs: Sequence[RunData], summaries: Sequence[RunSummary], path: P
 
 
 EVAL_STYLES = ("-", "--", ":", "-.")
+
+
+def _mean_with_band(
+    ax, points: Sequence[tuple[int, Estimate]], colour: str, band_alpha: float, **line
+) -> None:
+    """The mean over runs as a line and, where every point has a CI, the CI as a band."""
+    t = [x for x, _ in points]
+    ax.plot(t, [e.mean for _, e in points], color=colour, **line)
+    if all(e.ci_low is not None for _, e in points):
+        ax.fill_between(
+            t,
+            [e.ci_low for _, e in points],
+            [e.ci_high for _, e in points],
+            color=colour,
+            alpha=band_alpha,
+            lw=0,
+        )
 
 
 def plot_evaluation(analysis: Analysis, path: Path) -> Path:
@@ -264,18 +286,7 @@ def plot_evaluation(analysis: Analysis, path: Path) -> Path:
             t, p = zip(*run.curves[task])
             ax.plot(t, p, ls=style, marker="o", ms=3, color="black", lw=1.6)
         else:
-            points = [(t, e) for t, e in band.curves[task] if e is not None]
-            t = [x for x, _ in points]
-            ax.plot(t, [e.mean for _, e in points], ls=style, color="black", lw=1.6)
-            if all(e.ci_low is not None for _, e in points):
-                ax.fill_between(
-                    t,
-                    [e.ci_low for _, e in points],
-                    [e.ci_high for _, e in points],
-                    color="black",
-                    alpha=0.15,
-                    lw=0,
-                )
+            _mean_with_band(ax, band.curves[task], "black", 0.15, ls=style, lw=1.6)
         handles.append(Line2D([], [], ls=style, color="black", label=f"evaluated on {task}"))
     runs = (
         f"{len(analysis.evaluation)} runs, mean and 95 % bootstrap CI"
@@ -291,41 +302,24 @@ def plot_evaluation(analysis: Analysis, path: Path) -> Path:
     return path
 
 
-def plot_settings(result: dict, title: str, path: Path) -> Path:
+def plot_settings(result: ExperimentResult, title: str, path: Path) -> Path:
     """An experiment's evaluated returns: a panel per task, a line per setting (mean over
     seeds, 95 % bootstrap CI band), the blocks that train the panel's task shaded."""
-    tasks = result["protocol"]["tasks"]
-    every, total = result["protocol"]["switch_every"], result["protocol"]["total_env_steps"]
+    tasks = result.protocol.tasks
+    every, total = result.protocol.switch_every, result.protocol.total_env_steps
     fig = Figure(figsize=(12, 3.2 * len(tasks) + 0.8), layout="constrained")
     axes = fig.subplots(len(tasks), 1, sharex=True, squeeze=False)[:, 0]
-    initial = tasks.index(result["protocol"]["initial_task"])
+    initial = tasks.index(result.protocol.initial_task)
     for ax, task in zip(axes, tasks):
         k = tasks.index(task)
         if every:
             for b, start in enumerate(range(0, total, every)):
                 if (initial + b) % len(tasks) == k:
                     ax.axvspan(start, min(start + every, total), color=TASK_COLOURS[k], alpha=0.35, lw=0)
-        for i, (name, setting) in enumerate(result["settings"].items()):
-            points = setting["curves"].get(task, [])
-            if not points:
-                continue
-            t = [p["env_steps"] for p in points]
-            ax.plot(
-                t,
-                [p["mean"] for p in points],
-                color=run_colour(i),
-                lw=1.5,
-                label=f"{name} (n={len(setting['seeds'])})",
-            )
-            if all(p["ci_low"] is not None for p in points):
-                ax.fill_between(
-                    t,
-                    [p["ci_low"] for p in points],
-                    [p["ci_high"] for p in points],
-                    color=run_colour(i),
-                    alpha=0.18,
-                    lw=0,
-                )
+        for i, (name, setting) in enumerate(result.settings.items()):
+            if points := setting.curves.get(task, []):
+                label = f"{name} (n={len(setting.seeds)})"
+                _mean_with_band(ax, points, run_colour(i), 0.18, lw=1.5, label=label)
         ax.set_ylabel(f"return on {task}")
         ax.set_title(f"evaluated on {task} (shaded: blocks that train {task})", fontsize="medium")
         ax.grid(alpha=0.3)

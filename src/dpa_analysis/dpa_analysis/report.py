@@ -1,17 +1,21 @@
-"""Writing an Analysis: summary.md (Markdown tables and definitions), summary.json, the plots."""
+"""Writing an Analysis: summary.md (Markdown tables and definitions), summary.json, the plots;
+and a sweep's table of its settings (sweep.md)."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from dpa_analysis import formatting as fmt
 from dpa_analysis.bag_reading import RunData
-from dpa_analysis.continual_metrics import Estimate
-from dpa_analysis.metrics import Analysis, Spread
+from dpa_analysis.continual_metrics import RunEvaluation
+from dpa_analysis.metrics import AcrossRuns, Analysis, RunSummary, last_returns
+from dpa_analysis.over_runs import spread
 from dpa_msgs_py import contract
 
 DEFAULT_ROLLING = 20  # episodes in the plotted rolling mean
@@ -28,29 +32,11 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def to_json(analysis: Analysis) -> dict:
-    """summary.json: every summary of the Analysis (not the records it was computed from)."""
-    fields = (f.name for f in dataclasses.fields(analysis) if f.name != "data")
-    return _finite({name: dataclasses.asdict(analysis)[name] for name in fields})
-
-
-def _num(value: float | int | None, digits: int = 1) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, int):
-        return str(value)
-    return f"{value:.{digits}f}"
-
-
-def _pct(share: float | None) -> str:
-    return "-" if share is None else f"{share:.1%}"
-
-
-def _spread_text(s: Spread | None, digits: int = 1) -> str:
-    if s is None:
-        return "-"
-    std = "" if s.std is None else f" ± {s.std:.{digits}f}"
-    return f"{s.mean:.{digits}f}{std} [{s.min:.{digits}f}, {s.max:.{digits}f}] (n={s.runs})"
+def to_json(record: Any) -> dict:
+    """A record of this module as JSON data: of an Analysis (summary.json) every summary, not the
+    records it was computed from."""
+    data = dataclasses.asdict(record)
+    return _finite({f.name: data[f.name] for f in dataclasses.fields(record) if f.name != "data"})
 
 
 DEFINITIONS_MD = """\
@@ -86,115 +72,109 @@ DEFINITIONS_MD = """\
 """
 
 
-def to_markdown(analysis: Analysis) -> str:
-    w = analysis.window
+def _block_lines(run: RunSummary) -> list[str]:
     out = [
-        f"# DPA run analysis ({len(analysis.runs)} run{'s' if len(analysis.runs) != 1 else ''}, W = {w})",
+        "| block | task | start | end | episodes (cut) | mean return | first W (after switch) "
+        "| last W (before switch) | flipped | KL anchor | lambda |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for b in run.blocks:
+        out.append(
+            f"| {b.index} | {b.task} | {b.start_env_steps} | {b.end_env_steps} "
+            f"| {b.episodes} ({b.cut_episodes}) | {fmt.number(b.return_mean)} "
+            f"| {fmt.number(b.return_first_mean)} | {fmt.number(b.return_last_mean)} "
+            f"| {fmt.percent(b.flipped_share)} | {fmt.number(b.kl_anchor_mean, 4)} "
+            f"| {fmt.number(b.lambda_mean, 3)} |"
+        )
+    return out + [""]
+
+
+def _forgetting_lines(run: RunSummary) -> list[str]:
+    if not run.forgetting:
+        return ["No return to an earlier task: no forgetting to measure.", ""]
+    out = ["| task | block | previous block | before | after | forgetting |", "|---|---|---|---|---|---|"]
+    out += [
+        f"| {f.task} | {f.block} | {f.previous_block} | {fmt.number(f.before)} | {fmt.number(f.after)} "
+        f"| {fmt.number(f.forgetting)} |"
+        for f in run.forgetting
+    ]
+    per_task = ", ".join(f"{t} {fmt.number(v)}" for t, v in run.forgetting_per_task.items())
+    return out + ["", "Forgetting per task: " + per_task, ""]
+
+
+def _detection_lines(run: RunSummary) -> list[str]:
+    if not run.detection:
+        return [f"No events on {contract.TASK_CHANGE.name}."]
+    out = [
+        "| method | events | detected | recall | median delay | max delay | false alarms |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    return out + [
+        f"| {d.method} | {d.events} | {d.detected}/{d.switches} | {fmt.number(d.recall, 2)} "
+        f"| {fmt.number(d.median_delay, 0)} | {fmt.number(d.max_delay)} | {d.false_alarms} |"
+        for d in run.detection.values()
+    ]
+
+
+def _run_lines(run: RunSummary) -> list[str]:
+    """A run's section: its blocks, forgetting, detection, flips and what could not be read."""
+    rate = f", median {run.env_steps_per_s_median:.0f} env-steps/s" if run.env_steps_per_s_median else ""
+    out = [
+        f"## Run {run.name}",
+        "",
+        f"{run.source}: {len(run.parts_read)} bag(s) read, {run.messages} messages, {run.episodes} episodes "
+        f"from {run.num_envs} envs, {run.ppo_updates} PPO updates{rate}",
+        "",
+        *_block_lines(run),
+        *_forgetting_lines(run),
+        *_detection_lines(run),
+    ]
+    fr = run.flips
+    out += [
+        "",
+        f"Flips: {fr.flipped_episodes}/{fr.episodes} episodes flipped "
+        f"({fmt.percent(fr.flipped_share)}), {fr.flip_events} flip events "
+        f"({fmt.number(fr.flips_per_million_steps)} per 1M env-steps), {fr.recoveries} recoveries.",
         "",
     ]
+    if run.malformed:
+        out += [f"Malformed (skipped): {run.malformed}", "", *(f"* {e}" for e in run.malformed_examples), ""]
+    if run.warnings:
+        out += ["Warnings:", "", *(f"* {m}" for m in run.warnings), ""]
+    return out
+
+
+def _across_runs_lines(ar: AcrossRuns) -> list[str]:
+    out = [
+        f"## Across runs ({', '.join(ar.runs)})",
+        "",
+        "| block | task | first W (after switch) | last W (before switch) | mean return | flipped |",
+        "|---|---|---|---|---|---|",
+    ]
+    for b in ar.blocks:
+        m = b.metrics
+        out.append(
+            f"| {b.index} | {b.task} | {fmt.spread(m.get('return_first_mean'))} "
+            f"| {fmt.spread(m.get('return_last_mean'))} | {fmt.spread(m.get('return_mean'))} "
+            f"| {fmt.spread(m.get('flipped_share'), 3)} |"
+        )
+    out.append("")
+    out += [f"* forgetting {task}: {fmt.spread(s)}" for task, s in ar.forgetting_per_task.items()]
+    for method, metrics in ar.detection.items():
+        out.append(f"* {method}: " + "; ".join(f"{k} {fmt.spread(s, 2)}" for k, s in metrics.items()))
+    out += [f"* {key}: {fmt.spread(s, 3)}" for key, s in ar.flips.items()]
+    return out + [""]
+
+
+def to_markdown(analysis: Analysis) -> str:
+    runs = len(analysis.runs)
+    out = [f"# DPA run analysis ({fmt.count(runs, 'run')}, W = {analysis.window})", ""]
     for run in analysis.runs:
-        out += [
-            f"## Run {run.name}",
-            "",
-            f"{run.source}: {len(run.parts_read)} bag(s) read, {run.messages} messages, "
-            f"{run.episodes} episodes "
-            f"from {run.num_envs} envs, {run.ppo_updates} PPO updates"
-            + (
-                f", median {run.env_steps_per_s_median:.0f} env-steps/s" if run.env_steps_per_s_median else ""
-            ),
-            "",
-        ]
-        out += [
-            "| block | task | start | end | episodes (cut) | mean return | first W (after switch) "
-            "| last W (before switch) | flipped | KL anchor | lambda |",
-            "|---|---|---|---|---|---|---|---|---|---|---|",
-        ]
-        for b in run.blocks:
-            out.append(
-                f"| {b.index} | {b.task} | {b.start_env_steps} | {b.end_env_steps} "
-                f"| {b.episodes} ({b.cut_episodes}) | {_num(b.return_mean)} | {_num(b.return_first_mean)} "
-                f"| {_num(b.return_last_mean)} "
-                f"| {_pct(b.flipped_share)} | {_num(b.kl_anchor_mean, 4)} | {_num(b.lambda_mean, 3)} |"
-            )
-        out.append("")
-        if run.forgetting:
-            out += [
-                "| task | block | previous block | before | after | forgetting |",
-                "|---|---|---|---|---|---|",
-            ]
-            out += [
-                f"| {f.task} | {f.block} | {f.previous_block} | {_num(f.before)} | {_num(f.after)} "
-                f"| {_num(f.forgetting)} |"
-                for f in run.forgetting
-            ]
-            out += [
-                "",
-                "Forgetting per task: "
-                + ", ".join(f"{t} {_num(v)}" for t, v in run.forgetting_per_task.items()),
-                "",
-            ]
-        else:
-            out += ["No return to an earlier task: no forgetting to measure.", ""]
-        if run.detection:
-            out += [
-                "| method | events | detected | recall | median delay | max delay | false alarms |",
-                "|---|---|---|---|---|---|---|",
-            ]
-            out += [
-                f"| {d.method} | {d.events} | {d.detected}/{d.switches} | {_num(d.recall, 2)} "
-                f"| {_num(d.median_delay, 0)} | {_num(d.max_delay)} | {d.false_alarms} |"
-                for d in run.detection.values()
-            ]
-        else:
-            out.append(f"No events on {contract.TASK_CHANGE.name}.")
-        fr = run.flips
-        out += [
-            "",
-            f"Flips: {fr.flipped_episodes}/{fr.episodes} episodes flipped "
-            f"({_pct(fr.flipped_share)}), {fr.flip_events} flip events "
-            f"({_num(fr.flips_per_million_steps)} per 1M env-steps), {fr.recoveries} recoveries.",
-            "",
-        ]
-        if run.malformed:
-            out += (
-                [f"Malformed (skipped): {run.malformed}", ""]
-                + [f"* {e}" for e in run.malformed_examples]
-                + [""]
-            )
-        if run.warnings:
-            out += ["Warnings:", ""] + [f"* {m}" for m in run.warnings] + [""]
-    ar = analysis.across_runs
-    if ar is not None:
-        out += [
-            f"## Across runs ({', '.join(ar.runs)})",
-            "",
-            "| block | task | first W (after switch) | last W (before switch) | mean return | flipped |",
-            "|---|---|---|---|---|---|",
-        ]
-        for b in ar.blocks:
-            m = b.metrics
-            out.append(
-                f"| {b.index} | {b.task} | {_spread_text(m.get('return_first_mean'))} "
-                f"| {_spread_text(m.get('return_last_mean'))} | {_spread_text(m.get('return_mean'))} "
-                f"| {_spread_text(m.get('flipped_share'), 3)} |"
-            )
-        out.append("")
-        for task, s in ar.forgetting_per_task.items():
-            out.append(f"* forgetting {task}: {_spread_text(s)}")
-        for method, metrics in ar.detection.items():
-            out.append(f"* {method}: " + "; ".join(f"{k} {_spread_text(s, 2)}" for k, s in metrics.items()))
-        for key, s in ar.flips.items():
-            out.append(f"* {key}: {_spread_text(s, 3)}")
-        out.append("")
+        out += _run_lines(run)
+    if analysis.across_runs is not None:
+        out += _across_runs_lines(analysis.across_runs)
     out += evaluation_markdown(analysis)
     return "\n".join(out) + "\n" + DEFINITIONS_MD
-
-
-def _estimate_text(e: Estimate | None, digits: int = 1) -> str:
-    if e is None:
-        return "-"
-    ci = "" if e.ci_low is None else f" [{e.ci_low:.{digits}f}, {e.ci_high:.{digits}f}]"
-    return f"{e.mean:.{digits}f}{ci} (n={e.runs})"
 
 
 EVAL_COLUMNS = (
@@ -206,60 +186,61 @@ EVAL_COLUMNS = (
     ("forward_transfer", "forward transfer", 3),
     ("flipped_share", "flipped share", 3),
 )
+EVAL_HEADER = [
+    "| task | " + " | ".join(title for _, title, _ in EVAL_COLUMNS) + " |",
+    "|---" * (len(EVAL_COLUMNS) + 1) + "|",
+]
+
+
+def _evaluated_run_lines(run: RunEvaluation) -> list[str]:
+    out = [
+        f"### {run.name}: {run.evaluations} policies evaluated, average performance "
+        f"{fmt.number(run.average_performance)}",
+        "",
+        *EVAL_HEADER,
+    ]
+    for task in run.curves:
+        cells = [fmt.number(getattr(run, key).get(task), digits) for key, _, digits in EVAL_COLUMNS]
+        out.append(f"| {task} | " + " | ".join(cells) + " |")
+    out.append("")
+    if run.forgetting:
+        out += [
+            "| task | while training (block) | since block | before | after | lowest | forgetting "
+            "| retention |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        out += [
+            f"| {f.task} | {f.trained} ({f.block}) | {f.since} | {fmt.number(f.before)} "
+            f"| {fmt.number(f.after)} | {fmt.number(f.lowest)} | {fmt.number(f.forgetting)} "
+            f"| {fmt.number(f.retention, 3)} |"
+            for f in run.forgetting
+        ]
+        out.append("")
+    return out
 
 
 def evaluation_markdown(analysis: Analysis) -> list[str]:
     """The evaluation's tables: per run, then across runs (mean and 95 % bootstrap CI)."""
     if not analysis.evaluation:
         return [f"No evaluations on {contract.EVAL.name}: no continual-learning metrics.", ""]
-    header = "| task | " + " | ".join(title for _, title, _ in EVAL_COLUMNS) + " |"
-    rule = "|---" * (len(EVAL_COLUMNS) + 1) + "|"
     out = ["## Evaluation (every task, all along)", ""]
     for run in analysis.evaluation:
-        out += [
-            f"### {run.name}: {run.evaluations} policies evaluated, average performance "
-            f"{_num(run.average_performance)}",
-            "",
-            header,
-            rule,
-        ]
-        for task in run.curves:
-            out.append(
-                f"| {task} | "
-                + " | ".join(_num(getattr(run, key).get(task), digits) for key, _, digits in EVAL_COLUMNS)
-                + " |"
-            )
-        out.append("")
-        if run.forgetting:
-            out += [
-                "| task | while training (block) | since block | before | after | lowest | forgetting "
-                "| retention |",
-                "|---|---|---|---|---|---|---|---|",
-            ]
-            out += [
-                f"| {f.task} | {f.trained} ({f.block}) | {f.since} | {_num(f.before)} | {_num(f.after)} "
-                f"| {_num(f.lowest)} | {_num(f.forgetting)} | {_num(f.retention, 3)} |"
-                for f in run.forgetting
-            ]
-            out.append("")
+        out += _evaluated_run_lines(run)
     ar = analysis.evaluation_across_runs
     if ar is not None:
         out += [
             f"### Across runs ({', '.join(ar.runs)}): mean [95 % bootstrap CI]",
             "",
-            f"Average performance: {_estimate_text(ar.average_performance)}",
+            f"Average performance: {fmt.estimate(ar.average_performance, 1, runs=True, missing=fmt.MISSING)}",
             "",
-            header,
-            rule,
+            *EVAL_HEADER,
         ]
         for task in ar.curves:
-            out.append(
-                f"| {task} | "
-                + " | ".join(
-                    _estimate_text(ar.per_task[key].get(task), digits) for key, _, digits in EVAL_COLUMNS
-                )
-                + " |"
-            )
+            cells = [
+                fmt.estimate(ar.per_task[key].get(task), digits, runs=True, missing=fmt.MISSING)
+                for key, _, digits in EVAL_COLUMNS
+            ]
+            out.append(f"| {task} | " + " | ".join(cells) + " |")
         out.append("")
     return out
 
@@ -270,13 +251,63 @@ def closing_lines(analysis: Analysis) -> list[str]:
     for run in analysis.evaluation:
         for task in run.curves:
             lines.append(
-                f"{task}: evaluated return at the end {_num(run.final.get(task))}, forgetting "
-                f"{_num(run.forgetting_per_task.get(task))} "
-                f"(worst {_num(run.worst_forgetting_per_task.get(task))}),"
-                f" retention {_num(run.retention_per_task.get(task), 3)}, flipped "
-                f"{_pct(run.flipped_share.get(task))}"
+                f"{task}: evaluated return at the end {fmt.number(run.final.get(task))}, forgetting "
+                f"{fmt.number(run.forgetting_per_task.get(task))} "
+                f"(worst {fmt.number(run.worst_forgetting_per_task.get(task))}),"
+                f" retention {fmt.number(run.retention_per_task.get(task), 3)}, flipped "
+                f"{fmt.percent(run.flipped_share.get(task))}"
             )
     return lines
+
+
+@dataclass
+class RunHeadline:
+    """The few numbers of a run that a sweep's table shows (sweep.json's `runs_summary`)."""
+
+    name: str
+    final_return_per_task: dict[str, float | None]  # the last-W mean of each task's last block
+    forgetting_per_task: dict[str, float]
+    flipped_share: float | None
+
+
+def headline(run: RunSummary) -> RunHeadline:
+    return RunHeadline(run.name, last_returns(run.blocks), run.forgetting_per_task, run.flips.flipped_share)
+
+
+def _over_seeds(values: list[float | None], digits: int) -> str:
+    """'mean +- sd' over the seeds that have a value ('n/a' if none do)."""
+    s = spread(values)
+    if s is None:
+        return "n/a"
+    return fmt.number(s.mean, digits) + ("" if s.std is None else f" +- {fmt.number(s.std, digits)}")
+
+
+def sweep_table(settings: Mapping[str, Sequence[RunHeadline]]) -> str:
+    """sweep.md: per setting of a sweep, its runs' final returns, forgetting and flips over seeds."""
+    lines = [
+        "# Sweep",
+        "",
+        "| setting | runs | final return per task (mean over seeds) | forgetting per task | flipped share |",
+        "|---|---|---|---|---|",
+    ]
+    for name, heads in settings.items():
+        tasks = sorted({t for h in heads for t in h.final_return_per_task})
+        returns = [f"{t} {_over_seeds([h.final_return_per_task.get(t) for h in heads], 1)}" for t in tasks]
+        forgetting = [f"{t} {_over_seeds([h.forgetting_per_task.get(t) for h in heads], 1)}" for t in tasks]
+        flips = spread(h.flipped_share for h in heads)
+        lines.append(
+            f"| {name} | {len(heads)} | {', '.join(returns) or 'n/a'} | {', '.join(forgetting) or 'n/a'} "
+            f"| {fmt.number(flips and flips.mean, 3, missing='n/a')} |"
+        )
+    lines += [
+        "",
+        "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
+        "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
+        "standard deviation over seeds. Runs without a bag (in-process trials) are summarised by "
+        "`dpa report` from their evaluations.",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def read_line(run: RunData) -> str:

@@ -1,6 +1,7 @@
 """The results report from sweep folders: run folders written in their real formats with
 evaluations whose forgetting is known, read back by `dpa_analysis.results`."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -8,13 +9,13 @@ import pytest
 import yaml
 
 from dpa_analysis.detection_scoring import score_labels
+from dpa_analysis.over_runs import difference, verdict
+from dpa_analysis.result_records import ExperimentResult, RecheckCells
 from dpa_analysis.results import (
     ExperimentSpec,
     NotAnExperiment,
     compare_settings,
-    difference,
     experiment_results,
-    verdict,
     write_results,
 )
 from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep, portable_trial_file
@@ -93,24 +94,25 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     write_run(tmp_path / "lam-1" / "seed-4", 999.0, state="running")  # unfinished: not counted
 
     result = experiment_results(tmp_path)
-    assert list(result["settings"]) == ["lam-0", "lam-1", "lam-9"]  # plain PPO first
-    compare_settings(result, "lam-0", result["settings"]["lam-0"])
-    assert result["protocol"]["blocks"] == 3 and result["wall_hours"] == pytest.approx(9.0)
-    plain, anchored = result["settings"]["lam-0"], result["settings"]["lam-1"]
-    assert anchored["seeds"] == [1, 2, 3]
-    forgetting = anchored["metrics"]["forgetting_per_task"]["vanilla"]
-    assert forgetting["estimate"]["mean"] == pytest.approx(10.0)
-    assert plain["metrics"]["forgetting_per_task"]["vanilla"]["estimate"]["mean"] == pytest.approx(300.0)
-    assert forgetting["vs_baseline"]["mean"] == pytest.approx(-290.0)
-    assert forgetting["vs_baseline"]["ci_high"] < 0 and forgetting["verdict"] == "better"
-    same = result["settings"]["lam-9"]["metrics"]["forgetting_per_task"]["vanilla"]
-    assert same["vs_baseline"]["mean"] == 0.0 and same["verdict"] == "no difference"
-    worst = anchored["metrics"]["worst_retention_per_task"]["vanilla"]["estimate"]["mean"]
+    assert list(result.settings) == ["lam-0", "lam-1", "lam-9"]  # plain PPO first
+    compare_settings(result, "lam-0", result.settings["lam-0"])
+    assert result.protocol.blocks == 3 and result.wall_hours == pytest.approx(9.0)
+    plain, anchored = result.settings["lam-0"], result.settings["lam-1"]
+    assert anchored.seeds == [1, 2, 3]
+    forgetting = anchored.per_task["forgetting_per_task"]["vanilla"]
+    assert forgetting.estimate.mean == pytest.approx(10.0)
+    assert plain.per_task["forgetting_per_task"]["vanilla"].estimate.mean == pytest.approx(300.0)
+    assert forgetting.vs_baseline.mean == pytest.approx(-290.0)
+    assert forgetting.vs_baseline.ci_high < 0 and forgetting.verdict == "better"
+    same = result.settings["lam-9"].per_task["forgetting_per_task"]["vanilla"]
+    assert same.vs_baseline.mean == 0.0 and same.verdict == "no difference"
+    worst = anchored.per_task["worst_retention_per_task"]["vanilla"].estimate.mean
     assert worst == pytest.approx(0.99)
-    assert anchored["train_flip_share"]["mean"] == pytest.approx(0.2)
-    assert anchored["train_flip_share_vs_baseline"]["mean"] == pytest.approx(0.1)
-    assert anchored["train_flip_share_verdict"] == "worse"  # more flipping
-    assert [p["env_steps"] for p in plain["curves"]["vanilla"]] == [50, 100, 150, 200, 250, 300]
+    flips = anchored.overall["train_flip_share"]
+    assert flips.estimate.mean == pytest.approx(0.2)
+    assert flips.vs_baseline.mean == pytest.approx(0.1)
+    assert flips.verdict == "worse"  # more flipping
+    assert [t for t, _ in plain.curves["vanilla"]] == [50, 100, 150, 200, 250, 300]
 
     planned = {"lam-0": [1, 2, 3], "lam-1": [1, 2, 3, 4], "lam-5": [1]}  # the file's grid
     spec = ExperimentSpec("T", tmp_path, planned=planned)
@@ -130,6 +132,9 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     assert (tmp_path / "report" / "T_curves.png").stat().st_size > 10_000
     saved = json.loads((tmp_path / "report" / "results.json").read_text())
     assert saved["experiments"]["T"]["settings"]["lam-1"]["seeds"] == [1, 2, 3]
+    forgetting = saved["experiments"]["T"]["settings"]["lam-1"]["metrics"]["forgetting_per_task"]["vanilla"]
+    assert forgetting["vs_baseline"]["mean"] == pytest.approx(-290.0) and forgetting["verdict"] == "better"
+    assert saved["experiments"]["T"]["settings"]["lam-1"]["train_flip_share_verdict"] == "worse"
     assert saved["experiments"]["T"]["not_run"] == {"lam-1": [4], "lam-5": [1]}
     complete = write_results([ExperimentSpec("T", tmp_path, planned={"lam-0": [1, 3]})], tmp_path / "r2", "x")
     assert "* Every run of the experiment file's grid (settings x seeds) is here." in complete.read_text()
@@ -143,7 +148,7 @@ def test_the_protocol_names_the_machines_the_runs_ran_on(tmp_path):
     write_run(tmp_path / "lam-0" / "seed-2", 300.0, machines=[xeon, epyc])  # resumed elsewhere
     write_run(tmp_path / "lam-1" / "seed-1", 10.0)  # older code: run.json without machines
     result = experiment_results(tmp_path)
-    assert result["machines"] == {epyc: 2, xeon: 1} and result["runs_without_machine"] == 1
+    assert result.machines == {epyc: 2, xeon: 1} and result.runs_without_machine == 1
     text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
     assert (
         f"* Machines: {epyc} (2 runs); {xeon} (1 run); not recorded for 1 run (older code). "
@@ -161,7 +166,7 @@ def test_the_protocol_says_which_runs_ran_portable_float_kernels(tmp_path):
     assert "Every run ran `float_kernels: portable`" in only_portable
     assert "native float kernels" not in only_portable
     write_run(tmp_path / "lam-1" / "seed-1", 300.0, machines=[epyc])  # no float_kernels: native
-    assert experiment_results(tmp_path)["float_kernels"] == {"portable": 2, "native": 1}
+    assert experiment_results(tmp_path).float_kernels == {"portable": 2, "native": 1}
     mixed = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r2", "x").read_text()
     assert "2 runs ran `float_kernels: portable`" in mixed and "A cell of native float kernels" in mixed
 
@@ -175,9 +180,9 @@ def test_the_protocol_counts_the_cells_dpa_recheck_reran_by_machine(tmp_path):
     append_record(cell[2], Recheck(204800, 4, "evaluation 0 of vanilla ...", [epyc], "abc"))
     append_record(cell[2], Recheck(204800, 4, "", [xeon], "abc"))  # the same again, on another machine
     append_record(cell[3], Recheck(100, 0, "", [epyc], "abc"))  # stopped before an evaluation: not counted
-    assert experiment_results(tmp_path)["rechecks"] == {
-        epyc: {"same": ["lam-0/seed-1"], "different": ["lam-0/seed-2"]},
-        xeon: {"same": ["lam-0/seed-2"], "different": []},
+    assert experiment_results(tmp_path).rechecks == {
+        epyc: RecheckCells(same=["lam-0/seed-1"], different=["lam-0/seed-2"]),
+        xeon: RecheckCells(same=["lam-0/seed-2"], different=[]),
     }
     text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").read_text()
     assert (
@@ -373,19 +378,19 @@ def test_forward_transfer_is_against_the_mean_curve_of_the_reference_runs(tmp_pa
     write_reference(tmp_path / "ref-bigleg" / "seed-1", 100.0)
     write_reference(tmp_path / "ref-bigleg" / "seed-2", 300.0)
     result = experiment_results(tmp_path)
-    assert list(result["settings"]) == ["lam-0"] and result["references"] == {"ref-bigleg": [1, 2]}
-    transfer = result["settings"]["lam-0"]["metrics"]["forward_transfer"]
+    assert list(result.settings) == ["lam-0"] and result.references == {"ref-bigleg": [1, 2]}
+    transfer = result.settings["lam-0"].per_task["forward_transfer"]
     # bigleg's first block (100-200] reaches 400 then 500 against the references' mean 200
     # then 500: AUCs 0.9 and 0.7 of 500, so FT = (0.9 - 0.7) / (1 - 0.7)
-    assert transfer["bigleg"]["estimate"]["mean"] == pytest.approx(2 / 3)
+    assert transfer["bigleg"].estimate.mean == pytest.approx(2 / 3)
     assert "vanilla" not in transfer  # no reference run of vanilla
     text = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "report", "x").read_text()
     assert "forward transfer bigleg" in text and "ref-bigleg seeds [1, 2]" in text
     assert "| ref-bigleg |" not in text  # references are not a setting of the table
 
 
-def _without_folder(results: dict) -> dict:
-    return {k: v for k, v in results.items() if k != "folder"}
+def _without_folder(result: ExperimentResult) -> ExperimentResult:
+    return dataclasses.replace(result, folder="")
 
 
 def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint(tmp_path):
@@ -416,7 +421,7 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
     assert [p.name for p in archive.glob("*/*.yaml")] == ["seed-1.yaml"]
     assert not list(archive.rglob(".*"))  # no staging left behind
     assert _without_folder(experiment_results(archive)) == _without_folder(experiment_results(sweep))
-    assert experiment_results(archive)["settings"]["lam-1"]["warm_starts"] == [1, 1]
+    assert experiment_results(archive).settings["lam-1"].warm_starts == [1, 1]
 
 
 def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp_path):

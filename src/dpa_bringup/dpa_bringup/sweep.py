@@ -34,7 +34,6 @@ import json
 import os
 import re
 import socket
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -494,7 +493,7 @@ def _write_trials(
 def summarise_sweep(out: Path, settings: list[str]) -> dict:
     """Per setting: the across-seed analysis of its runs' bags (and its report folder)."""
     from dpa_analysis import analyse_bags, write_report
-    from dpa_analysis.report import to_json
+    from dpa_analysis.report import headline, to_json
 
     summary = {}
     for name in settings:
@@ -510,54 +509,15 @@ def summarise_sweep(out: Path, settings: list[str]) -> dict:
             "runs": len(bags),
             "report": str(report),
             "across_runs": result.get("across_runs"),
-            "runs_summary": [_headline(r) for r in result["runs"]],
+            "runs_summary": [to_json(headline(r)) for r in analysis.runs],
         }
     return {"bench": "sweep", "settings": summary}
 
 
-def _headline(run: dict) -> dict:
-    """The few numbers of a run that the sweep table shows."""
-    last = {}
-    for block in run["blocks"]:
-        last[block["task"]] = block["return_last_mean"]
-    return {
-        "name": run["name"],
-        "final_return_per_task": last,
-        "forgetting_per_task": run["forgetting_per_task"],
-        "flipped_share": run["flips"]["flipped_share"],
-    }
-
-
-def _across_seeds(heads: list[dict], key: str, task: str) -> str:
-    """'task mean +- sd' of one per-task metric over the runs that have it ('task n/a' if none do)."""
-    values = [h[key][task] for h in heads if h[key].get(task) is not None]
-    if not values:
-        return f"{task} n/a"
-    spread = f" +- {statistics.stdev(values):.1f}" if len(values) > 1 else ""
-    return f"{task} {statistics.mean(values):.1f}{spread}"
-
-
 def sweep_markdown(summary: dict) -> str:
-    lines = [
-        "# Sweep",
-        "",
-        "| setting | runs | final return per task (mean over seeds) | forgetting per task | flipped share |",
-        "|---|---|---|---|---|",
-    ]
-    for name, s in summary["settings"].items():
-        heads = s["runs_summary"]
-        tasks = sorted({t for h in heads for t in h["final_return_per_task"]})
-        returns = ", ".join(_across_seeds(heads, "final_return_per_task", t) for t in tasks) or "n/a"
-        forgetting = ", ".join(_across_seeds(heads, "forgetting_per_task", t) for t in tasks) or "n/a"
-        flips = [h["flipped_share"] for h in heads if h["flipped_share"] is not None]
-        flipped = f"{statistics.mean(flips):.3f}" if flips else "n/a"
-        lines.append(f"| {name} | {s['runs']} | {returns} | {forgetting} | {flipped} |")
-    lines += [
-        "",
-        "Final return: the mean over the last W episodes of each task's last block. Forgetting: see "
-        "the per-setting summary.md (Continual World's F_i, for alternating tasks). +- is the sample "
-        "standard deviation over seeds. Runs without a bag (in-process trials) are summarised by "
-        "`dpa report` from their evaluations.",
-        "",
-    ]
-    return "\n".join(lines)
+    """sweep.md: dpa_analysis's table of the settings, from sweep.json's run summaries."""
+    from dpa_analysis.report import RunHeadline, sweep_table
+
+    return sweep_table(
+        {name: [RunHeadline(**h) for h in s["runs_summary"]] for name, s in summary["settings"].items()}
+    )
