@@ -12,17 +12,15 @@ IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 setup: $(STAMP)
 
 # The venv is (re)made whenever it is missing or older than the pinned requirements.
-# uv (pinned there too) installs them: 6 + 27 s against pip's 163 s for the same 219 packages,
-# measured one after the other into empty venvs here. uv reads no pip configuration, so it is
-# given pip's find-links (where a machine keeps wheels such as torch's CPU build); pip stays
-# the fallback where uv fails.
+# uv (pinned there too) installs them, several times faster than pip (docs/notes/measurements.md).
+# uv reads no pip configuration, so it is given pip's find-links (where a machine keeps wheels
+# such as torch's CPU build); pip stays the fallback where uv fails.
 FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(PYTHON) -m pip config get global.find-links 2>/dev/null))
 # Byte-compiled once here, on every core (pip's own compile step runs on one): where
-# PYTHONDONTWRITEBYTECODE is set, as on these machines, Python keeps nothing it compiles, so
-# every process that imports torch would compile ~1,900 modules again (import torch + Adam:
-# 18.6 s without the .pyc files, 5.2 s with, beside two training runs). Left out, a third of
-# the bytes that no process here imports: packages' own tests, OpenGL, pip, pygments, docutils,
-# networkx and Ray's libraries above its core (RLlib, Data, Train, Tune, LLM, Serve).
+# PYTHONDONTWRITEBYTECODE is set, Python keeps nothing it compiles, so every process that
+# imports torch would compile its ~1,900 modules again. Left out (a third of the bytes): what
+# no process here imports, packages' own tests, OpenGL, pip, pygments, docutils, networkx and
+# Ray's libraries above its core (RLlib, Data, Train, Tune, LLM, Serve).
 # compileall exits 1 for torch's one Python-3.12-only test helper; the rest is compiled.
 NOT_IMPORTED := '/(tests|OpenGL|pip|pygments|docutils|networkx)/|/ray/(rllib|data|train|tune|llm|serve)/'
 $(STAMP): requirements.txt
@@ -47,10 +45,9 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time. Two
-# workers left ~a quarter of the 2 cores idle (node start-ups, DDS discovery): three took the
-# suite from 846 to 772 s here, one run after the other (2026-12-17). Each worker keeps to its
-# own slice of the ROS domain ids (conftest.py).
+# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time. Three,
+# on 2 cores, because node start-ups and DDS discovery leave cores idle. Each worker keeps to
+# its own slice of the ROS domain ids (conftest.py).
 TEST_WORKERS ?= 3
 
 test: lint build

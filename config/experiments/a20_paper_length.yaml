@@ -4,9 +4,8 @@
 # performance: does what A found over 6 blocks hold over 20? Planned after A's results, with
 # nothing tuned on them. float_kernels: portable, so its numbers do not depend on the x86-64
 # CPU; so its first 6 blocks are not A's runs, which ran native kernels.
-# pc was planned first; a pc run takes about 2.9 h of one core here under portable kernels,
-# more than a 3-hour session leaves, and a run folder did not outlive its session (2026-12-23):
-# kl-0.2 (about 1.2 h a run) was added then, when only lam-0 seed 1 had finished.
+# pc was planned first; kl-0.2 was added when pc's runs proved longer than a session could
+# hold, after lam-0 seed 1 alone had finished (run times: docs/notes/measurements.md).
 #   dpa sweep --config config/experiments/a20_paper_length.yaml --out /work/runs/A20 --serial
 #   dpa report A20=/work/runs/A20=config/experiments/a20_paper_length.yaml --out /tmp/a20
 dpa_sweep:

@@ -4,13 +4,9 @@
 #   dpa sweep --config config/experiments/paper_halfcheetah.yaml --out runs/paper
 # The horizon of 2048 env-steps per update is gathered as 64 envs x 32 steps, in 4
 # minibatches of 512 (config/learner.yaml's CleanRL setting is 16 x 128 in 32 of 64). That is
-# 8x fewer gradient steps and 4x fewer messages per env-step. Through sim_node + learner_node
-# it trains at ~0.34x the bare physics of one core (`dpa bench train`, 2026-12-16): ~2.2 h for
-# 20M env-steps on this project's 2-core machine, ~32 min where one core's bare mj_step loop
-# runs 31,000 env-steps/s; `dpa up` also runs the detectors and the recorder on the same
-# cores (see the README's speed section). On vanilla after 1M env-steps it scores 1451, 1441,
-# 2472 (seeds 1-3; `dpa bench quality --config` this file), against 2311 +- 1043 for
-# learner.yaml and CleanRL's 1442 +- 46.
+# 8x fewer gradient steps and 4x fewer messages per env-step. Its speed (`dpa bench train`)
+# and its returns after 1M env-steps (`dpa bench quality --config` this file):
+# docs/speed.md, docs/notes/measurements.md.
 dpa_sweep:
   ros__parameters:
     seeds: [1, 2, 3]

@@ -69,47 +69,28 @@ class DynamicsDetectorConfig:
         "the alarm is dropped when the current task's model has a misfit below this on the "
         "confirm window and no other fits (misfit: the largest channel mean of its z scores)",
     )
-    # On A's streams of seed 5 and the three-body probe (scripts/detector_probe.py; the table
-    # in the README), 12 alarms came inside a body's block: the current model misfitted the
-    # window by -0.92 to 1.39 more than the batches before the alarm, three times above
-    # veto_z (1.06, 1.19, 1.77: veto_z alone gives a body that had not changed a new label).
-    # At the 15 switches, by 2.83 to 27.0. 2.0 lies between (picked on these streams).
+    # Drift within a block raises the misfit less than a switch does; veto_z alone gave such
+    # drift a new label. Picked on recorded streams: src/dpa_detector/README.md, "Drift".
     rise_z: float = option(
         2.0,
         "the alarm is also dropped when the current task's model misfits the confirm window by "
         "less than this more than the batches before the alarm, and no other model takes it "
         "(-.inf: never)",
     )
-    # A known body's model goes stale while its body is away: the policy moved on, and its
-    # states are new to the model. On five recorded streams (scripts/detector_probe.py; the
-    # table in src/dpa_detector/README.md) returning bodies scored up to 4.6 under their own
-    # model (2.0 turned 6 of the 14 returns into new tasks); a new body (longlegs) 13.7 and
-    # more under the known ones. A body as close to a known one as bigleg is to vanilla can
-    # score below 5, and would then be taken for it.
+    # Loose enough for a returning body's stale model, tight enough for a new body; a body as
+    # close to a known one as bigleg is to vanilla can pass it (src/dpa_detector/README.md).
     match_z: float = option(
         5.0, "another known task's model fits the confirm window when its misfit is below this"
     )
-    # With plain PPO, on A's stream of seed 5 (scripts/detector_probe.py), vanilla's own model
-    # misfitted the first return to it by 3.43, bigleg's (the body just left, its model fresh)
-    # by 1.68: the return got a new label. Vanilla's model had misfitted bigleg's batches just
-    # before the switch by 13.09: the window is its body, not the one left.
+    # A returning body's stale model can fit worse than the fresh model of the body just left;
+    # its large drop from the batches before the change says the window is its body.
     drop_z: float = option(
         3.0,
         "a known task's model below match_z also takes the confirm window when it misfits the "
         "batches before the change by this much more than the window (.inf: never)",
     )
-    # E's seed 3 (docs/results; its stream replayed with scripts/detector_probe.py): inside
-    # a vanilla block the CUSUM fired as every env began a new episode at once (the sim's
-    # episodes start together after a switch). Vanilla's model misfitted the window by 1.27,
-    # 1.30 more than the running states just before; bigleg's stale model misfitted those
-    # states by 8.46, the new episodes' first steps by 2.12: a drop of drop_z and more, from
-    # states that changed, not the body. So when the current model still explains the window
-    # (below veto_z, or risen by less than rise_z), one sign of a change is not enough:
-    # another model must both fit the window better than the current one and have dropped by
-    # drop_z. On A's streams of seed 5 and the three-body probe no decision differs (every
-    # takeover there came with the current model's misfit risen). Experiment E2's runs, its
-    # test, relabelled every return, but none of their 42 decisions turns on it
-    # (scripts/redecide_alarms.py), so it stays off by default: only seed 3's stream needs it.
+    # New episodes' states alone can make a stale model drop by drop_z (E's seed 3). Off by
+    # default: E2's runs, its test, decide nothing otherwise (src/dpa_detector/README.md).
     strict_takeover: bool = option(
         False,
         "true: while the current model still explains the confirm window, another takes it only "

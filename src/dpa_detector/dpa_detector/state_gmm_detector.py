@@ -60,9 +60,8 @@ class TaskModel:
         self.mean = fit.mean(axis=0)
         self.scale = fit.std(axis=0) + 1e-6
         every = max(1, len(fit) // config.max_fit_states)
-        # Imported here: scikit-learn adds ~2 s of CPU to a process's start (a detector node's
-        # import: 6.8 s before, 4.6 s after, beside two training runs), which every process
-        # that holds a detection session would pay whether or not it runs this method.
+        # Imported here: scikit-learn adds seconds of CPU to a process's start, which every
+        # process that holds a detection session would pay whether or not it runs this method.
         from sklearn.mixture import GaussianMixture
 
         gmm = GaussianMixture(
