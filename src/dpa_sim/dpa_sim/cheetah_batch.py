@@ -185,41 +185,12 @@ class CheetahBatch:
         `during` is called while the physics threads step (after them with one thread): work
         of the caller's that does not depend on this step, done in the meantime.
         """
-        actions = np.asarray(actions)
-        if not np.issubdtype(actions.dtype, np.floating):
-            actions = actions.astype(np.float64)
-        # The control cost is taken in the actions' own precision, as Gymnasium does
-        # (float32 actions from a Box space give a float32 cost).
+        actions = self._checked(actions)
         n = self.num_envs
-        if actions.shape != (n, self.act_dim):
-            raise MalformedRecord(f"actions have shape {actions.shape}, expected {(n, self.act_dim)}")
-        if not np.all(np.isfinite(actions)):
-            raise MalformedRecord("actions contain NaN or Inf")
-
-        head_contact = np.zeros(n, dtype=bool)
-        flipped = np.zeros(n, dtype=bool)
         x_before = self._qpos_all[:, 0].copy()
-        work = (actions, head_contact, flipped)
-        if self._pool is None:
-            self._advance(0, n, *work)
-            if during is not None:
-                during()
-        else:
-            chunks = [self._pool.submit(self._advance, lo, hi, *work) for lo, hi in self._chunks]
-            if during is not None:
-                during()  # mj_step releases the GIL: this runs beside the physics
-            for done in chunks:
-                done.result()  # re-raises a worker's error here
-        qpos_all = self._qpos_all
+        head_contact, flipped = self._advance_all(actions, during)
         obs = self._observe()
-        head_z = self._head_height() if self.flip.head_height_bonus else np.zeros(n)
-
-        parts = np.zeros((n, len(REWARD_PARTS)))
-        velocity = self.morphology.run_direction * (qpos_all[:, 0] - x_before) / self.dt
-        parts[:, _RUN] = FORWARD_REWARD_WEIGHT * velocity
-        parts[:, _CTRL] = -CTRL_COST_WEIGHT * np.sum(np.square(actions), axis=1)
-        parts[:, _HEAD_CONTACT] = -self.flip.head_contact_penalty * head_contact
-        parts[:, _HEAD_HEIGHT] = self.flip.head_height_bonus * head_z
+        parts = self._reward_parts(actions, x_before, head_contact)
         reward = parts.sum(axis=1)  # the counter-measures' parts are exact zeros when off
 
         self.env_steps += n
@@ -263,6 +234,55 @@ class CheetahBatch:
             action_names=self.action_names,
         )
         return batch, ended
+
+    def _checked(self, actions: np.ndarray) -> np.ndarray:
+        """The actions as a float array of one row per env; MalformedRecord otherwise. The
+        control cost is taken in their own precision, as Gymnasium does (float32 actions from
+        a Box space give a float32 cost)."""
+        actions = np.asarray(actions)
+        if not np.issubdtype(actions.dtype, np.floating):
+            actions = actions.astype(np.float64)
+        if actions.shape != (self.num_envs, self.act_dim):
+            raise MalformedRecord(
+                f"actions have shape {actions.shape}, expected {(self.num_envs, self.act_dim)}"
+            )
+        if not np.all(np.isfinite(actions)):
+            raise MalformedRecord("actions contain NaN or Inf")
+        return actions
+
+    def _advance_all(
+        self, actions: np.ndarray, during: Callable[[], None] | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Every env's physics one step on, `during` beside it; each env's head contact and flip."""
+        n = self.num_envs
+        head_contact = np.zeros(n, dtype=bool)
+        flipped = np.zeros(n, dtype=bool)
+        work = (actions, head_contact, flipped)
+        if self._pool is None:
+            self._advance(0, n, *work)
+            if during is not None:
+                during()
+        else:
+            chunks = [self._pool.submit(self._advance, lo, hi, *work) for lo, hi in self._chunks]
+            if during is not None:
+                during()  # mj_step releases the GIL: this runs beside the physics
+            for done in chunks:
+                done.result()  # re-raises a worker's error here
+        return head_contact, flipped
+
+    def _reward_parts(
+        self, actions: np.ndarray, x_before: np.ndarray, head_contact: np.ndarray
+    ) -> np.ndarray:
+        """Each env's reward by part (REWARD_PARTS) for the step that just ran."""
+        n = self.num_envs
+        head_z = self._head_height() if self.flip.head_height_bonus else np.zeros(n)
+        parts = np.zeros((n, len(REWARD_PARTS)))
+        velocity = self.morphology.run_direction * (self._qpos_all[:, 0] - x_before) / self.dt
+        parts[:, _RUN] = FORWARD_REWARD_WEIGHT * velocity
+        parts[:, _CTRL] = -CTRL_COST_WEIGHT * np.sum(np.square(actions), axis=1)
+        parts[:, _HEAD_CONTACT] = -self.flip.head_contact_penalty * head_contact
+        parts[:, _HEAD_HEIGHT] = self.flip.head_height_bonus * head_z
+        return parts
 
     def _advance(
         self, lo: int, hi: int, actions: np.ndarray, head_contact: np.ndarray, flipped: np.ndarray

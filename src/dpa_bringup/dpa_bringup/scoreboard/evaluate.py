@@ -122,6 +122,41 @@ def print_table(result: dict, out=None) -> None:
         )
 
 
+def _streams(
+    args: ScoreboardConfig, policy: tuple[Actor, str] | None
+) -> list[tuple[str, Callable[[], Iterator[StepBatch]]]]:
+    """The streams with known switches: random actions; `policy`'s (an actor and its anchor
+    id), when given; a policy learning from scratch, with `learning`."""
+
+    def stream(act: Actor, seed: int) -> Callable[[], Iterator[StepBatch]]:
+        return lambda: switch_stream(act, seed, args.num_envs, args.switch_every, args.switches)
+
+    streams = [("random", stream(random_actor(args.seed), args.seed))]
+    if policy is not None:
+        streams.append(("policy", stream(policy[0], args.seed + 1)))
+    if args.learning:
+        store = Path(tempfile.mkdtemp(prefix="dpa-detect-eval-anchors-"))
+        total = args.switch_every * (args.switches + 1)
+        learner = fresh_learner(args.seed + 3, args.num_envs, total, store)
+        streams.append(("learning", stream(learner.on_batch, args.seed + 3)))
+    return streams
+
+
+def _score_methods(results: list[StreamResult], methods, max_delay: int) -> tuple[dict, dict]:
+    """Each method's row per stream, and pooled over the streams."""
+    per_stream, pooled = {}, {}
+    for method in methods:
+        total, busy, batches, labels = ChangeScore(), 0.0, 0, 0
+        for r in results:
+            s = score_changes(r.changes[method], r.switches, r.env_steps, max_delay)
+            row = method_row(s, r.busy_s[method], r.batches, len(r.labels[method]))
+            per_stream.setdefault(r.name, {})[method] = row
+            total, busy, batches = total.add(s), busy + r.busy_s[method], batches + r.batches
+            labels = max(labels, len(r.labels[method]))
+        pooled[method] = method_row(total, busy, batches, labels)
+    return per_stream, pooled
+
+
 def evaluate(
     args: ScoreboardConfig,
     policy: tuple[Actor, str] | None = None,
@@ -135,55 +170,16 @@ def evaluate(
     t_start = time.monotonic()
     makers = detector_factories(args.methods, args.detector)
     switches = [args.switch_every * (j + 1) for j in range(args.switches)]
-    streams: list[tuple[str, Callable[[], Iterator[StepBatch]]]] = [
-        (
-            "random",
-            lambda: switch_stream(
-                random_actor(args.seed), args.seed, args.num_envs, args.switch_every, args.switches
-            ),
-        )
-    ]
-    anchor_id = None
-    if policy is not None:
-        actor, anchor_id = policy
-        streams.append(
-            (
-                "policy",
-                lambda: switch_stream(actor, args.seed + 1, args.num_envs, args.switch_every, args.switches),
-            )
-        )
-    if args.learning:
-        store = Path(tempfile.mkdtemp(prefix="dpa-detect-eval-anchors-"))
-        total = args.switch_every * (args.switches + 1)
-        learner = fresh_learner(args.seed + 3, args.num_envs, total, store)
-        streams.append(
-            (
-                "learning",
-                lambda: switch_stream(
-                    learner.on_batch, args.seed + 3, args.num_envs, args.switch_every, args.switches
-                ),
-            )
-        )
     flip_config = args.detector.flip
     results = []
-    for name, make_stream in streams:
+    for name, make_stream in _streams(args, policy):
         detectors = {m: make() for m, make in makers.items()}
         results.append(run_stream(name, make_stream(), switches, detectors, flip_config))
         note(
             f"detect-eval: {name} stream done ({results[-1].env_steps:,} env-steps, "
             f"{time.monotonic() - t_start:.0f} s)"
         )
-
-    per_stream, pooled = {}, {}
-    for method in makers:
-        total, busy, batches, labels = ChangeScore(), 0.0, 0, 0
-        for r in results:
-            s = score_changes(r.changes[method], r.switches, r.env_steps, args.max_delay)
-            row = method_row(s, r.busy_s[method], r.batches, len(r.labels[method]))
-            per_stream.setdefault(r.name, {})[method] = row
-            total, busy, batches = total.add(s), busy + r.busy_s[method], batches + r.batches
-            labels = max(labels, len(r.labels[method]))
-        pooled[method] = method_row(total, busy, batches, labels)
+    per_stream, pooled = _score_methods(results, makers, args.max_delay)
     natural = FlipScore()
     for r in results:
         natural = natural.add(score_flips(r.flip_events, r.natural_flips, flip_config.recover_steps))
@@ -204,7 +200,7 @@ def evaluate(
         "max_delay": args.max_delay,
         "num_envs": args.num_envs,
         "seed": args.seed,
-        "anchor": anchor_id,
+        "anchor": policy[1] if policy is not None else None,
         "streams": per_stream,
         "flip_natural": natural.summary(),
         "flip_stream_env_steps": flip_env_steps,
