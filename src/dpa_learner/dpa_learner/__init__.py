@@ -8,8 +8,9 @@ Modules, in the order a newcomer might read them:
 * rollout_buffer   T steps x N envs of transitions, and GAE
 * snapshot         a frozen policy (weights + normaliser) and the KL of two Gaussians
 * anchor_schedule  lambda(t) after a task switch
-* policy_cascade   Policy Consolidation's hidden policies and their loss (a baseline)
-* ppo              the PPO update with the anchor penalty (and a cascade's terms)
+* loss_terms       the parts of the update's loss: PPO's objective, the DPA anchor, Policy
+                   Consolidation's cascade (a baseline)
+* ppo              the PPO update: minibatch steps on the sum of the loss terms
 * good_policy      when a policy is good enough on a task to become an anchor
 * anchor_store     anchors kept on disk across restarts
 """

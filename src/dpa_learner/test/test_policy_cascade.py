@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from dpa_learner.config import ConsolidationConfig
+from dpa_learner.loss_terms.consolidation import PolicyCascade
 from dpa_learner.policy import ActorCritic
-from dpa_learner.policy_cascade import PolicyCascade
 from dpa_learner.snapshot import gaussian_kl
 
 

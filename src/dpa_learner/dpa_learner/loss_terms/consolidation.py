@@ -1,4 +1,4 @@
-"""Policy Consolidation's hidden policies and its loss (Kaplanis et al. 2019).
+"""Policy Consolidation (Kaplanis et al. 2019) as a loss term: its hidden policies and their loss.
 
 The acting policy pi_1 is the first of a cascade pi_1, ..., pi_D. At every update each policy
 is held near its own previous self and its neighbours' previous selves ("old": their
@@ -20,6 +20,9 @@ read the acting policy's normalised observations and are never acted with. One d
 the critic's loss is this project's PPO's (0.5 c_v times the clipped squared error); theirs
 was the plain squared error, unweighted. Everything else of the learner (batching, the
 tuned initial std, reward scaling) is the experiment's, as for every other setting.
+
+As a loss term (`Consolidation`), it replaces PPO's clipped surrogate with the authors'
+KL-penalised one, -mean(A * ratio): beta KL(pi_1 || pi_1,old) takes the clipping's place.
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ import copy
 import torch
 from torch import nn
 
-from dpa_learner.config import ConsolidationConfig
+from dpa_learner.config import ConsolidationConfig, PPOConfig
+from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
+from dpa_learner.loss_terms.term import LossTerm, Stats
 from dpa_learner.policy import ActorCritic
 from dpa_learner.snapshot import gaussian_kl
 
@@ -119,3 +124,46 @@ class PolicyCascade(nn.Module):
     def load_checkpoint_state(self, state: dict) -> None:
         self.load_state_dict(state["policies"])
         self.optimizer.load_state_dict(state["optimizer"])
+
+
+class Consolidation(LossTerm):
+    """The cascade's terms in the update's loss, and its hidden policies' optimiser steps."""
+
+    replaces_clipping = True
+
+    def __init__(self, policy: ActorCritic, ppo: PPOConfig, config: ConsolidationConfig) -> None:
+        self.policy = policy
+        self.cascade = PolicyCascade(policy, config, ppo.learning_rate)
+
+    def prepare(self, rollout: Rollout) -> None:
+        old = self._distributions(rollout)  # every policy before the first step, pi_1 first
+        rollout.add_columns("cascade_old_means", [m for m, _ in old])
+        rollout.add_columns("cascade_old_stds", [s for _, s in old])
+
+    def loss(self, batch: Minibatch, new: PolicyOutput) -> torch.Tensor:
+        old = (
+            torch.stack(batch.columns["cascade_old_means"]),
+            torch.stack(batch.columns["cascade_old_stds"]),
+        )
+        return self.cascade.loss((new.mean, new.std), self.cascade.distributions(batch.obs), old)
+
+    def stats(self, rollout: Rollout) -> Stats:
+        """kl_hidden: KL(pi_1 || pi_2) on the rollout, how far the acting policy is from its memory."""
+        acting, first_hidden, *_ = self._distributions(rollout)
+        return {"kl_hidden": float(gaussian_kl(*acting, *first_hidden))}
+
+    def zero_grad(self) -> None:
+        self.cascade.optimizer.zero_grad()
+
+    def step(self, max_grad_norm: float) -> None:
+        self.cascade.step(max_grad_norm)
+
+    def set_learning_rate(self, learning_rate: float) -> None:
+        self.cascade.set_learning_rate(learning_rate)
+
+    @torch.no_grad()
+    def _distributions(self, rollout: Rollout) -> list[Gaussians]:
+        """Each cascade policy's (means, stds) over the rollout, pi_1 first."""
+        acting = self.policy.distribution(rollout.data.obs)
+        hidden_means, hidden_stds = self.cascade.distributions(rollout.normalised_obs)
+        return [(acting.mean, acting.stddev), *zip(hidden_means, hidden_stds)]
