@@ -6,7 +6,7 @@
 # policy can run forward on vanilla and backward on backward, and the question "does
 # anchoring keep both?" has an answer that is not fixed in advance. The anchor is asked
 # about its own task: its KL is taken at the rollout's states with the anchor's task's
-# one-hot (dpa_learner/ppo.py). Otherwise B's protocol.
+# one-hot (dpa_learner/loss_terms/anchor_kl.py). Otherwise B's protocol.
 #   dpa sweep --config config/experiments/b2_task_input.yaml --out /work/runs/B2
 dpa_sweep:
   ros__parameters:

@@ -5,7 +5,7 @@ parts). Any change of the update's arithmetic, however small, shows here: the or
 terms' sums, a minibatch gathered otherwise, one extra random draw.
 
 The updates run in a fresh Python on portable float kernels and one torch thread, so the
-numbers are those of every x86-64 CPU (dpa_msgs_py.float_kernels) and not of this one's own
+numbers are those of every x86-64 CPU (dpa_runtime.float_kernels) and not of this one's own
 vectorised kernels. Run this file as a script to print what the current code gives.
 """
 
@@ -262,7 +262,7 @@ def test_every_setting_is_checked(runs):
 
 
 if __name__ == "__main__":
-    from dpa_msgs_py import float_kernels
+    from dpa_runtime import float_kernels
 
     float_kernels.use(float_kernels.PORTABLE)  # before any torch operation
     import torch
