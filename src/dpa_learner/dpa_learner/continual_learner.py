@@ -39,6 +39,7 @@ from dpa_learner.anchor_schedule import AnchorSchedule
 from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.good_policy import IsGoodPolicy
+from dpa_learner.loss_terms import method_sections
 from dpa_learner.policy import ActionSample
 from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
@@ -91,7 +92,7 @@ class ContinualLearner:
         float_kernels.use(config.float_kernels)  # before this process's first torch operation
         torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.ppo.seed)
-        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, config.consolidation, config.policy_tasks)
+        self.ppo = PPO(shape.obs_dim, shape.act_dim, config.ppo, method_sections(config), config.policy_tasks)
         # (what the policy is given: the state, and with task_input the task's one-hot)
         self.buffer = RolloutBuffer(config.ppo.num_steps, num_envs, self.ppo.policy.input_dim, shape.act_dim)
         self.generator = torch.Generator().manual_seed(config.ppo.seed)

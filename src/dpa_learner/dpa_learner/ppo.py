@@ -16,10 +16,13 @@ time are exactly what the update recomputes before its first gradient step.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import torch
 from torch import nn
 
-from dpa_learner.config import ConsolidationConfig, PPOConfig
+from dpa_learner.config import PPOConfig
 from dpa_learner.loss_terms import (
     METHODS,
     AnchorKL,
@@ -42,9 +45,11 @@ class PPO:
         obs_dim: int,
         act_dim: int,
         config: PPOConfig,
-        consolidation: ConsolidationConfig | None = None,
+        methods: Mapping[str, Any] | None = None,
         task_names: tuple[str, ...] = (),
     ) -> None:
+        """`methods`: the config sections of the anchoring methods (METHODS) by name, as
+        `method_sections(LearnerConfig)` gives them; those `enabled` add their loss terms."""
         config.validate()
         self.config = config
         self.policy = ActorCritic(
@@ -65,12 +70,10 @@ class PPO:
         )
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
-        # The anchoring methods this run enables, by their config section's name (METHODS).
-        sections = {"consolidation": consolidation}
         self.methods: list[LossTerm] = [
             METHODS[name](self.policy, config, section)
-            for name, section in sections.items()
-            if section is not None and section.enabled
+            for name, section in (methods or {}).items()
+            if section.enabled
         ]
         objective = PPOObjective(config, clip_surrogate=not any(m.replaces_clipping for m in self.methods))
         # Each minibatch's graph is built in this order, and the backward pass sums the

@@ -65,8 +65,10 @@ def test_a_minibatch_holds_each_columns_rows_as_contiguous_copies():
 def test_consolidation_is_a_registered_method_whose_term_replaces_the_clipping():
     assert METHODS["consolidation"] is Consolidation
     plain = PPO(OBS_DIM, ACT_DIM, small_config())
-    consolidating = PPO(OBS_DIM, ACT_DIM, small_config(), ConsolidationConfig(enabled=True, depth=3))
-    disabled = PPO(OBS_DIM, ACT_DIM, small_config(), ConsolidationConfig(enabled=False))
+    consolidating = PPO(
+        OBS_DIM, ACT_DIM, small_config(), {"consolidation": ConsolidationConfig(enabled=True, depth=3)}
+    )
+    disabled = PPO(OBS_DIM, ACT_DIM, small_config(), {"consolidation": ConsolidationConfig(enabled=False)})
     objectives = [next(t for t in ppo.terms if isinstance(t, PPOObjective)) for ppo in (plain, consolidating)]
     assert [o.clip_surrogate for o in objectives] == [True, False]
     assert plain.cascade is None and disabled.cascade is None

@@ -177,7 +177,9 @@ def test_learning_rate_anneals_only_when_asked():
 
 def consolidating(depth: int = 4, **change) -> PPO:
     config = small_config(learning_rate=3e-3, update_epochs=4)
-    return PPO(OBS_DIM, ACT_DIM, config, ConsolidationConfig(enabled=True, depth=depth, **change))
+    return PPO(
+        OBS_DIM, ACT_DIM, config, {"consolidation": ConsolidationConfig(enabled=True, depth=depth, **change)}
+    )
 
 
 def test_each_policy_of_a_cascade_moves_less_than_the_one_before_it():

@@ -212,13 +212,20 @@ def _setting_runs() -> dict[str, dict]:
         "anchor": run(PPO(OBS_DIM, ACT_DIM, small_config()), [task_blind_anchor], 0.5),
         "two-anchors-entropy": run(PPO(OBS_DIM, ACT_DIM, entropy), [task_blind_anchor, an_anchor(8)], 2.0),
         "anchors-on-their-tasks": run(seeing, task_anchors, 1.0, ["a", "b"], task="b"),
-        "consolidation": run(PPO(OBS_DIM, ACT_DIM, small_config(anneal_lr=True), consolidation), [], 0.0),
+        "consolidation": run(
+            PPO(OBS_DIM, ACT_DIM, small_config(anneal_lr=True), {"consolidation": consolidation}), [], 0.0
+        ),
         # A Policy Consolidation run after a task switch: anchors given, with lambda 0.
         "consolidation-after-a-switch": run(
-            PPO(OBS_DIM, ACT_DIM, small_config(), consolidation), [task_blind_anchor], 0.0
+            PPO(OBS_DIM, ACT_DIM, small_config(), {"consolidation": consolidation}), [task_blind_anchor], 0.0
         ),
         "consolidation-anchored-entropy": run(
-            PPO(OBS_DIM, ACT_DIM, entropy, ConsolidationConfig(enabled=True, depth=3, beta=0.2)),
+            PPO(
+                OBS_DIM,
+                ACT_DIM,
+                entropy,
+                {"consolidation": ConsolidationConfig(enabled=True, depth=3, beta=0.2)},
+            ),
             [task_blind_anchor],
             0.5,
         ),

@@ -47,7 +47,7 @@ def _rollout(ppo: PPO, num_steps: int, num_envs: int, seed: int) -> RolloutBuffe
 
 def _ms_per_update(learner: LearnerConfig, shape: BatchShape, mode: str, updates: int) -> float:
     consolidation = dataclasses.replace(learner.consolidation, enabled=mode == "consolidation")
-    ppo = PPO(shape.obs_dim, shape.act_dim, learner.ppo, consolidation)
+    ppo = PPO(shape.obs_dim, shape.act_dim, learner.ppo, {"consolidation": consolidation})
     buffer = _rollout(ppo, learner.ppo.num_steps, shape.num_envs, seed=0)
     anchors = [ppo.snapshot()] if mode == "anchor" else []
     ppo.update(buffer, anchors, lam=1.0)  # warm-up: first-call allocations are not the steady state

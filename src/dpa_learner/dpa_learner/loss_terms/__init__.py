@@ -7,8 +7,9 @@ per update, gives its share of each minibatch's loss, and reports the stats it o
 * anchor_kl      DPA's anchor penalty, lambda * KL(pi_anchor || pi_theta)
 * consolidation  Policy Consolidation's cascade of hidden policies (a baseline)
 
-A new anchoring method is a module here with its `LossTerm` and an entry in METHODS (with its
-config section in `config.py`, given to `PPO`).
+A new anchoring method is a module here with its `LossTerm` and an entry in METHODS; its
+parameters are the LearnerConfig section of the same name (with an `enabled` switch), which
+`method_sections` hands to `PPO`.
 """
 
 from __future__ import annotations
@@ -31,6 +32,12 @@ METHODS: dict[str, Callable[[ActorCritic, PPOConfig, Any], LossTerm]] = {
     "consolidation": Consolidation,
 }
 
+
+def method_sections(learner_config: Any) -> dict[str, Any]:
+    """Each anchoring method's config section (LearnerConfig.<name>), by name."""
+    return {name: getattr(learner_config, name) for name in METHODS}
+
+
 __all__ = [
     "METHODS",
     "AnchorKL",
@@ -42,4 +49,5 @@ __all__ = [
     "PolicyOutput",
     "Rollout",
     "Stats",
+    "method_sections",
 ]
