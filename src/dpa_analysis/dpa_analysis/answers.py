@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from dpa_analysis import formatting as fmt
+import dpa_analysis.formatting as fmt
 from dpa_analysis.formatting import count
 from dpa_analysis.over_runs import BETTER, NO_DIFFERENCE, WORSE
 from dpa_analysis.result_records import (

@@ -40,7 +40,7 @@ import statistics
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-from dpa_analysis import continual_metrics
+import dpa_analysis.continual_metrics as continual_metrics
 from dpa_analysis.bag_reading import RunData
 from dpa_analysis.continual_metrics import EvaluationAcrossRuns, RunEvaluation
 from dpa_analysis.detection_scoring import match_switches

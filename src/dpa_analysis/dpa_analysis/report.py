@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from dpa_analysis import formatting as fmt
+import dpa_analysis.formatting as fmt
 from dpa_analysis.bag_reading import RunData
 from dpa_analysis.continual_metrics import RunEvaluation
 from dpa_analysis.metrics import AcrossRuns, Analysis, RunSummary, last_returns

@@ -3,7 +3,7 @@ answers), its lines in "In short", and the page around them; read from the recor
 
 from __future__ import annotations
 
-from dpa_analysis import formatting as fmt
+import dpa_analysis.formatting as fmt
 from dpa_analysis.answers import Answers
 from dpa_analysis.formatting import count, plural
 from dpa_analysis.result_records import OVERALL, PER_TASK, ExperimentResult, ExperimentSpec, Protocol

@@ -11,11 +11,11 @@ import sys
 import time
 from pathlib import Path
 
+from dpa_bringup.progress_line import print_progress
 from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, save_run_checkpoint
-from dpa_bringup.run_folder import config_doc
+from dpa_bringup.run_folder import RunRefused, config_doc
 from dpa_bringup.run_plan import RunPlan
 from dpa_bringup.task_labeller import TaskLabeller
-from dpa_bringup.train import print_progress, refused
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.evaluation import evaluate_policy
 from dpa_evaluator.evaluation_log import EvaluationLog
@@ -74,7 +74,8 @@ class InProcessEvaluator:
 
 
 def run_in_process(plan: RunPlan, out: Path, progress: bool, resume: bool, record_stream: Path | None) -> int:
-    """`train_in_process`'s run, its folder checked and locked."""
+    """`train_in_process`'s run, its folder checked and locked; RunRefused (nothing run) when
+    its stream folder or its resume cannot be taken."""
     stream = None
     if record_stream is not None:
         from dpa_detector.recorded_stream import StreamError, StreamWriter
@@ -82,20 +83,19 @@ def run_in_process(plan: RunPlan, out: Path, progress: bool, resume: bool, recor
         try:
             stream = StreamWriter(record_stream, list(plan.sim.tasks))
         except StreamError as err:
-            return refused(err)
+            raise RunRefused(str(err)) from err
     labeller = TaskLabeller(
         plan.learner, plan.detector, out / contract.TASK_CHANGES_FILE, out / contract.ALARMS_FILE
     )
     if resume and not labeller.resumable:
-        return refused(
+        raise RunRefused(
             f"an in-process run that follows the {plan.learner.detector_method} detector "
             "cannot resume: only the dynamics detector's state is checkpointed"
         )
     out.mkdir(parents=True, exist_ok=True)
     run = InProcessRun(plan, out, labeller, stream, progress)
     try:
-        if not run.start(resume):
-            return 2
+        run.start(resume)
         run.loop()
     finally:
         run.close()
@@ -125,8 +125,8 @@ class InProcessRun:
         self.t0 = time.monotonic()
         self.wall_before = 0.0
 
-    def start(self, resume: bool) -> bool:
-        """A new run, or the interrupted one resumed; False (said why) when it cannot resume."""
+    def start(self, resume: bool) -> None:
+        """A new run, or the interrupted one resumed; RunRefused when it cannot resume."""
         status = read_status(self.out) if resume else None
         resuming = status is not None and self.checkpoint_file.exists()
         if not resuming:
@@ -141,21 +141,19 @@ class InProcessRun:
             doc = config_doc(self.plan.sim, self.plan.learner)
             (self.out / contract.CONFIG_FILE).write_text(json.dumps(doc, indent=2))
             status = RunStatus(RUNNING, source_commit(), total_env_steps=self.plan.learner.total_env_steps)
-        elif not self._restore(status):
-            return False
+        else:
+            self._restore(status)
         status.commit = status.commit or source_commit()
         write_status(self.out, status)
         self.status, self.wall_before = status, status.wall_s
         self._open_logs(purge=self.learner.env_steps + 1 if resuming else None)
-        return True
 
-    def _restore(self, status: RunStatus) -> bool:
+    def _restore(self, status: RunStatus) -> None:
         learner = self.learner
         try:
             load_run_checkpoint(self.checkpoint_file, self.session, learner, self.labeller)
         except RunCheckpointError as err:
-            refused(f"cannot resume: {err}")
-            return False
+            raise RunRefused(f"cannot resume: {err}") from err
         keep_rows(self.out / contract.METRICS_FILE, lambda row: row["update"] <= learner.updates)
         keep_rows(self.out / contract.EVAL_FILE, lambda row: row["eval_index"] < learner.eval_index)
         status.resumes += 1
@@ -163,7 +161,6 @@ class InProcessRun:
             f"dpa train: resuming {self.out} at env-step {learner.env_steps} (update {learner.updates})",
             file=sys.stderr,
         )
-        return True
 
     def _open_logs(self, purge: int | None) -> None:
         """metrics.jsonl, TensorBoard and eval.jsonl; a resumed run's TensorBoard drops what

@@ -15,32 +15,16 @@ import time
 from pathlib import Path
 
 from dpa_bringup.node_group import NodeDied, NodeGroup, start_plan
-from dpa_bringup.run_folder import nothing_to_do
+from dpa_bringup.progress_line import print_progress
+from dpa_bringup.run_folder import RunRefused, nothing_to_do
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_plan import RunPlan, plan_for_training
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsFollower
-from dpa_msgs_py.records import UpdateStats
 from dpa_runtime import float_kernels
 
 
-def print_progress(stats: UpdateStats, total_steps: int) -> None:
-    bar = "#" * int(30 * stats.env_steps / total_steps)
-
-    def fmt(value: float | None, spec: str) -> str:
-        return "n/a" if value is None else format(value, spec)
-
-    print(
-        f"\r[{bar:<30}] {stats.env_steps:>9}/{total_steps} {stats.task:>8} "
-        f"return {fmt(stats.episode_return_mean, '8.1f')} lambda {stats.anchor_lambda:.2f} "
-        f"kl {fmt(stats.kl_anchor, '.4f')} {stats.env_steps_per_s:7.0f} steps/s",
-        end="",
-        file=sys.stderr,
-        flush=True,
-    )
-
-
-def refused(reason: object) -> int:
+def _refused(reason: object) -> int:
     print(f"dpa train: {reason}", file=sys.stderr)
     return 2
 
@@ -118,7 +102,10 @@ def _train_in_process(
     try:
         float_kernels.use(plan.learner.float_kernels)  # before torch makes its choice
     except float_kernels.FloatKernelsError as err:
-        return refused(err)
+        return _refused(err)
     from dpa_bringup.in_process import run_in_process  # torch, MuJoCo
 
-    return run_in_process(plan, out, progress, resume, record_stream)
+    try:
+        return run_in_process(plan, out, progress, resume, record_stream)
+    except RunRefused as err:
+        return _refused(err)
