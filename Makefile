@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 COLCON_BUILD := colcon build --symlink-install --base-paths src --event-handlers console_stderr- summary-
 IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 
-.PHONY: setup build lint run test bench clean
+.PHONY: setup build lint run test test-fast bench clean
 
 setup: $(STAMP)
 
@@ -55,6 +55,10 @@ TEST_WORKERS ?= 3
 
 test: lint build
 	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile
+
+# The tests that start no node and train nothing (the markers: pytest.ini), in one process.
+test-fast: build
+	$(IN_WORKSPACE) && python -m pytest -m "not nodes and not slow"
 
 bench: build
 	$(IN_WORKSPACE) && dpa bench

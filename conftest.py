@@ -1,7 +1,16 @@
-"""Shared pytest set-up for every package's tests and the cross-package tests."""
+"""Shared pytest set-up for every package's tests and the cross-package tests.
+
+Two tiers (markers in pytest.ini): `make test` runs everything, `make test-fast` leaves out
+the tests marked `nodes` or `slow`. A test is marked here from the fixtures it uses (also
+through other fixtures), so a new test that starts nodes or trains joins its tier by itself;
+one that starts them otherwise (a `dpa` command, say) and carries no marker fails, asking
+for one.
+"""
 
 import os
+import subprocess
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -27,6 +36,53 @@ def _share_domain_ids_between_workers() -> None:
 
 
 _share_domain_ids_between_workers()
+
+
+# The fixtures that put a test in a tier: every node-starting fixture of tests/conftest.py
+# asks for a ROS domain; a fixture that trains asks for `slow`.
+TIER_FIXTURES = {"domain_id": "nodes", "slow": "slow"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        for fixture, marker in TIER_FIXTURES.items():
+            if fixture in getattr(item, "fixturenames", ()):
+                item.add_marker(marker)
+
+
+def _starts_nodes_or_trains(args: Any) -> bool:
+    """Whether a command line runs a node (`python -m dpa_*.*_node`) or a `dpa` command (they
+    start nodes or train), other than `dpa --help`."""
+    argv = [os.fspath(a) for a in ([args] if isinstance(args, (str, os.PathLike)) else args)]
+    if argv and Path(argv[0]).name == "dpa":
+        return argv[1:] != ["--help"]
+    return "-m" in argv[:-1] and argv[argv.index("-m") + 1].endswith("_node")
+
+
+@pytest.fixture(autouse=True)
+def _fast_tests_start_no_nodes(request, monkeypatch):
+    """A test marked neither `nodes` nor `slow` that starts a node or a `dpa` command fails,
+    saying which marker it lacks: the fast tier stays fast without anyone watching it."""
+    if request.node.get_closest_marker("nodes") or request.node.get_closest_marker("slow"):
+        return
+    start = subprocess.Popen.__init__
+
+    def start_unless_tiered(popen: subprocess.Popen, args: Any, *more: Any, **options: Any) -> None:
+        if _starts_nodes_or_trains(args):
+            pytest.fail(
+                f"this test runs {args!r}: mark it `@pytest.mark.nodes`, or `slow` for a `dpa` "
+                "command that trains without nodes",
+                pytrace=False,
+            )
+        start(popen, args, *more, **options)
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", start_unless_tiered)
+
+
+@pytest.fixture(scope="session")
+def slow() -> None:
+    """Asked for by a fixture that trains or otherwise takes seconds: every test that uses
+    that fixture is marked `slow` and left out of `make test-fast`."""
 
 
 @pytest.fixture(autouse=True)

@@ -9,6 +9,8 @@ from dpa_bringup.node_process import isolated_env
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 
+pytestmark = pytest.mark.nodes  # `dpa demo`, `dpa up`, ... start nodes
+
 
 def dpa(*args, env=None, timeout=120):
     return subprocess.run(["dpa", *args], capture_output=True, text=True, timeout=timeout, env=env)

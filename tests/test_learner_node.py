@@ -21,6 +21,8 @@ from dpa_msgs_py.record_log import read_evaluations, read_metrics
 from dpa_msgs_py.records import TIMING_FIELDS
 from dpa_msgs_py.run_status import read_status
 
+pytestmark = pytest.mark.nodes  # the learner node, alone or in `dpa train --ros` runs
+
 SIM, LEARNER = contract.SIM_NODE.name, contract.LEARNER_NODE.name
 
 SHORT_RUN = {

@@ -10,7 +10,8 @@ import pytest
 import yaml
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_rechecks
+from dpa_msgs_py.record_log import append_record, read_rechecks
+from dpa_msgs_py.records import Recheck
 
 # 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps.
 TRIAL = {
@@ -24,6 +25,7 @@ TRIAL = {
     },
     contract.EVALUATOR_NODE.name: {"ros__parameters": {"eval_episodes": 2}},
 }
+EARLIER_RECHECK = Recheck(steps=600, compared=4, first_difference="", machines=["a CPU"], commit="0000000")
 
 
 def dpa(*args):
@@ -31,8 +33,9 @@ def dpa(*args):
 
 
 @pytest.fixture(scope="module")
-def archive(tmp_path_factory):
-    """ARCHIVE/lam-0/seed-5.yaml and the run it made, ARCHIVE/lam-0/seed-5/, as dpa archive lays them out."""
+def archive(tmp_path_factory, slow):
+    """ARCHIVE/lam-0/seed-5.yaml and the run it made, ARCHIVE/lam-0/seed-5/, as dpa archive lays them out.
+    The tests recheck it in place (each reads its own recheck, the last one) or in a copy."""
     root = tmp_path_factory.mktemp("archive")
     trial = root / "lam-0" / "seed-5.yaml"
     trial.parent.mkdir()
@@ -40,6 +43,18 @@ def archive(tmp_path_factory):
     done = dpa("train", "--config", str(trial), "--out", str(root / "lam-0" / "seed-5"), "--quiet")
     assert done.returncode == 0, done.stderr
     return root
+
+
+@pytest.fixture
+def copied(archive, tmp_path):
+    """A copy of the archive to tamper with, and its cell, with one earlier recheck on record
+    (in place of whatever the tests before left in the archive's)."""
+    copy = tmp_path / "archive"
+    shutil.copytree(archive, copy)
+    cell = copy / "lam-0" / "seed-5"
+    (cell / contract.RECHECKS_FILE).unlink(missing_ok=True)
+    append_record(cell / contract.RECHECKS_FILE, EARLIER_RECHECK)
+    return copy, cell
 
 
 def test_a_cell_rerun_on_the_machine_that_ran_it_gives_its_evaluations(archive):
@@ -62,10 +77,9 @@ def test_more_steps_than_the_cell_ran_rerun_it_whole_and_compare_every_evaluatio
     assert read_rechecks(archive / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1].steps == 1024
 
 
-def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):
-    tampered = tmp_path / "archive"
-    shutil.copytree(archive, tampered)
-    evaluations = tampered / "lam-0" / "seed-5" / contract.EVAL_FILE
+def test_an_archived_evaluation_that_differs_is_named(copied):
+    tampered, cell = copied
+    evaluations = cell / contract.EVAL_FILE
     rows = [json.loads(line) for line in evaluations.read_text().splitlines()]
     rows[3]["return_std"] += 1e-9  # the second evaluation's bigleg row, one field, in its last digits
     evaluations.write_text("".join(json.dumps(r) + "\n" for r in rows))
@@ -76,7 +90,7 @@ def test_an_archived_evaluation_that_differs_is_named(archive, tmp_path):
         in done.stdout
     )
     assert "(return_std)" in done.stdout
-    check = read_rechecks(tampered / "lam-0" / "seed-5" / contract.RECHECKS_FILE)[-1]
+    check = read_rechecks(cell / contract.RECHECKS_FILE)[-1]
     assert not check.same and check.first_difference.startswith("evaluation 1 of")
 
 
@@ -85,15 +99,12 @@ def test_a_stop_before_the_first_evaluation_compares_nothing_and_is_no_pass(arch
     assert done.returncode == 1 and "no evaluation before the stop to compare" in done.stdout
 
 
-def test_a_corrupt_archived_evaluation_log_is_refused_by_name_and_nothing_is_recorded(archive, tmp_path):
-    broken = tmp_path / "archive"
-    shutil.copytree(archive, broken)
-    cell = broken / "lam-0" / "seed-5"
+def test_a_corrupt_archived_evaluation_log_is_refused_by_name_and_nothing_is_recorded(copied):
+    broken, cell = copied
     (cell / contract.EVAL_FILE).write_text((cell / contract.EVAL_FILE).read_text() + "not json\n")
-    before = (cell / contract.RECHECKS_FILE).read_text()
     done = dpa("recheck", str(broken), "lam-0/seed-5", "--steps", "600")
     assert done.returncode == 2 and "eval.jsonl line 9 is not a record" in done.stderr
-    assert (cell / contract.RECHECKS_FILE).read_text() == before
+    assert read_rechecks(cell / contract.RECHECKS_FILE) == [EARLIER_RECHECK]
 
 
 def test_an_unknown_cell_is_refused_and_nothing_runs(archive):

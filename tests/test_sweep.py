@@ -16,6 +16,8 @@ from test_up import TINY as UP_TINY  # dpa up's tiny experiment
 
 from dpa_msgs_py import contract
 
+pytestmark = [pytest.mark.nodes, pytest.mark.slow]  # sweeps of trainings and of `dpa up` runs
+
 TINY = {
     "dpa_sweep": {
         "ros__parameters": {"seeds": [2], "lambdas": [0.0], "kl_targets": [0.0001], "in_process": True}

@@ -16,6 +16,8 @@ from dpa_bringup.run_status import this_machine
 from dpa_learner.anchor_store import INDEX_FILE
 from dpa_msgs_py import contract
 
+pytestmark = pytest.mark.slow  # every test trains (`dpa train`)
+
 # 8 envs, a switch every 2,000 env-steps, an evaluation every 1,024, every policy good enough
 # to be an anchor, at most two a task (so anchors are dropped), and the adaptive lambda.
 TINY = {

@@ -24,6 +24,8 @@ from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import TaskChange
 from dpa_recorder.bag_writer import completed_splits
 
+pytestmark = pytest.mark.nodes  # every test runs `dpa up`
+
 TINY = {
     "dpa_up": {"ros__parameters": {"timeout_s": 240.0}},
     # 16 envs a batch: the same env-steps in a quarter of the lockstep round trips of 4 envs.

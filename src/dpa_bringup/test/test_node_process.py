@@ -49,6 +49,7 @@ def test_domains_can_be_kept_to_a_range_and_a_bad_range_is_refused(monkeypatch):
             usable_domain_ids({"DPA_DOMAIN_IDS": bad})
 
 
+@pytest.mark.nodes
 def test_node_process_logs_and_reports_its_exit(tmp_path):
     proc = NodeProcess("dpa_sim.sim_node", 33, ["--ros-args", "-p", "num_envs:=0"], tmp_path, "bad_sim")
     assert proc.proc.wait(60) == 1

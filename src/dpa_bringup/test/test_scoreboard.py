@@ -151,6 +151,7 @@ def test_detectors_are_configured_from_the_detector_config():
     assert makers["reward"]() is not makers["reward"]()  # a fresh detector per stream
 
 
+@pytest.mark.slow  # trains
 def test_the_learning_stream_trains_its_actor_on_what_it_acts_in(tmp_path):
     from dpa_bringup.scoreboard.streams import fresh_learner, switch_stream
 
@@ -162,6 +163,7 @@ def test_the_learning_stream_trains_its_actor_on_what_it_acts_in(tmp_path):
     assert any(not torch.equal(before[k], after[k]) for k in before)
 
 
+@pytest.mark.slow  # trains
 def test_learning_adds_a_scored_stream(capsys):
     assert main([*TINY, "--learning", "--flip-steps", "0"]) == 0
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

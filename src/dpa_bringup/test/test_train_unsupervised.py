@@ -21,6 +21,7 @@ from dpa_sim.sim_session import SimSession
 SWITCH_EVERY = 12_288
 
 
+@pytest.mark.slow  # trains
 def test_in_process_batches_carry_the_detectors_labels(tmp_path):
     learner = from_flat(LearnerConfig, {"task_source": "detector", "detector_method": "dynamics"})
     detector = DetectorConfig(methods=["dynamics"])

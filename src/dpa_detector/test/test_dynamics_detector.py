@@ -83,7 +83,7 @@ def run(detector, batches):
 
 
 @pytest.fixture(scope="module")
-def switching():
+def switching(slow):
     """vanilla -> bigleg -> vanilla -> longlegs, what the detector made of it, and the detector
     just before the first switch."""
     stream = [("vanilla", FIRST), ("bigleg", SEGMENT), ("vanilla", RETURN), ("longlegs", TAIL)]

@@ -13,6 +13,8 @@ import pytest
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import float_kernels
 
+pytestmark = pytest.mark.slow  # fresh Pythons that import torch, seconds each
+
 # What a process reports: torch's kernels, MKL's path, and those of a Python it then starts.
 REPORT = """
 import json, subprocess, sys
