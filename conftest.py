@@ -1,6 +1,6 @@
 """Shared pytest set-up for every package's tests and the cross-package tests.
 
-Two tiers (markers in pytest.ini): `make test` runs everything, `make test-fast` leaves out
+Two tiers: `make test` runs everything, `make test-fast` leaves out
 the tests marked `nodes` or `slow`. A test is marked here from the fixtures it uses (also
 through other fixtures), so a new test that starts nodes or trains joins its tier by itself;
 one that starts them otherwise (a `dpa` command, say) and carries no marker fails, asking
@@ -36,6 +36,17 @@ def _share_domain_ids_between_workers() -> None:
 
 
 _share_domain_ids_between_workers()
+
+
+TIERS = {
+    "nodes": "starts ROS node processes, or `dpa` commands that start them",
+    "slow": "trains, or otherwise takes seconds (fresh Pythons that import torch)",
+}
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    for marker, meaning in TIERS.items():
+        config.addinivalue_line("markers", f"{marker}: {meaning}")
 
 
 # The fixtures that put a test in a tier: every node-starting fixture of tests/conftest.py

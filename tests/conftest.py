@@ -27,14 +27,16 @@ def domain_id() -> int:
 
 # Exit codes a node may end a test with: a clean exit (0) or the SIGKILL a test sent it.
 CLEAN_OR_KILLED = (0, -signal.SIGKILL)
+STOP_TIMEOUT_S = 20.0  # from SIGINT to exit: a clean stop takes a second or two on a busy machine
 
 
 @pytest.fixture
 def start_node(domain_id, tmp_path):
     """start_node(module, params=None, params_file=None) -> a running NodeProcess.
 
-    At the end of the test every node is stopped (SIGINT); a node that exited with an error
-    (an exception, a crash, a bad configuration) fails the test with its last log lines."""
+    At the end of the test every node is stopped (SIGINT). A node that exited with an error
+    (an exception, a crash, a bad configuration), or that was still running STOP_TIMEOUT_S
+    after the SIGINT and had to be killed, fails the test with its last log lines."""
     procs: list[NodeProcess] = []
 
     def start(module: str, params: dict | None = None, params_file=None, name: str = "") -> NodeProcess:
@@ -43,15 +45,18 @@ def start_node(domain_id, tmp_path):
         return proc
 
     yield start
-    failed = [(proc, code) for proc in procs if (code := proc.stop()) not in CLEAN_OR_KILLED]
+    failed = []
+    for proc in procs:
+        code = proc.stop(STOP_TIMEOUT_S)
+        if proc.killed_on_stop:
+            failed.append(
+                f"{proc.name} ignored SIGINT or hung in its shutdown: still running "
+                f"{STOP_TIMEOUT_S:.0f} s after it, it was killed; its last log lines:\n{proc.log_tail()}"
+            )
+        elif code not in CLEAN_OR_KILLED:
+            failed.append(f"{proc.name} exited with code {code}; its last log lines:\n{proc.log_tail()}")
     if failed:
-        pytest.fail(
-            "\n".join(
-                f"{proc.name} exited with code {code}; its last log lines:\n{proc.log_tail()}"
-                for proc, code in failed
-            ),
-            pytrace=False,
-        )
+        pytest.fail("\n".join(failed), pytrace=False)
 
 
 @pytest.fixture

@@ -86,6 +86,7 @@ class NodeProcess:
     ) -> None:
         """`append_log`: a node started again writes on after its earlier log."""
         self.name = name or module.rsplit(".", 1)[-1]
+        self.killed_on_stop = False  # stop() had to SIGKILL it: it ignored SIGINT or hung in its shutdown
         log_dir = Path(log_dir or tempfile.mkdtemp(prefix="dpa-logs-"))
         log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = log_dir / f"{self.name}.log"
@@ -117,12 +118,14 @@ class NodeProcess:
         return "\n".join(text[-lines:])
 
     def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT (the node's clean shutdown), then SIGKILL if it does not exit in time."""
+        """SIGINT (the node's clean shutdown), then SIGKILL if it does not exit in time
+        (`killed_on_stop` then says so); its exit code."""
         if self.alive():
             self.proc.send_signal(signal.SIGINT)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
+                self.killed_on_stop = True
                 self.proc.kill()
                 self.proc.wait()
         self._log.close()
