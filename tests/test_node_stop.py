@@ -7,16 +7,21 @@ learner with no sim is the hardest case: its lockstep wait would never end on it
 from __future__ import annotations
 
 import os
+import random
 import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager, nullcontext
 
 import pytest
 
 from dpa_recorder.bag_writer import completed_splits
 
 LEARNER = "dpa_learner.learner_node"
+SIM = "dpa_sim.sim_node"
+FREE_RUNNING = {"autostep_hz": 50.0, "num_envs": 2}
+STOP_S = 10.0  # from the SIGINT to the exit, on a busy machine
 
 
 def wait_for_log(node, text: str, timeout_s: float = 60.0) -> None:
@@ -42,6 +47,47 @@ def test_a_stop_during_the_imports_waits_for_the_node_and_is_clean(start_node, t
     learner.proc.send_signal(signal.SIGINT)
     assert learner.proc.wait(60) == 0, learner.log_tail()
     assert "Traceback" not in learner.log_tail(100)
+
+
+@contextmanager
+def sigint_ignored():
+    """While a script's background job would be started: SIGINT ignored, which the child inherits."""
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.slow
+def test_one_sigint_at_any_moment_of_the_start_up_stops_the_node(start_node):
+    """A free-running sim, started again and again, each time sent one SIGINT at another
+    moment of its start-up (its imports, rclpy's init, the node's construction, the hand-over
+    to spinning, its first steps): each stops at once with exit 0. Every other start inherits
+    an ignored SIGINT, as a script's background job does; NodeProcess's blocked start keeps the
+    signal pending, ignored or not, until the node's handler takes it."""
+    timed = start_node(SIM, FREE_RUNNING, name="sim_timed")
+    t0 = time.monotonic()
+    wait_for_log(timed, "free-running")
+    up_s = time.monotonic() - t0
+    timed.proc.send_signal(signal.SIGINT)
+    assert timed.proc.wait(STOP_S) == 0, timed.log_tail()
+    starts = 12
+    rng = random.Random()
+    for k in range(starts):
+        moment = (k + rng.random()) / starts * 1.5 * up_s  # spread over the start-up and a bit beyond
+        with sigint_ignored() if k % 2 else nullcontext():
+            sim = start_node(SIM, FREE_RUNNING, name=f"sim_{k}")
+        time.sleep(moment)  # the moment under test
+        sim.proc.send_signal(signal.SIGINT)
+        try:
+            code = sim.proc.wait(STOP_S)
+        except subprocess.TimeoutExpired:
+            code = None
+        assert code == 0, (
+            f"start {k}: SIGINT {moment:.2f} s in (up in {up_s:.2f} s), exit {code}:\n{sim.log_tail()}"
+        )
+        assert "Traceback" not in sim.log_tail(100)
 
 
 def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path):

@@ -94,7 +94,8 @@ class NodeProcess:
         # The child starts with the stop signals blocked (a signal mask is inherited) and its
         # `take_sigint` unblocks them once its handler is set: a stop that comes during its
         # imports (torch's take seconds) waits for the node's clean stop, instead of raising
-        # KeyboardInterrupt inside an extension module's init (seen: SIGABRT in torch's).
+        # KeyboardInterrupt inside an extension module's init (seen: SIGABRT in torch's), or
+        # of being lost where this process ignores SIGINT (a blocked signal stays pending).
         unblocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         try:
             self.proc = subprocess.Popen(
