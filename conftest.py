@@ -54,6 +54,7 @@ def pytest_configure(config: pytest.Config) -> None:
 TIER_FIXTURES = {"domain_id": "nodes", "slow": "slow"}
 
 
+@pytest.hookimpl(tryfirst=True)  # before `-m` deselects by the markers
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         for fixture, marker in TIER_FIXTURES.items():

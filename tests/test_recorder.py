@@ -89,6 +89,7 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
     tasks = client.collect(contract.TASK)
     client.wait_for(lambda: tasks, WAIT, "the sim's /dpa/task")  # published before the recorder exists
     out = tmp_path / "bag"
+    episodes, statuses = client.collect(contract.EPISODE), client.collect(contract.DIAGNOSTICS)
     started_ns = time.time_ns()
     rec = start_node(RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2})
     # The recorder subscribes at its start; what it waits for here is the first message of
@@ -101,7 +102,12 @@ def test_records_the_latched_task_and_the_sims_episodes_and_diagnostics(start_no
         WAIT,
         f"the recorder's first messages; its log:\n{rec.log_tail()}",
     )
-    time.sleep(2.0)
+    # Recording until what the checks below count (2 episodes, 5 statuses) has been sent since,
+    # and one more of each: the last may still wait in the recorder's queue at the stop.
+    seen = len(episodes), len(statuses)
+    client.wait_for(
+        lambda: len(episodes) >= seen[0] + 3 and len(statuses) >= seen[1] + 6, WAIT, "episodes and statuses"
+    )
     assert rec.stop() == 0, rec.log_tail()  # SIGINT: a clean close
     stopped_ns = time.time_ns()
     assert logged(rec, f"closed {out}: 1 split(s)")

@@ -5,7 +5,6 @@ from __future__ import annotations
 import signal
 import subprocess
 import threading
-import time
 
 import numpy as np
 import pytest
@@ -23,20 +22,23 @@ SIM = "dpa_sim.sim_node"
 WAIT = 20.0
 
 
+def latest_diagnostics(diags) -> dict[str, str]:
+    """The values of the sim's latest /diagnostics status ({} before the first)."""
+    for msg in reversed(list(diags)):
+        for ev in decode_events(msg):
+            if ev.name == contract.SIM_NODE.name:
+                return ev.values
+    return {}
+
+
 def diagnostics_values(client, diags, key_values: dict[str, str]) -> dict[str, str]:
     """Wait until the sim's /diagnostics status shows the given values; return them all."""
-
-    def latest():
-        for msg in reversed(list(diags)):
-            for ev in decode_events(msg):
-                if ev.name == contract.SIM_NODE.name:
-                    return ev.values
-        return {}
-
     client.wait_for(
-        lambda: all(latest().get(k) == v for k, v in key_values.items()), WAIT, f"diagnostics {key_values}"
+        lambda: all(latest_diagnostics(diags).get(k) == v for k, v in key_values.items()),
+        WAIT,
+        f"diagnostics {key_values}",
     )
-    return latest()
+    return latest_diagnostics(diags)
 
 
 def test_lockstep_rejects_bad_actions_and_keeps_running(start_node, client):
@@ -48,13 +50,17 @@ def test_lockstep_rejects_bad_actions_and_keeps_running(start_node, client):
     first = steps[-1]
     assert first.is_reset and first.num_envs == 3 and first.task == "vanilla" and len(first.obs_names) == 17
 
+    def turned_away() -> int:  # the action batches the sim has rejected or found stale so far
+        values = latest_diagnostics(diags)
+        return int(values.get("rejected_actions", 0)) + int(values.get("stale_actions", 0))
+
     def send_and_expect_next(batch, expect_next=True):
-        count = len(steps)
+        count, before = len(steps), turned_away()
         actions.publish(batch)
         if expect_next:
             client.wait_for(lambda: len(steps) > count, WAIT, "the next step batch")
             return steps[-1]
-        time.sleep(0.5)
+        client.wait_for(lambda: turned_away() > before, WAIT, "the sim's count of the bad batch")
         assert len(steps) == count, "the sim stepped on a bad action"
 
     rng = np.random.default_rng(0)

@@ -243,9 +243,11 @@ def test_a_second_dpa_train_on_a_folder_in_use_is_refused_and_the_first_run_goes
             second = dpa("train", "--config", str(config), "--quiet", "--out", str(run), *again)
             assert second.returncode == 2, second.stderr
             assert f"{run} is in use by another run (pid {first.pid})" in second.stderr
-        logged = metrics.read_text().count("\n")
-        time.sleep(1.0)
-        assert first.poll() is None and metrics.read_text().count("\n") >= logged  # nothing was deleted
+        logged, deadline = metrics.read_text().count("\n"), time.monotonic() + 120
+        while (rows_now := metrics.read_text().count("\n")) <= logged:  # until it logs on
+            assert rows_now == logged, "the first run's log lost rows"
+            assert first.poll() is None and time.monotonic() < deadline, "the first run stopped logging"
+            time.sleep(0.1)
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()

@@ -101,7 +101,8 @@ def test_a_node_that_dies_with_restarts_off_ends_the_run_with_its_log(tmp_path):
     doc["dpa_up"]["ros__parameters"]["max_restarts"] = 0
     proc = start_up(tmp_path, doc, tmp_path / "run")
     deadline = time.monotonic() + 60
-    while not metrics_rows(tmp_path / "run") and time.monotonic() < deadline:
+    while not metrics_rows(tmp_path / "run"):
+        assert proc.poll() is None and time.monotonic() < deadline, "the run logged no update"
         time.sleep(0.5)
     pid = node_pid(tmp_path, "dpa_sim.sim_node")
     assert pid, "sim_node of the run not found"
