@@ -56,7 +56,7 @@ TEST_WORKERS ?= 3
 test: lint build
 	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile
 
-# The tests that start no node and train nothing (the markers: pytest.ini), in one process.
+# The tests that start no node and train nothing (the markers: conftest.py), in one process.
 test-fast: build
 	$(IN_WORKSPACE) && python -m pytest -m "not nodes and not slow"
 

@@ -63,7 +63,7 @@ def sigint_ignored():
 def test_one_sigint_at_any_moment_of_the_start_up_stops_the_node(start_node):
     """A free-running sim, started again and again, each time sent one SIGINT at another
     moment of its start-up (its imports, rclpy's init, the node's construction, the hand-over
-    to spinning, its first steps): each stops at once with exit 0. Every other start inherits
+    to spinning, its first steps): each stops within STOP_S, exit 0. Every other start inherits
     an ignored SIGINT, as a script's background job does; NodeProcess's blocked start keeps the
     signal pending, ignored or not, until the node's handler takes it."""
     timed = start_node(SIM, FREE_RUNNING, name="sim_timed")
