@@ -14,6 +14,7 @@ from typing import Any
 
 import pytest
 
+import dpa_sim  # noqa: F401 (before any test imports mujoco: it chooses MuJoCo's GL backend)
 from dpa_bringup.node_process import DOMAIN_IDS_ENV, usable_domain_ids
 
 REPO_ROOT = Path(__file__).resolve().parent

@@ -1,8 +1,9 @@
 """The DPA cheetahs as Gymnasium environments, for SB3 / CleanRL users.
 
 `DPA/HalfCheetahVanilla-v0` is Gymnasium's HalfCheetah-v5 step for step; the BigLeg task is
-the same env on the BigLeg body. Both are one env of the batch core (`CheetahBatch`), so the
-Gymnasium envs and the sim node run the very same code.
+the same env on the BigLeg body. `render_mode="rgb_array"` gives frames (`dpa_sim.rendering`),
+`"human"` MuJoCo's viewer where there is a display. Both are one env of the batch core
+(`CheetahBatch`), so the Gymnasium envs and the sim node run the very same code.
 """
 
 from __future__ import annotations
@@ -17,12 +18,14 @@ from dpa_msgs_py.records import REWARD_PARTS
 from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import Morphology, resolve_morphologies
+from dpa_sim.rendering import HEIGHT, WIDTH, FrameRenderer, open_viewer
 
 ENV_IDS = {"vanilla": "DPA/HalfCheetahVanilla-v0", "bigleg": "DPA/HalfCheetahBigLeg-v0"}
 
 
 class CheetahEnv(gymnasium.Env):
-    metadata = {"render_modes": [], "render_fps": 20}
+    # render_fps: one frame per env-step (dt = 5 x 0.01 s)
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
     def __init__(
         self,
@@ -30,9 +33,16 @@ class CheetahEnv(gymnasium.Env):
         morphology_file: str = "",
         flip: FlipOptions | dict | None = None,
         render_mode: str | None = None,
+        width: int = WIDTH,
+        height: int = HEIGHT,
     ) -> None:
-        if render_mode is not None:
-            raise ValueError("DPA cheetahs do not render; use Gymnasium's HalfCheetah-v5 to watch one")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}"
+            )
+        self.render_mode, self._size = render_mode, (width, height)
+        self._renderer: FrameRenderer | None = None
+        self._viewer = None
         if isinstance(morphology, str):
             morphology = resolve_morphologies([morphology], morphology_file)[morphology]
         if isinstance(flip, dict):
@@ -72,6 +82,28 @@ class CheetahEnv(gymnasium.Env):
             unshaped_reward=float(batch.unshaped_reward[0]),
         )
         return batch.obs[0], float(batch.reward[0]), bool(batch.terminated[0]), False, info
+
+    def render(self) -> np.ndarray | None:
+        """rgb_array: the frame of the current state (height x width x 3, uint8), the camera
+        following the torso; human: the state in MuJoCo's viewer window. RenderError when
+        this machine cannot render."""
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = FrameRenderer(self.model, *self._size)
+            return self._renderer.render(self.data)
+        if self.render_mode == "human":
+            if self._viewer is None:
+                self._viewer = open_viewer(self.model, self.data)
+            self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
 
 
 def register_envs() -> None:
