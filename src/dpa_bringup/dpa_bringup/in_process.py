@@ -212,5 +212,6 @@ class InProcessRun:
             log.close()
 
     def finish(self) -> None:
+        self.learner.save_policy(self.out / contract.POLICY_FILE)
         self._write_status(FINISHED)
         self.checkpoint_file.unlink(missing_ok=True)

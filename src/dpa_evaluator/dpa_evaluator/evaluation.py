@@ -35,6 +35,19 @@ def snapshot_of(weights: PolicyWeights) -> PolicySnapshot:
         raise ValueError(f"the tensors are not an actor-critic's: {err}") from None
 
 
+def policy_actions(
+    policy: PolicySnapshot, obs: np.ndarray, task: str, generator: torch.Generator | None
+) -> np.ndarray:
+    """The evaluated actions of one batch: the mean (deterministic), or sampled with
+    `generator`; clipped to [-1, 1]. A policy that sees the task is told `task`."""
+    obs = policy.policy.with_task(obs, task)
+    if generator is None:
+        actions = policy.distribution(torch.as_tensor(obs, dtype=torch.float32)).mean.numpy()
+    else:
+        actions = policy.policy.sample(obs, generator).actions.numpy()  # no values needed
+    return np.clip(actions, -1.0, 1.0).astype(np.float64)
+
+
 def run_episodes(
     policy: PolicySnapshot, sim: CheetahBatch, generator: torch.Generator | None, task: str
 ) -> list[EpisodeSummary]:
@@ -43,12 +56,7 @@ def run_episodes(
     batch, _ = sim.reset()
     first: dict[int, EpisodeSummary] = {}
     while len(first) < sim.num_envs:
-        obs = policy.policy.with_task(batch.obs, task)
-        if generator is None:
-            actions = policy.distribution(torch.as_tensor(obs, dtype=torch.float32)).mean.numpy()
-        else:
-            actions = policy.policy.sample(obs, generator).actions.numpy()  # no values needed
-        batch, ended = sim.step(np.clip(actions, -1.0, 1.0).astype(np.float64))
+        batch, ended = sim.step(policy_actions(policy, batch.obs, task, generator))
         for episode in ended:
             first.setdefault(episode.env, episode)
     return [first[i] for i in range(sim.num_envs)]

@@ -45,6 +45,7 @@ from dpa_learner.ppo import PPO
 from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
+from dpa_msgs_py.policy_codec import policy_to_bytes
 from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
 from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import write_atomic
@@ -323,12 +324,24 @@ class ContinualLearner:
         self._next_eval_at = (self.env_steps // every + 1) * every
         return self._publish_for(self.task)
 
-    def _publish_for(self, task: str) -> bool:
-        """Publish the current policy as trained on `task`; True if its evaluation will come back."""
+    def policy_weights(self, task: str | None = None) -> PolicyWeights:
+        """The current policy (weights and observation statistics) as trained on `task`
+        (default: the current one), numbered as the next evaluation."""
         tensors = {k: v.detach().numpy().copy() for k, v in self.ppo.policy.state_dict().items()}
-        weights = PolicyWeights(
+        task = self.task if task is None else task
+        return PolicyWeights(
             self.eval_index, self.env_steps, self.updates, task, self.config.ppo.seed, tensors
         )
+
+    def save_policy(self, path: str | Path) -> None:
+        """The current policy to a safetensors file (`contract.POLICY_FILE`), atomically: what
+        `dpa watch` shows and `dpa archive` keeps of a finished run."""
+        data = policy_to_bytes(self.policy_weights())
+        write_atomic(Path(path), lambda f: f.write(data))
+
+    def _publish_for(self, task: str) -> bool:
+        """Publish the current policy as trained on `task`; True if its evaluation will come back."""
+        weights = self.policy_weights(task)
         evaluated = self.on_policy(weights) and self.config.task_source == "oracle"
         if evaluated:
             self._candidates[self.eval_index] = _Candidate(self.ppo.snapshot(), task, self.env_steps)

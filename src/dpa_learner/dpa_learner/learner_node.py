@@ -190,7 +190,9 @@ class LearnerNode(Node):
     def _finish(self) -> None:
         """Done once the last policy's evaluation is back (at most `eval_wait_s` later), so that a
         driver that stops the evaluator when the learner exits loses none (the caller holds the lock)."""
-        self._done_at = self._done_at or time.monotonic()
+        if self._done_at is None:  # the first time: the run's final policy, for dpa watch and the archive
+            self._done_at = time.monotonic()
+            self.learner.save_policy(self.out_dir / contract.POLICY_FILE)
         waited = time.monotonic() - self._done_at
         if self._evaluated >= self._awaited or waited > self.config.eval_wait_s:
             self.finished = True

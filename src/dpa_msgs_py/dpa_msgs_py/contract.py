@@ -157,6 +157,7 @@ EVAL_FILE = "eval.jsonl"  # `dpa train`: one JSON object (EvalResult) per evalua
 TASK_CHANGES_FILE = "task_changes.jsonl"  # `dpa train` following a detector: one TaskChange a line
 ALARMS_FILE = "alarms.jsonl"  # `dpa train` following the dynamics detector: one AlarmDecision a line
 CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner configs, written at its start
+POLICY_FILE = "policy.safetensors"  # a finished run's final policy (weights only): `dpa watch`, the archive
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RECHECKS_FILE = "rechecks.jsonl"  # an archived cell's: one Recheck a line, appended by `dpa recheck`
 RECHECK_STEPS = 204_800  # `dpa recheck`'s default rerun: 2 evaluations of every task in A-E2, a minute

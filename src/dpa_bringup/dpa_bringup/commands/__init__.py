@@ -11,7 +11,7 @@ import sys
 import time
 
 # In the order `dpa --help` lists them.
-MODULES = ("run", "graph", "train", "sweep", "results", "detect_eval", "bench")
+MODULES = ("run", "graph", "train", "sweep", "results", "watch", "detect_eval", "bench")
 
 
 def default_out(prefix: str) -> str:
