@@ -39,6 +39,7 @@ dpa_learner:
 dpa_evaluator:
   ros__parameters:
     eval_episodes: 8          # tasks, bodies and episode length: the sim's (dpa up copies them)
+    video_every: 1000000      # a video of each body at the first and the last evaluation: OUT/videos
 dpa_detector:
   ros__parameters:
     methods: [dynamics]

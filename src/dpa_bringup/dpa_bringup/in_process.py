@@ -17,8 +17,7 @@ from dpa_bringup.run_folder import RunRefused, config_doc
 from dpa_bringup.run_plan import RunPlan
 from dpa_bringup.task_labeller import TaskLabeller
 from dpa_evaluator.config import EvaluatorConfig
-from dpa_evaluator.evaluation import evaluate_policy
-from dpa_evaluator.evaluation_log import EvaluationLog
+from dpa_evaluator.policy_evaluator import PolicyEvaluator
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
@@ -54,8 +53,8 @@ class InProcessEvaluator:
     before it sees the next batch (so it never waits)."""
 
     def __init__(self, config: EvaluatorConfig, out: Path, purge_step: int | None = None) -> None:
-        self.config = config
-        self.log = EvaluationLog(out, purge_step)
+        warn = lambda text: print(f"dpa train: {text}", file=sys.stderr)  # noqa: E731
+        self.evaluator = PolicyEvaluator(config, out, warn, purge_step)
         self.queue: list[PolicyWeights] = []
 
     def publish(self, weights: PolicyWeights) -> bool:
@@ -64,13 +63,11 @@ class InProcessEvaluator:
 
     def evaluate_queued(self, learner: ContinualLearner) -> None:
         while self.queue:
-            results = evaluate_policy(self.queue.pop(0), self.config)
-            self.log.write(results)
-            for result in results:
+            for result in self.evaluator.evaluate(self.queue.pop(0)):
                 learner.on_eval(result)
 
     def close(self) -> None:
-        self.log.close()
+        self.evaluator.close()
 
 
 def run_in_process(plan: RunPlan, out: Path, progress: bool, resume: bool, record_stream: Path | None) -> int:

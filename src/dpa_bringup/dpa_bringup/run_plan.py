@@ -206,10 +206,12 @@ class RunPlan:
         bag_dir: Path | None = None,
         detector_checkpoint: Path | None = None,
         sim_progress: Path | None = None,
+        videos: Path | None = None,
     ) -> RunPlan:
         """The plan writing to these places: the learner's folder (metrics, anchors, checkpoint;
         the evaluator's eval.jsonl beside), the recorder's bag, and the detector's checkpoint
-        and the sim's progress file (a node started again goes on from them). The learner holds
+        and the sim's progress file (a node started again goes on from them), the evaluator's
+        videos (default: beside its eval.jsonl). The learner holds
         its first batch for the evaluator when one runs: every policy is scored, from the
         first, as in-process."""
         plan = copy.deepcopy(self)
@@ -218,6 +220,8 @@ class RunPlan:
         plan.learner.out_dir = str(learner_dir)
         plan.learner.wait_for_evaluator = plan.runs(contract.EVALUATOR_NODE)
         plan.evaluator.out_dir = str(learner_dir)
+        if videos is not None:
+            plan.evaluator.video_dir = str(videos)
         if bag_dir is not None:
             plan.recorder.out_dir = str(bag_dir)
         if detector_checkpoint is not None:
@@ -288,6 +292,7 @@ class RunFolders:
     OUT/params.yaml   the parameters every node got     OUT/logs/   one log per node (dpa up)
     OUT/learner/      metrics.jsonl, eval.jsonl, anchors/, the learner's checkpoint
     OUT/bag/          the rosbag2 splits                OUT/report/ plots and tables (dpa up)
+    OUT/videos/       the evaluator's videos, <task>-<env_steps>.mp4 (with video_every)
     """
 
     root: Path
@@ -324,6 +329,10 @@ class RunFolders:
     def sim_progress(self) -> Path:
         return self.root / "sim_progress.json"
 
+    @property
+    def videos(self) -> Path:
+        return self.root / "videos"
+
 
 def up_plan(experiment: Path, folders: RunFolders) -> RunPlan:
     """The plan of a run of all the nodes from its experiment file, writing into `folders`."""
@@ -333,4 +342,5 @@ def up_plan(experiment: Path, folders: RunFolders) -> RunPlan:
         bag_dir=folders.bag,
         detector_checkpoint=folders.detector_checkpoint,
         sim_progress=folders.sim_progress,
+        videos=folders.videos,
     )

@@ -138,6 +138,9 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     if (folders.report / "summary.md").exists():
         _say(f"plots: {folders.report / 'returns.png'}, {folders.report / 'flips.png'}")
         _say(f"table: {folders.report / 'summary.md'} (and summary.json)")
+    if folders.videos.is_dir():
+        videos = sorted(folders.videos.glob("*.mp4"))
+        _say(f"videos: {folders.videos} ({', '.join(v.name for v in videos) or 'none yet'})")
     return code
 
 

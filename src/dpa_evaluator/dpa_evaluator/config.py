@@ -19,7 +19,13 @@ class EvaluatorConfig:
     flip: FlipOptions = option(
         FlipOptions(), "the sim's reward shaping against flips (dpa up and dpa train: never termination)"
     )
-    out_dir: str = option("", "TensorBoard scalars go to OUT_DIR/tensorboard ('' = none)")
+    out_dir: str = option("", "eval.jsonl and TensorBoard scalars go to OUT_DIR ('' = none)")
+    video_every: int = option(
+        0,
+        "a video of one deterministic episode per task at the first evaluation and then every this many "
+        "env-steps of training (0: none), to VIDEO_DIR/<task>-<env_steps>.mp4 and TensorBoard",
+    )
+    video_dir: str = option("", "where the videos go ('' = OUT_DIR/videos)")
     torch_threads: int = option(1, "torch intra-op threads")
     float_kernels: str = option(float_kernels.FROM_ENVIRONMENT, float_kernels.NODE_HELP)
     nice: int = option(
@@ -39,5 +45,7 @@ class EvaluatorConfig:
             raise ValueError(f"nice must be in [0, 19], got {self.nice}")
         if self.torch_threads < 1:
             raise ValueError(f"torch_threads must be >= 1, got {self.torch_threads}")
+        if self.video_every < 0:
+            raise ValueError(f"video_every must be >= 0, got {self.video_every}")
         float_kernels.check_node_mode(self.float_kernels)
         resolve_morphologies(self.tasks, self.morphology_file)  # an unknown task is refused here

@@ -26,6 +26,9 @@ class EvaluationLog:
             self._jsonl.write(result)
         self._tensorboard.evaluation(results)
 
+    def video(self, tag: str, gif: bytes, shape: tuple[int, ...], env_steps: int) -> None:
+        self._tensorboard.image(tag, gif, shape, env_steps)
+
     def close(self) -> None:
         self._jsonl.close()
         self._tensorboard.close()

@@ -15,13 +15,13 @@ from __future__ import annotations
 import os
 import sys
 import time
+from pathlib import Path
 
 import torch
 from rclpy.node import Node
 
 from dpa_evaluator.config import EvaluatorConfig
-from dpa_evaluator.evaluation import evaluate_policy
-from dpa_evaluator.evaluation_log import EvaluationLog
+from dpa_evaluator.policy_evaluator import PolicyEvaluator
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
 from dpa_msgs_py.params import declare_parameters
@@ -44,8 +44,9 @@ class EvaluatorNode(Node):
         self.evaluated = self.skipped = 0
         self.busy_s = 0.0
         self._seen: set[tuple[int, int, int]] = set()
-        # eval.jsonl and TensorBoard scalars, as `dpa train` writes them
-        self._log = EvaluationLog(self.config.out_dir) if self.config.out_dir else None
+        # eval.jsonl, TensorBoard and videos, as `dpa train` writes them
+        out = Path(self.config.out_dir) if self.config.out_dir else None
+        self.evaluator = PolicyEvaluator(self.config, out, self.get_logger().warning)
         self._pub_eval = self.create_publisher(contract.EVAL.msg_type, contract.EVAL.name, contract.EVAL.qos)
         self._pub_diag = self.create_publisher(
             contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
@@ -66,7 +67,7 @@ class EvaluatorNode(Node):
             key = (weights.seed, weights.eval_index, weights.env_steps)
             if key in self._seen:
                 return
-            results = evaluate_policy(weights, self.config)
+            results = self.evaluator.evaluate(weights)
         except (MalformedRecord, ValueError) as err:
             self.skipped += 1
             self.get_logger().error(f"skipped a policy that cannot be evaluated: {err}")
@@ -77,8 +78,6 @@ class EvaluatorNode(Node):
         self._pub_eval.publish(
             encode_events([eval_result_event(r) for r in results], NAME, self.get_clock().now().to_msg())
         )
-        if self._log is not None:
-            self._log.write(results)
         self.get_logger().info("; ".join(eval_result_event(r).message for r in results))
 
     def _publish_diagnostics(self) -> None:
@@ -93,8 +92,7 @@ class EvaluatorNode(Node):
         )
 
     def destroy_node(self) -> None:
-        if self._log is not None:
-            self._log.close()
+        self.evaluator.close()
         super().destroy_node()
 
 

@@ -57,5 +57,13 @@ class TensorBoardLog:
             for name in EVAL_SCALARS:
                 self.writer.add_scalar(f"eval/{r.task}/{mode}/{name}", getattr(r, name), r.env_steps)
 
+    def image(self, tag: str, encoded: bytes, shape: tuple[int, ...], step: int) -> None:
+        """An encoded image (PNG, JPEG or an animated GIF, which TensorBoard plays) as it is."""
+        from tensorboard.compat.proto.summary_pb2 import Summary
+
+        height, width = shape[:2]
+        image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=encoded)
+        self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
+
     def close(self) -> None:
         self.writer.close()
