@@ -3,18 +3,23 @@ domain; the bags are read back with rosbags' AnyReader and with the independent 
 
 from __future__ import annotations
 
+import io
 import signal
 import time
 
+import numpy as np
 import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from PIL import Image
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
+from rclpy.time import Time
 from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import Float64MultiArray, String
 
 from dpa_bringup.graph_client import GraphClient
@@ -291,3 +296,30 @@ def test_sigkill_loses_only_the_split_being_written(start_node, client, tmp_path
 )
 def test_bad_configuration_exits_with_a_clear_reason(refuses_configuration, tmp_path, args, match):
     refuses_configuration(RECORDER, ["-p", f"out_dir:={tmp_path / 'bag'}", *args], match)
+
+
+def test_the_sims_camera_is_recorded_as_jpeg_frames_of_the_configured_size(start_node, client, tmp_path):
+    camera = {"camera_hz": 10.0, "camera_width": 160, "camera_height": 96}
+    out = tmp_path / "bag"
+    rec = start_node(
+        RECORDER, {"out_dir": str(out), "discovery_period_s": 0.2, "topics": [contract.CAMERA.name]}
+    )
+    start_node(SIM, SIM_PARAMS | camera)
+    frames = client.collect(contract.CAMERA)
+    client.wait_for(lambda: len(frames) >= 5, WAIT, "five camera frames")
+    client.wait_for(
+        lambda: logged(rec, f"{contract.CAMERA.name}: first message"), WAIT, f"the recorder: {rec.log_tail()}"
+    )
+    assert rec.stop() == 0, rec.log_tail()
+    (split,) = completed_splits(out)
+    messages, meta = read_split(split)
+    assert meta[contract.CAMERA.name]["offered_qos_profiles"][0]["reliability"] == "best_effort"
+    images = [deserialize_message(raw, CompressedImage) for _, _, raw in messages]
+    assert len(images) >= 2 and all(
+        m.format == "jpeg" and m.header.frame_id == "dpa_sim/env_0" for m in images
+    )
+    stamps = [Time.from_msg(m.header.stamp).nanoseconds for m in images]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    pictures = [np.asarray(Image.open(io.BytesIO(bytes(m.data)))) for m in images]
+    assert all(p.shape == (96, 160, 3) and p.std() > 10 for p in pictures)  # the size asked for, not blank
+    assert any(not np.array_equal(pictures[0], p) for p in pictures[1:])  # the cheetah moves

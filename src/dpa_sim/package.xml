@@ -9,12 +9,15 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>dpa_msgs_py</exec_depend>
   <exec_depend>dpa_runtime</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-pil</exec_depend>  <!-- frames: JPEG, GIF -->
+  <exec_depend>python3-imageio</exec_depend>  <!-- MP4 -->
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -15,6 +15,7 @@ Foxglove understand everything without a custom message package.
 | /dpa/learner/stats          | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
 | /dpa/policy                 | std_msgs/UInt8MultiArray       | reliable, transient local |
 | /dpa/eval                   | diagnostic_msgs/DiagnosticArray| reliable, depth 100       |
+| /dpa/camera/image/compressed| sensor_msgs/CompressedImage    | best effort, depth 2      |
 | /dpa_sim/set_task/<task>    | std_srvs/Trigger (service)     |                           |
 | /dpa_sim/reset              | std_srvs/Trigger (service)     |                           |
 | /dpa_learner/anchors/list   | std_srvs/Trigger (service)     | reply: JSON list          |
@@ -45,6 +46,7 @@ class Topic:
     depth: int
     latched: bool  # transient local: a late subscriber still gets the last message
     description: str
+    best_effort: bool = False  # a stream where a late message is worth less than none (video)
 
     @property
     def msg_type(self) -> type:
@@ -54,13 +56,13 @@ class Topic:
 
     @property
     def qos(self) -> Any:
-        """The rclpy QoSProfile: reliable, keep last `depth`, transient local when latched."""
+        """The rclpy QoSProfile: reliable (or best effort), keep last `depth`, transient local if latched."""
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         return QoSProfile(
             history=HistoryPolicy.KEEP_LAST,
             depth=self.depth,
-            reliability=ReliabilityPolicy.RELIABLE,
+            reliability=ReliabilityPolicy.BEST_EFFORT if self.best_effort else ReliabilityPolicy.RELIABLE,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if self.latched else DurabilityPolicy.VOLATILE,
         )
 
@@ -104,9 +106,30 @@ POLICY = Topic("/dpa/policy", BYTES_TYPE, 4, True, "the learner's policy for eva
 EVAL = Topic(
     "/dpa/eval", DIAGNOSTICS_TYPE, 100, False, "one status per evaluated task of a policy (EvalResult)"
 )
+# Env 0 seen by the sim's tracking camera at the sim's camera_hz (JPEG; off by default).
+CAMERA = Topic(
+    "/dpa/camera/image/compressed",
+    "sensor_msgs/msg/CompressedImage",
+    2,
+    False,
+    "env 0 through a camera that follows its torso (JPEG), at the sim's camera_hz",
+    best_effort=True,
+)
 TOPICS = {
     t.name: t
-    for t in (STEP, ACTION, TASK, EPISODE, TASK_CHANGE, FLIP, DIAGNOSTICS, LEARNER_STATS, POLICY, EVAL)
+    for t in (
+        STEP,
+        ACTION,
+        TASK,
+        EPISODE,
+        TASK_CHANGE,
+        FLIP,
+        DIAGNOSTICS,
+        LEARNER_STATS,
+        POLICY,
+        EVAL,
+        CAMERA,
+    )
 }
 
 

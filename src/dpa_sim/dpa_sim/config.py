@@ -40,6 +40,11 @@ class SimConfig:
         0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s"
     )
     idle_action: str = option("zero", "action when free-running: 'zero' or 'random' (seeded)")
+    camera_hz: float = option(
+        0.0, "frames/s of env 0 on /dpa/camera/image/compressed (JPEG), rendered beside the stepping (0: off)"
+    )
+    camera_width: int = option(320, "camera frame width in pixels")
+    camera_height: int = option(240, "camera frame height in pixels")
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
     flip: FlipOptions = option(FlipOptions(), "flip counter-measures")
     progress_file: str = option(
@@ -59,5 +64,10 @@ class SimConfig:
             raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}")
         if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
             raise ValueError("switch_every, max_episode_steps and autostep_hz must be >= 0")
+        if self.camera_hz < 0 or self.camera_width < 1 or self.camera_height < 1:
+            raise ValueError(
+                f"camera_hz must be >= 0 and the camera's size >= 1, got {self.camera_hz} and "
+                f"{self.camera_width} x {self.camera_height}"
+            )
         if self.idle_action not in ("zero", "random"):
             raise ValueError(f"idle_action must be 'zero' or 'random', got {self.idle_action!r}")

@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 from rclpy.node import Node
+from rclpy.time import Time
+from sensor_msgs.msg import CompressedImage
 from std_msgs.msg import String
 
 from dpa_msgs_py import contract
@@ -26,9 +28,12 @@ from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
+from dpa_sim.camera import Camera
 from dpa_sim.config import SimConfig
 from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
+
+CAMERA_FRAME = "dpa_sim/env_0"  # the frame_id of the camera's images
 
 
 class SimNode(Node):
@@ -60,6 +65,12 @@ class SimNode(Node):
             )
         self.create_service(contract.service_type(), contract.SIM_RESET_SERVICE, self._on_reset)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
+        self.camera = None
+        if cfg.camera_hz > 0:
+            self._pub_camera = self._publisher(contract.CAMERA)
+            warn = self.get_logger().warning
+            self.camera = Camera(cfg.camera_width, cfg.camera_height, self._publish_frame, warn)
+            self.create_timer(1.0 / cfg.camera_hz, self._on_camera)
         self._rate_mark = (time.monotonic(), self.session.env_steps)
         self._progress_file = Path(cfg.progress_file) if cfg.progress_file else None
         self._publish(self._resumed() or self.session.current, task_changed=True)
@@ -171,6 +182,20 @@ class SimNode(Node):
         with self._lock:
             self._publish(self.session.step(self.session.idle_actions()))
 
+    def _on_camera(self) -> None:
+        """Env 0's state to the camera thread, between two steps: the copy is all it costs here."""
+        with self._lock:
+            core = self.session.core
+            self.camera.offer(core.model, core.data(0), self.get_clock().now().nanoseconds)
+
+    def _publish_frame(self, jpeg: bytes, stamp_ns: int) -> None:
+        """A camera frame (called from the camera's thread)."""
+        msg = CompressedImage(format="jpeg")
+        msg.header.stamp = Time(nanoseconds=stamp_ns).to_msg()
+        msg.header.frame_id = CAMERA_FRAME
+        msg.data = jpeg
+        self._pub_camera.publish(msg)
+
     def _set_task_handler(self, task: str):
         def handle(request, response):
             with self._lock:
@@ -192,6 +217,8 @@ class SimNode(Node):
         return response
 
     def destroy_node(self) -> None:
+        if self.camera is not None:
+            self.camera.stop()
         self.lockstep.destroy()
         super().destroy_node()
 
