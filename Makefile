@@ -7,9 +7,23 @@ STAMP := $(VENV)/.installed
 COLCON_BUILD := colcon build --symlink-install --base-paths src --event-handlers console_stderr- summary-
 IN_WORKSPACE := . $(VENV)/bin/activate && . install/setup.bash
 
-.PHONY: setup build lint run test test-fast bench clean
+.PHONY: setup gl build lint run test test-fast bench clean
 
-setup: $(STAMP)
+setup: $(STAMP) gl
+
+# Rendering (dpa watch, the evaluator's videos, the sim's camera) uses EGL with Mesa's
+# software renderer; without it, only rendering is off. Installed here with apt-get where
+# this runs as root, otherwise the one command to run is printed.
+GL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+gl:
+	@missing=$$(for p in $(GL_PACKAGES); do dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'ok installed' || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "installing for rendering: $$missing"; \
+	    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $$missing) \
+	      || echo "rendering is off until: apt-get install $$missing"; \
+	  else echo "rendering is off until: sudo apt-get install $$missing"; fi; \
+	fi
 
 # The venv is (re)made whenever it is missing or older than the pinned requirements.
 # uv (pinned there too) installs them, several times faster than pip (docs/notes/measurements.md).
@@ -19,10 +33,10 @@ FIND_LINKS = $(or $(PIP_FIND_LINKS),$(shell $(PYTHON) -m pip config get global.f
 # Byte-compiled once here, on every core (pip's own compile step runs on one): where
 # PYTHONDONTWRITEBYTECODE is set, Python keeps nothing it compiles, so every process that
 # imports torch would compile its ~1,900 modules again. Left out (a third of the bytes): what
-# no process here imports, packages' own tests, OpenGL, pip, pygments, docutils, networkx and
-# Ray's libraries above its core (RLlib, Data, Train, Tune, LLM, Serve).
+# no process here imports, packages' own tests, pip, pygments, docutils, networkx and Ray's
+# libraries above its core (RLlib, Data, Train, Tune, LLM, Serve).
 # compileall exits 1 for torch's one Python-3.12-only test helper; the rest is compiled.
-NOT_IMPORTED := '/(tests|OpenGL|pip|pygments|docutils|networkx)/|/ray/(rllib|data|train|tune|llm|serve)/'
+NOT_IMPORTED := '/(tests|pip|pygments|docutils|networkx)/|/ray/(rllib|data|train|tune|llm|serve)/'
 $(STAMP): requirements.txt
 	@$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "DPA-ROS needs Python 3.11 or newer")'
 	rm -rf $(VENV)

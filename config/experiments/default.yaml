@@ -21,6 +21,7 @@ dpa_sim:
     initial_task: vanilla
     seed: 0
     switch_every: 250000
+    camera_hz: 1.0            # env 0 in the bag, once a second: Foxglove shows it beside the events
 dpa_learner:
   ros__parameters:
     total_env_steps: 1000000

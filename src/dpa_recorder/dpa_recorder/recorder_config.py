@@ -26,6 +26,7 @@ DEFAULT_TOPICS = [
         contract.LEARNER_STATS,
         contract.EVAL,
         contract.DIAGNOSTICS,
+        contract.CAMERA,  # only when the sim has its camera on (camera_hz)
     )
 ]
 

@@ -8,6 +8,7 @@ replaces any waiting one: the camera drops frames, never the sim's pace.
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +18,8 @@ import numpy as np
 
 from dpa_sim.rendering import FrameRenderer, RenderError
 from dpa_sim.video import jpeg_bytes
+
+CAMERA_NICE = 10  # how far below the sim's own priority the camera thread runs
 
 
 @dataclass
@@ -60,13 +63,17 @@ class Camera:
             return None if self._stopped else state
 
     def _run(self) -> None:
+        # Below the physics: on a busy machine the camera takes what the stepping leaves (Linux
+        # gives a thread, and the renderer's threads it starts, a priority of its own).
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), min(19, os.nice(0) + CAMERA_NICE))
         renderer, data = None, None
         try:
             while (state := self._next()) is not None:
                 if renderer is None or renderer.model is not state.model:
                     if renderer is not None:
                         renderer.close()
-                    renderer, data = FrameRenderer(state.model, *self.size), mujoco.MjData(state.model)
+                    renderer = FrameRenderer(state.model, *self.size, smooth=False)
+                    data = mujoco.MjData(state.model)
                 data.qpos[:], data.qvel[:] = state.qpos, state.qvel
                 mujoco.mj_forward(state.model, data)
                 self.sink(jpeg_bytes(renderer.render(data)), state.stamp_ns)

@@ -23,6 +23,11 @@ FIX = (
 )
 
 
+# Mesa's software renderer spends 90 % of a frame on shadows and the floor's reflection: without
+# them a frame costs a few ms of a core instead of ~90 ms, which the sim's camera needs.
+_COSTLY = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION)
+
+
 class RenderError(RuntimeError):
     """No frame can be rendered here; the message says why and what to install."""
 
@@ -31,18 +36,26 @@ class FrameRenderer:
     """RGB frames (height x width x 3, uint8) of a model's states. Its GL context belongs to
     the thread that made it: make and use one in the same thread."""
 
-    def __init__(self, model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, width: int = WIDTH, height: int = HEIGHT, smooth: bool = True
+    ) -> None:
+        """`smooth`: edges anti-aliased (4 samples a pixel), for videos; without, a frame costs
+        about a third (the live camera)."""
         if width < 1 or height < 1:
             raise ValueError(f"a frame needs a width and height >= 1, got {width} x {height}")
         # The offscreen buffer must hold the frame (MuJoCo's default is 640 x 480).
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+        samples = model.vis.quality.offsamples  # read when the renderer's buffers are made
+        model.vis.quality.offsamples = samples if smooth else 0
         try:
             self._renderer = mujoco.Renderer(model, height, width)
         except Exception as err:  # ImportError, RuntimeError, mujoco.FatalError: no GL here
             raise RenderError(
                 f"{_backend()} cannot render ({type(err).__name__}: {_first_line(err)}); fix: {FIX}"
             ) from None
+        finally:
+            model.vis.quality.offsamples = samples
         self.model = model
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_TRACKING
@@ -53,6 +66,8 @@ class FrameRenderer:
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         self._renderer.update_scene(data, self.camera)
+        for flag in _COSTLY:
+            self._renderer.scene.flags[flag] = False
         return self._renderer.render()
 
     def close(self) -> None:

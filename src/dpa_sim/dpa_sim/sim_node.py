@@ -143,6 +143,7 @@ class SimNode(Node):
             "rejected_actions": str(c.rejected_actions),
             "stale_actions": str(c.stale_actions),
             "last_rejection": c.last_rejection,
+            "camera_frames": str(self.camera.frames if self.camera is not None else 0),
         }
         message = f"{self.session.task}, {steps} env-steps, {c.rejected_actions} actions rejected"
         event = Event(name=contract.SIM_NODE.name, message=message, values=values)
@@ -219,6 +220,7 @@ class SimNode(Node):
     def destroy_node(self) -> None:
         if self.camera is not None:
             self.camera.stop()
+            self.get_logger().info(f"camera: {self.camera.frames} frames published")
         self.lockstep.destroy()
         super().destroy_node()
 

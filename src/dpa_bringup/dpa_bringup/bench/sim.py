@@ -28,6 +28,7 @@ from dpa_sim.cheetah_batch import FRAME_SKIP, CheetahBatch
 from dpa_sim.morphology import PRESETS, build_model
 
 SIZES = (1, 16, 64)
+CAMERA_HZ = 5.0  # the camera's cost is measured at this rate
 
 
 def _rate(run: Callable[[], int], seconds: float) -> float:
@@ -88,13 +89,15 @@ def core_rate(num_envs: int, seconds: float, physics_threads: int = 1) -> float:
     return _rate(run, seconds)
 
 
-def ros_rate(num_envs: int, batches: int, log_dir: str, physics_threads: int = 1) -> float:
-    """sim_node (lockstep) + lockstep_driver, each its own process, on a fresh domain."""
-    domain = pick_domain_id(salt=num_envs + 100 * physics_threads)
-    params = {"num_envs": num_envs, "physics_threads": physics_threads}
-    sim = NodeProcess(
-        SIM_NODE.module, domain, ros_args(params), log_dir, f"sim_n{num_envs}_t{physics_threads}"
-    )
+def ros_rate(
+    num_envs: int, batches: int, log_dir: str, physics_threads: int = 1, camera_hz: float = 0.0
+) -> float:
+    """sim_node (lockstep) + lockstep_driver, each its own process, on a fresh domain; with
+    `camera_hz`, the sim's camera renders and publishes beside the stepping."""
+    domain = pick_domain_id(salt=num_envs + 100 * physics_threads + int(camera_hz))
+    params = {"num_envs": num_envs, "physics_threads": physics_threads, "camera_hz": camera_hz}
+    name = f"sim_n{num_envs}_t{physics_threads}" + (f"_camera{camera_hz:g}" if camera_hz else "")
+    sim = NodeProcess(SIM_NODE.module, domain, ros_args(params), log_dir, name)
     driver = NodeProcess(
         "dpa_bringup.lockstep_driver",
         domain,
@@ -131,6 +134,8 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
                 }
             )
             figures["ros_n64_all_cores"] = ros_rate(64, ros_batches // 3, log_dir, cores)
+            # the paper config's sim with its camera on (the default experiment's is slower)
+            figures["ros_n64_all_cores_camera"] = ros_rate(64, ros_batches // 3, log_dir, cores, CAMERA_HZ)
             for key, value in figures.items():
                 best[key] = max(best.get(key, 0.0), value)
     finally:
@@ -140,6 +145,8 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     result.update({f"core_n{n}_vs_gymnasium": best[f"core_n{n}"] / best["gymnasium"] for n in SIZES})
     result["core_n64_all_cores_vs_bare"] = best["core_n64_all_cores"] / best["bare"]
     result["ros_vs_core_n64_all_cores"] = best["ros_n64_all_cores"] / best["core_n64_all_cores"]
+    result["camera_vs_off"] = best["ros_n64_all_cores_camera"] / best["ros_n64_all_cores"]
+    result["camera_hz"] = CAMERA_HZ
     result["cores"] = cores
     result["env_steps_per_s"] = {k: round(v, 1) for k, v in best.items()}
     result["goals"] = {
@@ -147,5 +154,6 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
         "ros_vs_core_n16": 0.7,
         "core_n64_all_cores_vs_bare": 1.7,
         "ros_vs_core_n64_all_cores": 0.85,
+        "camera_vs_off": 0.95,
     }
     return result
