@@ -33,13 +33,15 @@ from dpa_runtime.run_status import RunStatus, read_status
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
 # A run folder's files that the archive copies as they are (those it has: alarms.jsonl is a
-# detector-following run's since 2026-12-18).
+# detector-following run's, policy.safetensors, the final policy in tens of kB, that of a run
+# that finished after runs began to save it: `dpa watch ARCHIVE/<setting>/seed-<n>` plays it).
 COPIED_FILES = (
     contract.CONFIG_FILE,
     contract.RUN_FILE,
     contract.EVAL_FILE,
     contract.TASK_CHANGES_FILE,
     contract.ALARMS_FILE,
+    contract.POLICY_FILE,
 )
 # What a rerun of the same (setting, seed) must give byte for byte; not run.json (its wall
 # time, commit and time stamps), nor config.json (the same trial file gives the same one), nor

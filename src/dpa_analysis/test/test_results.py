@@ -403,6 +403,7 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
     (sweep / "lam-0" / "seed-1.yaml").write_text("dpa_learner: {}\n")  # the trial file of the sweep
     alarms = '{"env_steps": 104, "outcome": "false alarm"}\n'
     (sweep / "lam-1" / "seed-2" / contract.ALARMS_FILE).write_text(alarms)  # (a detector's run has it)
+    (sweep / "lam-0" / "seed-2" / contract.POLICY_FILE).write_bytes(b"the final policy")  # (a newer run's)
 
     outcome = archive_sweep(sweep, archive)
 
@@ -415,8 +416,11 @@ def test_an_archive_is_read_as_its_sweep_and_keeps_no_metrics_log_nor_checkpoint
         contract.EVAL_FILE,
         TRAINING_FILE,
         contract.ALARMS_FILE,
+        contract.POLICY_FILE,
     }
     assert (archive / "lam-1" / "seed-2" / contract.ALARMS_FILE).read_text() == alarms
+    assert (archive / "lam-0" / "seed-2" / contract.POLICY_FILE).read_bytes() == b"the final policy"
+    assert not (archive / "lam-0" / "seed-1" / contract.POLICY_FILE).exists()
     assert not (archive / "lam-1" / "seed-1" / contract.ALARMS_FILE).exists()
     assert [p.name for p in archive.glob("*/*.yaml")] == ["seed-1.yaml"]
     assert not list(archive.rglob(".*"))  # no staging left behind
