@@ -21,7 +21,7 @@ import dataclasses
 import json
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -385,9 +385,23 @@ def experiment_json(r: ExperimentResult) -> dict:
 # --- writing the report -----------------------------------------------------------------------
 
 
-def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str, notes: str = "") -> Path:
+# What the report shows of an experiment's final policies: (experiment name, its folder, the
+# settings to show) -> the README's lines. `dpa report` renders them (dpa_bringup.policy_figures);
+# this package draws no frames.
+PolicyFigures = Callable[[str, Path, list[str]], list[str]]
+
+
+def write_results(
+    experiments: Sequence[ExperimentSpec],
+    out: Path,
+    command: str,
+    notes: str = "",
+    policy_figures: PolicyFigures | None = None,
+) -> Path:
     """results.json, <name>_curves.png per experiment and README.md in `out`; the README's path.
-    Every experiment is read before any is compared: a baseline may be another experiment's."""
+    Every experiment is read before any is compared: a baseline may be another experiment's.
+    With `policy_figures`, each experiment's section ends with what its baseline's and its
+    chosen settings' final policies do."""
     from dpa_analysis.plots import plot_settings
 
     out.mkdir(parents=True, exist_ok=True)
@@ -405,6 +419,9 @@ def write_results(experiments: Sequence[ExperimentSpec], out: Path, command: str
         figure = f"{spec.name}_curves.png"
         plot_settings(result, f"Experiment {spec.name}", out / figure)
         sections += experiment_markdown(spec, result, figure, found, no_baseline) + [""]
+        if policy_figures is not None:
+            shown = [s for s in (spec.baseline, *(found.chosen if found else [])) if s in result.settings]
+            sections += policy_figures(spec.name, spec.folder, list(dict.fromkeys(shown))) + [""]
         if found:
             summary += summary_lines(spec.name, result, found)
     doc = {

@@ -15,6 +15,7 @@ def _report(args: argparse.Namespace) -> int:
     cannot be read (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
     from dpa_analysis.run_archive import ArchiveError
+    from dpa_bringup.policy_figures import policy_figures
     from dpa_bringup.sweep_config import SweepConfig, planned_runs
     from dpa_msgs_py.contract import SWEEP_SECTION
     from dpa_msgs_py.params import ConfigError, load_params
@@ -43,7 +44,8 @@ def _report(args: argparse.Namespace) -> int:
     command = "dpa report " + " ".join(args.experiments) + f" --out {args.out}"
     command += f" --notes {args.notes}" if args.notes else ""
     try:
-        readme = write_results(specs, Path(args.out), command, notes)
+        figures = policy_figures(Path(args.out), lambda text: print(text, file=sys.stderr))
+        readme = write_results(specs, Path(args.out), command, notes, figures)
     except (NotAnExperiment, ArchiveError, RecordLogError) as err:  # each names the file
         return error("report", err)
     print(f"dpa report: {readme} (and results.json, the figures)")
