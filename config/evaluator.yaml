@@ -15,6 +15,8 @@ dpa_evaluator:
       terminate_on_flip: false
       head_height_bonus: 0.0
     out_dir: ''               # eval.jsonl and TensorBoard scalars here ('' = none)
+    video_every: 0            # > 0: a video per task at the first evaluation and every this many env-steps
+    video_dir: ''             # where the videos go ('' = OUT_DIR/videos)
     torch_threads: 1
     float_kernels: ''         # the environment's (dpa up, dpa train: the learner's); native or portable on its own
     nice: 10                  # below training's CPU priority: evaluates in what training leaves idle

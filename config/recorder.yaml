@@ -4,7 +4,8 @@
 dpa_recorder:
   ros__parameters:
     # /dpa/step and /dpa/action (every env-step, high rate) are left out unless added here
-    topics: [/dpa/task, /dpa/episode, /dpa/task_change, /dpa/flip, /dpa/learner/stats, /dpa/eval, /diagnostics]
+    topics: [/dpa/task, /dpa/episode, /dpa/task_change, /dpa/flip, /dpa/learner/stats, /dpa/eval, /diagnostics,
+             /dpa/camera/image/compressed]
     out_dir: ""                  # "": dpa_bag_<date>-<time> in the working directory
     storage: mcap                # or sqlite3
     split_bytes: 268435456       # 256 MiB of messages per split; 0: no limit

@@ -13,6 +13,9 @@ dpa_sim:
     physics_threads: 1           # 2: step the physics on both cores (same results)
     autostep_hz: 0.0             # 0: lockstep with the learner
     idle_action: zero
+    camera_hz: 0.0               # > 0: env 0 as JPEG on /dpa/camera/image/compressed this many times a second
+    camera_width: 320
+    camera_height: 240
     diagnostics_period_s: 1.0
     flip:
       head_contact_penalty: 0.0

@@ -30,6 +30,7 @@ SUBCOMMANDS = (
     "recheck",
     "report",
     "analyse",
+    "watch",
     "detect-eval",
     "bench",
 )
