@@ -117,6 +117,7 @@ class ArchiveOutcome:
 
     added: list[str] = field(default_factory=list)
     same: list[str] = field(default_factory=list)  # already archived, with the same numbers
+    completed: list[str] = field(default_factory=list)  # files a same run added to its archived copy
     differ: list[str] = field(default_factory=list)  # already archived with other numbers: left out
     unfinished: list[str] = field(default_factory=list)
     unreadable: list[str] = field(default_factory=list)  # finished, a file unreadable: left out, and why
@@ -216,8 +217,11 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
         if target.exists():
             if found := _differing(files, trial, target):
                 outcome.differ.append(f"{name} ({', '.join(found)}{_machines_note(run, target)})")
-            else:
+            else:  # the same run again: what the archived copy lacks (its final policy) is added
                 outcome.same.append(name)
+                for file in sorted(set(files) - {p.name for p in target.iterdir()} - set(NUMBER_FILES)):
+                    _replace(target / file, files[file])
+                    outcome.completed.append(f"{name}/{file}")
             continue
         try:
             if trial is not None:  # before the run: an archived run always has its trial file

@@ -442,6 +442,8 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
     (rerun / "lam-0" / "seed-4.yaml").write_text("dpa_learner: {}\n")  # run by another trial file
     write_run(first / "lam-0" / "seed-5", 300.0, machines=["Intel Xeon; torch 2.13.0+cpu (AVX512)"])
     write_run(rerun / "lam-0" / "seed-5", 301.0, machines=["AMD EPYC; torch 2.13.0+cpu (AVX2)"])
+    for seed in (1, 2):  # reruns that kept their final policy, which the first runs did not
+        (rerun / "lam-0" / f"seed-{seed}" / contract.POLICY_FILE).write_bytes(b"policy %d" % seed)
     archive_sweep(first, archive)
     archived = (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes()
 
@@ -456,6 +458,10 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
         "run on ['Intel Xeon; torch 2.13.0+cpu (AVX512)'])",
     ]
     assert (archive / "lam-0" / "seed-2" / contract.EVAL_FILE).read_bytes() == archived
+    # the same numbers: the rerun's policy is the archived run's; other numbers: it is not
+    assert outcome.completed == [f"lam-0/seed-1/{contract.POLICY_FILE}"]
+    assert (archive / "lam-0" / "seed-1" / contract.POLICY_FILE).read_bytes() == b"policy 1"
+    assert not (archive / "lam-0" / "seed-2" / contract.POLICY_FILE).exists()
     write_run(tmp_path / "check" / "lam-0" / "seed-4", 300.0)  # a cell rerun from the archived trial file
     assert archive_sweep(tmp_path / "check", archive).same == ["lam-0/seed-4"]
     (archive / "lam-0" / "seed-1" / TRAINING_FILE).write_text('{"updates": 2')  # cut short

@@ -65,6 +65,7 @@ def _archive(args: argparse.Namespace) -> int:
     for label, names in (
         ("added", outcome.added),
         ("already archived, the same numbers", outcome.same),
+        ("added to an archived run (the same numbers)", outcome.completed),
         ("not finished, left out", outcome.unfinished),
         ("DIFFERENT numbers from the archived run, left out", outcome.differ),
         ("cannot be read, left out", outcome.unreadable),
