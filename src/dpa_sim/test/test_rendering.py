@@ -77,3 +77,14 @@ def test_without_a_gl_backend_a_renderer_fails_with_one_line_and_the_sim_still_s
     (line,) = done.stdout.splitlines()
     assert line.startswith("MuJoCo's osmesa backend") and "cannot render" in line
     assert "apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri" in line
+
+
+def test_human_mode_without_a_display_says_so_in_one_line(monkeypatch):
+    from dpa_sim.rendering import RenderError
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    env = gymnasium.make("DPA/HalfCheetahVanilla-v0", render_mode="human")
+    env.reset(seed=0)
+    with pytest.raises(RenderError, match="needs a display"):
+        env.render()
+    env.close()
