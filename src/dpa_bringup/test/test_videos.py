@@ -1,6 +1,6 @@
 """Videos during training: the evaluator films one deterministic episode per task at the first
-evaluation and every `video_every` env-steps, as MP4s and in TensorBoard, without changing a
-number."""
+evaluation, every `video_every` env-steps and at the last, as MP4s and in TensorBoard, without
+changing a number."""
 
 from __future__ import annotations
 
@@ -32,15 +32,17 @@ def frames_of(path) -> int:
 
 
 @pytest.mark.slow  # two short trainings
-def test_videos_at_the_first_evaluation_and_every_video_every_env_steps_change_no_number(repo_root, tmp_path):
-    assert train_in_process(plan(512), tmp_path / "filmed", progress=False) == 0
+def test_videos_at_the_first_evaluation_every_video_every_env_steps_and_the_last_change_no_number(
+    repo_root, tmp_path
+):
+    assert train_in_process(plan(640), tmp_path / "filmed", progress=False) == 0
     assert train_in_process(plan(0), tmp_path / "plain", progress=False) == 0
     evaluated = [e.env_steps for e in read_evaluations(tmp_path / "filmed" / contract.EVAL_FILE)]
     assert sorted(set(evaluated)) == [256, 512, 768, 1024]
     videos = tmp_path / "filmed" / "videos"
     names = sorted(p.name for p in videos.iterdir())
     assert names == sorted(
-        f"{task}-{steps}.mp4" for task in ("vanilla", "bigleg") for steps in (256, 512, 1024)
+        f"{task}-{steps}.mp4" for task in ("vanilla", "bigleg") for steps in (256, 768, 1024)
     )
     assert all(frames_of(videos / name) == EPISODE for name in names)
     assert not (tmp_path / "plain" / "videos").exists()
@@ -53,4 +55,8 @@ def test_videos_at_the_first_evaluation_and_every_video_every_env_steps_change_n
     events.Reload()
     assert sorted(events.Tags()["images"]) == ["video/bigleg", "video/vanilla"]
     gifs = events.Images("video/bigleg")
-    assert [g.step for g in gifs] == [256, 512, 1024] and gifs[0].encoded_image_string[:6] == b"GIF89a"
+    assert [g.step for g in gifs] == [
+        256,
+        768,
+        1024,
+    ]  # the first, past 640, the last and gifs[0].encoded_image_string[:6] == b"GIF89a"

@@ -22,8 +22,8 @@ class EvaluatorConfig:
     out_dir: str = option("", "eval.jsonl and TensorBoard scalars go to OUT_DIR ('' = none)")
     video_every: int = option(
         0,
-        "a video of one deterministic episode per task at the first evaluation and then every this many "
-        "env-steps of training (0: none), to VIDEO_DIR/<task>-<env_steps>.mp4 and TensorBoard",
+        "a video of one deterministic episode per task at the first evaluation, every this many env-steps "
+        "of training and at the last (0: none), to VIDEO_DIR/<task>-<env_steps>.mp4 and TensorBoard",
     )
     video_dir: str = option("", "where the videos go ('' = OUT_DIR/videos)")
     torch_threads: int = option(1, "torch intra-op threads")

@@ -2,10 +2,11 @@
 policy the learner publishes, so the two leave the same files.
 
 Videos (`video_every`): one deterministic episode per task, the very episode of the
-evaluation's first env (its seed), at the first evaluation and then every `video_every`
-env-steps; an MP4 per task (`<task>-<env_steps>.mp4`) and a GIF of it in TensorBoard. They
-are made before the scores go out, so a run that ends when its last evaluation is back has
-its last videos too. A machine that cannot render says so once and evaluates on without.
+evaluation's first env (its seed), at the first evaluation, then every `video_every`
+env-steps, and at the run's last; an MP4 per task (`<task>-<env_steps>.mp4`) and a GIF of it
+in TensorBoard. They are made before the scores go out, so a run that ends when its last
+evaluation is back has its last videos too. A machine that cannot render says so once and
+evaluates on without them.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ class PolicyEvaluator:
         """Every task's scores (ValueError for tensors that are no actor-critic's), the videos
         when due, and both logged."""
         results = evaluate_policy(weights, self.config)
-        if self.videos_due(weights.env_steps):
+        if self.videos_due(weights):
             self._last_video = weights.env_steps
             try:
                 self.film(weights)
@@ -61,11 +62,14 @@ class PolicyEvaluator:
             self.log.write(results)
         return results
 
-    def videos_due(self, env_steps: int) -> bool:
+    def videos_due(self, weights: PolicyWeights) -> bool:
+        """At the first evaluation, each time training passes another multiple of video_every,
+        and at the run's last."""
         every = self.video_every
         if not every:
             return False
-        return self._last_video is None or env_steps // every > self._last_video // every
+        first = self._last_video is None
+        return first or weights.final or weights.env_steps // every > self._last_video // every
 
     def film(self, weights: PolicyWeights) -> list[Path]:
         """One deterministic episode per task as `<task>-<env_steps>.mp4` (and in TensorBoard)."""

@@ -26,6 +26,7 @@ One PPO update per `ppo.num_steps` batches. On the way it
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -322,7 +323,7 @@ class ContinualLearner:
         if not every or (self.env_steps < self._next_eval_at and not last):
             return None
         self._next_eval_at = (self.env_steps // every + 1) * every
-        return self._publish_for(self.task)
+        return self._publish_for(self.task, final=last)
 
     def policy_weights(self, task: str | None = None) -> PolicyWeights:
         """The current policy (weights and observation statistics) as trained on `task`
@@ -339,9 +340,10 @@ class ContinualLearner:
         data = policy_to_bytes(self.policy_weights())
         write_atomic(Path(path), lambda f: f.write(data))
 
-    def _publish_for(self, task: str) -> bool:
-        """Publish the current policy as trained on `task`; True if its evaluation will come back."""
-        weights = self.policy_weights(task)
+    def _publish_for(self, task: str, final: bool = False) -> bool:
+        """Publish the current policy as trained on `task` (the run's last with `final`); True if
+        its evaluation will come back."""
+        weights = dataclasses.replace(self.policy_weights(task), final=final)
         evaluated = self.on_policy(weights) and self.config.task_source == "oracle"
         if evaluated:
             self._candidates[self.eval_index] = _Candidate(self.ppo.snapshot(), task, self.env_steps)

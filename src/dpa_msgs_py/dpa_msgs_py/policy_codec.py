@@ -26,7 +26,8 @@ _INT_FIELDS = ("eval_index", "env_steps", "update", "seed")
 
 
 def policy_to_bytes(weights: PolicyWeights) -> bytes:
-    metadata = {"format": FORMAT, "task": weights.task} | {k: str(getattr(weights, k)) for k in _INT_FIELDS}
+    metadata = {"format": FORMAT, "task": weights.task, "final": str(int(weights.final))}
+    metadata |= {k: str(getattr(weights, k)) for k in _INT_FIELDS}
     tensors = {name: np.asarray(t, order="C") for name, t in weights.tensors.items()}  # 0-d stays 0-d
     return save_tensors(tensors, metadata=metadata)
 
@@ -62,7 +63,8 @@ def policy_from_bytes(data: bytes) -> PolicyWeights:
         raise MalformedRecord(f"policy metadata lacks integer {list(_INT_FIELDS)}: {meta}") from None
     if not tensors or not all(np.all(np.isfinite(t)) for t in tensors.values()):
         raise MalformedRecord("policy has no tensors, or NaN / Inf in them")
-    return PolicyWeights(**ints, task=meta.get("task", ""), tensors=tensors)
+    final = meta.get("final") == "1"  # absent from policies published before it was kept
+    return PolicyWeights(**ints, task=meta.get("task", ""), tensors=tensors, final=final)
 
 
 def encode_policy(weights: PolicyWeights) -> Any:

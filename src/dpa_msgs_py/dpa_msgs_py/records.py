@@ -258,6 +258,7 @@ class PolicyWeights:
     task: str  # the task being trained (the learner's label)
     seed: int  # the run's seed
     tensors: dict[str, np.ndarray] = field(default_factory=dict)
+    final: bool = False  # the run's last policy (the evaluator films it)
 
 
 @dataclass
