@@ -306,10 +306,12 @@ def test_the_sims_camera_is_recorded_as_jpeg_frames_of_the_configured_size(start
     )
     start_node(SIM, SIM_PARAMS | camera)
     frames = client.collect(contract.CAMERA)
-    client.wait_for(lambda: len(frames) >= 5, WAIT, "five camera frames")
     client.wait_for(
         lambda: logged(rec, f"{contract.CAMERA.name}: first message"), WAIT, f"the recorder: {rec.log_tail()}"
     )
+    # Recording on until five more frames went out: best effort, some may not reach the bag.
+    seen = len(frames)
+    client.wait_for(lambda: len(frames) >= seen + 5, WAIT, "five more camera frames")
     assert rec.stop() == 0, rec.log_tail()
     (split,) = completed_splits(out)
     messages, meta = read_split(split)
