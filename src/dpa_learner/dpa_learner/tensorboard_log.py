@@ -62,6 +62,7 @@ class TensorBoardLog:
         from tensorboard.compat.proto.summary_pb2 import Summary
 
         height, width = shape[:2]
+        # add_image would re-encode a still frame: an animation goes in as it is, by the file writer
         image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=encoded)
         self.writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag=tag, image=image)]), step)
 

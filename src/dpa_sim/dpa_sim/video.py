@@ -4,6 +4,7 @@ its own ffmpeg), GIF and JPEG through Pillow."""
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -48,8 +49,6 @@ def check_video_path(path: Path) -> None:
 
 
 def _writable(folder: Path) -> bool:
-    import os
-
     return os.access(folder, os.W_OK | os.X_OK)
 
 
