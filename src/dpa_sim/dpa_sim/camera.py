@@ -40,8 +40,12 @@ class Camera:
         height: int,
         sink: Callable[[bytes, int], None],
         on_error: Callable[[str], None],
+        model: mujoco.MjModel | None = None,
     ) -> None:
+        """`model`: the body to get ready for at once (its GL context and first frame cost
+        more than a hundred frames after), before the sim steps."""
         self.size, self.sink, self.on_error = (width, height), sink, on_error
+        self._model = model
         self.frames = 0  # JPEGs handed to the sink
         self._waiting: CameraState | None = None
         self._wake = threading.Condition()
@@ -68,12 +72,14 @@ class Camera:
         os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), min(19, os.nice(0) + CAMERA_NICE))
         renderer, data = None, None
         try:
+            if self._model is not None:  # ready before the first state comes
+                renderer, data = self._renderer_for(self._model)
+                renderer.render(data)
             while (state := self._next()) is not None:
                 if renderer is None or renderer.model is not state.model:
                     if renderer is not None:
                         renderer.close()
-                    renderer = FrameRenderer(state.model, *self.size, smooth=False)
-                    data = mujoco.MjData(state.model)
+                    renderer, data = self._renderer_for(state.model)
                 data.qpos[:], data.qvel[:] = state.qpos, state.qvel
                 mujoco.mj_forward(state.model, data)
                 self.sink(jpeg_bytes(renderer.render(data)), state.stamp_ns)
@@ -83,6 +89,11 @@ class Camera:
         finally:
             if renderer is not None:
                 renderer.close()
+
+    def _renderer_for(self, model: mujoco.MjModel) -> tuple[FrameRenderer, mujoco.MjData]:
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        return FrameRenderer(model, *self.size, smooth=False), data
 
     def stop(self) -> None:
         with self._wake:

@@ -69,7 +69,8 @@ class SimNode(Node):
         if cfg.camera_hz > 0:
             self._pub_camera = self._publisher(contract.CAMERA)
             warn = self.get_logger().warning
-            self.camera = Camera(cfg.camera_width, cfg.camera_height, self._publish_frame, warn)
+            size = (cfg.camera_width, cfg.camera_height)
+            self.camera = Camera(*size, self._publish_frame, warn, model=self.session.core.model)
             self.create_timer(1.0 / cfg.camera_hz, self._on_camera)
         self._rate_mark = (time.monotonic(), self.session.env_steps)
         self._progress_file = Path(cfg.progress_file) if cfg.progress_file else None

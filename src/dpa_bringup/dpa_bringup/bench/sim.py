@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import tempfile
 import time
 from collections.abc import Callable
@@ -116,6 +117,18 @@ def ros_rate(
         sim.stop()
 
 
+def camera_cost(log_dir: str, cores: int, batches: int, pairs: int = 4) -> float:
+    """The paper config's lockstep rate with the camera at CAMERA_HZ over without: the median
+    of `pairs` runs side by side, in alternating order (the rate drifts by a quarter within
+    minutes on a shared machine; a pair's two runs see the same drift)."""
+    ratios = []
+    for k in range(pairs):
+        order = (0.0, CAMERA_HZ) if k % 2 == 0 else (CAMERA_HZ, 0.0)
+        rates = {hz: ros_rate(64, batches, log_dir, cores, hz) for hz in order}
+        ratios.append(rates[CAMERA_HZ] / rates[0.0])
+    return statistics.median(ratios)
+
+
 def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     log_dir = tempfile.mkdtemp(prefix="dpa-bench-sim-")
     cwd = os.getcwd()
@@ -134,8 +147,6 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
                 }
             )
             figures["ros_n64_all_cores"] = ros_rate(64, ros_batches // 3, log_dir, cores)
-            # the paper config's sim with its camera on (the default experiment's is slower)
-            figures["ros_n64_all_cores_camera"] = ros_rate(64, ros_batches // 3, log_dir, cores, CAMERA_HZ)
             for key, value in figures.items():
                 best[key] = max(best.get(key, 0.0), value)
     finally:
@@ -145,7 +156,7 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     result.update({f"core_n{n}_vs_gymnasium": best[f"core_n{n}"] / best["gymnasium"] for n in SIZES})
     result["core_n64_all_cores_vs_bare"] = best["core_n64_all_cores"] / best["bare"]
     result["ros_vs_core_n64_all_cores"] = best["ros_n64_all_cores"] / best["core_n64_all_cores"]
-    result["camera_vs_off"] = best["ros_n64_all_cores_camera"] / best["ros_n64_all_cores"]
+    result["camera_vs_off"] = camera_cost(log_dir, cores, ros_batches)
     result["camera_hz"] = CAMERA_HZ
     result["cores"] = cores
     result["env_steps_per_s"] = {k: round(v, 1) for k, v in best.items()}
