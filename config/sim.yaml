@@ -17,6 +17,7 @@ dpa_sim:
     camera_width: 320
     camera_height: 240
     diagnostics_period_s: 1.0
+    wait_for_recorder_s: 0.0     # dpa up: 60, so the bag misses no episode of a short run
     flip:
       head_contact_penalty: 0.0
       terminate_on_flip: false

@@ -66,6 +66,7 @@ NODES = (
     contract.RECORDER_NODE,
     contract.EVALUATOR_NODE,
 )
+RECORDER_MATCH_S = 60.0  # a sim waits at most this long for the recorder (a busy machine: seconds)
 # The sections an experiment file may have: the nodes', the launchers', and ROS's wildcard.
 SECTIONS = {*(n.name for n in NODES), contract.UP_SECTION, contract.SWEEP_SECTION, "/**"}
 
@@ -217,6 +218,8 @@ class RunPlan:
         plan = copy.deepcopy(self)
         if sim_progress is not None:
             plan.sim.progress_file = str(sim_progress)
+        # The sim's first batch waits for the recorder's match, when one runs.
+        plan.sim.wait_for_recorder_s = RECORDER_MATCH_S if plan.runs(contract.RECORDER_NODE) else 0.0
         plan.learner.out_dir = str(learner_dir)
         plan.learner.wait_for_evaluator = plan.runs(contract.EVALUATOR_NODE)
         plan.evaluator.out_dir = str(learner_dir)

@@ -83,6 +83,9 @@ def test_the_parameter_file_gives_every_node_its_whole_config_and_the_runs_place
     assert learner["out_dir"] == str(folders.learner) and learner["wait_for_evaluator"] is True
     assert params[DETECTOR]["ros__parameters"]["checkpoint_file"] == str(folders.detector_checkpoint)
     assert params[SIM]["ros__parameters"]["progress_file"] == str(folders.sim_progress)
+    # the sim's first batch waits for the recorder: a short run's episodes reach the bag
+    assert params[SIM]["ros__parameters"]["wait_for_recorder_s"] > 0
+    assert plan_for_training(plan).placed(tmp_path / "train").sim.wait_for_recorder_s == 0
     assert params[contract.RECORDER_NODE.name]["ros__parameters"]["out_dir"] == str(folders.bag)
     # what the nodes read back is the plan itself
     assert load_plan(folders.params).sim == plan.sim

@@ -46,6 +46,11 @@ class SimConfig:
     camera_width: int = option(320, "camera frame width in pixels")
     camera_height: int = option(240, "camera frame height in pixels")
     diagnostics_period_s: float = option(1.0, "period of the /diagnostics status (s)")
+    wait_for_recorder_s: float = option(
+        0.0,
+        "hold the first step batch until a recorder listens on /dpa/episode, at most this long (s; "
+        "0: no wait): dpa up sets it when it records, so a short run's episodes reach the bag",
+    )
     flip: FlipOptions = option(FlipOptions(), "flip counter-measures")
     progress_file: str = option(
         "",
@@ -64,6 +69,8 @@ class SimConfig:
             raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}")
         if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
             raise ValueError("switch_every, max_episode_steps and autostep_hz must be >= 0")
+        if self.wait_for_recorder_s < 0:
+            raise ValueError(f"wait_for_recorder_s must be >= 0, got {self.wait_for_recorder_s}")
         if self.camera_hz < 0 or self.camera_width < 1 or self.camera_height < 1:
             raise ValueError(
                 f"camera_hz must be >= 0 and the camera's size >= 1, got {self.camera_hz} and "

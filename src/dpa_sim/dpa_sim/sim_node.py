@@ -74,7 +74,13 @@ class SimNode(Node):
             self.create_timer(1.0 / cfg.camera_hz, self._on_camera)
         self._rate_mark = (time.monotonic(), self.session.env_steps)
         self._progress_file = Path(cfg.progress_file) if cfg.progress_file else None
-        self._publish(self._resumed() or self.session.current, task_changed=True)
+        self._first = self._resumed() or self.session.current
+        self._started = False  # whether a batch went out
+        self._waited_since = time.monotonic()
+        if cfg.wait_for_recorder_s > 0:  # the first batch once the recorder has matched
+            self._recorder_timer = self.create_timer(0.05, self._publish_first_when_recorded)
+        else:
+            self._publish_first()
         mode = (
             f"free-running at {cfg.autostep_hz:g} Hz ({cfg.idle_action} actions)"
             if cfg.autostep_hz > 0
@@ -106,12 +112,33 @@ class SimNode(Node):
             )
         return out
 
+    def _publish_first(self) -> None:
+        with self._lock:
+            if not self._started:  # a service's batch may have gone out first: it is newer
+                self._publish(self._first, task_changed=True)
+
+    def _publish_first_when_recorded(self) -> None:
+        """The first batch once /dpa/episode has a subscriber, or after wait_for_recorder_s
+        without one (said in the log): what is published before the recorder has matched the
+        sim's publishers never reaches the bag."""
+        waited = time.monotonic() - self._waited_since
+        recorded = self._pub_episode.get_subscription_count() > 0
+        if not recorded and waited <= self.session.config.wait_for_recorder_s:
+            return
+        self.destroy_timer(self._recorder_timer)
+        if not recorded:
+            self.get_logger().warning(
+                f"no recorder on {contract.EPISODE.name} after {waited:.0f} s: going on"
+            )
+        self._publish_first()
+
     def _publisher(self, topic: contract.Topic):
         return self.create_publisher(topic.msg_type, topic.name, topic.qos)
 
     # --- publishing -----------------------------------------------------------------------
 
     def _publish(self, out: SimOutput, task_changed: bool = False) -> None:
+        self._started = True
         if self._progress_file is not None:
             # Before the batch goes out: a sim started again must not repeat a step id the
             # learner has seen (it would take the new batch for the latched old one).
@@ -182,7 +209,8 @@ class SimNode(Node):
 
     def _on_autostep(self) -> None:
         with self._lock:
-            self._publish(self.session.step(self.session.idle_actions()))
+            if self._started:  # after the first batch (which may wait for the recorder)
+                self._publish(self.session.step(self.session.idle_actions()))
 
     def _on_camera(self) -> None:
         """Env 0's state to the camera thread, between two steps: the copy is all it costs here."""
