@@ -165,7 +165,6 @@ class RunPlan:
     evaluator: EvaluatorConfig  # runs when the learner publishes policies (eval_every > 0)
     detector: DetectorConfig
     recorder: RecorderConfig
-    source: str = ""  # the experiment file, for messages
 
     @property
     def follows_detector(self) -> bool:
@@ -265,7 +264,7 @@ def plan_from_doc(doc: dict, source: str = "") -> RunPlan:
         raise ConfigError(
             f"{source}: the learner follows a detector (task_source: detector) but dpa_up.detector is false"
         )
-    return RunPlan(sim, learner, up, evaluator, detector, recorder, source)
+    return RunPlan(sim, learner, up, evaluator, detector, recorder)
 
 
 def read_experiment(path: str | Path | None) -> dict:

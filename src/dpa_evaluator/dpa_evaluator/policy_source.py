@@ -35,7 +35,6 @@ class PolicySourceError(ValueError):
 @dataclass
 class PolicySource:
     policy: PolicySnapshot
-    path: Path  # the file the weights came from
     sim: SimConfig  # the run's sim settings (reward shaping, episode length, bodies), or defaults
 
 
@@ -47,19 +46,19 @@ def load_policy(source: str | Path) -> PolicySource:
             source / contract.UP_LEARNER_DIR / contract.POLICY_FILE,
         ):
             if candidate.is_file():
-                return PolicySource(_from_safetensors(candidate), candidate, run_sim_config(source))
+                return PolicySource(_from_safetensors(candidate), run_sim_config(source))
         raise PolicySourceError(f"{source}: no {contract.POLICY_FILE} (a run folder that finished has one)")
     if source.parent.name == "anchors" and (source.parent / "index.json").is_file():
         run = source.parent.parent
         try:
-            return PolicySource(AnchorStore(source.parent).get(source.name), source, run_sim_config(run))
+            return PolicySource(AnchorStore(source.parent).get(source.name), run_sim_config(run))
         except (AnchorStoreError, KeyError) as err:
             raise PolicySourceError(f"{source}: {err}") from None
     if not source.is_file():
         raise PolicySourceError(f"{source}: no such run folder, policy file, checkpoint or anchor")
     if source.suffix == ".safetensors":
-        return PolicySource(_from_safetensors(source), source, run_sim_config(source.parent))
-    return PolicySource(_from_checkpoint(source), source, run_sim_config(source.parent))
+        return PolicySource(_from_safetensors(source), run_sim_config(source.parent))
+    return PolicySource(_from_checkpoint(source), run_sim_config(source.parent))
 
 
 def _from_safetensors(path: Path) -> PolicySnapshot:
