@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dpa_analysis.answers import answers
+from dpa_analysis.answers import Answers, answers
 from dpa_analysis.continual_metrics import Curve, RunEvaluation, across_runs, evaluate_run
 from dpa_analysis.detection_scoring import LabelScore, score_labels
 from dpa_analysis.over_runs import CI_LEVEL, CI_RESAMPLES, Estimate, difference, estimate, verdict
@@ -391,6 +391,15 @@ def experiment_json(r: ExperimentResult) -> dict:
 PolicyFigures = Callable[[str, Path, list[str]], list[str]]
 
 
+def pictured(spec: ExperimentSpec, result: ExperimentResult, found: Answers | None) -> list[str]:
+    """The settings whose final policies the report draws: the baseline and the chosen ones; where
+    the rules choose none by design (a control experiment, another experiment's baseline), every
+    setting, since each difference is the question."""
+    no_choice = not spec.choose or "/" in spec.baseline
+    others = list(result.settings) if no_choice else (found.chosen if found else [])
+    return [s for s in dict.fromkeys([spec.baseline, *others]) if s in result.settings]
+
+
 def write_results(
     experiments: Sequence[ExperimentSpec],
     out: Path,
@@ -420,8 +429,7 @@ def write_results(
         plot_settings(result, f"Experiment {spec.name}", out / figure)
         sections += experiment_markdown(spec, result, figure, found, no_baseline) + [""]
         if policy_figures is not None:
-            shown = [s for s in (spec.baseline, *(found.chosen if found else [])) if s in result.settings]
-            sections += policy_figures(spec.name, spec.folder, list(dict.fromkeys(shown))) + [""]
+            sections += policy_figures(spec.name, spec.folder, pictured(spec, result, found)) + [""]
         if found:
             summary += summary_lines(spec.name, result, found)
     doc = {

@@ -116,7 +116,11 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
 
     planned = {"lam-0": [1, 2, 3], "lam-1": [1, 2, 3, 4], "lam-5": [1]}  # the file's grid
     spec = ExperimentSpec("T", tmp_path, planned=planned)
-    readme = write_results([spec], tmp_path / "report", "dpa report T=x")
+    pictured = []  # the settings whose final policies the report is asked to draw
+    readme = write_results(
+        [spec], tmp_path / "report", "dpa report T=x", "", lambda *asked: pictured.append(asked) or []
+    )
+    assert pictured == [("T", tmp_path, ["lam-0", "lam-1"])]  # the baseline and the chosen, not lam-9
     text = readme.read_text()
     # lam-1's seed 4 is still running; lam-5 never ran; lam-9 is not in the grid
     assert (
@@ -281,7 +285,11 @@ def test_a_baseline_of_another_experiment_and_the_labels_of_runs_that_followed_a
         ExperimentSpec("A", tmp_path / "A", baseline="kl-0.2"),
         ExperimentSpec("E", tmp_path / "E", baseline="A/kl-0.2"),
     ]
-    text = write_results(specs, tmp_path / "report", "dpa report A=x E=y").read_text()
+    pictured = []
+    text = write_results(
+        specs, tmp_path / "report", "dpa report A=x E=y", "", lambda n, _, shown: pictured.append((n, shown)) or []
+    ).read_text()
+    assert pictured == [("A", ["kl-0.2"]), ("E", ["kl-0.2"])]  # E chooses nothing: its own settings
     e = json.loads((tmp_path / "report" / "results.json").read_text())["experiments"]["E"]
     assert e["baseline"] == "A/kl-0.2"
     forgetting = e["settings"]["kl-0.2"]["metrics"]["forgetting_per_task"]["vanilla"]
@@ -341,14 +349,17 @@ def test_a_single_task_experiment_is_compared_with_its_named_baseline(tmp_path):
     assert "* **D** (vanilla alone), against none: terminate: fewer flips" in text
 
     # The same runs as a control experiment: no setting is taken, every answer is shown
+    write_run(tmp_path / "head-height" / "seed-1", 0.0, config=one_task)
     spec = ExperimentSpec("D", tmp_path, baseline="none", choose=False)
-    control = write_results([spec], tmp_path / "r2", "x").read_text()
+    pictured = []
+    control = write_results(
+        [spec], tmp_path / "r2", "x", "", lambda _, __, shown: pictured.append(shown) or []
+    ).read_text()
+    assert pictured == [["none", "head-height", "terminate"]]  # no choice by design: every setting
     assert "Which setting" not in control
     summary = control.split("## In short")[1].split("## Experiment D")[0]
-    assert (
-        "* **D** (vanilla alone), against none:\n  * **terminate** (3 seeds against 3). Flips: fewer"
-        in summary
-    )
+    assert "* **D** (vanilla alone), against none:\n  * **head-height** (1 seed" in summary
+    assert "\n  * **terminate** (3 seeds against 3). Flips: fewer" in summary
 
 
 def write_reference(folder, at_50: float):

@@ -28,6 +28,8 @@ def policy_figures(
     """The report's hook (dpa_analysis.results.PolicyFigures) writing its figures into `out`."""
 
     def figures(experiment: str, folder: Path, settings: list[str]) -> list[str]:
+        if not settings:
+            return []
         cells = {s: folder / s / SEED_CELL for s in settings}
         kept = {s: c for s, c in cells.items() if (c / contract.POLICY_FILE).is_file()}
         missing = [s for s in settings if s not in kept]

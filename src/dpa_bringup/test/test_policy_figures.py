@@ -54,3 +54,8 @@ def test_without_any_archived_policy_no_figure_is_written_and_the_report_says_so
     lines = policy_figures(tmp_path)("D", tmp_path, ["lam-0"])
     assert not list(tmp_path.glob("*.png"))
     assert any(line.startswith("lam-0: no final policy archived") for line in lines)
+
+
+def test_with_no_setting_to_picture_there_is_no_line_and_no_file(tmp_path):
+    assert policy_figures(tmp_path)("E", tmp_path, []) == []
+    assert not list(tmp_path.iterdir())
