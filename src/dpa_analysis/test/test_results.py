@@ -287,7 +287,11 @@ def test_a_baseline_of_another_experiment_and_the_labels_of_runs_that_followed_a
     ]
     pictured = []
     text = write_results(
-        specs, tmp_path / "report", "dpa report A=x E=y", "", lambda n, _, shown: pictured.append((n, shown)) or []
+        specs,
+        tmp_path / "report",
+        "dpa report A=x E=y",
+        "",
+        lambda n, _, shown: pictured.append((n, shown)) or [],
     ).read_text()
     assert pictured == [("A", ["kl-0.2"]), ("E", ["kl-0.2"])]  # E chooses nothing: its own settings
     e = json.loads((tmp_path / "report" / "results.json").read_text())["experiments"]["E"]
