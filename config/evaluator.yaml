@@ -1,12 +1,13 @@
 # evaluator_node: every policy the learner publishes on /dpa/policy, evaluated on every task's body.
 #   ros2 run dpa_evaluator evaluator_node --ros-args --params-file config/evaluator.yaml
-# `dpa up` and `dpa train` take tasks, morphology_file, max_episode_steps and flip from the sim's
+# `dpa up` and `dpa train` take robot, tasks, morphology_file, max_episode_steps and flip from the sim's
 # section of the experiment file, so the evaluated bodies are the trained ones; but never
 # terminate_on_flip: an evaluation episode always runs its whole length.
 dpa_evaluator:
   ros__parameters:
     eval_episodes: 8          # episodes per task and policy, side by side
     stochastic: false         # also the sampled policy (the deterministic one always)
+    robot: halfcheetah
     tasks: [vanilla, bigleg]
     morphology_file: ''
     max_episode_steps: 1000

@@ -3,6 +3,7 @@
 # Every parameter is described by `ros2 param describe /dpa_sim <name>`; floats need a dot.
 dpa_sim:
   ros__parameters:
+    robot: halfcheetah           # or hopper, walker2d, ant: every task is a body of it (dpa_sim/bodies.yaml)
     num_envs: 16
     tasks: [vanilla, bigleg]
     initial_task: vanilla

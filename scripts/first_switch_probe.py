@@ -21,8 +21,8 @@ import torch
 from dpa_bringup.scoreboard.streams import random_actor
 from dpa_detector.config import DynamicsDetectorConfig, dynamics_options
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import resolve_morphologies
+from dpa_sim.robot_batch import RobotBatch
 
 SWITCH_AT, WITHIN, NO_SWITCH_STEPS = 40_000, 20_000, 100_000
 TEST_MODEL = {"hidden_size": 64, "warmup_steps": 24_000, "calibration_steps": 8_192}  # the node test's
@@ -34,7 +34,7 @@ def probe(body: str, seed: int, config: DynamicsDetectorConfig) -> str:
     )
     end = NO_SWITCH_STEPS if body == "none" else SWITCH_AT + WITHIN
     detector, act = DynamicsResidualDetector(config), random_actor(seed + 1)
-    sim = CheetahBatch(bodies["vanilla"], num_envs=16, seed=seed)
+    sim = RobotBatch(bodies["vanilla"], num_envs=16, seed=seed)
     batch, _ = sim.reset()
     detector.observe(batch)
     switch_at, result, alarms = None, "missed" if body != "none" else "no change", []

@@ -12,7 +12,7 @@ CORES = [
     "dpa_runtime.atomic_file",
     "dpa_runtime.float_kernels",
     "dpa_runtime.run_status",
-    "dpa_sim.cheetah_batch",
+    "dpa_sim.robot_batch",
     "dpa_sim.sim_session",
     "dpa_learner.continual_learner",
     "dpa_detector.dynamics_detector",

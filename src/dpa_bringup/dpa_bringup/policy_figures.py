@@ -64,7 +64,9 @@ def write_strip(cells: dict[str, Path], path: Path) -> str:
     for setting, cell in cells.items():
         source = load_policy(cell)
         flip = dataclasses.replace(source.sim.flip, terminate_on_flip=False)
-        for task, body in resolve_morphologies(list(source.sim.tasks), source.sim.morphology_file).items():
+        for task, body in resolve_morphologies(
+            list(source.sim.tasks), source.sim.morphology_file, source.sim.robot
+        ).items():
             shown = record_episode(
                 source.policy, body, 0, flip, source.sim.max_episode_steps, size=(160, 120)
             )

@@ -131,10 +131,12 @@ def _run_float_kernels(node: str, asked: str, learner: LearnerConfig) -> str:
 
 
 def evaluator_for(config: EvaluatorConfig, sim: SimConfig, learner: LearnerConfig) -> EvaluatorConfig:
-    """The evaluator's section with the bodies the sim has (every task of the experiment, its
+    """The evaluator's section with the bodies the sim has (its robot, every task of the experiment, its
     morphology file, episode length and reward shaping against flips) and the learner's float
     kernels, validated."""
-    config = dataclasses.replace(config, tasks=list(sim.tasks), morphology_file=sim.morphology_file)
+    config = dataclasses.replace(
+        config, robot=sim.robot, tasks=list(sim.tasks), morphology_file=sim.morphology_file
+    )
     config.float_kernels = _run_float_kernels(contract.EVALUATOR_NODE.name, config.float_kernels, learner)
     # The sim's reward shaping, but episodes never cut at a flip: every setting's evaluated
     # returns are whole episodes of the same task (experiment D compares termination with none).

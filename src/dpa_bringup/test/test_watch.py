@@ -23,9 +23,9 @@ from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py import contract
 from dpa_msgs_py.policy_codec import policy_to_bytes
 from dpa_msgs_py.records import PolicyWeights
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import SimConfig
 from dpa_sim.morphology import resolve_morphologies
+from dpa_sim.robot_batch import RobotBatch
 
 EPISODE = 30  # env-steps: short videos
 
@@ -56,7 +56,7 @@ def decoded_frames(path) -> list[np.ndarray]:
 
 def evaluated_return(policy: PolicySnapshot, task: str, seed: int) -> float:
     body = resolve_morphologies([task])[task]
-    sim = CheetahBatch(body, num_envs=1, seed=seed, max_episode_steps=EPISODE)
+    sim = RobotBatch(body, num_envs=1, seed=seed, max_episode_steps=EPISODE)
     return run_episodes(policy, sim, None, task)[0].episode_return
 
 

@@ -235,9 +235,11 @@ class StateGmmConfig:
 @dataclass
 class FlipDetectorConfig:
     flip_angle: float = option(
-        math.pi / 2, "rad: |torso pitch| past this counts as flipped (pi/2: upside down)"
+        math.pi / 2, "rad: |the torso's angle from upright| past this counts as flipped (pi/2: upside down)"
     )
-    use_contact: bool = option(True, "head or torso touching the floor also counts as flipped")
+    use_contact: bool = option(
+        True, "the sim's fall flag also counts (HalfCheetah: head or torso on the floor; dpa_sim.robots)"
+    )
     confirm_steps: int = option(10, "steps in a row the criterion must hold before a flip is reported")
     recover_steps: int = option(5, "steps in a row the criterion must be false before a recovery is reported")
 

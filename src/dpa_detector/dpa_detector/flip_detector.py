@@ -1,10 +1,13 @@
-"""Flip detection: an env whose cheetah lies on its back or head, confirmed over k steps.
+"""Flip detection: an env whose robot lies on its back or head, or fell, confirmed over k steps.
 
-Per env and step the criterion is: torso pitch past `flip_angle` (|pitch| > angle; pi/2
-means upside down), or head or torso touching the floor (the sim's `flipped` flag, when
-`use_contact`). A FLIP event is reported when the criterion has held `confirm_steps`
-steps in a row: a single head tap while running is not a flip, and on its back a cheetah
-keeps its pitch near pi even while its contacts flicker. Once flipped, a RECOVERY event is
+Per env and step the criterion is: the torso's angle from upright past `flip_angle`
+(|pitch| > angle; pi/2 means upside down), or the sim's `flipped` flag, when `use_contact`
+(the robot's own fall: HalfCheetah's head or torso on the floor, Hopper's and Walker2d's
+unhealthy state, Ant's torso upside down; dpa_sim.robots). A FLIP event is reported when the
+criterion has held `confirm_steps` steps in a row: a single head tap while running is not a
+flip, and on its back a cheetah keeps its pitch near pi even while its contacts flicker. A
+step whose episode the fall ended (terminated: Hopper and Walker2d when unhealthy, any robot
+with terminate_on_flip) confirms it at once: no step follows to count. Once flipped, a RECOVERY event is
 reported when the criterion has been false `recover_steps` steps in a row; its `steps` is
 how long the env was flipped, from the first step of the run that confirmed the flip to
 the last step the criterion held.
@@ -57,7 +60,8 @@ class FlipDetector:
         self._last_held = np.where(crit, step, self._last_held)
 
         events = []
-        for i in np.flatnonzero(~was_flipped & (self._run >= cfg.confirm_steps)):
+        confirmed = (self._run >= cfg.confirm_steps) | (crit & batch.terminated)
+        for i in np.flatnonzero(~was_flipped & confirmed):
             self.flipped[i] = True
             self._start[i] = step - self._run[i] + 1
             events.append(self._event(FLIP, i, batch, int(self._run[i])))

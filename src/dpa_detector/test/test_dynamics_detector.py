@@ -1,4 +1,4 @@
-"""DynamicsResidualDetector on short real CheetahBatch streams (random actions).
+"""DynamicsResidualDetector on short real RobotBatch streams (random actions).
 
 The streams are kept short for test time, so the detector runs a scaled-down config
 (smaller net, shorter warm-up); the stream is real MuJoCo: vanilla -> BigLeg -> vanilla ->
@@ -25,8 +25,8 @@ from dpa_detector.detection_session import (
     save_checkpoint,
 )
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import resolve_morphologies
+from dpa_sim.robot_batch import RobotBatch
 
 MORPHOLOGY_FILE = Path(__file__).resolve().parents[3] / "config" / "morphologies.yaml"
 BODIES = resolve_morphologies(["vanilla", "bigleg", "longlegs"], str(MORPHOLOGY_FILE))
@@ -62,7 +62,7 @@ def small_config(**changes) -> DynamicsDetectorConfig:
 def record(tasks_and_steps, seed):
     """The batches of a random-action stream that runs each (task, env-steps) in turn."""
     rng = np.random.default_rng(seed)
-    sim = CheetahBatch(BODIES[tasks_and_steps[0][0]], num_envs=NUM_ENVS, seed=seed)
+    sim = RobotBatch(BODIES[tasks_and_steps[0][0]], num_envs=NUM_ENVS, seed=seed)
     batch, _ = sim.reset()
     batches, switches = [batch], []
     end = 0
@@ -339,7 +339,7 @@ def test_survives_a_change_of_num_envs_a_reset_and_a_step_gap(switching):
     detector = DynamicsResidualDetector(tiny_config())
     run(detector, batches[:300])
     rng = np.random.default_rng(0)
-    sim = CheetahBatch(BODIES["vanilla"], num_envs=3, seed=9)
+    sim = RobotBatch(BODIES["vanilla"], num_envs=3, seed=9)
     batch, _ = sim.reset()
     odd = [batch]
     for _ in range(50):

@@ -6,17 +6,17 @@ import pytest
 from dpa_detector.config import FlipDetectorConfig
 from dpa_detector.flip_detector import FlipDetector
 from dpa_msgs_py.records import FLIP, RECOVERY
-from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import shipped
+from dpa_sim.robot_batch import RobotBatch
 
 
-def upside_down(sim: CheetahBatch, i: int) -> None:
+def upside_down(sim: RobotBatch, i: int) -> None:
     qpos = sim.data(i).qpos.copy()
     qpos[1], qpos[2] = -0.6, np.pi  # low, half a turn: on its back
     sim.set_state(i, qpos, np.zeros(sim.model.nv))
 
 
-def upright(sim: CheetahBatch, i: int) -> None:
+def upright(sim: RobotBatch, i: int) -> None:
     qpos = sim.model.qpos0.copy()
     qpos[0] = sim.data(i).qpos[0]
     sim.set_state(i, qpos, np.zeros(sim.model.nv))
@@ -29,7 +29,7 @@ def gait(t: int, n: int) -> np.ndarray:
 
 
 def start(num_envs=2, **sim_kwargs):
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=num_envs, seed=0, **sim_kwargs)
+    sim = RobotBatch(shipped("vanilla"), num_envs=num_envs, seed=0, **sim_kwargs)
     batch, _ = sim.reset()
     return sim, batch
 

@@ -3,9 +3,9 @@ import pytest
 
 from dpa_detector.config import RewardDetectorConfig
 from dpa_detector.reward_detector import RewardDeclineDetector
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import shipped
+from dpa_sim.robot_batch import RobotBatch
 
 EPISODE = 50  # short episodes keep the test fast; the detector is told to judge episodes this long
 N = 16
@@ -20,7 +20,7 @@ def run(det, amplitudes, seed=0):
 
     Returns the detector's events with the index of the episode that ended when each fired.
     """
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=N, seed=seed, max_episode_steps=EPISODE)
+    sim = RobotBatch(shipped("vanilla"), num_envs=N, seed=seed, max_episode_steps=EPISODE)
     rng = np.random.default_rng(seed)
     batch, _ = sim.reset()
     det.observe(batch)
@@ -49,15 +49,15 @@ def test_rising_or_steady_returns_never_fire():
 
 def test_cut_episodes_are_not_judged_but_terminated_ones_are():
     det = detector()
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=N, seed=0, max_episode_steps=EPISODE)
+    sim = RobotBatch(shipped("vanilla"), num_envs=N, seed=0, max_episode_steps=EPISODE)
     det.observe(sim.reset()[0])
-    bodies = [PRESETS["bigleg"], PRESETS["vanilla"]]
+    bodies = [shipped("bigleg"), shipped("vanilla")]
     for k in range(200):  # a switch every 30 steps cuts every episode short of EPISODE steps
         switch = bodies[(k // 30) % 2] if k % 30 == 29 else None
         assert det.observe(sim.step(np.ones((N, 6)), switch_to=switch)[0]) == []
     assert len(det.reference) == 0
 
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0, flip=FlipOptions(terminate_on_flip=True))
+    sim = RobotBatch(shipped("vanilla"), num_envs=2, seed=0, flip=FlipOptions(terminate_on_flip=True))
     det = detector()
     det.observe(sim.reset()[0])
     qpos = sim.data(0).qpos.copy()
@@ -71,7 +71,7 @@ def test_cut_episodes_are_not_judged_but_terminated_ones_are():
 
 def test_returns_are_summed_per_env_from_the_batches():
     det = detector(min_reference=3, reference_episodes=4)
-    sim = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0, max_episode_steps=EPISODE)
+    sim = RobotBatch(shipped("vanilla"), num_envs=3, seed=0, max_episode_steps=EPISODE)
     det.observe(sim.reset()[0])
     total = np.zeros(3)
     for _ in range(EPISODE):

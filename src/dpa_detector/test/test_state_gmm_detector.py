@@ -5,14 +5,14 @@ import pytest
 
 from dpa_detector.config import StateGmmConfig
 from dpa_detector.state_gmm_detector import StateGmmDetector, TaskModel
-from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS, Morphology, SegmentScale
+from dpa_sim.morphology import GeomScale, Morphology, shipped
+from dpa_sim.robot_batch import RobotBatch
 
 N = 16
 # Longer legs that really lift the body: its states differ clearly from vanilla's. (bigleg's
 # barely do under random actions; that weakness is the scoreboard's business, not a unit test's.)
 TALL = Morphology(
-    "tall", {s: SegmentScale(length=1.5) for s in ("bthigh", "bshin", "fthigh", "fshin")}, move_children=True
+    "tall", {s: GeomScale(length=1.5) for s in ("bthigh", "bshin", "fthigh", "fshin")}, move_children=True
 )
 # Short episodes put several episode starts into each small warm-up.
 SIM = dict(num_envs=N, seed=0, max_episode_steps=100)
@@ -27,7 +27,7 @@ def small_config(**kwargs) -> StateGmmConfig:
 
 def run(det, bodies, steps_each=500, seed=0, between=None):
     """Gentle random actions on each body in turn (the sim's own switch between them)."""
-    sim = CheetahBatch(bodies[0], **{**SIM, "seed": seed})
+    sim = RobotBatch(bodies[0], **{**SIM, "seed": seed})
     rng = np.random.default_rng(seed)
     batch, _ = sim.reset()
     det.observe(batch)
@@ -44,7 +44,7 @@ def run(det, bodies, steps_each=500, seed=0, between=None):
 
 def test_a_change_of_body_fires_soon_and_a_return_to_a_known_one_is_recognised():
     det = StateGmmDetector(small_config())
-    events = run(det, [PRESETS["vanilla"], TALL, PRESETS["vanilla"]])
+    events = run(det, [shipped("vanilla"), TALL, shipped("vanilla")])
     assert [(e.from_task, e.to_task) for e in events] == [("task_0", "task_1"), ("task_1", "task_0")]
     switches = [500 * N, 1000 * N]
     for event, switch in zip(events, switches):
@@ -56,7 +56,7 @@ def test_a_change_of_body_fires_soon_and_a_return_to_a_known_one_is_recognised()
 
 def test_no_alarm_while_the_body_stays_the_same():
     det = StateGmmDetector(small_config())
-    assert run(det, [PRESETS["vanilla"]], steps_each=1000, seed=1) == []
+    assert run(det, [shipped("vanilla")], steps_each=1000, seed=1) == []
     assert det.phase == "watch" and det.rate < det.models["task_0"].rate_threshold
 
 
@@ -79,12 +79,12 @@ def test_an_alarm_the_current_gmm_still_explains_is_dropped():
         original(phase, keep_gathered)
 
     det._start = spy
-    assert run(det, [PRESETS["vanilla"]], steps_each=700, between=knock_over) == []
+    assert run(det, [shipped("vanilla")], steps_each=700, between=knock_over) == []
     assert seen == ["watch", "probe", "watch"]  # fitted, alarmed, then let it go
 
 
 def test_thresholds_are_calibrated_on_held_out_states():
-    sim = CheetahBatch(PRESETS["vanilla"], **SIM)
+    sim = RobotBatch(shipped("vanilla"), **SIM)
     rng = np.random.default_rng(2)
     sim.reset()
     states = np.concatenate([sim.step(0.5 * rng.uniform(-1, 1, (N, 6)))[0].final_obs for _ in range(256)])
@@ -97,7 +97,7 @@ def test_thresholds_are_calibrated_on_held_out_states():
     worst = max(ood[i : i + 1024].mean() for i in range(len(ood) - 1024 + 1))
     assert model.rate_threshold == pytest.approx(1.5 * max(worst, 0.05))
     # another body's states are out of distribution far more often than the threshold allows
-    tall = CheetahBatch(TALL, **SIM)
+    tall = RobotBatch(TALL, **SIM)
     tall.reset()
     other = np.concatenate([tall.step(0.5 * rng.uniform(-1, 1, (N, 6)))[0].final_obs for _ in range(64)])
     assert model.ood_rate(other) > 3 * model.rate_threshold
@@ -105,7 +105,7 @@ def test_thresholds_are_calibrated_on_held_out_states():
 
 def test_scoring_a_batch_is_cheap():
     det = StateGmmDetector(small_config())
-    run(det, [PRESETS["vanilla"]], steps_each=300)
+    run(det, [shipped("vanilla")], steps_each=300)
     model = det.models["task_0"]
     states = np.random.default_rng(0).standard_normal((N, 17))
     times = []

@@ -13,8 +13,9 @@ from dpa_sim.config import FlipOptions
 class EvaluatorConfig:
     eval_episodes: int = option(8, "episodes per task and policy (run side by side, one env each)")
     stochastic: bool = option(False, "also evaluate the sampled policy (the deterministic one always)")
+    robot: str = option("halfcheetah", "the robot, as the sim's")
     tasks: list[str] = option(["vanilla", "bigleg"], "every task of the experiment: each body is evaluated")
-    morphology_file: str = option("", "YAML file with more morphologies, as the sim's")
+    morphology_file: str = option("", "YAML file with more bodies, as the sim's")
     max_episode_steps: int = option(1000, "episode length, as the sim's")
     flip: FlipOptions = option(
         FlipOptions(), "the sim's reward shaping against flips (dpa up and dpa train: never termination)"
@@ -48,4 +49,4 @@ class EvaluatorConfig:
         if self.video_every < 0:
             raise ValueError(f"video_every must be >= 0, got {self.video_every}")
         float_kernels.check_node_mode(self.float_kernels)
-        resolve_morphologies(self.tasks, self.morphology_file)  # an unknown task is refused here
+        resolve_morphologies(self.tasks, self.morphology_file, self.robot)  # an unknown task is refused here

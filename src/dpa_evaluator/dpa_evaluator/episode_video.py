@@ -16,10 +16,10 @@ import torch
 from dpa_evaluator.evaluation import policy_actions
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.records import EpisodeSummary
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import Morphology
 from dpa_sim.rendering import HEIGHT, WIDTH, FrameRenderer
+from dpa_sim.robot_batch import RobotBatch
 from dpa_sim.video import overlay
 
 
@@ -42,7 +42,7 @@ def record_episode(
 ) -> RecordedEpisode:
     """One whole episode of `policy` on `body` from the reset of `seed`, rendered a frame a
     step; sampled actions (seeded from `seed`) with `stochastic`, else the mean."""
-    sim = CheetahBatch(body, num_envs=1, seed=seed, flip=flip, max_episode_steps=max_episode_steps)
+    sim = RobotBatch(body, num_envs=1, seed=seed, flip=flip, max_episode_steps=max_episode_steps)
     generator = torch.Generator().manual_seed(seed) if stochastic else None
     batch, _ = sim.reset()
     frames, ret, flipped = [], 0.0, False

@@ -16,8 +16,8 @@ import torch
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.records import EpisodeSummary, EvalResult, PolicyWeights
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.morphology import resolve_morphologies
+from dpa_sim.robot_batch import RobotBatch
 
 
 def episode_seed(run_seed: int, eval_index: int, task: str) -> int:
@@ -49,7 +49,7 @@ def policy_actions(
 
 
 def run_episodes(
-    policy: PolicySnapshot, sim: CheetahBatch, generator: torch.Generator | None, task: str
+    policy: PolicySnapshot, sim: RobotBatch, generator: torch.Generator | None, task: str
 ) -> list[EpisodeSummary]:
     """One whole episode per env (the first one each env finishes) of `task` (a policy that
     sees the task is told it); sampled when `generator`."""
@@ -65,12 +65,12 @@ def run_episodes(
 def evaluate_policy(weights: PolicyWeights, config: EvaluatorConfig) -> list[EvalResult]:
     """One EvalResult per task (and per mode: deterministic first, then stochastic when asked)."""
     policy = snapshot_of(weights)
-    bodies = resolve_morphologies(config.tasks, config.morphology_file)
+    bodies = resolve_morphologies(config.tasks, config.morphology_file, config.robot)
     results = []
     for task, body in bodies.items():
         seed = episode_seed(weights.seed, weights.eval_index, task)
         for deterministic in (True, False) if config.stochastic else (True,):
-            sim = CheetahBatch(
+            sim = RobotBatch(
                 body,
                 num_envs=config.eval_episodes,
                 seed=seed,

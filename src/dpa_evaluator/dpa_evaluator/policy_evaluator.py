@@ -75,7 +75,7 @@ class PolicyEvaluator:
         """One deterministic episode per task as `<task>-<env_steps>.mp4` (and in TensorBoard)."""
         policy, config = snapshot_of(weights), self.config
         written = []
-        for task, body in resolve_morphologies(config.tasks, config.morphology_file).items():
+        for task, body in resolve_morphologies(config.tasks, config.morphology_file, config.robot).items():
             seed = episode_seed(weights.seed, weights.eval_index, task)
             shown = record_episode(policy, body, seed, config.flip, config.max_episode_steps)
             path = self.video_dir / f"{task}-{weights.env_steps}.mp4"

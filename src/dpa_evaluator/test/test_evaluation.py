@@ -48,14 +48,14 @@ def test_the_deterministic_return_is_the_mean_actions_return():
     """A hand-rolled episode of one env with the mean action gives the evaluator's return."""
     import torch
 
-    from dpa_sim.cheetah_batch import CheetahBatch
-    from dpa_sim.morphology import PRESETS
+    from dpa_sim.morphology import shipped
+    from dpa_sim.robot_batch import RobotBatch
 
     w = weights()
     config = dataclasses.replace(CONFIG, eval_episodes=1, tasks=["vanilla"])
     (result,) = evaluate_policy(w, config)
     policy = snapshot_of(w)
-    sim = CheetahBatch(PRESETS["vanilla"], 1, seed=episode_seed(w.seed, 0, "vanilla"), max_episode_steps=60)
+    sim = RobotBatch(shipped("vanilla"), 1, seed=episode_seed(w.seed, 0, "vanilla"), max_episode_steps=60)
     batch, _ = sim.reset()
     total = 0.0
     for _ in range(60):

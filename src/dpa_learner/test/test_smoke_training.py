@@ -7,8 +7,8 @@ from dpa_learner.anchor_store import AnchorStore
 from dpa_learner.config import PPOConfig
 from dpa_learner.ppo import PPO
 from dpa_learner.rollout_buffer import RolloutBuffer
-from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import shipped
+from dpa_sim.robot_batch import RobotBatch
 
 NUM_ENVS, NUM_STEPS = 4, 256
 
@@ -20,7 +20,7 @@ def collect(core, batch, ppo, buffer, generator, switch_at=None):
     while not buffer.full:
         obs = batch.obs
         actions, log_probs, values = ppo.policy.act(obs, generator)
-        switch_to = PRESETS["bigleg"] if buffer.step == switch_at else None
+        switch_to = shipped("bigleg") if buffer.step == switch_at else None
         batch, ended = core.step(np.clip(actions, -1.0, 1.0), switch_to=switch_to)
         episodes += ended
         with torch.no_grad():
@@ -35,7 +35,7 @@ def collect(core, batch, ppo, buffer, generator, switch_at=None):
 
 
 def test_a_few_updates_on_the_cheetah(tmp_path):
-    core = CheetahBatch(PRESETS["vanilla"], num_envs=NUM_ENVS, seed=0, max_episode_steps=200)
+    core = RobotBatch(shipped("vanilla"), num_envs=NUM_ENVS, seed=0, max_episode_steps=200)
     ppo = PPO(core.obs_dim, core.act_dim, PPOConfig(num_steps=NUM_STEPS))
     buffer = RolloutBuffer(NUM_STEPS, NUM_ENVS, core.obs_dim, core.act_dim)
     generator = torch.Generator().manual_seed(0)

@@ -13,10 +13,11 @@ from typing import Any
 
 import numpy as np
 
-# The parts of the sim's per-step reward. `run` + `ctrl` is Gymnasium's HalfCheetah reward;
-# the other two are the optional flip counter-measures (zero when they are switched off).
-REWARD_PARTS = ("run", "ctrl", "head_contact", "head_height")
-UNSHAPED_REWARD_PARTS = ("run", "ctrl")
+# The parts of the sim's per-step reward. The unshaped ones sum to the robot's Gymnasium v5
+# reward (`healthy` is zero for HalfCheetah, `contact` for all but Ant); the head
+# parts are the optional flip counter-measures (zero when they are switched off).
+REWARD_PARTS = ("run", "ctrl", "head_contact", "head_height", "healthy", "contact")
+UNSHAPED_REWARD_PARTS = ("run", "ctrl", "healthy", "contact")
 
 
 class MalformedRecord(ValueError):
@@ -59,8 +60,8 @@ class StepBatch:
     reward_parts: np.ndarray  # (N, len(REWARD_PARTS))
     terminated: np.ndarray  # (N,) bool
     truncated: np.ndarray  # (N,) bool: time limit, task switch or reset
-    flipped: np.ndarray  # (N,) bool: head or torso touches the floor
-    pitch: np.ndarray  # (N,) torso pitch (rad), 0 upright
+    flipped: np.ndarray  # (N,) bool: the robot fell or flipped (dpa_sim.robots says how it is told)
+    pitch: np.ndarray  # (N,) the torso's angle from upright (rad): a pitch, Ant's tilt
     # True when no transition happened: every env starts a fresh episode at `obs`.
     is_reset: bool = False
     task: str = ""  # the task `obs` belong to (the next action acts there)
@@ -123,9 +124,9 @@ class EpisodeSummary:
     env: int
     task: str
     episode_return: float  # sum of the (possibly shaped) reward the learner sees
-    unshaped_return: float  # Gymnasium's HalfCheetah return: run + ctrl only
+    unshaped_return: float  # the robot's Gymnasium return: the unshaped parts only
     length: int
-    flip_steps: int  # steps with head or torso on the floor
+    flip_steps: int  # steps fallen or flipped
     terminated: bool  # ended by termination (flip), not by truncation
     env_steps: int  # sim-wide env-step count when the episode ended
 
@@ -215,7 +216,7 @@ class UpdateStats(PPOStats):
     good_return_mean: float | None = None  # IsGoodPolicy's estimate for the task
     anchors: str = ""  # ids of the anchors penalised, comma-separated
     saved_anchor: str = ""  # the id this update was stored under as a candidate ("" none)
-    flip_rate: float = 0.0  # share of the rollout's env-steps with head or torso down
+    flip_rate: float = 0.0  # share of the rollout's env-steps fallen or flipped
     warm_started: bool = False  # the rollout flipped and was dropped (warm start)
     anchor_lambda: float = 0.0  # lambda(t) of this update
     env_steps_per_s: float = 0.0  # since the last update (a machine measure, not learning)
@@ -276,7 +277,7 @@ class EvalResult:
     return_std: float  # population std over the episodes
     return_min: float
     return_max: float
-    unshaped_return_mean: float  # Gymnasium's HalfCheetah return: run + ctrl
+    unshaped_return_mean: float  # the robot's Gymnasium return: the unshaped parts
     flipped_share: float  # episodes with any step on head or back / episodes
 
 

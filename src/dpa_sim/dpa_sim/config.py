@@ -17,17 +17,25 @@ class FlipOptions:
 
     head_contact_penalty: float = option(0.0, "reward subtracted on every step the head touches the floor")
     terminate_on_flip: bool = option(
-        False, "end the episode (terminated) when head or torso touches the floor"
+        False, "end the episode (terminated) when the robot falls (HalfCheetah: head or torso on the floor)"
     )
     head_height_bonus: float = option(0.0, "reward added per step: this factor x head height (m)")
 
 
 @dataclass
 class SimConfig:
-    num_envs: int = option(16, "number of cheetahs stepped together in one batch")
-    tasks: list[str] = option(["vanilla", "bigleg"], "task (= morphology) names; one set_task service each")
+    robot: str = option(
+        "halfcheetah",
+        "the robot every task is a body of: halfcheetah, hopper, walker2d or ant (dpa_sim.robots)",
+    )
+    num_envs: int = option(16, "number of robots stepped together in one batch")
+    tasks: list[str] = option(
+        ["vanilla", "bigleg"], "task (= body) names of the robot; one set_task service each"
+    )
     initial_task: str = option("vanilla", "task the sim starts on")
-    morphology_file: str = option("", "YAML file with more morphologies (presets: vanilla, bigleg)")
+    morphology_file: str = option(
+        "", "YAML file with more bodies (shipped: dpa_sim/bodies.yaml, e.g. vanilla and bigleg)"
+    )
     seed: int = option(0, "env i is seeded with seed + i, as Gymnasium's vector envs do")
     switch_every: int = option(0, "switch to the next task every K env-steps (0: only on a service call)")
     max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
@@ -76,5 +84,8 @@ class SimConfig:
                 f"camera_hz must be >= 0 and the camera's size >= 1, got {self.camera_hz} and "
                 f"{self.camera_width} x {self.camera_height}"
             )
+        from dpa_sim.robots import robot_named
+
+        robot_named(self.robot)
         if self.idle_action not in ("zero", "random"):
             raise ValueError(f"idle_action must be 'zero' or 'random', got {self.idle_action!r}")

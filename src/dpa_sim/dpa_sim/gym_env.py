@@ -1,9 +1,11 @@
-"""The DPA cheetahs as Gymnasium environments, for SB3 / CleanRL users.
+"""The DPA robots and bodies as Gymnasium environments, for SB3 / CleanRL users.
 
-`DPA/HalfCheetahVanilla-v0` is Gymnasium's HalfCheetah-v5 step for step; the BigLeg task is
-the same env on the BigLeg body. `render_mode="rgb_array"` gives frames (`dpa_sim.rendering`),
-`"human"` MuJoCo's viewer where there is a display. Both are one env of the batch core
-(`CheetahBatch`), so the Gymnasium envs and the sim node run the very same code.
+`DPA/HalfCheetahVanilla-v0`, `DPA/HopperVanilla-v0`, `DPA/Walker2dVanilla-v0` and
+`DPA/AntVanilla-v0` are Gymnasium's v5 envs step for step; `DPA/HalfCheetahBigLeg-v0` is the
+cheetah on the BigLeg body, and any body runs as `gymnasium.make("DPA/Robot-v0", robot=...,
+morphology=...)`. `render_mode="rgb_array"` gives frames (`dpa_sim.rendering`), `"human"`
+MuJoCo's viewer where there is a display. Every env is one env of the batch core
+(`RobotBatch`), so the Gymnasium envs and the sim node run the very same code.
 """
 
 from __future__ import annotations
@@ -15,16 +17,24 @@ import numpy as np
 from gymnasium import spaces
 
 from dpa_msgs_py.records import REWARD_PARTS
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import Morphology, resolve_morphologies
 from dpa_sim.rendering import HEIGHT, WIDTH, FrameRenderer, open_viewer
+from dpa_sim.robot_batch import RobotBatch
+from dpa_sim.robots import DEFAULT_ROBOT
 
-ENV_IDS = {"vanilla": "DPA/HalfCheetahVanilla-v0", "bigleg": "DPA/HalfCheetahBigLeg-v0"}
+# Gymnasium id -> (robot, body)
+ENV_IDS = {
+    "DPA/HalfCheetahVanilla-v0": ("halfcheetah", "vanilla"),
+    "DPA/HalfCheetahBigLeg-v0": ("halfcheetah", "bigleg"),
+    "DPA/HopperVanilla-v0": ("hopper", "vanilla"),
+    "DPA/Walker2dVanilla-v0": ("walker2d", "vanilla"),
+    "DPA/AntVanilla-v0": ("ant", "vanilla"),
+}
+ANY_BODY_ID = "DPA/Robot-v0"
 
 
-class CheetahEnv(gymnasium.Env):
-    # render_fps: one frame per env-step (dt = 5 x 0.01 s)
+class RobotEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
     def __init__(
@@ -35,6 +45,7 @@ class CheetahEnv(gymnasium.Env):
         render_mode: str | None = None,
         width: int = WIDTH,
         height: int = HEIGHT,
+        robot: str = DEFAULT_ROBOT,
     ) -> None:
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(
@@ -44,17 +55,19 @@ class CheetahEnv(gymnasium.Env):
         self._renderer: FrameRenderer | None = None
         self._viewer = None
         if isinstance(morphology, str):
-            morphology = resolve_morphologies([morphology], morphology_file)[morphology]
+            morphology = resolve_morphologies([morphology], morphology_file, robot)[morphology]
         if isinstance(flip, dict):
             flip = FlipOptions(**flip)
         # The time limit is Gymnasium's TimeLimit wrapper (max_episode_steps at registration).
-        self._core = CheetahBatch(
+        self._core = RobotBatch(
             morphology, num_envs=1, seed=None, flip=flip, max_episode_steps=0, autoreset=False
         )
         self.model = self._core.model
         self.data = self._core.data(0)
-        self.frame_skip = 5
+        self.frame_skip = morphology.robot_spec.frame_skip
         self.dt = self._core.dt
+        # one frame per env-step, as Gymnasium's envs say
+        self.metadata = {**self.metadata, "render_fps": int(np.round(1.0 / self.dt))}
         low, high = self.model.actuator_ctrlrange.copy().astype(np.float32).T
         self.action_space = spaces.Box(low=low, high=high, dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._core.obs_dim,), dtype=np.float64)
@@ -107,11 +120,11 @@ class CheetahEnv(gymnasium.Env):
 
 
 def register_envs() -> None:
-    for task, env_id in ENV_IDS.items():
+    for env_id, kwargs in [
+        *((env_id, {"robot": robot, "morphology": body}) for env_id, (robot, body) in ENV_IDS.items()),
+        (ANY_BODY_ID, {}),
+    ]:
         if env_id not in gymnasium.registry:
             gymnasium.register(
-                id=env_id,
-                entry_point="dpa_sim.gym_env:CheetahEnv",
-                kwargs={"morphology": task},
-                max_episode_steps=1000,
+                id=env_id, entry_point="dpa_sim.gym_env:RobotEnv", kwargs=kwargs, max_episode_steps=1000
             )

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from dpa_msgs_py.records import ActionBatch, EpisodeSummary, MalformedRecord, StepBatch, record_state
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import SimConfig
 from dpa_sim.morphology import resolve_morphologies
+from dpa_sim.robot_batch import RobotBatch
 
 
 class StaleAction(ValueError):
@@ -44,8 +44,8 @@ class SimSession:
     def __init__(self, config: SimConfig) -> None:
         config.validate()
         self.config = config
-        self.morphologies = resolve_morphologies(config.tasks, config.morphology_file)
-        self.core = CheetahBatch(
+        self.morphologies = resolve_morphologies(config.tasks, config.morphology_file, config.robot)
+        self.core = RobotBatch(
             self.morphologies[config.initial_task],
             num_envs=config.num_envs,
             seed=config.seed,
@@ -78,7 +78,7 @@ class SimSession:
 
     def step(self, actions: np.ndarray, during: Callable[[], None] | None = None) -> SimOutput:
         """Step all envs once (then switch task if the schedule says so); `during`: see
-        CheetahBatch.step."""
+        RobotBatch.step."""
         switch_to = None
         if self._next_switch is not None and self.env_steps + self.config.num_envs >= self._next_switch:
             self._next_switch += self.config.switch_every

@@ -25,8 +25,8 @@ import numpy as np
 import dpa_sim  # noqa: F401  (registers the Gymnasium envs)
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py.contract import SIM_NODE
-from dpa_sim.cheetah_batch import FRAME_SKIP, CheetahBatch
-from dpa_sim.morphology import PRESETS, build_model
+from dpa_sim.morphology import build_model, shipped
+from dpa_sim.robot_batch import FRAME_SKIP, RobotBatch
 
 SIZES = (1, 16, 64)
 CAMERA_HZ = 5.0  # the camera's cost is measured at this rate
@@ -59,7 +59,7 @@ def bare_rate(seconds: float, num_envs: int = 64) -> float:
     """The physics alone: one HalfCheetah env-step (mj_step of FRAME_SKIP substeps) per MjData
     in a plain loop, one thread, no observations, rewards or resets. Every other rate of the
     benchmarks is also given as a share of this one."""
-    model = build_model(PRESETS["vanilla"])
+    model = build_model(shipped("vanilla"))
     datas = [mujoco.MjData(model) for _ in range(num_envs)]
     rng = np.random.default_rng(0)
     for d in datas:
@@ -78,7 +78,7 @@ def all_cores() -> int:
 
 
 def core_rate(num_envs: int, seconds: float, physics_threads: int = 1) -> float:
-    core = CheetahBatch(PRESETS["vanilla"], num_envs=num_envs, seed=0, physics_threads=physics_threads)
+    core = RobotBatch(shipped("vanilla"), num_envs=num_envs, seed=0, physics_threads=physics_threads)
     core.reset()
     actions = np.random.default_rng(0).uniform(-1, 1, size=(16, num_envs, 6))
 

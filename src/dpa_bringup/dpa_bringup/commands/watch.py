@@ -24,7 +24,7 @@ def _watch(args: argparse.Namespace) -> int:
     try:
         check_video_path(out)
         source = load_policy(args.source)
-        body = resolve_morphologies([args.task], source.sim.morphology_file)[args.task]
+        body = resolve_morphologies([args.task], source.sim.morphology_file, source.sim.robot)[args.task]
         # Scored as the evaluator scores: the run's reward shaping, episodes never cut at a flip.
         flip = dataclasses.replace(source.sim.flip, terminate_on_flip=False)
         frames, fps = [], 20.0

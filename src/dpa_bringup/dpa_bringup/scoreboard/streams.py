@@ -10,8 +10,8 @@ import numpy as np
 
 from dpa_bringup.scoreboard.ground_truth import TRUTH_MIN_STEPS, TrueFlip
 from dpa_msgs_py.records import StepBatch
-from dpa_sim.cheetah_batch import CheetahBatch
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import shipped
+from dpa_sim.robot_batch import RobotBatch
 
 TASKS = ("vanilla", "bigleg")
 FLIP_EVERY = 150  # flip stream: mean steps between scripted flips of one env
@@ -57,7 +57,7 @@ def fresh_learner(seed: int, num_envs: int, total_env_steps: int, store_dir: Pat
     config = LearnerConfig()
     config.total_env_steps = total_env_steps
     config.ppo.seed = seed
-    shape = CheetahBatch(PRESETS[TASKS[0]], num_envs=num_envs).reset()[0].shape
+    shape = RobotBatch(shipped(TASKS[0]), num_envs=num_envs).reset()[0].shape
     return ContinualLearner(config, shape, store_dir)
 
 
@@ -65,25 +65,25 @@ def switch_stream(
     actor: Actor, seed: int, num_envs: int, switch_every: int, switches: int
 ) -> Iterator[StepBatch]:
     """vanilla, bigleg, vanilla, ...: a switch every `switch_every` env-steps, `switches` times."""
-    sim = CheetahBatch(PRESETS[TASKS[0]], num_envs=num_envs, seed=seed)
+    sim = RobotBatch(shipped(TASKS[0]), num_envs=num_envs, seed=seed)
     batch, _ = sim.reset()
     yield batch
     per_task = switch_every // num_envs
     for task_index in range(switches + 1):
         for k in range(per_task):
             last = k == per_task - 1 and task_index < switches
-            switch_to = PRESETS[TASKS[(task_index + 1) % len(TASKS)]] if last else None
+            switch_to = shipped(TASKS[(task_index + 1) % len(TASKS)]) if last else None
             batch, _ = sim.step(actor(batch), switch_to=switch_to)
             yield batch
 
 
-def _upside_down(sim: CheetahBatch, i: int) -> None:
+def _upside_down(sim: RobotBatch, i: int) -> None:
     qpos = sim.data(i).qpos.copy()
     qpos[1], qpos[2] = -0.6, math.pi  # low, half a turn about the pitch axis: on its back
     sim.set_state(i, qpos, np.zeros(sim.model.nv))
 
 
-def _upright(sim: CheetahBatch, i: int) -> None:
+def _upright(sim: RobotBatch, i: int) -> None:
     qpos = sim.model.qpos0.copy()
     qpos[0] = sim.data(i).qpos[0]  # where it lay, standing in the initial pose
     sim.set_state(i, qpos, np.zeros(sim.model.nv))
@@ -107,7 +107,7 @@ class FlipStream:
     def batches(self) -> Iterator[StepBatch]:
         rng = np.random.default_rng(self.seed)
         act = random_actor(self.seed + 1)
-        sim = CheetahBatch(PRESETS[TASKS[0]], num_envs=self.num_envs, seed=self.seed)
+        sim = RobotBatch(shipped(TASKS[0]), num_envs=self.num_envs, seed=self.seed)
         batch, _ = sim.reset()
         yield batch
         start = np.full(self.num_envs, -1)  # step id of a scripted flip's first batch (-1: none)

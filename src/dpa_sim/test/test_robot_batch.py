@@ -2,20 +2,20 @@ import numpy as np
 import pytest
 
 from dpa_msgs_py.records import REWARD_PARTS, MalformedRecord
-from dpa_sim.cheetah_batch import CheetahBatch
 from dpa_sim.config import FlipOptions
-from dpa_sim.morphology import PRESETS
+from dpa_sim.morphology import shipped
+from dpa_sim.robot_batch import RobotBatch
 
 HEAD_CONTACT, HEAD_HEIGHT = REWARD_PARTS.index("head_contact"), REWARD_PARTS.index("head_height")
 
 
-def upside_down(batch: CheetahBatch, i: int) -> None:
+def upside_down(batch: RobotBatch, i: int) -> None:
     qpos = batch.data(i).qpos.copy()
     qpos[1], qpos[2] = -0.6, np.pi  # rootz low, rooty half a turn: on its back
     batch.set_state(i, qpos, np.zeros(batch.model.nv))
 
 
-def run(batch: CheetahBatch, steps: int, actions=None):
+def run(batch: RobotBatch, steps: int, actions=None):
     zeros = np.zeros((batch.num_envs, batch.act_dim))
     out = ended = None
     all_ended = []
@@ -29,7 +29,7 @@ def test_same_seed_same_numbers_different_seed_different_numbers():
     actions = np.random.default_rng(3).uniform(-1, 1, size=(50, 4, 6))
 
     def rollout(seed):
-        b = CheetahBatch(PRESETS["bigleg"], num_envs=4, seed=seed)
+        b = RobotBatch(shipped("bigleg"), num_envs=4, seed=seed)
         b.reset()
         return np.stack([b.step(a)[0].obs for a in actions])
 
@@ -41,9 +41,7 @@ def test_physics_threads_give_the_same_numbers_as_one():
     actions = np.random.default_rng(4).uniform(-1, 1, size=(300, 5, 6))
 
     def rollout(threads):
-        b = CheetahBatch(
-            PRESETS["vanilla"], num_envs=5, seed=2, physics_threads=threads, max_episode_steps=120
-        )
+        b = RobotBatch(shipped("vanilla"), num_envs=5, seed=2, physics_threads=threads, max_episode_steps=120)
         b.reset()
         batches = [b.step(a)[0] for a in actions]  # random actions flip some; episodes end and reset
         return np.stack(
@@ -54,14 +52,14 @@ def test_physics_threads_give_the_same_numbers_as_one():
     np.testing.assert_array_equal(rollout(2), one)
     np.testing.assert_array_equal(rollout(3), one)  # uneven chunks (1 + 2 + 2 envs)
     with pytest.raises(ValueError, match="physics_threads"):
-        CheetahBatch(PRESETS["vanilla"], num_envs=2, physics_threads=0)
+        RobotBatch(shipped("vanilla"), num_envs=2, physics_threads=0)
 
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_work_done_during_a_step_runs_once_and_changes_nothing(threads):
     actions = np.random.default_rng(5).uniform(-1, 1, size=(40, 4, 6))
-    plain = CheetahBatch(PRESETS["vanilla"], num_envs=4, seed=1, physics_threads=threads)
-    busy = CheetahBatch(PRESETS["vanilla"], num_envs=4, seed=1, physics_threads=threads)
+    plain = RobotBatch(shipped("vanilla"), num_envs=4, seed=1, physics_threads=threads)
+    busy = RobotBatch(shipped("vanilla"), num_envs=4, seed=1, physics_threads=threads)
     plain.reset(), busy.reset()
     calls = []
     for a in actions:
@@ -73,7 +71,7 @@ def test_work_done_during_a_step_runs_once_and_changes_nothing(threads):
 
 
 def test_flip_ground_truth_on_its_back_not_when_standing():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
+    b = RobotBatch(shipped("vanilla"), num_envs=2, seed=0)
     b.reset()
     upside_down(b, 1)
     out, _ = run(b, 30)
@@ -82,7 +80,7 @@ def test_flip_ground_truth_on_its_back_not_when_standing():
 
 
 def test_time_limit_truncates_and_autoresets_with_final_obs():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0, max_episode_steps=5)
+    b = RobotBatch(shipped("vanilla"), num_envs=3, seed=0, max_episode_steps=5)
     b.reset()
     for _ in range(4):
         out, ended = b.step(np.full((3, 6), 0.3))
@@ -96,7 +94,7 @@ def test_time_limit_truncates_and_autoresets_with_final_obs():
 
 
 def test_terminate_on_flip_ends_the_episode_and_counts_flip_steps():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0, flip=FlipOptions(terminate_on_flip=True))
+    b = RobotBatch(shipped("vanilla"), num_envs=2, seed=0, flip=FlipOptions(terminate_on_flip=True))
     b.reset()
     upside_down(b, 0)
     out, ended = run(b, 30)
@@ -106,9 +104,9 @@ def test_terminate_on_flip_ends_the_episode_and_counts_flip_steps():
 
 
 def test_counter_measures_are_separate_reward_parts_and_unshaped_is_recoverable():
-    plain = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
-    shaped = CheetahBatch(
-        PRESETS["vanilla"],
+    plain = RobotBatch(shipped("vanilla"), num_envs=2, seed=0)
+    shaped = RobotBatch(
+        shipped("vanilla"),
         num_envs=2,
         seed=0,
         flip=FlipOptions(head_contact_penalty=100.0, head_height_bonus=2.0),
@@ -127,7 +125,7 @@ def test_counter_measures_are_separate_reward_parts_and_unshaped_is_recoverable(
 
 
 def test_head_contact_penalty_applies_when_the_head_is_down():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=1, seed=0, flip=FlipOptions(head_contact_penalty=50.0))
+    b = RobotBatch(shipped("vanilla"), num_envs=1, seed=0, flip=FlipOptions(head_contact_penalty=50.0))
     b.reset()
     upside_down(b, 0)  # it rolls, and its head hits the floor on some steps
     penalties = [b.step(np.zeros((1, 6)))[0].reward_parts[0, HEAD_CONTACT] for _ in range(30)]
@@ -144,7 +142,7 @@ def test_head_contact_penalty_applies_when_the_head_is_down():
     ],
 )
 def test_bad_actions_are_refused_before_any_physics(actions, match):
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0)
+    b = RobotBatch(shipped("vanilla"), num_envs=3, seed=0)
     first, _ = b.reset()
     with pytest.raises(MalformedRecord, match=match):
         b.step(actions)
@@ -154,17 +152,17 @@ def test_bad_actions_are_refused_before_any_physics(actions, match):
 
 
 def test_switch_after_step_cuts_every_episode_and_starts_the_new_body():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=2, seed=0)
+    b = RobotBatch(shipped("vanilla"), num_envs=2, seed=0)
     b.reset()
     run(b, 3)
-    out, ended = b.step(np.zeros((2, 6)), switch_to=PRESETS["bigleg"])
+    out, ended = b.step(np.zeros((2, 6)), switch_to=shipped("bigleg"))
     assert out.task == "bigleg" and out.truncated.all()
     assert [(e.task, e.length, e.terminated) for e in ended] == [("vanilla", 4, False)] * 2
     assert b.model.geom("bshin").size[1] == pytest.approx(0.1875)
 
 
 def test_a_batch_carries_its_transition_action_and_the_env_step_count():
-    b = CheetahBatch(PRESETS["vanilla"], num_envs=3, seed=0)
+    b = RobotBatch(shipped("vanilla"), num_envs=3, seed=0)
     reset, _ = b.reset()
     assert reset.env_steps == 0 and not reset.action.any() and reset.action_names == b.action_names
     actions = np.random.default_rng(0).uniform(-1, 1, size=(3, 6)).astype(np.float32)

@@ -1,0 +1,47 @@
+# Experiment G (docs/results): A's question on a second robot. Gymnasium's Hopper-v5 (vanilla)
+# <-> bigthigh (the thigh capsule x1.25, gym-extensions' HopperBigThigh), plain PPO (lam-0)
+# against the adaptive anchor (kl-0.2, A's budget), 3 seeds each, with single-task references.
+# The pair was picked before any Hopper run, by analogy with A's (one limb part x1.25 about its
+# centre, the change under which plain PPO forgot on HalfCheetah), not on any numbers; if plain
+# PPO does not forget here, that is G's answer. A's protocol (6 blocks of 1M env-steps) and
+# learner; tau 1500 (an anchor must do better than standing still for a whole episode, which
+# earns 1000). float_kernels: portable.
+#   dpa sweep --config config/experiments/g_hopper.yaml --out /work/runs/G --serial
+dpa_sweep:
+  ros__parameters:
+    seeds: [1, 2, 3]
+    lambdas: [0.0]
+    kl_targets: [0.2]
+    references: [bigthigh]    # vanilla's is every setting's first block
+    in_process: true
+dpa_sim:
+  ros__parameters:
+    robot: hopper
+    num_envs: 64
+    physics_threads: 1
+    tasks: [vanilla, bigthigh]
+    initial_task: vanilla
+    switch_every: 1000000
+dpa_learner:
+  ros__parameters:
+    total_env_steps: 6000000
+    float_kernels: portable
+    task_source: oracle
+    eval_every: 100000
+    ppo:
+      num_steps: 32           # x 64 envs = 2048 per update, as in A
+      num_minibatches: 4      # of 512
+      init_log_std: -1.0
+    anchor:
+      schedule: constant
+      tasks: [vanilla, bigthigh]
+      tau: [1500.0, 1500.0]
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 5
+dpa_up:
+  ros__parameters:
+    detector: false
+    record: true
+    analyse: true
+    timeout_s: 0.0
