@@ -3,9 +3,10 @@
 # against the adaptive anchor (kl-0.2, A's budget), 3 seeds each, with single-task references.
 # The pair was picked before any Hopper run, by analogy with A's (one limb part x1.25 about its
 # centre, the change under which plain PPO forgot on HalfCheetah), not on any numbers; if plain
-# PPO does not forget here, that is G's answer. A's protocol (6 blocks of 1M env-steps) and
-# learner; tau 1500 (an anchor must do better than standing still for a whole episode, which
-# earns 1000). float_kernels: portable.
+# PPO does not forget here, that is G's answer. A's learner and 6 blocks, but of 500k env-steps
+# (3M per run), not 1M: Hopper's physics (RK4, 4 substeps) costs ~3x HalfCheetah's per
+# env-step, and this is what fits the sessions at hand. tau 1500 (an anchor must do better
+# than standing still for a whole episode, which earns 1000). float_kernels: portable.
 #   dpa sweep --config config/experiments/g_hopper.yaml --out /work/runs/G --serial
 dpa_sweep:
   ros__parameters:
@@ -21,13 +22,13 @@ dpa_sim:
     physics_threads: 1
     tasks: [vanilla, bigthigh]
     initial_task: vanilla
-    switch_every: 1000000
+    switch_every: 500000
 dpa_learner:
   ros__parameters:
-    total_env_steps: 6000000
+    total_env_steps: 3000000
     float_kernels: portable
     task_source: oracle
-    eval_every: 100000
+    eval_every: 50000
     ppo:
       num_steps: 32           # x 64 envs = 2048 per update, as in A
       num_minibatches: 4      # of 512
