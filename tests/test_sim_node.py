@@ -152,9 +152,37 @@ def test_console_script_with_the_shipped_params_file(repo_root, domain_id, clien
         assert proc.wait(10) == 0
 
 
+def test_console_script_runs_another_robot_and_switches_its_bodies(repo_root, domain_id, client):
+    """`ros2 run dpa_sim sim_node --ros-args -p robot:=hopper -p "tasks:=[vanilla,bigthigh]"`."""
+    script = repo_root / "install" / "dpa_sim" / "lib" / "dpa_sim" / "sim_node"
+    steps = client.collect(contract.STEP, decode_step)
+    args = ["-p", "robot:=hopper", "-p", "tasks:=[vanilla,bigthigh]", "-p", "num_envs:=3"]
+    proc = subprocess.Popen(
+        [str(script), "--ros-args", *args],
+        env=isolated_env(domain_id),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        client.wait_for(lambda: steps, WAIT, "a step batch of hoppers")
+        first = steps[-1]
+        assert first.obs.shape == (3, 11) and first.action_names == ("thigh_joint", "leg_joint", "foot_joint")
+        reply = client.call_trigger(contract.set_task_service("bigthigh"))
+        assert reply.success and "vanilla -> bigthigh" in reply.message
+        client.wait_for(lambda: steps[-1].task == "bigthigh", WAIT, "the switch to the big thigh")
+    finally:
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10) == 0
+
+
 @pytest.mark.parametrize(
     "args,match",
     [
+        (["-p", "robot:=hopper"], "unknown task/morphology ['bigleg'] of robot hopper; known: ['bigthigh'"),
+        (
+            ["-p", "robot:=spider"],
+            "unknown robot 'spider'; known: ['ant', 'halfcheetah', 'hopper', 'walker2d']",
+        ),
         (["-p", "initial_task:=nope"], "initial_task 'nope' is not one of"),
         (["-p", "tasks:=[vanilla,bogus]"], "unknown task/morphology"),
         (["-p", "num_envs:=0"], "num_envs must be >= 1"),

@@ -72,6 +72,27 @@ def test_dpa_up_runs_every_node_and_leaves_a_bag_and_a_report(tmp_path):
     assert [params[n.name]["ros__parameters"]["float_kernels"] for n in nodes] == ["native"] * 3
 
 
+def test_dpa_up_runs_an_experiment_on_another_robot(tmp_path):
+    """Walker2d's bodies through every node: the sizes come from the stream, the evaluator
+    scores the same robot's bodies, and the report read from the bag has their blocks."""
+    doc = json.loads(json.dumps(TINY))
+    doc["dpa_sim"]["ros__parameters"].update(robot="walker2d", tasks=["vanilla", "bigthigh"])
+    doc["dpa_learner"]["ros__parameters"]["anchor"]["tasks"] = ["vanilla", "bigthigh"]
+    doc["dpa_learner"]["ros__parameters"]["eval_every"] = 4096
+    doc["dpa_evaluator"] = {"ros__parameters": {"eval_episodes": 2, "max_episode_steps": 100}}
+    out = tmp_path / "run"
+    result = dpa("up", "--config", str(write_config(tmp_path, doc)), "--out", str(out))
+    assert result.returncode == 0, result.stdout + result.stderr
+    (run,) = json.loads((out / "report" / "summary.json").read_text())["runs"]
+    assert [b["task"] for b in run["blocks"]] == ["vanilla", "bigthigh", "vanilla"]
+    eval_file = RunFolders(out).learner / contract.EVAL_FILE
+    evaluated = [json.loads(line) for line in eval_file.read_text().splitlines()]
+    assert {e["task"] for e in evaluated} == {"vanilla", "bigthigh"}
+    assert all(0.0 <= e["flipped_share"] <= 1.0 for e in evaluated)
+    params = yaml.safe_load(RunFolders(out).params.read_text())
+    assert params[contract.EVALUATOR_NODE.name]["ros__parameters"]["robot"] == "walker2d"
+
+
 def node_pid(tmp_path, module: str) -> int | None:
     """The pid of this test's run's node `module` (its command line names the run's folder)."""
     found = subprocess.run(

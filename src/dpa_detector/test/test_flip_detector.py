@@ -6,6 +6,7 @@ import pytest
 from dpa_detector.config import FlipDetectorConfig
 from dpa_detector.flip_detector import FlipDetector
 from dpa_msgs_py.records import FLIP, RECOVERY
+from dpa_sim.config import FlipOptions
 from dpa_sim.morphology import shipped
 from dpa_sim.robot_batch import RobotBatch
 
@@ -127,3 +128,51 @@ def test_a_gap_in_step_ids_restarts_the_count():
 def test_bad_config_is_refused(bad):
     with pytest.raises(ValueError):
         FlipDetector(FlipDetectorConfig(**bad))
+
+
+def test_a_fall_that_ends_the_episode_is_reported_at_once_for_every_robot_that_falls_so():
+    """Hopper's fall is its unhealthy state, which ends the episode: no step follows to count,
+    so the terminated step confirms it; the cheetah with terminate_on_flip the same."""
+    detector = FlipDetector(FlipDetectorConfig(confirm_steps=10))
+    sim = RobotBatch(shipped("vanilla", "hopper"), num_envs=3, seed=0)
+    batch, _ = sim.reset()
+    events, falls = [], 0
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        batch, ended = sim.step(rng.uniform(-1, 1, size=(3, sim.act_dim)))
+        events += detector.observe(batch)
+        falls += sum(e.terminated for e in ended)
+        assert np.array_equal(batch.flipped, batch.terminated)  # its fall is its unhealthy end
+    assert falls > 3 and [e.kind for e in events] == [FLIP] * falls  # no recovery: a reset is none
+    assert all(e.steps == 1 for e in events)
+
+    cheetah = FlipDetector(FlipDetectorConfig(confirm_steps=10))
+    sim, batch = start(flip=FlipOptions(terminate_on_flip=True))
+    cheetah.observe(batch)
+    upside_down(sim, 1)
+    reported = []
+    for _ in range(5):  # it lands on its back within a few steps: the episode ends there
+        batch, ended = sim.step(np.zeros((2, 6)))
+        reported += [(e.kind, e.env) for e in cheetah.observe(batch)]
+        if ended:
+            break
+    assert [e.env for e in ended] == [1] and ended[0].terminated and ended[0].length < 5
+    assert reported == [(FLIP, 1)]
+
+
+def test_an_ant_on_its_back_is_fallen_and_one_on_its_feet_is_not():
+    sim = RobotBatch(shipped("vanilla", "ant"), num_envs=2, seed=0)
+    sim.reset()
+    qpos = sim.model.qpos0.copy()
+    qpos[2] = 0.5
+    qpos[3:7] = [0.0, 1.0, 0.0, 0.0]  # half a turn about x: its z axis points down
+    sim.set_state(1, qpos, np.zeros(sim.model.nv))
+    batch, _ = sim.step(np.zeros((2, 8)))
+    assert batch.flipped.tolist() == [False, True]
+    assert batch.pitch[0] < 0.3 and batch.pitch[1] > math.pi - 0.3  # the tilt from upright
+    events = []
+    detector = FlipDetector(FlipDetectorConfig(confirm_steps=3))
+    for _ in range(5):
+        events += detector.observe(batch)
+        batch, _ = sim.step(np.zeros((2, 8)))
+    assert [(e.kind, e.env) for e in events] == [(FLIP, 1)]

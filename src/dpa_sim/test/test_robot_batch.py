@@ -171,3 +171,31 @@ def test_a_batch_carries_its_transition_action_and_the_env_step_count():
     second, _ = b.step(actions)
     assert (first.env_steps, second.env_steps) == (3, 6)
     assert first.action.dtype == np.float64 and first.action.any() and not second.action.any()
+
+
+@pytest.mark.parametrize("robot", ["hopper", "walker2d", "ant"])
+def test_every_robot_steps_on_exactly_from_its_saved_state(robot):
+    """Mid-episode, after terminations: a fresh batch loaded with the state gives the same
+    batches (for Ant also the contact forces and torso x Gymnasium reads from the last step)."""
+    rng = np.random.default_rng(5)
+    first = RobotBatch(shipped("vanilla", robot), num_envs=3, seed=7)
+    first.reset()
+    actions = rng.uniform(-1, 1, size=(60, 3, first.act_dim))
+    ended = []
+    for a in actions[:40]:
+        ended += first.step(a)[1]
+    copy = RobotBatch(shipped("vanilla", robot), num_envs=3, seed=99)
+    copy.load_state_dict(first.state_dict(), shipped("vanilla", robot))
+    for a in actions[40:]:
+        ours, ours_ended = first.step(a)
+        theirs, theirs_ended = copy.step(a)
+        np.testing.assert_array_equal(theirs.obs, ours.obs)
+        np.testing.assert_array_equal(theirs.reward_parts, ours.reward_parts)
+        assert theirs_ended == ours_ended
+    if robot != "ant":
+        assert any(e.terminated for e in ended)  # random actions fall within 40 steps
+
+
+def test_the_head_counter_measures_are_refused_for_a_robot_without_a_head():
+    with pytest.raises(ValueError, match="need a head; hopper has none"):
+        RobotBatch(shipped("vanilla", "hopper"), flip=FlipOptions(head_contact_penalty=1.0))
