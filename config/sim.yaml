@@ -8,7 +8,8 @@ dpa_sim:
     initial_task: vanilla
     morphology_file: ""          # e.g. config/morphologies.yaml for more bodies
     seed: 0
-    switch_every: 0              # env-steps; the paper switches every 1000000
+    switch_every: 0              # env-steps; the tasks in turn from initial_task; the paper switches every 1000000
+    blocks: []                   # or instead: ["vanilla:1000000", "bigleg:500000", ...], in order then again
     max_episode_steps: 1000
     physics_threads: 1           # 2: step the physics on both cores (same results)
     autostep_hz: 0.0             # 0: lockstep with the learner

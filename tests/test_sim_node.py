@@ -126,6 +126,26 @@ def test_free_running_publishes_episodes_and_follows_the_schedule(start_node, cl
     assert {e.task for e in finished} >= {"vanilla", "bigleg"}
 
 
+def test_free_running_follows_explicit_blocks_through_three_bodies(start_node, client, repo_root):
+    """`blocks` as a ROS string list: vanilla -> bigfoot -> bigleg -> vanilla ..., not the
+    order of `tasks`."""
+    start_node(
+        SIM,
+        {
+            "num_envs": 2,
+            "autostep_hz": 200.0,
+            "tasks": ["vanilla", "bigleg", "bigfoot"],
+            "morphology_file": str(repo_root / "config" / "morphologies.yaml"),
+            "blocks": ["vanilla:40", "bigfoot:20", "bigleg:20"],
+        },
+    )
+    tasks = client.collect(contract.TASK, lambda m: m.data)
+    client.wait_for(lambda: len(tasks) >= 5, WAIT, "four scheduled switches")
+    seen = list(tasks)  # from the latched task on, every switch
+    following = {"vanilla": "bigfoot", "bigfoot": "bigleg", "bigleg": "vanilla"}
+    assert all(following[a] == b for a, b in zip(seen, seen[1:])), seen
+
+
 def test_console_script_with_the_shipped_params_file(repo_root, domain_id, client):
     """What `ros2 run dpa_sim sim_node --ros-args --params-file config/sim.yaml` runs."""
     script = repo_root / "install" / "dpa_sim" / "lib" / "dpa_sim" / "sim_node"

@@ -192,12 +192,25 @@ def load_params(cls: type[C], path: str | Path | None, node_name: str) -> C:
 def declare_parameters(node: Any, cls: type[C]) -> C:
     """Declare every field of `cls` on an rclpy node and return the resulting config."""
     from rcl_interfaces.msg import ParameterDescriptor  # ROS only here, so the rest stays ROS-free
+    from rclpy.parameter import Parameter
 
+    array_types = {
+        str: Parameter.Type.STRING_ARRAY,
+        int: Parameter.Type.INTEGER_ARRAY,
+        float: Parameter.Type.DOUBLE_ARRAY,
+    }
     defaults = to_flat(cls())
     flat = {}
     for p in params_of(cls):
         descriptor = ParameterDescriptor(name=p.name, description=p.help, read_only=True)
-        flat[p.name] = node.declare_parameter(p.name, defaults[p.name], descriptor).value
+        if defaults[p.name] == []:
+            # rclpy takes an empty list for a byte array (and then refuses a list of strings),
+            # and `[]` in a parameter file arrives unset: declare the type; unset is empty.
+            kind = array_types[typing.get_args(p.kind)[0]]
+            value = node.declare_parameter(p.name, kind, descriptor).value
+            flat[p.name] = [] if value is None else value
+        else:
+            flat[p.name] = node.declare_parameter(p.name, defaults[p.name], descriptor).value
     # rclpy hands arrays back as array.array; the dataclass wants lists.
     flat = {k: list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v for k, v in flat.items()}
     return from_flat(cls, flat)

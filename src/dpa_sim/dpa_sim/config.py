@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from dpa_msgs_py.params import option
+from dpa_msgs_py.task_schedule import TaskSchedule
 
 
 @dataclass
@@ -30,6 +31,11 @@ class SimConfig:
     morphology_file: str = option("", "YAML file with more morphologies (presets: vanilla, bigleg)")
     seed: int = option(0, "env i is seeded with seed + i, as Gymnasium's vector envs do")
     switch_every: int = option(0, "switch to the next task every K env-steps (0: only on a service call)")
+    blocks: list[str] = option(
+        [],
+        "instead of switch_every: the task blocks as 'TASK:ENV_STEPS' items, run in order and then "
+        "again from the first; initial_task must be the first block's task",
+    )
     max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
     physics_threads: int = option(
         1,
@@ -63,8 +69,7 @@ class SimConfig:
             raise ValueError(f"num_envs must be >= 1, got {self.num_envs}")
         if not self.tasks:
             raise ValueError("tasks must name at least one task")
-        if self.initial_task not in self.tasks:
-            raise ValueError(f"initial_task {self.initial_task!r} is not one of tasks {self.tasks}")
+        self.schedule()  # initial_task, switch_every and blocks
         if self.physics_threads < 1:
             raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}")
         if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
@@ -78,3 +83,7 @@ class SimConfig:
             )
         if self.idle_action not in ("zero", "random"):
             raise ValueError(f"idle_action must be 'zero' or 'random', got {self.idle_action!r}")
+
+    def schedule(self) -> TaskSchedule:
+        """The task blocks that switch_every or blocks give (ValueError when they are bad)."""
+        return TaskSchedule.of(self.tasks, self.initial_task, self.switch_every, self.blocks)

@@ -30,7 +30,8 @@ def read_progress(path: Path) -> dict | None:
         return None
     except (OSError, ValueError) as err:
         raise ProgressFileError(f"{path}: unreadable progress file ({err})") from err
-    keys = {"env_steps", "step_id", "task", "next_switch"}
-    if not isinstance(doc, dict) or set(doc) != keys:
+    keys = {"env_steps", "step_id", "task", "block", "next_switch"}
+    # one written before the sim kept its block lacks it (SimSession.resume_progress finds it)
+    if not isinstance(doc, dict) or set(doc) not in (keys, keys - {"block"}):
         raise ProgressFileError(f"{path}: a progress file holds exactly {sorted(keys)}")
     return doc

@@ -86,9 +86,14 @@ class SimNode(Node):
             if cfg.autostep_hz > 0
             else "lockstep"
         )
+        schedule = ""
+        if cfg.switch_every:
+            schedule = f", switching every {cfg.switch_every} env-steps"
+        elif cfg.blocks:
+            schedule = f", blocks {', '.join(cfg.blocks)}, then again from the first"
         self.get_logger().info(
-            f"{cfg.num_envs} envs on {self.session.task}, tasks {cfg.tasks}, {mode}, seed {cfg.seed}"
-            + (f", switching every {cfg.switch_every} env-steps" if cfg.switch_every else "")
+            f"{cfg.num_envs} envs on {self.session.task}, tasks {cfg.tasks}, {mode}, "
+            f"seed {cfg.seed}{schedule}"
         )
 
     def _resumed(self) -> SimOutput | None:

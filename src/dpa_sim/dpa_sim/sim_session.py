@@ -55,7 +55,9 @@ class SimSession:
         )
         self.counters = SimCounters()
         self._idle_rng = np.random.default_rng(config.seed)
-        self._next_switch = config.switch_every or None
+        # The schedule says where every block starts; the sim keeps only which block it is in.
+        self.schedule = config.schedule()
+        self.block = 0
         self.current = self._record(*self.core.reset())
 
     @property
@@ -65,6 +67,11 @@ class SimSession:
     @property
     def env_steps(self) -> int:
         return self.core.env_steps
+
+    @property
+    def next_switch(self) -> int | None:
+        """The env-step where the current block ends (None: no schedule)."""
+        return self.schedule.next_switch(self.block)
 
     def _record(
         self, batch: StepBatch, episodes: list[EpisodeSummary], task_changed: bool = False
@@ -77,12 +84,15 @@ class SimSession:
     # --- stepping -------------------------------------------------------------------------
 
     def step(self, actions: np.ndarray, during: Callable[[], None] | None = None) -> SimOutput:
-        """Step all envs once (then switch task if the schedule says so); `during`: see
-        CheetahBatch.step."""
+        """Step all envs once, then switch task if the batch reached the end of its block
+        (all envs reset on the next block's task); `during`: see CheetahBatch.step."""
         switch_to = None
-        if self._next_switch is not None and self.env_steps + self.config.num_envs >= self._next_switch:
-            self._next_switch += self.config.switch_every
-            switch_to = self.morphologies[self._following_task()]
+        after = self.env_steps + self.config.num_envs
+        if self.next_switch is not None and after >= self.next_switch:
+            self.block = self.schedule.block_at(after)
+            task = self.schedule.task_of(self.block)
+            # a set_task call may have gone there already: nothing to switch then
+            switch_to = self.morphologies[task] if task != self.task else None
         batch, episodes = self.core.step(actions, switch_to=switch_to, during=during)
         return self._record(batch, episodes, task_changed=switch_to is not None)
 
@@ -113,11 +123,11 @@ class SimSession:
     # --- state ----------------------------------------------------------------------------
 
     def state_dict(self) -> dict:
-        """The session as plain data and NumPy arrays: the sim core, the switch schedule, the
-        counters and the batch waiting for its actions (`load_state_dict` goes on from it)."""
+        """The session as plain data and NumPy arrays: the sim core, its block of the schedule,
+        the counters and the batch waiting for its actions (`load_state_dict` goes on from it)."""
         return {
             "core": self.core.state_dict(),
-            "next_switch": self._next_switch,
+            "block": self.block,
             "idle_rng": self._idle_rng.bit_generator.state,
             "counters": dataclasses.asdict(self.counters),
             "current": record_state(self.current.batch),
@@ -132,7 +142,7 @@ class SimSession:
         if batch.num_envs != self.config.num_envs:
             raise ValueError(f"sim state has {batch.num_envs} envs, this sim {self.config.num_envs}")
         self.core.load_state_dict(state["core"], self.morphologies[body])
-        self._next_switch = state["next_switch"]
+        self.block = self._block_of(state)
         self._idle_rng.bit_generator.state = state["idle_rng"]
         self.counters = SimCounters(**state["counters"])
         self.current = SimOutput(batch, [])
@@ -140,14 +150,15 @@ class SimSession:
     # --- the sim's place in a run (for a sim node that restarts) -----------------------------
 
     def progress(self) -> dict:
-        """Where the run is: env-steps, step id, task and next switch. A sim started again
-        from it (`resume_progress`) keeps the task blocks on their schedule; only the
-        episodes under way are lost (its envs start afresh)."""
+        """Where the run is: env-steps, step id, task, block of the schedule and where it ends.
+        A sim started again from it (`resume_progress`) keeps the task blocks on their
+        schedule; only the episodes under way are lost (its envs start afresh)."""
         return {
             "env_steps": self.env_steps,
             "step_id": self.current.batch.step_id,
             "task": self.task,
-            "next_switch": self._next_switch,
+            "block": self.block,
+            "next_switch": self.next_switch,
         }
 
     def resume_progress(self, progress: dict) -> SimOutput:
@@ -159,18 +170,21 @@ class SimSession:
         if task != self.task:
             self.core.set_morphology(self.morphologies[task])
         self.core.env_steps, self.core.step_id = int(progress["env_steps"]), int(progress["step_id"])
-        self._next_switch = progress["next_switch"]
+        self.block = self._block_of(progress)
         batch, cut = self.core.reset()
         return self._record(batch, cut, task_changed=True)
 
+    def _block_of(self, saved: dict) -> int:
+        """The block a saved state or progress is in; one saved before blocks were kept is in
+        the block that holds its env-steps."""
+        block = saved.get("block")
+        return int(block) if block is not None else self.schedule.block_at(self.env_steps)
+
     # --- services -------------------------------------------------------------------------
 
-    def _following_task(self) -> str:
-        tasks = self.config.tasks
-        return tasks[(tasks.index(self.task) + 1) % len(tasks)]
-
     def set_task(self, task: str) -> tuple[SimOutput | None, str]:
-        """Swap to `task` (all envs reset). Returns (output or None if nothing changed, summary)."""
+        """Swap to `task` (all envs reset). Returns (output or None if nothing changed, summary).
+        A schedule goes on as it was: its next switch is to its next block's task."""
         if task not in self.morphologies:
             raise ValueError(f"unknown task {task!r}; configured: {self.config.tasks}")
         if task == self.task:
