@@ -9,6 +9,7 @@ import pytest
 CORES = [
     "dpa_msgs_py.contract",
     "dpa_msgs_py.event_codec",
+    "dpa_msgs_py.task_schedule",
     "dpa_runtime.atomic_file",
     "dpa_runtime.float_kernels",
     "dpa_runtime.run_status",

@@ -155,7 +155,7 @@ class Answers:
 
 def _choice(result: ExperimentResult, compared: list[tuple[str, SettingResult]]) -> tuple[list[str], str]:
     """(the settings taken, the sentence that says so)."""
-    if result.protocol.switch_every:
+    if result.protocol.switches:
         scored = []
         for name, entry in compared:
             forgetting = entry.per_task.get(FORGETTING, {}).values()
@@ -190,7 +190,7 @@ def answers(result: ExperimentResult, choose: bool = True) -> Answers | None:
     others = {name: e for name, e in result.settings.items() if name != result.baseline}
     if result.baseline_seeds is None or not others:
         return None
-    answer = _continual if result.protocol.switch_every else _single_task
+    answer = _continual if result.protocol.switches else _single_task
     found = Answers(result.baseline)
     compared = []
     for name, entry in others.items():

@@ -5,8 +5,11 @@ policy's mean unshaped return over the evaluation episodes (Gymnasium's HalfChee
 Block k of the run (ground truth from the episodes, see `metrics`) owns the evaluations with
 s_k < t <= s_(k+1) (the last block: every t > s_k; block 0 from t = 0); "p_i at the end of a
 block" is its last evaluation. With alternating tasks (Continual World's definitions applied
-at every return):
+at every return, with any number of tasks):
 
+* **returns at block ends**: every task's p_i at the end of every block, a row per block in
+  order (with N tasks in turn, its first N rows are the N x N matrix of Continual World's
+  "performance on task j after training task i").
 * **forgetting** of task i, for every block b that trains another task after a block of i:
   F = p_i(end of the last block of i before b) - p_i(end of b); positive is forgotten,
   negative is backward transfer. Its **worst case** uses the lowest p_i during b instead.
@@ -66,6 +69,16 @@ class TaskForgetting:
 
 
 @dataclass
+class BlockEnd:
+    """Every task's p_i at the end of block `block` of a run (tasks without an evaluation in
+    the block left out)."""
+
+    block: int
+    trained: str  # the task the block trained
+    returns: dict[str, float]
+
+
+@dataclass
 class RunEvaluation:
     name: str
     evaluations: int  # evaluated policies (deterministic)
@@ -74,6 +87,7 @@ class RunEvaluation:
     flipped_share: dict[str, float]  # mean over the deterministic evaluations of each task
     flipped_share_while_trained: dict[str, float]  # ... of each task, during the blocks that train it
     average_performance: float | None
+    block_ends: list[BlockEnd]
     forgetting: list[TaskForgetting]
     forgetting_per_task: dict[str, float]  # means over the task's entries of `forgetting`
     worst_forgetting_per_task: dict[str, float]
@@ -119,13 +133,30 @@ def forward_transfer(curve: Curve, start: int, span: int, reference: Curve | Non
     return (mine - ref) / (1.0 - ref)
 
 
-def task_forgetting(per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]]) -> list[TaskForgetting]:
-    """Every (task, block) where block b trains another task after a block of the task."""
+def _by_block(
+    per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]]
+) -> dict[tuple[str, int], list[float]]:
+    """(task, block) -> p_task of the evaluations the block owns, in env-step order."""
     starts = [s for _, s in blocks]
     by_block: dict[tuple[str, int], list[float]] = {}
     for task, curve in per_task.items():
         for t, p in curve:
             by_block.setdefault((task, _owner(t, starts)), []).append(p)
+    return by_block
+
+
+def block_ends(per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]]) -> list[BlockEnd]:
+    """Every block's row: each task's p_i at the block's last evaluation of it."""
+    by_block = _by_block(per_task, blocks)
+    return [
+        BlockEnd(b, trained, {task: by_block[(task, b)][-1] for task in per_task if (task, b) in by_block})
+        for b, (trained, _) in enumerate(blocks)
+    ]
+
+
+def task_forgetting(per_task: dict[str, Curve], blocks: Sequence[tuple[str, int]]) -> list[TaskForgetting]:
+    """Every (task, block) where block b trains another task after a block of the task."""
+    by_block = _by_block(per_task, blocks)
     end = {key: values[-1] for key, values in by_block.items()}
     lowest = {key: min(values) for key, values in by_block.items()}
     entries = []
@@ -212,6 +243,7 @@ def evaluate_run(
         flipped_share=flipped,
         flipped_share_while_trained=flipped_while_trained,
         average_performance=mean(list(final.values())),
+        block_ends=block_ends(per_task, blocks),
         forgetting=entries,
         forgetting_per_task=per("forgetting"),
         worst_forgetting_per_task=per("worst_forgetting"),
@@ -234,11 +266,34 @@ PER_TASK_METRICS = (
 
 
 @dataclass
+class BlockEndAcrossRuns:
+    """Every task's p_i at the end of block `block`, over the runs (mean and bootstrap CI)."""
+
+    block: int
+    trained: str
+    returns: dict[str, Estimate]
+
+
+@dataclass
 class EvaluationAcrossRuns:
     runs: list[str]
     per_task: dict[str, dict[str, Estimate]]  # metric -> task -> estimate
     average_performance: Estimate | None
     curves: dict[str, list[tuple[int, Estimate]]]  # task -> per env-step the runs have in common
+    block_ends: list[BlockEndAcrossRuns]  # the blocks every run has, trained on the same task
+
+
+def block_ends_across_runs(runs: Sequence[RunEvaluation]) -> list[BlockEndAcrossRuns]:
+    """The runs' block-end rows, block by block, as far as every run has the block and trains
+    the same task in it."""
+    rows = []
+    for ends in zip(*(r.block_ends for r in runs)):
+        if len({e.trained for e in ends}) > 1:
+            break
+        tasks = dict.fromkeys(t for e in ends for t in e.returns)
+        returns = {t: estimate([e.returns.get(t) for e in ends]) for t in tasks}
+        rows.append(BlockEndAcrossRuns(ends[0].block, ends[0].trained, returns))
+    return rows
 
 
 def across_runs(runs: Sequence[RunEvaluation]) -> EvaluationAcrossRuns:
@@ -255,5 +310,9 @@ def across_runs(runs: Sequence[RunEvaluation]) -> EvaluationAcrossRuns:
                 points.setdefault(t, []).append(p)
         bands[task] = [(t, estimate(ps)) for t, ps in sorted(points.items()) if len(ps) == len(runs)]
     return EvaluationAcrossRuns(
-        [r.name for r in runs], per_task, estimate([r.average_performance for r in runs]), bands
+        [r.name for r in runs],
+        per_task,
+        estimate([r.average_performance for r in runs]),
+        bands,
+        block_ends_across_runs(runs),
     )

@@ -305,17 +305,15 @@ def plot_evaluation(analysis: Analysis, path: Path) -> Path:
 def plot_settings(result: ExperimentResult, title: str, path: Path) -> Path:
     """An experiment's evaluated returns: a panel per task, a line per setting (mean over
     seeds, 95 % bootstrap CI band), the blocks that train the panel's task shaded."""
-    tasks = result.protocol.tasks
-    every, total = result.protocol.switch_every, result.protocol.total_env_steps
+    tasks, total = result.protocol.tasks, result.protocol.total_env_steps
+    blocks = result.protocol.schedule.blocks_until(total) if result.protocol.switches else []
+    ends = [start for _, start in blocks[1:]] + [total]
     fig = Figure(figsize=(12, 3.2 * len(tasks) + 0.8), layout="constrained")
     axes = fig.subplots(len(tasks), 1, sharex=True, squeeze=False)[:, 0]
-    initial = tasks.index(result.protocol.initial_task)
-    for ax, task in zip(axes, tasks):
-        k = tasks.index(task)
-        if every:
-            for b, start in enumerate(range(0, total, every)):
-                if (initial + b) % len(tasks) == k:
-                    ax.axvspan(start, min(start + every, total), color=TASK_COLOURS[k], alpha=0.35, lw=0)
+    for k, (ax, task) in enumerate(zip(axes, tasks)):
+        for (trained, start), end in zip(blocks, ends):
+            if trained == task:
+                ax.axvspan(start, end, color=TASK_COLOURS[k % len(TASK_COLOURS)], alpha=0.35, lw=0)
         for i, (name, setting) in enumerate(result.settings.items()):
             if points := setting.curves.get(task, []):
                 label = f"{name} (n={len(setting.seeds)})"

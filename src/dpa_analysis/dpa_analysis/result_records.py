@@ -7,8 +7,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from dpa_analysis.continual_metrics import BlockEndAcrossRuns
 from dpa_analysis.detection_scoring import LabelScore
 from dpa_analysis.over_runs import Estimate
+from dpa_msgs_py.task_schedule import TaskSchedule
 
 BASELINE = "lam-0"
 
@@ -79,17 +81,37 @@ class SettingResult:
     overall: dict[str, Metric]  # OVERALL key -> metric
     curves: dict[str, list[tuple[int, Estimate]]]  # task -> (env-step, p_i over the seeds)
     labels: LabelSummary | None = None  # runs that followed a detector's labels
+    # per block, in order, every task's return at its end over the seeds
+    block_ends: list[BlockEndAcrossRuns] = field(default_factory=list)
+
+
+# With this many tasks or more, the report has every task's return at every block's end: with
+# two, the forgetting columns say the same.
+BLOCK_ENDS_FROM_TASKS = 3
 
 
 @dataclass
 class Protocol:
     tasks: list[str]
     initial_task: str
-    switch_every: int  # 0: one task, no switch
+    switch_every: int  # 0: no switch, unless explicit_blocks
     total_env_steps: int
     num_envs: int
     eval_every: int
-    blocks: int
+    blocks: int  # in a run
+    explicit_blocks: list[str] = field(default_factory=list)  # the sim's `blocks` (TASK:ENV_STEPS)
+
+    @property
+    def schedule(self) -> TaskSchedule:
+        return TaskSchedule.of(self.tasks, self.initial_task, self.switch_every, self.explicit_blocks)
+
+    @property
+    def switches(self) -> bool:
+        return self.schedule.switches
+
+    @property
+    def shows_block_ends(self) -> bool:
+        return self.switches and len(self.tasks) >= BLOCK_ENDS_FROM_TASKS
 
 
 @dataclass

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -28,7 +27,13 @@ from pathlib import Path
 import numpy as np
 
 from dpa_analysis.answers import Answers, answers
-from dpa_analysis.continual_metrics import Curve, RunEvaluation, across_runs, evaluate_run
+from dpa_analysis.continual_metrics import (
+    BlockEndAcrossRuns,
+    Curve,
+    RunEvaluation,
+    across_runs,
+    evaluate_run,
+)
 from dpa_analysis.detection_scoring import LabelScore, score_labels
 from dpa_analysis.over_runs import CI_LEVEL, CI_RESAMPLES, Estimate, difference, estimate, verdict
 from dpa_analysis.result_records import (
@@ -48,6 +53,7 @@ from dpa_analysis.run_archive import ArchiveError, read_training, run_status
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations, read_rechecks, read_task_changes
 from dpa_msgs_py.records import Recheck, task_label
+from dpa_msgs_py.task_schedule import TaskSchedule
 
 # A setting `ref-<task>` holds single-task reference runs of that task (one block, from
 # scratch): not a row of the tables, but what the other settings' forward transfer is against.
@@ -76,14 +82,30 @@ class RunFolder:
     rechecks: list[Recheck]  # `dpa recheck`'s reruns of its first env-steps, oldest first
 
 
+def _sim_blocks(config: dict) -> list[str]:
+    """The sim's explicit blocks of a run (none in runs from before the sim had them)."""
+    return config[contract.SIM_NODE.name].get("blocks", [])
+
+
 def blocks_of(config: dict) -> list[tuple[str, int]]:
     """(task, start env-step) of every block the sim's schedule made in the run."""
     sim, learner = config[contract.SIM_NODE.name], config[contract.LEARNER_NODE.name]
-    tasks, every, total = sim["tasks"], sim["switch_every"], learner["total_env_steps"]
-    first = tasks.index(sim["initial_task"])
-    if not every:
-        return [(tasks[first], 0)]
-    return [(tasks[(first + k) % len(tasks)], k * every) for k in range(math.ceil(total / every))]
+    schedule = TaskSchedule.of(sim["tasks"], sim["initial_task"], sim["switch_every"], _sim_blocks(config))
+    return schedule.blocks_until(learner["total_env_steps"])
+
+
+def _protocol(config: dict) -> Protocol:
+    sim, learner = config[contract.SIM_NODE.name], config[contract.LEARNER_NODE.name]
+    return Protocol(
+        tasks=sim["tasks"],
+        initial_task=sim["initial_task"],
+        switch_every=sim["switch_every"],
+        total_env_steps=learner["total_env_steps"],
+        num_envs=sim["num_envs"],
+        eval_every=learner["eval_every"],
+        blocks=len(blocks_of(config)),
+        explicit_blocks=_sim_blocks(config),
+    )
 
 
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
@@ -174,19 +196,6 @@ def read_experiment(
     return settings, references
 
 
-def _protocol(config: dict) -> Protocol:
-    sim, learner = config[contract.SIM_NODE.name], config[contract.LEARNER_NODE.name]
-    return Protocol(
-        tasks=sim["tasks"],
-        initial_task=sim["initial_task"],
-        switch_every=sim["switch_every"],
-        total_env_steps=learner["total_env_steps"],
-        num_envs=sim["num_envs"],
-        eval_every=learner["eval_every"],
-        blocks=len(blocks_of(config)),
-    )
-
-
 def _labels(scores: list[tuple[int, LabelScore]]) -> LabelSummary:
     """The label scores of a setting's runs, summed, and each run's."""
     delays = [d for _, s in scores for d in s.delays]
@@ -232,6 +241,7 @@ def setting_result(runs: Sequence[RunFolder]) -> SettingResult:
         overall={kind.key: Metric(overall[kind.key]) for kind in OVERALL},
         curves=together.curves,
         labels=_labels(scores) if scores else None,
+        block_ends=together.block_ends,
     )
 
 
@@ -336,7 +346,25 @@ def _labels_json(labels: LabelSummary) -> dict:
     return out
 
 
-def _setting_json(s: SettingResult) -> dict:
+def _protocol_json(p: Protocol) -> dict:
+    out = dataclasses.asdict(p)
+    if not p.explicit_blocks:  # a schedule of switch_every: the fields say it
+        del out["explicit_blocks"]
+    return out
+
+
+def _block_ends_json(rows: list[BlockEndAcrossRuns]) -> list[dict]:
+    return [
+        {
+            "block": row.block,
+            "trained": row.trained,
+            "returns": {task: _estimate_json(e) for task, e in row.returns.items()},
+        }
+        for row in rows
+    ]
+
+
+def _setting_json(s: SettingResult, protocol: Protocol) -> dict:
     out: dict = {
         "seeds": s.seeds,
         "anchor": s.anchor,
@@ -352,6 +380,8 @@ def _setting_json(s: SettingResult) -> dict:
             for task, points in s.curves.items()
         },
     }
+    if protocol.shows_block_ends:
+        out["block_ends"] = _block_ends_json(s.block_ends)
     if s.labels is not None:
         out["labels"] = _labels_json(s.labels)
     for key, m in s.overall.items():
@@ -364,7 +394,7 @@ def experiment_json(r: ExperimentResult) -> dict:
     """An experiment's entry in results.json."""
     out: dict = {
         "folder": r.folder,
-        "protocol": dataclasses.asdict(r.protocol),
+        "protocol": _protocol_json(r.protocol),
         "commits": r.commits,
         "machines": r.machines,
         "runs_without_machine": r.runs_without_machine,
@@ -372,7 +402,7 @@ def experiment_json(r: ExperimentResult) -> dict:
         "float_kernels": r.float_kernels,
         "wall_hours": r.wall_hours,
         "references": r.references,
-        "settings": {name: _setting_json(s) for name, s in r.settings.items()},
+        "settings": {name: _setting_json(s, r.protocol) for name, s in r.settings.items()},
     }
     if r.not_run is not None:
         out["not_run"] = r.not_run

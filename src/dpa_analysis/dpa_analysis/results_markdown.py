@@ -57,9 +57,25 @@ def _machines_line(result: ExperimentResult) -> str:
     return line
 
 
+def _sequence(p: Protocol) -> str:
+    """The tasks in the order they are trained: 'a <-> b' for two in turn, 'a -> b -> c' for more
+    (or for blocks), 'a alone' without a switch."""
+    cycle = p.schedule.cycle
+    if not cycle:
+        return f"{p.initial_task} alone"
+    if len(cycle) == 2 and not p.explicit_blocks:
+        return " <-> ".join(p.tasks)
+    return " -> ".join(b.task for b in cycle)
+
+
 def _protocol_line(p: Protocol) -> str:
-    if p.switch_every:
-        schedule = f"tasks {' <-> '.join(p.tasks)}, a switch every {p.switch_every:,} env-steps"
+    if p.explicit_blocks:
+        blocks = " -> ".join(f"{b.task} {b.length:,}" for b in p.schedule.cycle)
+        schedule = f"blocks {blocks} env-steps, then again from the first"
+        evaluated = "every task evaluated every {:,} env-steps and at every switch"
+    elif p.switch_every:
+        turn = "" if len(p.tasks) == 2 else " in turn"
+        schedule = f"tasks {_sequence(p)}{turn}, a switch every {p.switch_every:,} env-steps"
         evaluated = "every task evaluated every {:,} env-steps and at every switch"
     else:
         schedule = f"task {p.initial_task} only (no switch)"
@@ -135,14 +151,41 @@ def experiment_markdown(
     if warm:
         runs = "; ".join(f"{name} {counts}" for name, counts in warm.items())
         lines += ["", f"Rollouts dropped by the warm start (per run, in the order of the seeds): {runs}."]
+    if block_ends := _block_end_lines(result):
+        lines += ["", *block_ends[:-1]]
     lines += ["", *label_lines(result), *conclusion_lines(result, no_baseline)]
     if found:
         lines += ["", *found.lines()]
     return lines
 
 
+def _block_end_lines(result: ExperimentResult) -> list[str]:
+    """Per setting, every task's evaluated return at the end of each block (with 3 or more
+    tasks): what training each block did to every task."""
+    if not result.protocol.shows_block_ends:
+        return []
+    tasks = result.protocol.tasks
+    lines = [
+        "Evaluated return of every task at the end of each block, mean over seeds (a row per "
+        "block, in order, with the task it trained):",
+        "",
+    ]
+    for name, s in result.settings.items():
+        lines += [
+            f"**{name}** ({count(len(s.seeds), 'seed')}):",
+            "",
+            "| block | trained | " + " | ".join(tasks) + " |",
+            "|" + "---|" * (len(tasks) + 2),
+        ]
+        for row in s.block_ends:
+            cells = [fmt.number(row.returns[t].mean, 0) if t in row.returns else fmt.MISSING for t in tasks]
+            lines.append(f"| {row.block} | {row.trained} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def _reference_lines(result: ExperimentResult) -> list[str]:
-    if not result.protocol.switch_every:
+    if not result.protocol.switches:
         return ["* Forward transfer: one task, no switch, so nothing to transfer to."]
     if not result.references:
         return ["* Forward transfer: no single-task reference runs (`ref-<task>` settings), so not computed."]
@@ -215,10 +258,8 @@ def conclusion_lines(result: ExperimentResult, no_baseline: str = "") -> list[st
 
 def summary_lines(name: str, result: ExperimentResult, found: Answers) -> list[str]:
     """One experiment in the report's "In short": its tasks, the choice, the answers shown."""
-    tasks = result.protocol.tasks
-    pair = " <-> ".join(tasks) if result.protocol.switch_every else f"{tasks[0]} alone"
     head, *shown = found.summary()
-    return [f"* **{name}** ({pair}), {head}", *(f"  {line}" for line in shown)]
+    return [f"* **{name}** ({_sequence(result.protocol)}), {head}", *(f"  {line}" for line in shown)]
 
 
 def readme_lines(command: str, summary: list[str], sections: list[str], notes: str = "") -> list[str]:

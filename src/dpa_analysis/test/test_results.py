@@ -14,6 +14,7 @@ from dpa_analysis.result_records import ExperimentResult, RecheckCells
 from dpa_analysis.results import (
     ExperimentSpec,
     NotAnExperiment,
+    blocks_of,
     compare_settings,
     experiment_results,
     write_results,
@@ -39,18 +40,32 @@ CONFIG = {
 }
 
 
+def forgetting_points(drop: float) -> dict[int, tuple[float, ...]]:
+    """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
+    their first blocks; while bigleg trains, vanilla falls by `drop`."""
+    return {  # env-step: (vanilla, bigleg)
+        50: (500.0, 100.0),
+        100: (1000.0, 200.0),
+        150: (1000.0 - drop / 2, 400.0),
+        200: (1000.0 - drop, 500.0),
+        250: (1000.0, 450.0),
+        300: (1100.0, 450.0),
+    }
+
+
 def write_run(
     folder,
-    drop: float,
+    drop: float = 0.0,
     state="finished",
     flip_rate=0.1,
     config=CONFIG,
     eval_flips=0.0,
     warm=False,
     machines=None,
+    points=None,
 ):
-    """Three blocks (vanilla, bigleg, vanilla); vanilla learned to 1000 and bigleg to 500 in
-    their first blocks; while bigleg trains, vanilla falls by `drop`."""
+    """A run folder evaluated at `points` (env-step: a return per task of the config, in its
+    order; default: `forgetting_points(drop)`)."""
     folder.mkdir(parents=True)
     (folder / "config.json").write_text(json.dumps(config))
     status = {"state": state, "commit": "abc", "wall_s": 3600.0}
@@ -70,18 +85,12 @@ def write_run(
             )
         )
     metrics.close()
-    points = {  # env-step: (vanilla, bigleg)
-        50: (500.0, 100.0),
-        100: (1000.0, 200.0),
-        150: (1000.0 - drop / 2, 400.0),
-        200: (1000.0 - drop, 500.0),
-        250: (1000.0, 450.0),
-        300: (1100.0, 450.0),
-    }
+    points = forgetting_points(drop) if points is None else points
+    blocks = blocks_of(config)
     log = MetricsLog(folder / contract.EVAL_FILE)
     for k, (t, returns) in enumerate(points.items()):
-        trained = "bigleg" if 100 < t <= 200 else "vanilla"
-        for task, r in zip(("vanilla", "bigleg"), returns):
+        trained = [task for task, start in blocks if start < t or start == 0][-1]
+        for task, r in zip(config[contract.SIM_NODE.name]["tasks"], returns):
             log.write(EvalResult(k, t, k, trained, task, True, 5, r, 1.0, r - 1, r + 1, r, eval_flips))
     log.close()
 
@@ -144,6 +153,92 @@ def test_forgetting_and_its_difference_to_plain_ppo_come_out_as_written(tmp_path
     assert "* Every run of the experiment file's grid (settings x seeds) is here." in complete.read_text()
     without = write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r3", "x").read_text()
     assert "grid" not in without  # no experiment file, no grid to hold the runs against
+
+
+THREE_TASKS = {  # experiment F's bodies in blocks of their own lengths, 500 env-steps: 6 blocks
+    contract.SIM_NODE.name: {
+        "tasks": ["vanilla", "bigleg", "bigfoot"],
+        "initial_task": "vanilla",
+        "switch_every": 0,
+        "blocks": ["vanilla:100", "bigleg:50", "bigfoot:100"],
+        "num_envs": 4,
+    },
+    contract.LEARNER_NODE.name: CONFIG[contract.LEARNER_NODE.name] | {"total_env_steps": 500},
+}
+# Env-step: (vanilla, bigleg, bigfoot). Block k owns the evaluations after its start up to the
+# next block's start: 0 vanilla (0, 100], 1 bigleg (100, 150], 2 bigfoot (150, 250], 3 vanilla
+# (250, 350], 4 bigleg (350, 400], 5 bigfoot (400, 500]. The rows at each block's end:
+THREE_TASK_POINTS = {
+    50: (500.0, 50.0, 40.0),
+    100: (1000.0, 100.0, 80.0),  # end of 0
+    150: (900.0, 600.0, 70.0),  # end of 1
+    200: (800.0, 500.0, 300.0),
+    250: (700.0, 400.0, 800.0),  # end of 2
+    300: (1000.0, 350.0, 700.0),
+    350: (1100.0, 300.0, 600.0),  # end of 3
+    400: (1000.0, 650.0, 500.0),  # end of 4
+    450: (950.0, 600.0, 850.0),
+    500: (900.0, 550.0, 900.0),  # end of 5
+}
+
+
+def test_three_tasks_in_blocks_give_the_matrix_of_block_ends_and_each_task_s_forgetting(tmp_path):
+    """Two seeds, the second 20 higher everywhere: the matrix is the mean (10 higher than the
+    table), forgetting is the same in both."""
+    for seed, offset in ((1, 0.0), (2, 20.0)):
+        points = {t: tuple(r + offset for r in returns) for t, returns in THREE_TASK_POINTS.items()}
+        write_run(tmp_path / "lam-0" / f"seed-{seed}", config=THREE_TASKS, points=points)
+    result = experiment_results(tmp_path)
+    assert result.protocol.blocks == 6 and result.protocol.shows_block_ends
+    setting = result.settings["lam-0"]
+    rows = [
+        (row.block, row.trained, {t: e.mean for t, e in row.returns.items()}) for row in setting.block_ends
+    ]
+    assert rows == [
+        (0, "vanilla", {"vanilla": 1010.0, "bigleg": 110.0, "bigfoot": 90.0}),
+        (1, "bigleg", {"vanilla": 910.0, "bigleg": 610.0, "bigfoot": 80.0}),
+        (2, "bigfoot", {"vanilla": 710.0, "bigleg": 410.0, "bigfoot": 810.0}),
+        (3, "vanilla", {"vanilla": 1110.0, "bigleg": 310.0, "bigfoot": 610.0}),
+        (4, "bigleg", {"vanilla": 1010.0, "bigleg": 660.0, "bigfoot": 510.0}),
+        (5, "bigfoot", {"vanilla": 910.0, "bigleg": 560.0, "bigfoot": 910.0}),
+    ]
+    # vanilla: 1000 - 900 and 1000 - 700 (after block 0), 1100 - 1000 and 1100 - 900 (after 3)
+    forgetting = {t: m.estimate.mean for t, m in setting.per_task["forgetting_per_task"].items()}
+    assert forgetting == {"vanilla": 175.0, "bigleg": 200.0, "bigfoot": 250.0}
+
+    text = write_results([ExperimentSpec("F", tmp_path)], tmp_path / "r", "x").read_text()
+    assert (
+        "* Protocol: blocks vanilla 100 -> bigleg 50 -> bigfoot 100 env-steps, then again from the "
+        "first, 500 env-steps per run (6 blocks)" in text
+    )
+    table = text.split("**lam-0** (2 seeds):")[1]
+    assert "| block | trained | vanilla | bigleg | bigfoot |\n|---|---|---|---|---|\n" in table
+    assert "| 0 | vanilla | 1010 | 110 | 90 |\n| 1 | bigleg | 910 | 610 | 80 |\n" in table
+    assert "| 5 | bigfoot | 910 | 560 | 910 |\n" in table
+    saved = json.loads((tmp_path / "r" / "results.json").read_text())["experiments"]["F"]
+    assert saved["protocol"]["explicit_blocks"] == ["vanilla:100", "bigleg:50", "bigfoot:100"]
+    row = saved["settings"]["lam-0"]["block_ends"][2]
+    assert (row["block"], row["trained"], row["returns"]["bigfoot"]["mean"]) == (2, "bigfoot", 810.0)
+    assert row["returns"]["bigfoot"]["values"] == [800.0, 820.0]
+
+
+def test_two_tasks_have_no_block_end_matrix_and_three_in_turn_start_at_the_initial_task(tmp_path):
+    write_run(tmp_path / "lam-0" / "seed-1", 300.0)
+    saved = json.loads(
+        (
+            write_results([ExperimentSpec("T", tmp_path)], tmp_path / "r", "x").parent / "results.json"
+        ).read_text()
+    )
+    assert "block_ends" not in saved["experiments"]["T"]["settings"]["lam-0"]
+    assert "explicit_blocks" not in saved["experiments"]["T"]["protocol"]
+    sim = THREE_TASKS[contract.SIM_NODE.name] | {"blocks": [], "switch_every": 100, "initial_task": "bigleg"}
+    assert blocks_of(THREE_TASKS | {contract.SIM_NODE.name: sim}) == [
+        ("bigleg", 0),
+        ("bigfoot", 100),
+        ("vanilla", 200),
+        ("bigleg", 300),
+        ("bigfoot", 400),
+    ]
 
 
 def test_the_protocol_names_the_machines_the_runs_ran_on(tmp_path):
