@@ -51,6 +51,7 @@ def test_shipped_parameter_file_lists_every_parameter_at_its_default(repo_root, 
         "experiments/d_flips.yaml",
         "experiments/e_unsupervised.yaml",
         "experiments/e2_unsupervised.yaml",
+        "experiments/f_three_bodies.yaml",
         "probes/three_bodies.yaml",
         "learner.yaml",
         "learner_tuned.yaml",
@@ -85,8 +86,7 @@ def test_every_setting_of_a_shipped_sweep_makes_a_valid_run_file(repo_root, file
     path = EXPERIMENTS / file
     sweep = load_params(SweepConfig, path, SWEEP_SECTION)
     doc = yaml.safe_load(path.read_text())
-    sim = doc.get(SIM_NODE.name, {}).get("ros__parameters", {})
-    for setting in settings_of(sweep, sim.get("switch_every", 0)):
+    for setting in settings_of(sweep, load_params(SimConfig, path, SIM_NODE.name).schedule()):
         plan_from_doc(derive_experiment(doc, setting, sweep.seeds[0]), f"{file} {setting.name}")
 
 

@@ -18,7 +18,9 @@ class RunOverrides:
 
     seed: int | None = option(None, "the sim's and PPO's seed, whatever a setting says")
     total_steps: int | None = option(None, "the run's env-steps (dpa_learner.total_env_steps)")
-    switch_every: int | None = option(None, "env-steps between task switches (0: never)")
+    switch_every: int | None = option(
+        None, "env-steps between task switches (0: never); it replaces the file's blocks too"
+    )
     task: str | None = option(
         None, "the task to start on (with switch_every 0: a single-task reference run for forward transfer)"
     )

@@ -96,6 +96,8 @@ def override(doc: dict, o: RunOverrides) -> dict:
         learner["total_env_steps"] = o.total_steps
     if o.switch_every is not None:
         sim["switch_every"] = o.switch_every
+        if sim.get("blocks"):  # the flag's schedule replaces the file's
+            sim["blocks"] = []
     if o.task is not None:
         sim["initial_task"] = o.task
     if o.anchor_lambda is not None:

@@ -266,10 +266,9 @@ def _write_trials(
     """Each trial and its experiment file. ValueError (nothing written) when OUT holds another
     experiment's trial."""
     planned = []
-    sim = doc.get(contract.SIM_NODE.name, {}).get("ros__parameters", {})
-    settings = settings_of(
-        sweep, int(switch_every if switch_every is not None else sim.get("switch_every", 0))
-    )
+    # the schedule with the command line's --switch-every: the references' lengths come from it
+    schedule = plan_from_doc(override(doc, RunOverrides(switch_every=switch_every))).sim.schedule()
+    settings = settings_of(sweep, schedule)
     for seed in sweep.seeds:  # seed by seed: an interrupted sweep has every setting at a few seeds
         for setting in settings:
             run_dir = out / setting.name / f"seed-{seed}"

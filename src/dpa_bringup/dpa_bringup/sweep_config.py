@@ -13,7 +13,8 @@ from pathlib import Path
 import yaml
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import from_flat, load_params, option, read_params_file
+from dpa_msgs_py.params import from_flat, load_params, option
+from dpa_msgs_py.task_schedule import TaskSchedule
 
 
 @dataclass
@@ -33,9 +34,9 @@ class SweepConfig:
     )
     references: list[str] = option(
         [],
-        "tasks also trained alone, from scratch, for one block of switch_every env-steps (setting "
-        "ref-<task>): the single-task reference runs that `dpa report` computes forward transfer "
-        "against",
+        "tasks also trained alone, from scratch, for as long as their first block of the "
+        "schedule (setting ref-<task>): the single-task reference runs that `dpa report` "
+        "computes forward transfer against",
     )
     baseline: str = option(
         "lam-0",
@@ -71,20 +72,27 @@ class Setting:
     params: dict  # node name -> what it sets in that node's parameters (nested)
 
 
-def settings_of(sweep: SweepConfig, block_steps: int) -> list[Setting]:
-    """The sweep's settings in order: fixed weights, adaptive weights, variants, single-task
-    references (one block of `block_steps` env-steps each). ValueError for a malformed
-    variant, a name used twice, or references without blocks."""
+def reference_setting(task: str, schedule: TaskSchedule) -> Setting:
+    """`task` alone, from scratch, for as long as its first block of the experiment's schedule.
+    ValueError when the schedule has no block of it."""
     learner, sim = contract.LEARNER_NODE.name, contract.SIM_NODE.name
-    if sweep.references and block_steps <= 0:
-        raise ValueError("references need the experiment's switch_every: a reference run is one block")
-    references = [
-        Setting(
-            f"ref-{task}",
-            {sim: {"initial_task": task, "switch_every": 0}, learner: {"total_env_steps": block_steps}},
+    if not schedule.switches:
+        raise ValueError(
+            "references need the experiment's switch_every or blocks: a reference run is one block"
         )
-        for task in sweep.references
-    ]
+    length = schedule.first_length(task)
+    if length is None:
+        raise ValueError(f"references: no block of the experiment's schedule trains {task!r}")
+    alone = {"initial_task": task, "switch_every": 0} | ({"blocks": []} if schedule.explicit else {})
+    return Setting(f"ref-{task}", {sim: alone, learner: {"total_env_steps": length}})
+
+
+def settings_of(sweep: SweepConfig, schedule: TaskSchedule) -> list[Setting]:
+    """The sweep's settings in order: fixed weights, adaptive weights, variants, single-task
+    references (each as long as its task's first block of `schedule`, the experiment's).
+    ValueError for a malformed variant, a name used twice, or a reference without a block."""
+    learner = contract.LEARNER_NODE.name
+    references = [reference_setting(task, schedule) for task in sweep.references]
     fixed = [Setting(setting_name(lam), {learner: {"anchor": {"lam": float(lam)}}}) for lam in sweep.lambdas]
     adaptive = [
         Setting(
@@ -103,10 +111,12 @@ def settings_of(sweep: SweepConfig, block_steps: int) -> list[Setting]:
 def planned_runs(config: str | Path) -> dict[str, list[int]]:
     """The grid a plain `dpa sweep --config FILE` runs: each setting's name and its seeds.
     ConfigError or ValueError for a file whose sweep section is malformed."""
+    from dpa_sim.config import SimConfig  # here: importing dpa_sim loads MuJoCo
+
     sweep = load_params(SweepConfig, config, contract.SWEEP_SECTION)
     sweep.validate()
-    block_steps = int(read_params_file(config, contract.SIM_NODE.name).get("switch_every", 0))
-    return {setting.name: list(sweep.seeds) for setting in settings_of(sweep, block_steps)}
+    schedule = load_params(SimConfig, config, contract.SIM_NODE.name).schedule()
+    return {setting.name: list(sweep.seeds) for setting in settings_of(sweep, schedule)}
 
 
 def setting_name(lam: float) -> str:

@@ -35,6 +35,15 @@ def test_the_overrides_apply_in_one_order_the_flags_then_the_setting_then_the_se
     assert doc[SIM]["ros__parameters"] == {"seed": 7, "switch_every": 1000}  # the document is not changed
 
 
+def test_switch_every_from_the_command_line_replaces_the_files_blocks():
+    doc = {SIM: section(blocks=["vanilla:300", "bigleg:100"])}
+    for every, switches in ((0, False), (200, True)):
+        plan = plan_from_doc(override(doc, RunOverrides(switch_every=every, task="bigleg")))
+        assert plan.sim.initial_task == "bigleg" and not plan.sim.blocks
+        assert plan.sim.schedule().switches == switches
+    assert plan_from_doc(doc).sim.schedule().next_switch(0) == 300  # the file's, without the flag
+
+
 def test_a_misspelled_parameter_or_section_is_refused_and_a_node_only_one_is_a_field():
     with pytest.raises(ConfigError, match="wait_for_evaluatr"):
         plan_from_doc({LEARNER: section(wait_for_evaluatr=True)}, "run.yaml")
