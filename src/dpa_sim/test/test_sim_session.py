@@ -5,6 +5,7 @@ import pytest
 
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
 from dpa_sim.config import SimConfig
+from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
 from dpa_sim.sim_session import SimSession, StaleAction
 
 MORPHOLOGIES = str(Path(__file__).resolve().parents[3] / "config" / "morphologies.yaml")
@@ -131,6 +132,27 @@ def test_a_restored_three_task_sim_switches_where_the_original_does(how):
     assert (copy.env_steps, copy.task, copy.block, copy.next_switch) == (16, "vanilla", 3, 18)
     expected = [(18, "bigleg"), (20, "bigfoot"), (24, "vanilla"), (30, "bigleg"), (32, "bigfoot")]
     assert switches(copy, 8) == switches(s, 8) == expected
+
+
+def test_the_progress_file_holds_the_block_and_takes_one_written_before_it(tmp_path):
+    s = three_bodies(blocks=["vanilla:6", "bigleg:2", "bigfoot:4"])
+    switches(s, 4)
+    path = tmp_path / "sim_progress.json"
+    write_progress(path, s.progress())
+    assert read_progress(path) == {
+        "env_steps": 8,
+        "step_id": 4,
+        "task": "bigfoot",
+        "block": 2,
+        "next_switch": 12,
+    }
+    write_progress(path, {"env_steps": 8, "step_id": 4, "task": "bigfoot", "next_switch": 12})
+    resumed = three_bodies(blocks=["vanilla:6", "bigleg:2", "bigfoot:4"])
+    resumed.resume_progress(read_progress(path))  # an older file: the block found by its env-steps
+    assert (resumed.task, resumed.block, resumed.next_switch) == ("bigfoot", 2, 12)
+    write_progress(path, {"env_steps": 8, "task": "bigfoot"})
+    with pytest.raises(ProgressFileError, match="a progress file holds exactly"):
+        read_progress(path)
 
 
 @pytest.mark.parametrize(
