@@ -81,3 +81,41 @@ def test_each_package_imports_only_what_colcon_meta_says_it_depends_on():
         allowed = {package, *meta[package].get("dependencies", [])}
         wrong += [f"{module} imports {m}" for m in imports(path, known) if m.split(".")[0] not in allowed]
     assert wrong == []
+
+
+def top_level_names(path: Path) -> set[str]:
+    """What a module defines at its top level: functions, classes, assignments and imports."""
+    names = set()
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names |= {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, (ast.If, ast.Try)):  # names defined either way
+            names |= {
+                n.id for n in ast.walk(node) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store)
+            }
+    return names
+
+
+def test_every_name_imported_from_a_module_of_the_packages_is_defined_there():
+    """A renamed or removed name fails here, not in a rarely run command (a bench, a script)."""
+    known = modules()
+    importers = [
+        *known.values(),
+        *SRC.glob("*/test/*.py"),
+        *SRC.parent.glob("tests/*.py"),
+        *SRC.parent.glob("scripts/*.py"),
+    ]
+    defined = {m: top_level_names(p) for m, p in known.items()}
+    missing = []
+    for path in importers:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module in defined and node.level == 0:
+                for alias in node.names:
+                    if alias.name not in defined[node.module] and f"{node.module}.{alias.name}" not in known:
+                        missing.append(f"{path.relative_to(SRC.parent)}: {node.module}.{alias.name}")
+    assert not missing, missing

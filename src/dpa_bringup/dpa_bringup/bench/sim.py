@@ -26,7 +26,8 @@ import dpa_sim  # noqa: F401  (registers the Gymnasium envs)
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py.contract import SIM_NODE
 from dpa_sim.morphology import build_model, shipped
-from dpa_sim.robot_batch import FRAME_SKIP, RobotBatch
+from dpa_sim.robot_batch import RobotBatch
+from dpa_sim.robots import ROBOTS
 
 SIZES = (1, 16, 64)
 CAMERA_HZ = 5.0  # the camera's cost is measured at this rate
@@ -56,10 +57,10 @@ def gymnasium_rate(seconds: float) -> float:
 
 
 def bare_rate(seconds: float, num_envs: int = 64) -> float:
-    """The physics alone: one HalfCheetah env-step (mj_step of FRAME_SKIP substeps) per MjData
+    """The physics alone: one HalfCheetah env-step (mj_step of its frame-skip substeps) per MjData
     in a plain loop, one thread, no observations, rewards or resets. Every other rate of the
     benchmarks is also given as a share of this one."""
-    model = build_model(shipped("vanilla"))
+    model, frame_skip = build_model(shipped("vanilla")), ROBOTS["halfcheetah"].frame_skip
     datas = [mujoco.MjData(model) for _ in range(num_envs)]
     rng = np.random.default_rng(0)
     for d in datas:
@@ -67,7 +68,7 @@ def bare_rate(seconds: float, num_envs: int = 64) -> float:
 
     def run() -> int:
         for d in datas:
-            mujoco.mj_step(model, d, nstep=FRAME_SKIP)
+            mujoco.mj_step(model, d, nstep=frame_skip)
         return num_envs
 
     return _rate(run, seconds)
