@@ -90,6 +90,45 @@ def test_one_sigint_at_any_moment_of_the_start_up_stops_the_node(start_node):
         assert "Traceback" not in sim.log_tail(100)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("package", "node", "params"),
+    [("dpa_sim", "sim_node", FREE_RUNNING), ("dpa_learner", "learner_node", {})],
+)
+def test_a_console_script_started_with_sigint_ignored_stops_on_one_sigint_at_any_moment(
+    repo_root, domain_id, tmp_path, package, node, params
+):
+    """What `ros2 run dpa_sim sim_node &` from a script starts: no NodeProcess, SIGINT inherited
+    as ignored. The console script takes the stop signals before the node's imports
+    (dpa_runtime.node_start), so one SIGINT at any moment from then on stops it, exit 0: in
+    its imports (the seconds before 1.0), its start-up, or while it runs."""
+    from dpa_bringup.node_process import isolated_env, ros_args
+
+    script = repo_root / "install" / package / "lib" / package / node
+    assert script.exists(), "build the workspace first (make build)"
+    if node == "learner_node":
+        params = {"out_dir": str(tmp_path / "learner")}
+    for k, moment in enumerate([0.15, 0.3, 0.5, 0.8, 1.2, 2.0]):
+        with sigint_ignored():
+            proc = subprocess.Popen(
+                [str(script), *ros_args(params)],
+                env=isolated_env(domain_id),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        time.sleep(moment)
+        proc.send_signal(signal.SIGINT)
+        try:
+            code = proc.wait(STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            code = "none: it ran on"
+        err = proc.stderr.read()
+        assert code == 0, f"start {k}: SIGINT {moment:.2f} s in, exit {code}:\n{err[-2000:]}"
+        assert "Traceback" not in err, err
+
+
 def test_a_deferred_stop_is_noted_first_and_raises_on_the_second_signal(tmp_path):
     """take_sigint(defer=True): the first signal lets the code run on; the second raises."""
     script = (

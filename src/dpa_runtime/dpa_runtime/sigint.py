@@ -22,12 +22,12 @@ Nodes install none of rclpy's signal handlers (see `node_main`), so this is the 
 handler, and a node's main thread must wake from its waits now and then to see it
 (`POLL_S`).
 
-Until `take_sigint` runs, after a node's imports (0.6 s for the sim, seconds for the
-learner), a process has whatever handling it inherited. `NodeProcess` starts every node of
-`dpa` and of the tests with the stop signals blocked, and a blocked signal stays pending,
-even one inherited as ignored, until the handler is set. A node started otherwise (`ros2
-run`, `python -m ...` from a script) dies of a KeyboardInterrupt in an import, or, as a
-script's background job (SIGINT ignored), loses a SIGINT sent in that time: it runs on.
+Until `take_sigint` runs, a process has whatever handling it inherited. `NodeProcess` starts
+every node of `dpa` and of the tests with the stop signals blocked, and a blocked signal stays
+pending, even one inherited as ignored, until the handler is set. The nodes' console scripts
+(`ros2 run`) call it before anything heavy is imported (`node_start`), so only Python's own
+start-up comes before it; `python -m dpa_sim.sim_node` from a script's background job (SIGINT
+ignored) would lose a SIGINT sent during the node's imports, seconds under load.
 """
 
 from __future__ import annotations
