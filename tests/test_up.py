@@ -20,7 +20,7 @@ from dpa_bringup.up import RunFolders
 from dpa_learner.anchor_store import AnchorStore
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, task_change_event
-from dpa_msgs_py.record_log import read_metrics
+from dpa_msgs_py.record_log import read_evaluations, read_metrics
 from dpa_msgs_py.records import TaskChange
 from dpa_recorder.bag_writer import completed_splits
 
@@ -140,19 +140,23 @@ VITAL = (
     "dpa_learner.learner_node",
     "dpa_detector.detector_node",
     "dpa_recorder.recorder_node",
+    "dpa_evaluator.evaluator_node",
 )
 
 
 # Four restarts, each importing torch again: on a loaded machine this run takes minutes.
 @pytest.mark.timeout(900)
 def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp_path):
-    """SIGKILL each of the four nodes once, in a random order at random updates: the run ends
+    """SIGKILL each of the five nodes once, in a random order at random updates: the run ends
     with exit 0, every update is logged once, at most a rollout is lost per learner kill,
-    the blocks stay on the schedule, every anchor loads and every complete split opens."""
+    the blocks stay on the schedule, every policy sent for evaluation is scored (the
+    evaluator's kill too), every anchor loads and every complete split opens."""
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_up"]["ros__parameters"]["timeout_s"] = 720.0  # a limit against a hang, not a speed test
     learner = doc["dpa_learner"]["ros__parameters"]
     learner["total_env_steps"] = 25600  # 25 updates of 16 x 64
+    learner["eval_every"] = 4096  # an evaluation every 4 updates: the evaluator has work when killed
+    doc["dpa_evaluator"] = {"ros__parameters": {"eval_episodes": 2, "max_episode_steps": 64}}
     doc["dpa_sim"]["ros__parameters"]["switch_every"] = 5120  # 5 updates a block
     doc["dpa_recorder"]["ros__parameters"]["split_seconds"] = 4.0
     doc["dpa_up"]["ros__parameters"]["restart_backoff_s"] = 0.5
@@ -188,6 +192,11 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
     assert len(firsts) in (4, 5), f"{plan}: {[r['task'] for r in rows]}"
     for k, first in enumerate(firsts, 1):
         assert k * 5120 - lost < first <= k * 5120 + 2048, f"{plan}: switch {k} first learned at {first}"
+    # every policy the learner published is scored: a restarted evaluator (or a learner that
+    # made a policy anew after its kill) scores it again, and the latest scores count
+    evaluations = read_evaluations(out / "learner" / contract.EVAL_FILE)
+    assert [e.eval_index for e in evaluations[::2]] == list(range(len(evaluations) // 2)), plan
+    assert evaluations[-1].env_steps == 25600, f"{plan}: the final policy was not scored"
     store = AnchorStore(out / "learner" / "anchors")
     assert store.list() and len(store.snapshots()) == len(store.list())
     splits = completed_splits(out / "bag")
@@ -222,6 +231,37 @@ def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
     assert dpa("up", "--resume", str(out)).returncode == 0  # finished: nothing to do
     not_a_run = dpa("up", "--resume", str(tmp_path))
     assert not_a_run.returncode == 2 and "is not a run of dpa up" in not_a_run.stderr
+
+
+def test_dpa_up_killed_with_sigkill_mid_run_is_resumed_to_the_end(tmp_path):
+    """`dpa up` itself killed (SIGKILL: no clean-up of its own): its nodes see it gone and stop,
+    closing the bag; `dpa up --resume` then finishes the run, every update logged once."""
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
+    out = tmp_path / "run"
+    proc = start_up(tmp_path, doc, out)
+    deadline = time.monotonic() + 120
+    while len(metrics_rows(out)) < 3:
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.2)
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 60
+    while any(node_pid(tmp_path, module) for module in VITAL):  # they stop on their own
+        assert time.monotonic() < deadline, "a node outlived the killed dpa up"
+        time.sleep(0.2)
+    assert json.loads((out / contract.RUN_FILE).read_text())["state"] != "finished"
+
+    resumed = dpa("up", "--resume", str(out))
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    rows = metrics_rows(out)
+    assert [r["update"] for r in rows] == list(range(1, 9))
+    assert json.loads((out / contract.RUN_FILE).read_text())["state"] == "finished"
+    splits = completed_splits(out / "bag")
+    assert len(splits) >= 2  # one split of each part of the run
+    for split in splits:
+        with AnyReader([split]) as reader:
+            assert reader.message_count > 0
 
 
 def test_dpa_up_refuses_a_bad_experiment_file_before_starting_anything(tmp_path):

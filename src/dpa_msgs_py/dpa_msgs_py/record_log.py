@@ -86,8 +86,13 @@ def read_metrics(path: str | Path) -> list[UpdateStats]:
 
 
 def read_evaluations(path: str | Path) -> list[EvalResult]:
-    """Every whole row of an eval.jsonl."""
-    return MetricsFollower(path, EvalResult).new_rows()
+    """Every whole row of an eval.jsonl, each policy's latest scores: a policy scored again
+    (by an evaluator started again, or one that a learner killed before its checkpoint made
+    anew after resuming) takes the place of its earlier rows."""
+    latest = {}
+    for row in MetricsFollower(path, EvalResult).new_rows():
+        latest[(row.eval_index, row.task, row.deterministic)] = row  # the first one's place
+    return list(latest.values())
 
 
 def read_task_changes(path: str | Path) -> list[TaskChange]:

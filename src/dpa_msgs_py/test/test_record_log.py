@@ -74,3 +74,27 @@ def test_a_whole_line_that_is_not_a_record_names_its_file_and_line(tmp_path, lin
         follower.new_rows()
     with pytest.raises(RecordLogError, match="line 3"):
         read_metrics(path)
+
+
+def test_a_policy_scored_again_takes_the_place_of_its_earlier_scores(tmp_path):
+    """An evaluator started again scores the latched policy once more; a learner resumed from
+    before its kill publishes index 1 anew (another policy): the latest rows count, in order."""
+    from dpa_msgs_py.record_log import read_evaluations
+    from dpa_msgs_py.records import EvalResult
+
+    def scored(index: int, task: str, ret: float) -> EvalResult:
+        return EvalResult(index, 100 * index, index, "vanilla", task, True, 5, ret, 1.0, ret, ret, ret, 0.0)
+
+    log = MetricsLog(tmp_path / "eval.jsonl")
+    for row in (
+        scored(0, "vanilla", 1.0), scored(0, "bigleg", 2.0), scored(1, "vanilla", 3.0),  # killed here
+        scored(1, "vanilla", 5.0), scored(1, "bigleg", 6.0),
+        scored(2, "vanilla", 7.0), scored(2, "bigleg", 8.0),
+    ):  # fmt: skip
+        log.write(row)
+    log.close()
+    rows = read_evaluations(tmp_path / "eval.jsonl")
+    assert [(r.eval_index, r.task, r.return_mean) for r in rows] == [
+        (0, "vanilla", 1.0), (0, "bigleg", 2.0), (1, "vanilla", 5.0), (1, "bigleg", 6.0), (2, "vanilla", 7.0),
+        (2, "bigleg", 8.0),
+    ]  # fmt: skip
