@@ -293,3 +293,81 @@ def test_dpa_sweep_runs_each_setting_and_summarises_across_seeds(tmp_path):
         (f"lam-1/seed-{n}", FINISHED, 4096, 4096) for n in (1, 2)
     ]
     assert all(r.env_steps_per_s for r in runs)  # read from the learner's own folder's metrics
+
+
+def _learner_rows(run_dir: Path) -> int:
+    path = run_dir / contract.UP_LEARNER_DIR / contract.METRICS_FILE
+    return len(path.read_text().splitlines()) if path.exists() else 0
+
+
+def test_ctrl_c_of_a_sweep_stops_its_trial_cleanly_and_the_sweep_goes_on_where_it_stopped(tmp_path):
+    """`kill -INT` of a serial sweep of `dpa up` runs mid-trial: the trial is passed the signal
+    and stops as on Ctrl-C (its nodes' exits clean, its bag closed), the run folder's lock is
+    free and the sweep run again resumes it to the end, every update once."""
+    from dpa_bringup.run_lock import hold_run_folder
+    from dpa_recorder.bag_writer import completed_splits
+
+    doc = yaml.safe_load(yaml.safe_dump(UP_TINY))
+    doc["dpa_learner"]["ros__parameters"].update(total_env_steps=8192, eval_every=0)
+    doc["dpa_up"]["ros__parameters"]["detector"] = False
+    doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1], "lambdas": [0.0]}}
+    config, out = write(tmp_path, doc), tmp_path / "sweep"
+    run_dir = out / "lam-0" / "seed-1"
+    proc = subprocess.Popen(
+        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--serial"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    deadline = time.monotonic() + 240
+    while _learner_rows(run_dir) < 2:
+        assert time.monotonic() < deadline and proc.poll() is None, "the trial made no update"
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "go on with the same command" in output, output
+    trial_log = (out / "lam-0" / "seed-1.trial.log").read_text()
+    stopped = trial_log.split("stopped: ")[1].splitlines()[0]
+    assert "sim_node (0)" in stopped and "recorder_node (0)" in stopped, trial_log
+    assert "Traceback" not in trial_log
+    for split in completed_splits(run_dir / "bag"):  # closed: each opens
+        assert (split / "metadata.yaml").is_file()
+    with hold_run_folder(run_dir):  # nobody holds it any more
+        pass
+    again = sweep(config, out, "--serial")
+    assert again.returncode == 0, again.stdout + again.stderr
+    updates = [json.loads(line)["update"] for line in (run_dir / "learner" / contract.METRICS_FILE).open()]
+    assert updates == list(range(1, 9))
+
+
+@pytest.mark.timeout(900)
+def test_a_ray_sweep_killed_mid_trial_resumes_to_the_numbers_of_an_unbroken_one(tmp_path):
+    """SIGKILL of the whole sweep on Ray (its workers and trials too) once a trial has a
+    checkpoint: the sweep run again resumes the cut trials, and every run's numbers are those
+    of the same sweep run one trial after another without a break."""
+    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc["dpa_learner"]["ros__parameters"].update(total_env_steps=4096, checkpoint_every_s=0.0)
+    config = write(tmp_path, doc)
+    out = tmp_path / "ray"
+    proc = subprocess.Popen(
+        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--max-parallel", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,  # its own process group: the kill takes Ray's processes with it
+    )
+    deadline = time.monotonic() + 300
+    first = out / RUNS[0]
+    while not (first / contract.RUN_CHECKPOINT_FILE).exists():
+        assert time.monotonic() < deadline and proc.poll() is None, "no checkpoint came"
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    assert json.loads((first / contract.RUN_FILE).read_text())["state"] != "finished"
+    again = sweep(config, out, "--max-parallel", "2")
+    assert again.returncode == 0, again.stdout + again.stderr
+    unbroken = sweep(config, tmp_path / "serial", "--serial")
+    assert unbroken.returncode == 0, unbroken.stdout + unbroken.stderr
+    for run in RUNS:
+        for name in (contract.METRICS_FILE, contract.EVAL_FILE):
+            assert rows(out / run / name) == rows(tmp_path / "serial" / run / name), (run, name)

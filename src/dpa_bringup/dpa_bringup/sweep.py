@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -50,6 +51,7 @@ from dpa_runtime.run_status import FINISHED, read_status
 from dpa_sim.config import SimConfig
 
 TRIAL_LOG = "trial.log"  # a trial's own output, beside its run folder's files
+TRIAL_STOP_S = 60.0  # after a Ctrl-C, how long a trial may take to stop (a dpa up run stops five nodes)
 
 
 def derive_experiment(
@@ -131,7 +133,7 @@ def run_trial(trial: Trial) -> dict:
         with open(_trial_log(run_dir), "a") as log:
             log.write(f"--- attempt {attempts}: {' '.join(trial.command(resume))}\n")
             log.flush()
-            code = subprocess.run(trial.command(resume), stdout=log, stderr=subprocess.STDOUT).returncode
+            code = _attempt(trial.command(resume), log)
         if code == 0:
             continue  # it says finished in its run.json
         if code == 2 or attempts > trial.retries:  # 2: refused (bad input): trying again changes nothing
@@ -141,6 +143,33 @@ def run_trial(trial: Trial) -> dict:
                 "attempts": attempts,
                 "resumes": resumes,
             }
+
+
+def _attempt(command: list[str], log) -> int:
+    """One attempt of a trial, its exit code. On Ctrl-C the trial stops by itself (its
+    checkpoint written, its folder's lock released, its bag closed) before the sweep goes.
+    A Ctrl-C at the terminal reaches both; a sweep signalled alone (`kill -INT`) passes it on."""
+    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        if not _in_terminal_foreground():
+            proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(TRIAL_STOP_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        raise
+
+
+def _in_terminal_foreground() -> bool:
+    """Whether this process (and so its trial) is in its terminal's foreground process group,
+    to which the terminal sends a Ctrl-C's SIGINT."""
+    try:
+        return os.tcgetpgrp(sys.stdin.fileno()) == os.getpgrp()
+    except (OSError, ValueError):  # no terminal
+        return False
 
 
 def _trial_log(run_dir: Path) -> Path:
