@@ -264,6 +264,33 @@ def test_dpa_up_killed_with_sigkill_mid_run_is_resumed_to_the_end(tmp_path):
             assert reader.message_count > 0
 
 
+def test_a_run_that_cannot_write_its_files_stops_with_one_line_and_keeps_what_it_wrote(tmp_path):
+    """A file-size limit (as a full disk would) that the learner's first checkpoint passes:
+    the learner says which file in one line and is not restarted (it would fail again), the
+    run stops with exit 1, and the bag's splits and the metrics written before still read."""
+    import resource
+
+    limit = 48 * 1024  # above a split of this tiny run, below the learner's checkpoint
+    out = tmp_path / "run"
+    result = subprocess.run(
+        ["dpa", "up", "--config", str(write_config(tmp_path)), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)),
+    )
+    output = result.stdout + result.stderr
+    assert result.returncode == 1, output
+    assert f"learner_node: cannot write {out / 'learner' / 'checkpoint.pt'}: File too large" in output
+    assert "learner_node exited with code 73" in output and "Traceback" not in output
+    assert "restarts: " not in output  # nothing was started again
+    rows = metrics_rows(out)
+    assert [r["update"] for r in rows] == list(range(1, len(rows) + 1))
+    for split in completed_splits(out / "bag"):
+        with AnyReader([split]) as reader:
+            assert reader.message_count > 0
+
+
 def test_dpa_up_refuses_a_bad_experiment_file_before_starting_anything(tmp_path):
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["task_source"] = "psychic"

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py import contract
 from dpa_msgs_py.contract import NodeInfo
+from dpa_runtime.exit_codes import CANNOT_WRITE
 
 if TYPE_CHECKING:
     from dpa_bringup.run_plan import RunPlan
@@ -113,7 +114,11 @@ class NodeGroup:
                 if node.name == name and node.proc.returncode == 0:
                     poll()
                     return
-                if self.respawn is None or member.restarts >= self.respawn.max_restarts:
+                if (
+                    self.respawn is None
+                    or member.restarts >= self.respawn.max_restarts
+                    or node.proc.returncode == CANNOT_WRITE  # it would fail again
+                ):
                     raise NodeDied(node, member.restarts)
                 self._restart(member)
             if timeout_s is not None and time.monotonic() - t0 > timeout_s:

@@ -32,6 +32,7 @@ from dpa_msgs_py.record_log import read_metrics
 from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_recorder.recorder_config import RecorderConfig
 from dpa_runtime import float_kernels
+from dpa_runtime.exit_codes import NO_SPACE_ERRNOS
 from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
 
 RECORDER_WAIT_S = 60.0  # a recorder's start on a busy machine takes seconds, not this
@@ -132,6 +133,8 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
         status.state = FINISHED  # the learner stops once no whole rollout fits any more
     write_status(folders.root, status)
     if plan.up.record and plan.up.analyse and folders.bag.exists():
+        if code:
+            _say("the run did not finish: its report covers the part that ran")
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
         code = code or analysed  # the first failure is the run's exit code
     _say(f"bag: {folders.bag}" if plan.up.record else "no bag (record: false)")
@@ -224,7 +227,13 @@ def _analyse(folders: RunFolders) -> int:
         return 2
     for warning in analysis.data[0].warnings:
         _say(f"analysis warning: {warning}")
-    files = write_report(analysis, folders.report)
+    try:
+        files = write_report(analysis, folders.report)
+    except OSError as err:
+        if err.errno not in NO_SPACE_ERRNOS:
+            raise
+        _say(f"no report: cannot write {err.filename or folders.report}: {err.strerror}")
+        return 2
     for line in closing_lines(analysis):
         _say(line)
     if files.eval_plot is not None:

@@ -205,10 +205,13 @@ class SplitBagWriter:
         entry = self.topics.get(topic)
         if entry is None:
             raise ValueError(f"topic {topic} was not added (add_topic) before writing")
-        self.tick(receive_ns)
-        if self._writer is None:
-            self._open(receive_ns)
-        self._put(topic, data, receive_ns)
+        try:
+            self.tick(receive_ns)
+            if self._writer is None:
+                self._open(receive_ns)
+            self._put(topic, data, receive_ns)
+        except OSError as err:  # no space left, a file-size limit: say which split
+            raise OSError(err.errno, err.strerror, str(self.current_path() or self.out_dir)) from err
         if entry.latched:
             entry.last = (bytes(data), receive_ns)
         if self.split_bytes and self._bytes >= self.split_bytes:

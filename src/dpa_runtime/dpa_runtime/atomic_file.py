@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import os
 import tempfile
@@ -15,14 +16,23 @@ def write_atomic(path: Path, write: Callable[[BinaryIO], object], durable: bool 
     """Write `path` through a temporary file in its folder: readers see old or new, never half.
     `durable` also syncs the file and its folder to disk, so the new version survives a machine
     that loses power; without it, only a process that dies mid-write is guarded against (for
-    files written many times a second)."""
+    files written many times a second).
+
+    `write` writes into memory first: a file that cannot be written (no space left, a file-size
+    limit) then fails here as an OSError naming `path` with its errno, not inside a library's
+    writer as whatever that makes of a short write (torch: "unexpected pos")."""
+    buffer = io.BytesIO()
+    write(buffer)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
-            write(f)
-            if durable:
+            try:
+                f.write(buffer.getbuffer())
                 f.flush()
-                os.fsync(f.fileno())
+                if durable:
+                    os.fsync(f.fileno())
+            except OSError as err:
+                raise OSError(err.errno, err.strerror, str(path)) from err
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

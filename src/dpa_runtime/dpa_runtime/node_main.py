@@ -1,7 +1,10 @@
 """The `main()` of every DPA node: init, build, spin until Ctrl-C or shutdown, clean up.
 
-A bad configuration exits 1 with the reason and no traceback; an error raised later (in a
-callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
+A bad configuration exits 1 with the reason and no traceback; a file the node cannot write
+for want of space (a full disk, a file-size limit, a quota) exits `exit_codes.CANNOT_WRITE` with one
+line that names the file, so that a supervisor stops the run instead of restarting a node that
+would fail the same way; any other error raised later (in a callback) is a bug and keeps its
+traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
 
 Why no rclpy signal handlers (`SignalHandlerOptions.NO`): rclpy's SIGINT/SIGTERM handler
@@ -30,6 +33,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from dpa_msgs_py.params import ConfigError
+from dpa_runtime.exit_codes import CANNOT_WRITE, NO_SPACE_ERRNOS
 from dpa_runtime.lockstep import spin
 from dpa_runtime.sigint import POLL_S, stop_requested, take_sigint
 
@@ -69,6 +73,16 @@ def run_node(
             _spin_plain(node, stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except OSError as err:
+        if err.errno not in NO_SPACE_ERRNOS:
+            raise
+        where = err.filename or "its output"
+        print(
+            f"{program}: cannot write {where}: {err.strerror}; what was written before is kept: "
+            "make room (or raise the file-size limit), then resume the run",
+            file=sys.stderr,
+        )
+        return CANNOT_WRITE
     except RuntimeError:
         # The KeyboardInterrupt of a second stop signal that comes while rclpy's pybind11
         # code converts a call's arguments (e.g. take_message) surfaces as "Unable to convert
