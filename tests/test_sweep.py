@@ -46,6 +46,12 @@ def sweep(config, out, *flags, timeout=600):
     )
 
 
+def start_sweep(config, out, *flags, **popen) -> subprocess.Popen:
+    """`dpa sweep` in the background, its output in one pipe."""
+    command = ["dpa", "sweep", "--config", str(config), "--out", str(out), *flags]
+    return subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+
+
 def rows(path):
     untimed = (json.loads(line) for line in path.read_text().splitlines())
     return [{k: v for k, v in r.items() if k not in ("env_steps_per_s", "wall_s")} for r in untimed]
@@ -150,12 +156,7 @@ def test_a_trial_killed_mid_run_is_resumed_by_the_sweep(tmp_path):
     config = write(tmp_path, doc)
     out = tmp_path / "sweep"
     run_dir = out / "lam-0" / "seed-3"
-    proc = subprocess.Popen(
-        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--serial"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_sweep(config, out, "--serial")
     deadline = time.monotonic() + 300
     while not (run_dir / contract.RUN_CHECKPOINT_FILE).exists() or (pid := _train_pid(run_dir)) is None:
         assert time.monotonic() < deadline and proc.poll() is None, "no checkpoint came"
@@ -313,12 +314,7 @@ def test_ctrl_c_of_a_sweep_stops_its_trial_cleanly_and_the_sweep_goes_on_where_i
     doc["dpa_sweep"] = {"ros__parameters": {"seeds": [1], "lambdas": [0.0]}}
     config, out = write(tmp_path, doc), tmp_path / "sweep"
     run_dir = out / "lam-0" / "seed-1"
-    proc = subprocess.Popen(
-        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--serial"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
+    proc = start_sweep(config, out, "--serial")
     deadline = time.monotonic() + 240
     while _learner_rows(run_dir) < 2:
         assert time.monotonic() < deadline and proc.poll() is None, "the trial made no update"
@@ -349,13 +345,8 @@ def test_a_ray_sweep_killed_mid_trial_resumes_to_the_numbers_of_an_unbroken_one(
     doc["dpa_learner"]["ros__parameters"].update(total_env_steps=4096, checkpoint_every_s=0.0)
     config = write(tmp_path, doc)
     out = tmp_path / "ray"
-    proc = subprocess.Popen(
-        ["dpa", "sweep", "--config", str(config), "--out", str(out), "--max-parallel", "2"],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        start_new_session=True,  # its own process group: the kill takes Ray's processes with it
-    )
+    # its own process group: the kill takes Ray's processes with it
+    proc = start_sweep(config, out, "--max-parallel", "2", start_new_session=True)
     deadline = time.monotonic() + 300
     first = out / RUNS[0]
     while not (first / contract.RUN_CHECKPOINT_FILE).exists():

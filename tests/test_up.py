@@ -206,15 +206,21 @@ def test_chaos_every_node_killed_once_at_a_random_time_and_the_run_completes(tmp
             assert reader.message_count > 0
 
 
-def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
+def start_an_8_update_run(tmp_path, out) -> subprocess.Popen:
+    """`dpa up` of 8 updates in the background, returned once it has made 3 of them."""
     doc = yaml.safe_load(yaml.safe_dump(TINY))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
-    out = tmp_path / "run"
     proc = start_up(tmp_path, doc, out)
     deadline = time.monotonic() + 120
     while len(metrics_rows(out)) < 3:
         assert proc.poll() is None and time.monotonic() < deadline
         time.sleep(0.2)
+    return proc
+
+
+def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
+    out = tmp_path / "run"
+    proc = start_an_8_update_run(tmp_path, out)
     proc.send_signal(signal.SIGINT)  # Ctrl-C: the nodes stop cleanly, the run is not finished
     output, _ = proc.communicate(timeout=120)
     assert proc.returncode == 130 and f"dpa up --resume {out}" in output
@@ -236,14 +242,8 @@ def test_dpa_up_resume_goes_on_with_an_interrupted_run(tmp_path):
 def test_dpa_up_killed_with_sigkill_mid_run_is_resumed_to_the_end(tmp_path):
     """`dpa up` itself killed (SIGKILL: no clean-up of its own): its nodes see it gone and stop,
     closing the bag; `dpa up --resume` then finishes the run, every update logged once."""
-    doc = yaml.safe_load(yaml.safe_dump(TINY))
-    doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 8192
     out = tmp_path / "run"
-    proc = start_up(tmp_path, doc, out)
-    deadline = time.monotonic() + 120
-    while len(metrics_rows(out)) < 3:
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.2)
+    proc = start_an_8_update_run(tmp_path, out)
     proc.kill()
     proc.communicate(timeout=30)
     deadline = time.monotonic() + 60

@@ -98,6 +98,24 @@ def _ant_healthy(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     return finite & (0.2 <= qpos[:, 2]) & (qpos[:, 2] <= 1.0)
 
 
+def _planar_walker(name: str, xml: str, healthy: StateFunction) -> Robot:
+    """Hopper-v5 and Walker2d-v5 share every setting but the model and the health check."""
+    return Robot(
+        name,
+        xml,
+        frame_skip=4,
+        ctrl_cost_weight=1e-3,
+        reset_noise_scale=5e-3,
+        qvel_noise="uniform",
+        skipped_qpos=1,
+        healthy=healthy,
+        tilt=_pitch,
+        qvel_clip=10.0,
+        healthy_reward=1.0,
+        fall_when_unhealthy=True,
+    )
+
+
 ROBOTS: dict[str, Robot] = {
     "halfcheetah": Robot(
         "halfcheetah",
@@ -112,34 +130,8 @@ ROBOTS: dict[str, Robot] = {
         fall_geoms=("head", "torso"),
         head_geom="head",
     ),
-    "hopper": Robot(
-        "hopper",
-        "hopper.xml",
-        frame_skip=4,
-        ctrl_cost_weight=1e-3,
-        reset_noise_scale=5e-3,
-        qvel_noise="uniform",
-        skipped_qpos=1,
-        healthy=_hopper_healthy,
-        tilt=_pitch,
-        qvel_clip=10.0,
-        healthy_reward=1.0,
-        fall_when_unhealthy=True,
-    ),
-    "walker2d": Robot(
-        "walker2d",
-        "walker2d_v5.xml",
-        frame_skip=4,
-        ctrl_cost_weight=1e-3,
-        reset_noise_scale=5e-3,
-        qvel_noise="uniform",
-        skipped_qpos=1,
-        healthy=_walker_healthy,
-        tilt=_pitch,
-        qvel_clip=10.0,
-        healthy_reward=1.0,
-        fall_when_unhealthy=True,
-    ),
+    "hopper": _planar_walker("hopper", "hopper.xml", _hopper_healthy),
+    "walker2d": _planar_walker("walker2d", "walker2d_v5.xml", _walker_healthy),
     "ant": Robot(
         "ant",
         "ant.xml",
