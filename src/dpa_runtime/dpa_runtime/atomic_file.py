@@ -11,11 +11,15 @@ from pathlib import Path
 from typing import BinaryIO
 
 
-def write_atomic(path: Path, write: Callable[[BinaryIO], object], durable: bool = True) -> None:
+def write_atomic(
+    path: Path, write: Callable[[BinaryIO], object], durable: bool = True, previous: Path | None = None
+) -> None:
     """Write `path` through a temporary file in its folder: readers see old or new, never half.
     `durable` also syncs the file and its folder to disk, so the new version survives a machine
     that loses power; without it, only a process that dies mid-write is guarded against (for
-    files written many times a second)."""
+    files written many times a second). With `previous`, the version `path` held is kept there
+    (the new one is whole on disk before the old one moves), so a reader always finds the
+    newest, the one before, or both."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -23,6 +27,8 @@ def write_atomic(path: Path, write: Callable[[BinaryIO], object], durable: bool 
             if durable:
                 f.flush()
                 os.fsync(f.fileno())
+        if previous is not None and path.exists():
+            os.replace(path, previous)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -1,7 +1,10 @@
 """The `main()` of every DPA node: init, build, spin until Ctrl-C or shutdown, clean up.
 
-A bad configuration exits 1 with the reason and no traceback; an error raised later (in a
-callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
+A bad configuration exits 1 with the reason and no traceback; a file the node goes on from
+that it cannot use (`state_file.StateFileError`, at its start or at its first batch) exits
+`EXIT_UNUSABLE_FILE` with one line and no traceback, so that a supervisor does not start it
+again for nothing; any other error raised later (in a callback) is a bug and keeps its
+traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
 
 Why no rclpy signal handlers (`SignalHandlerOptions.NO`): rclpy's SIGINT/SIGTERM handler
@@ -32,6 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 from dpa_msgs_py.params import ConfigError
 from dpa_runtime.lockstep import spin
 from dpa_runtime.sigint import POLL_S, stop_requested, take_sigint
+from dpa_runtime.state_file import EXIT_UNUSABLE_FILE, RESTORE_OR_START_AFRESH, StateFileError
 
 
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
@@ -59,6 +63,8 @@ def run_node(
     try:
         try:
             node = make_node()
+        except StateFileError:
+            raise
         except (ConfigError, ValueError) as err:
             print(f"{program}: configuration error: {err}", file=sys.stderr)
             return 1
@@ -67,6 +73,9 @@ def run_node(
             spin(node, node.lockstep, until=stop)
         else:
             _spin_plain(node, stop)
+    except StateFileError as err:
+        print(f"{program}: {err}: {RESTORE_OR_START_AFRESH}", file=sys.stderr, flush=True)
+        return EXIT_UNUSABLE_FILE
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

@@ -19,6 +19,7 @@ from pathlib import Path
 from dpa_msgs_py import contract
 from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import read_json
 
 
 @dataclass
@@ -40,15 +41,16 @@ class RunStatus:
 
 
 def read_status(run_dir: Path) -> RunStatus | None:
-    """The folder's run.json, or None when it has none (or one that is not a run status).
+    """The folder's run.json, or None when it has none; StateFileError for one that is not a
+    run status (it is written atomically and durably: only a damaged or foreign file is that).
     Fields this code does not know (a newer writer's) are left out, not refused: the report
     reads archived runs of many commits."""
-    try:
-        doc = json.loads((run_dir / contract.RUN_FILE).read_text())
-        known = {f.name for f in fields(RunStatus)}
-        return RunStatus(**{k: v for k, v in doc.items() if k in known})
-    except (OSError, ValueError, TypeError, AttributeError):  # AttributeError: not an object
+    path = run_dir / contract.RUN_FILE
+    if not path.exists():
         return None
+    doc = read_json(path, "a run status", ("state", "commit"))  # StateFileError
+    known = {f.name for f in fields(RunStatus)}
+    return RunStatus(**{k: v for k, v in doc.items() if k in known})  # (both required fields there)
 
 
 RUNNING, FINISHED = contract.RUN_RUNNING, contract.RUN_FINISHED

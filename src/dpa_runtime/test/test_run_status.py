@@ -1,9 +1,12 @@
-"""run_status: run.json read back as its record; anything else is no status."""
+"""run_status: run.json read back as its record; no file is no status, anything else refused."""
 
 import json
 
+import pytest
+
 from dpa_msgs_py import contract
 from dpa_runtime.run_status import RunStatus, read_status
+from dpa_runtime.state_file import StateFileError
 
 
 def test_a_status_is_read_back_and_fields_of_a_newer_writer_are_left_out(tmp_path):
@@ -14,10 +17,15 @@ def test_a_status_is_read_back_and_fields_of_a_newer_writer_are_left_out(tmp_pat
     assert status.finished
 
 
-def test_no_file_a_corrupt_one_or_one_without_a_state_is_no_status(tmp_path):
+def test_no_file_is_no_status_and_a_corrupt_one_or_one_without_a_state_is_refused(tmp_path):
     assert read_status(tmp_path) is None
-    for text in ("{not json", "[1, 2]", json.dumps({"commit": "abc"})):
+    for text, why in (
+        ("{not json", "not JSON"),
+        ("[1, 2]", "JSON holding a list"),
+        (json.dumps({"commit": "abc"}), "JSON without 'state'"),
+    ):
         (tmp_path / contract.RUN_FILE).write_text(text)
-        assert read_status(tmp_path) is None, text
+        with pytest.raises(StateFileError, match=f"run.json is not a run status: {why}"):
+            read_status(tmp_path)
     (tmp_path / contract.RUN_FILE).write_text(json.dumps({"state": contract.RUN_RUNNING, "commit": ""}))
     assert not read_status(tmp_path).finished
