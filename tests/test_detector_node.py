@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 
+from dpa_bringup.node_process import isolated_env
 from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
 from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_step, encode_table
 from dpa_msgs_py.event_codec import decode_events, flip_from_event, task_change_from_event
 from dpa_msgs_py.records import REWARD_PARTS, StepBatch
+from dpa_runtime.state_file import EXIT_UNUSABLE_FILE
 
 DETECTOR = "dpa_detector.detector_node"
 WAIT = 30.0
@@ -152,8 +156,8 @@ def test_a_service_switch_of_a_free_running_sim_is_detected_within_20k_env_steps
     assert int(detector_values(diags).get("batches", "0")) > 0
 
 
-def test_a_restarted_detector_goes_on_from_its_checkpoint_and_one_it_cannot_read_is_kept_aside(
-    start_node, client, tmp_path
+def test_a_restarted_detector_goes_on_from_its_checkpoint_or_the_one_before_or_stops_saying_why(
+    start_node, client, tmp_path, domain_id
 ):
     path = tmp_path / "detector_checkpoint.pt"
     config = DetectorConfig(methods=["dynamics"])
@@ -170,21 +174,35 @@ def test_a_restarted_detector_goes_on_from_its_checkpoint_and_one_it_cannot_read
     steps.publish(encode_step(synthetic_batch(8, 2, None, 0.0)))
     client.wait_for(lambda: detector_values(diags).get("batches") == "8", WAIT, "the next batch")
     client.wait_for(
-        lambda: load_checkpoint(config, path).counters.batches == 8, WAIT, "the node's own checkpoint"
+        lambda: load_checkpoint(config, path).value.counters.batches == 8, WAIT, "the node's own checkpoint"
     )
     assert node.stop() == 0
 
-    path.write_bytes(b"not a checkpoint")
+    path.write_bytes(b"not a checkpoint")  # the last one damaged: the one before (7 batches) is used
     fresh = client.collect(contract.DIAGNOSTICS)
     again = start_node(DETECTOR, params, name="detector-again")
-    # afresh: no batch of before, perhaps the last one again (the step topic is latched)
-    client.wait_for(lambda: detector_values(fresh).get("batches") in ("0", "1"), START_WAIT, "a fresh start")
-    client.wait_for(lambda: "is not a detector checkpoint" in again.log_tail(50), WAIT, "the reason logged")
-    assert again.alive() and not path.exists()
-    (aside,) = tmp_path.glob("detector_checkpoint.pt.corrupt-*")
-    assert aside.read_bytes() == b"not a checkpoint"
+    # the 7 batches of the one before, perhaps the last one again (the step topic is latched)
+    client.wait_for(lambda: detector_values(fresh).get("batches") in ("7", "8"), START_WAIT, "the one before")
+    said = "detector_checkpoint.pt is not a detector checkpoint: not a torch file"
+    client.wait_for(lambda: said in again.log_tail(50), WAIT, "the fallback said")
+    assert "went back to detector_checkpoint.prev.pt (7 batches" in again.log_tail(50)
+    assert (tmp_path / "detector_checkpoint.pt.unreadable").read_bytes() == b"not a checkpoint"
     # Its next checkpoint is a minute away: the state of a clean stop is saved at the stop.
     steps.publish(encode_step(synthetic_batch(20, 2, None, 0.0)))
     client.wait_for(lambda: detector_values(fresh).get("env_steps") == "40", WAIT, "the batch after it")
     assert again.stop() == 0
-    assert load_checkpoint(config, path).counters.env_steps == 40
+    assert load_checkpoint(config, path).value.counters.env_steps == 40
+
+    # Neither usable: the node stops at its start with one line, and touches neither file.
+    for damaged in (path, path.with_name("detector_checkpoint.prev.pt")):
+        damaged.write_bytes(damaged.read_bytes()[:300])
+    before = {f.name: f.read_bytes() for f in tmp_path.glob("detector_checkpoint*")}
+    args = [f"checkpoint_file:={path}", "methods:=[dynamics]"]
+    stopped = subprocess.run(
+        [sys.executable, "-m", DETECTOR, "--ros-args", *(a for arg in args for a in ("-p", arg))],
+        env=isolated_env(domain_id), capture_output=True, text=True, timeout=START_WAIT,
+    )  # fmt: skip
+    assert stopped.returncode == EXIT_UNUSABLE_FILE, stopped.stderr
+    assert f"detector_node: {path} is not a detector checkpoint: a torch file cut short" in stopped.stderr
+    assert "Traceback" not in stopped.stderr and "weights_only" not in stopped.stderr
+    assert {f.name: f.read_bytes() for f in tmp_path.glob("detector_checkpoint*")} == before

@@ -12,19 +12,20 @@ import time
 from pathlib import Path
 
 from dpa_bringup.progress_line import print_progress
-from dpa_bringup.run_checkpoint import RunCheckpointError, load_run_checkpoint, save_run_checkpoint
+from dpa_bringup.run_checkpoint import load_run_checkpoint, read_run_checkpoint, save_run_checkpoint
 from dpa_bringup.run_folder import RunRefused, config_doc
 from dpa_bringup.run_plan import RunPlan
 from dpa_bringup.task_labeller import TaskLabeller
 from dpa_evaluator.config import EvaluatorConfig
 from dpa_evaluator.policy_evaluator import PolicyEvaluator
-from dpa_learner.continual_learner import ContinualLearner
+from dpa_learner.continual_learner import ContinualLearner, how_far_back
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import PolicyWeights, UpdateStats
 from dpa_runtime.atomic_file import keep_rows
 from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
+from dpa_runtime.state_file import RESTORE_OR_START_AFRESH, StateFileError, previous_of, restore
 from dpa_sim.sim_session import SimSession
 
 
@@ -90,12 +91,15 @@ def run_in_process(plan: RunPlan, out: Path, progress: bool, resume: bool, recor
             "cannot resume: only the dynamics detector's state is checkpointed"
         )
     out.mkdir(parents=True, exist_ok=True)
-    run = InProcessRun(plan, out, labeller, stream, progress)
     try:
-        run.start(resume)
-        run.loop()
-    finally:
-        run.close()
+        run = InProcessRun(plan, out, labeller, stream, progress)  # opens the anchor store
+        try:
+            run.start(resume)
+            run.loop()
+        finally:
+            run.close()
+    except StateFileError as err:  # a file the run goes on from (its checkpoint, run.json, anchors)
+        raise RunRefused(f"{err}: {RESTORE_OR_START_AFRESH}") from None
     run.finish()
     print(
         f"dpa train: {run.learner.env_steps} env-steps, {run.learner.updates} updates "
@@ -113,44 +117,50 @@ class InProcessRun:
     def __init__(self, plan: RunPlan, out: Path, labeller: TaskLabeller, stream, progress: bool) -> None:
         self.plan, self.out, self.labeller, self.stream, self.progress = plan, out, labeller, stream, progress
         self.checkpoint_file = out / contract.RUN_CHECKPOINT_FILE
-        self.session = SimSession(plan.sim)
-        shape, store = self.session.current.batch.shape, out / plan.learner.anchor.store_dir
-        self.learner = ContinualLearner(plan.learner, shape, store, on_metrics=lambda row: None)
+        self.session, self.learner = self._build()
         self.evaluator: InProcessEvaluator | None = None
         self.status: RunStatus | None = None
         self.logs: list = [] if stream is None else [stream]  # closed at the end, whatever happens
         self.t0 = time.monotonic()
         self.wall_before = 0.0
 
+    def _build(self) -> tuple[SimSession, ContinualLearner]:
+        session = SimSession(self.plan.sim)
+        shape, store = session.current.batch.shape, self.out / self.plan.learner.anchor.store_dir
+        return session, ContinualLearner(self.plan.learner, shape, store, on_metrics=lambda row: None)
+
     def start(self, resume: bool) -> None:
-        """A new run, or the interrupted one resumed; RunRefused when it cannot resume."""
+        """A new run, or the interrupted one resumed; StateFileError when it cannot resume."""
         status = read_status(self.out) if resume else None
-        resuming = status is not None and self.checkpoint_file.exists()
-        if not resuming:
+        resuming = status is not None and self._restore(status)
+        if not resuming:  # a new run, or one killed before its first checkpoint
             logs = (
                 contract.METRICS_FILE,
                 contract.EVAL_FILE,
                 contract.TASK_CHANGES_FILE,
                 contract.ALARMS_FILE,
             )
-            for stale in (*(self.out / name for name in logs), self.checkpoint_file):
-                stale.unlink(missing_ok=True)
+            stale = (self.checkpoint_file, previous_of(self.checkpoint_file))
+            for path in (*(self.out / name for name in logs), *stale):
+                path.unlink(missing_ok=True)
             doc = config_doc(self.plan.sim, self.plan.learner)
             (self.out / contract.CONFIG_FILE).write_text(json.dumps(doc, indent=2))
             status = RunStatus(RUNNING, source_commit(), total_env_steps=self.plan.learner.total_env_steps)
-        else:
-            self._restore(status)
         status.commit = status.commit or source_commit()
         write_status(self.out, status)
         self.status, self.wall_before = status, status.wall_s
         self._open_logs(purge=self.learner.env_steps + 1 if resuming else None)
 
-    def _restore(self, status: RunStatus) -> None:
+    def _restore(self, status: RunStatus) -> bool:
+        """Go on from the run's checkpoint, or the one before it when that cannot be used;
+        False when it has none (killed before its first). StateFileError when neither can."""
+        restored = restore(self.checkpoint_file, read_run_checkpoint, self._resumed)
+        if restored is None:
+            return False
         learner = self.learner
-        try:
-            load_run_checkpoint(self.checkpoint_file, self.session, learner, self.labeller)
-        except RunCheckpointError as err:
-            raise RunRefused(f"cannot resume: {err}") from err
+        if restored.newest_problem is not None:
+            back = how_far_back(learner, self.out / contract.METRICS_FILE)
+            print(f"dpa train: {restored.fallback_line(back)}", file=sys.stderr)
         keep_rows(self.out / contract.METRICS_FILE, lambda row: row["update"] <= learner.updates)
         keep_rows(self.out / contract.EVAL_FILE, lambda row: row["eval_index"] < learner.eval_index)
         status.resumes += 1
@@ -158,6 +168,14 @@ class InProcessRun:
             f"dpa train: resuming {self.out} at env-step {learner.env_steps} (update {learner.updates})",
             file=sys.stderr,
         )
+        return True
+
+    def _resumed(self, state: dict) -> None:
+        """A fresh session and learner put where a checkpoint's `state` left them (fresh: a
+        checkpoint that did not fit may have loaded half of itself into the last ones)."""
+        session, learner = self._build()
+        load_run_checkpoint(state, session, learner, self.labeller)
+        self.session, self.learner = session, learner
 
     def _open_logs(self, purge: int | None) -> None:
         """metrics.jsonl, TensorBoard and eval.jsonl; a resumed run's TensorBoard drops what
@@ -211,4 +229,5 @@ class InProcessRun:
     def finish(self) -> None:
         self.learner.save_policy(self.out / contract.POLICY_FILE)
         self._write_status(FINISHED)
-        self.checkpoint_file.unlink(missing_ok=True)
+        for checkpoint in (self.checkpoint_file, previous_of(self.checkpoint_file)):
+            checkpoint.unlink(missing_ok=True)

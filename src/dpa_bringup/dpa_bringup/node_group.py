@@ -6,6 +6,8 @@ to `max_restarts` times per node, after a back-off that doubles each time, with 
 arguments it was given for restarts (a recorder appends to its bag, a sim goes on from its
 progress file; the learner finds its checkpoint). A node that keeps dying, or any death
 without a policy, ends the run: the caller is told which node and shown its last log lines.
+A node that exits because a file it goes on from cannot be used (`EXIT_UNUSABLE_FILE`) is
+not started again, which could not help: `NodeRefused` ends the run at once, with its line.
 Nodes stop in the reverse order of their start, so a recorder started first records until
 the end.
 """
@@ -21,6 +23,7 @@ from typing import TYPE_CHECKING
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py import contract
 from dpa_msgs_py.contract import NodeInfo
+from dpa_runtime.state_file import EXIT_UNUSABLE_FILE
 
 if TYPE_CHECKING:
     from dpa_bringup.run_plan import RunPlan
@@ -34,6 +37,14 @@ class NodeDied(RuntimeError):
             f"{node.name} exited with code {code}{again}; its last log lines:\n{node.log_tail()}"
         )
         self.node = node
+
+
+class NodeRefused(NodeDied):
+    """A node that cannot go on from its files; it reads as the node's own line about them."""
+
+    def __str__(self) -> str:
+        said = [line for line in self.node.log_tail().splitlines() if line.startswith(f"{self.node.name}: ")]
+        return said[-1] if said else super().__str__()
 
 
 @dataclass
@@ -101,7 +112,8 @@ class NodeGroup:
         period_s: float = 0.2,
     ) -> None:
         """Until `main` exits with 0; restarts the nodes that die (with a Respawn policy),
-        raises NodeDied for one that dies for good, TimeoutError after `timeout_s`. `poll`
+        raises NodeDied for one that dies for good (NodeRefused for one whose files cannot be
+        used), TimeoutError after `timeout_s`. `poll`
         runs every `period_s` (progress lines)."""
         t0 = time.monotonic()
         name = main.name
@@ -113,6 +125,8 @@ class NodeGroup:
                 if node.name == name and node.proc.returncode == 0:
                     poll()
                     return
+                if node.proc.returncode == EXIT_UNUSABLE_FILE:
+                    raise NodeRefused(node)
                 if self.respawn is None or member.restarts >= self.respawn.max_restarts:
                     raise NodeDied(node, member.restarts)
                 self._restart(member)

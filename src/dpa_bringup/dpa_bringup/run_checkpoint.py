@@ -4,7 +4,8 @@ the task labeller (the detector a run follows) together, taken right after an up
 In-process nothing else is in flight at that point (the evaluator has scored every policy
 the learner published before the next batch), so `dpa train --resume` goes on from it with
 the very numbers of a run that never stopped. The file is one `torch.save` of tensors and
-plain data, written atomically and read back with `weights_only=True`.
+plain data, written atomically with the one before kept beside it (run_checkpoint.prev.pt),
+and read back as tensors and plain data only (`dpa_runtime.state_file`).
 """
 
 from __future__ import annotations
@@ -16,17 +17,14 @@ import numpy as np
 import torch
 
 from dpa_learner.continual_learner import ContinualLearner
-from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import StateFileError, read_torch, save_torch
 from dpa_sim.sim_session import SimSession
 
 if TYPE_CHECKING:
     from dpa_bringup.task_labeller import TaskLabeller
 
 VERSION = 1
-
-
-class RunCheckpointError(RuntimeError):
-    """A run checkpoint cannot be used; the message says which file and why."""
+KEYS = ("version", "sim", "learner", "anchors")
 
 
 def _to_torch(value: Any) -> Any:
@@ -62,25 +60,23 @@ def save_run_checkpoint(
         "anchors": learner.store.export(),
         "labeller": labeller.state_dict(),  # (tensors and plain data already)
     }
-    write_atomic(path, lambda f: torch.save(state, f))
+    save_torch(path, state)  # the one before kept as run_checkpoint.prev.pt
+
+
+def read_run_checkpoint(path: Path) -> dict:
+    """A run checkpoint's contents; StateFileError when the file is not one (of this version)."""
+    state = read_torch(path, "a run checkpoint", KEYS)
+    if state["version"] != VERSION:
+        raise StateFileError(path, f"is a run checkpoint of version {state['version']}, not {VERSION}")
+    return state
 
 
 def load_run_checkpoint(
-    path: Path, session: SimSession, learner: ContinualLearner, labeller: TaskLabeller
+    state: dict, session: SimSession, learner: ContinualLearner, labeller: TaskLabeller
 ) -> None:
     """Put a freshly built session, learner (and its anchor store) and labeller where the
-    checkpoint left them. RunCheckpointError when the file is not a usable checkpoint of
-    this run."""
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # a damaged or foreign file fails in many ways; all mean "unusable"
-        raise RunCheckpointError(f"{path}: not a loadable checkpoint ({type(err).__name__}: {err})") from err
-    if not isinstance(state, dict) or state.get("version") != VERSION:
-        raise RunCheckpointError(f"{path}: not a version {VERSION} run checkpoint")
-    try:
-        session.load_state_dict(_to_numpy(state["sim"]))
-        learner.store.restore(state["anchors"])  # first: the learner loads its anchors from it
-        learner.load_state_dict(state["learner"])
-        labeller.load_state_dict(state.get("labeller", {}))  # (none in an oracle run's older checkpoints)
-    except (KeyError, ValueError, TypeError, RuntimeError) as err:
-        raise RunCheckpointError(f"{path}: does not fit this run ({type(err).__name__}: {err})") from err
+    checkpoint's `state` left them; one of `state_file.MISFIT_ERRORS` for another run's."""
+    session.load_state_dict(_to_numpy(state["sim"]))
+    learner.store.restore(state["anchors"])  # first: the learner loads its anchors from it
+    learner.load_state_dict(state["learner"])
+    labeller.load_state_dict(state.get("labeller", {}))  # (none in an oracle run's older checkpoints)

@@ -16,6 +16,7 @@ from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import to_flat
 from dpa_runtime.run_status import FINISHED, RunStatus, read_status
+from dpa_runtime.state_file import RESTORE_OR_START_AFRESH, StateFileError, read_json
 from dpa_sim.config import SimConfig
 
 
@@ -46,10 +47,18 @@ def differences(stored: dict, current: dict) -> list[str]:
 
 def check_out(out: Path, doc: dict, resume: bool) -> RunStatus | None:
     """The status of the run in `out` (None: none yet), after refusing (RunRefused) a folder
-    that holds another experiment's run, and a resume of a folder that holds no run."""
-    status, config_file = read_status(out), out / contract.CONFIG_FILE
-    if status is not None and config_file.exists():
-        found = differences(json.loads(config_file.read_text()), doc)
+    that holds another experiment's run, a resume of a folder that holds no run, and a folder
+    whose run.json or config.json cannot be read (nothing there is touched)."""
+    config_file = out / contract.CONFIG_FILE
+    try:
+        status = read_status(out)
+        stored = None
+        if status is not None and config_file.exists():
+            stored = read_json(config_file, "a run configuration")
+    except StateFileError as err:
+        raise RunRefused(f"{err}: {RESTORE_OR_START_AFRESH}") from None
+    if stored is not None:
+        found = differences(stored, doc)
         if found:
             listed = "; ".join(found[:3])
             raise RunRefused(f"{out} holds a run of another experiment ({listed}); choose another --out")

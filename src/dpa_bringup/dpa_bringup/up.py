@@ -22,7 +22,7 @@ from collections import Counter
 from pathlib import Path
 
 from dpa_bringup.graph_client import GraphClient
-from dpa_bringup.node_group import NodeDied, NodeGroup, Respawn, start_plan
+from dpa_bringup.node_group import NodeDied, NodeGroup, NodeRefused, Respawn, start_plan
 from dpa_bringup.run_lock import run_holding
 from dpa_bringup.run_plan import RunFolders, RunPlan, up_plan
 from dpa_msgs_py import contract
@@ -33,6 +33,7 @@ from dpa_msgs_py.records import MalformedRecord, UpdateStats
 from dpa_recorder.recorder_config import RecorderConfig
 from dpa_runtime import float_kernels
 from dpa_runtime.run_status import FINISHED, RUNNING, RunStatus, read_status, source_commit, write_status
+from dpa_runtime.state_file import RESTORE_OR_START_AFRESH, StateFileError
 
 RECORDER_WAIT_S = 60.0  # a recorder's start on a busy machine takes seconds, not this
 
@@ -93,7 +94,10 @@ def run_up(config: str | Path | None, out: str | Path, resume: bool = False) -> 
 
 def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     folders = RunFolders(out)
-    status = read_status(folders.root)
+    try:
+        status = read_status(folders.root)
+    except StateFileError as err:
+        return _refuse(f"{err}: {RESTORE_OR_START_AFRESH}")
     if resume:
         if status is None or not folders.experiment.exists():
             return _refuse(
@@ -131,6 +135,8 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     if code == 0 and status.env_steps + rollout > plan.learner.total_env_steps:
         status.state = FINISHED  # the learner stops once no whole rollout fits any more
     write_status(folders.root, status)
+    if code == REFUSED:  # a node could not go on from its files: nothing new to analyse
+        return code
     if plan.up.record and plan.up.analyse and folders.bag.exists():
         analysed = _analyse(folders)  # an empty bag (a node died at once) cannot be analysed
         code = code or analysed  # the first failure is the run's exit code
@@ -144,13 +150,17 @@ def _run_up(config: str | Path | None, out: Path, resume: bool) -> int:
     return code
 
 
+REFUSED = 2  # the exit code of a run refused, before or at its start
+
+
 def _refuse(reason: object) -> int:
     print(f"dpa up: {reason}", file=sys.stderr)
-    return 2
+    return REFUSED
 
 
 def _supervise(plan: RunPlan, folders: RunFolders, resume: bool) -> int:
-    """The nodes from their start to the learner's end (or a stop); 0, 1 (failed) or 130 (Ctrl-C)."""
+    """The nodes from their start to the learner's end (or a stop); 0, 1 (failed), REFUSED (a
+    node could not use a file it goes on from) or 130 (Ctrl-C)."""
     up = plan.up
     respawn = Respawn(up.max_restarts, up.restart_backoff_s) if up.max_restarts else None
     code, t0 = 0, time.monotonic()
@@ -173,6 +183,10 @@ def _supervise(plan: RunPlan, folders: RunFolders, resume: bool) -> int:
                 print(file=sys.stderr)
                 _say(f"interrupted: stopping the nodes (go on with: dpa up --resume {folders.root})")
                 code = 130
+            except NodeRefused as err:  # starting it again cannot help: the run stops now
+                print(file=sys.stderr)
+                _say(f"stopping the nodes: {err}")
+                code = REFUSED
             except (TimeoutError, NodeDied) as err:
                 print(file=sys.stderr)
                 _say(

@@ -2,9 +2,10 @@
 
 All methods see the same batches, so their events can be compared on one run; the node
 and the offline scoreboard (`dpa detect-eval`) both drive a DetectionSession. A session's
-state (`save_checkpoint` / `load_checkpoint`) lets a restarted detector_node go on where it
-was: the dynamics detector's models, phase and labels, and the counters. Detectors without
-a state (reward, state_gmm) and the flip detector start again from nothing.
+state (`save_checkpoint` / `load_checkpoint`, the one before kept beside it) lets a restarted
+detector_node go on where it was: the dynamics detector's models, phase and labels, and the
+counters. Detectors without a state (reward, state_gmm) and the flip detector start again
+from nothing.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from dpa_detector.flip_detector import FlipDetector
 from dpa_detector.reward_detector import RewardDeclineDetector
 from dpa_detector.state_gmm_detector import StateGmmDetector
 from dpa_msgs_py.records import FlipEvent, StepBatch, TaskChange
-from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import Restored, read_torch, restore, save_torch
 
 DETECTOR_CLASSES: dict[str, type[ChangeDetector]] = {
     "dynamics": DynamicsResidualDetector,
@@ -37,8 +38,7 @@ def make_detector(method: str, config: DetectorConfig) -> ChangeDetector:
     return DETECTOR_CLASSES[method](getattr(config, method))
 
 
-class DetectorCheckpointError(ValueError):
-    """A session checkpoint that cannot be read, or that another configuration wrote."""
+CHECKPOINT_KEYS = ("methods", "detectors", "counters")
 
 
 @dataclass
@@ -104,8 +104,10 @@ class DetectionSession:
         }
 
     def load_state_dict(self, state: dict) -> None:
+        """Where `state_dict()` was; ValueError (or another of `state_file.MISFIT_ERRORS`) for
+        the state of another configuration."""
         if state.get("methods") != list(self.config.methods):
-            raise DetectorCheckpointError(
+            raise ValueError(
                 f"it holds the methods {state.get('methods')}, this detector runs {self.config.methods}"
             )
         for d in self.detectors:
@@ -117,31 +119,21 @@ class DetectionSession:
 
 
 def save_checkpoint(session: DetectionSession, path: str | Path) -> None:
-    """The session's state to `path`, atomically: a crash mid-write leaves the last one whole."""
-    state = session.state_dict()
-    write_atomic(Path(path), lambda f: torch.save(state, f))
+    """The session's state to `path`, atomically: a crash mid-write leaves the last one whole
+    (and the one before it, kept as detector_checkpoint.prev.pt)."""
+    save_torch(Path(path), session.state_dict())
 
 
-def load_checkpoint(config: DetectorConfig, path: str | Path) -> DetectionSession | None:
-    """A session of `config` restored from `path`; None when there is no such file.
-    DetectorCheckpointError, saying why, when it cannot be read or another configuration
-    wrote it."""
-    path = Path(path)
-    if not path.exists():
-        return None
-    try:
-        state = torch.load(path, weights_only=True)  # never executes what it loads
-    except Exception as err:  # truncated, not a torch file, or a pickle that is not plain data
-        raise DetectorCheckpointError(
-            f"{path} is not a detector checkpoint ({type(err).__name__}: {err})"
-        ) from None
-    session = DetectionSession(config)
-    try:
+def load_checkpoint(config: DetectorConfig, path: str | Path) -> Restored[DetectionSession] | None:
+    """A session of `config` restored from `path`, or from the checkpoint before it when that
+    one cannot be used (`Restored` says which and why); None when there is neither.
+    StateFileError, saying why in one line, when neither can be used."""
+
+    def session_of(state: dict) -> DetectionSession:
+        session = DetectionSession(config)  # fresh for each file: one that did not fit may have loaded half
         session.load_state_dict(state)
-    except DetectorCheckpointError as err:
-        raise DetectorCheckpointError(f"{path}: {err}") from None
-    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as err:
-        raise DetectorCheckpointError(
-            f"{path} does not fit this detector ({type(err).__name__}: {err})"
-        ) from None
-    return session
+        return session
+
+    return restore(
+        Path(path), lambda file: read_torch(file, "a detector checkpoint", CHECKPOINT_KEYS), session_of
+    )

@@ -9,26 +9,20 @@ method (DESIGN.md §3), so all of them can be compared on one recorded run. A ma
 batch is logged, counted and skipped; the detectors go on with the next one. Batches that
 never reach the node (a node that lags a free-running sim loses some: gaps in the sim's step
 ids) are counted as `missed` in the diagnostics and logged. With
-`checkpoint_file`, a restarted node goes on from its last checkpoint (a file it cannot read
-is logged, kept aside as <file>.corrupt-<time>, and the node starts afresh).
+`checkpoint_file`, a restarted node goes on from its last checkpoint, or from the one before
+it when the last cannot be used (said in one line); when neither can, the node exits with
+state_file.EXIT_UNUSABLE_FILE and one line saying why.
 """
 
 from __future__ import annotations
 
 import sys
-import time
-from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
 from dpa_detector.config import DetectorConfig
-from dpa_detector.detection_session import (
-    DetectionSession,
-    DetectorCheckpointError,
-    load_checkpoint,
-    save_checkpoint,
-)
+from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step
 from dpa_msgs_py.event_codec import encode_events, flip_event, task_change_event
@@ -69,22 +63,20 @@ class DetectorNode(Node):
         )
 
     def _restored(self, cfg: DetectorConfig) -> DetectionSession | None:
+        """The session of the last checkpoint (or of the one before it, when the last cannot be
+        used); None without one. StateFileError (the node stops, saying why) when neither can."""
         if not cfg.checkpoint_file:
             return None
-        path = Path(cfg.checkpoint_file)
-        try:
-            session = load_checkpoint(cfg, path)
-        except DetectorCheckpointError as err:
-            aside = path.with_name(f"{path.name}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
-            path.rename(aside)
-            self.get_logger().error(f"starting afresh: {err} (kept as {aside})")
+        restored = load_checkpoint(cfg, cfg.checkpoint_file)
+        if restored is None:
             return None
-        if session is not None:
-            c = session.counters
-            self.get_logger().info(
-                f"resumed from {path}: {c.batches} batches, env-step {c.env_steps}, tasks {session.tasks()} "
-                f"(restored: {session.resumable_methods()}; the others start afresh)"
-            )
+        session, c = restored.value, restored.value.counters
+        if restored.newest_problem is not None:
+            self.get_logger().warning(restored.fallback_line(f"{c.batches} batches, env-step {c.env_steps}"))
+        self.get_logger().info(
+            f"resumed from {restored.path}: {c.batches} batches, env-step {c.env_steps}, "
+            f"tasks {session.tasks()} (restored: {session.resumable_methods()}; the others start afresh)"
+        )
         return session
 
     def _checkpoint(self) -> None:

@@ -18,13 +18,9 @@ import torch
 
 from dpa_detector.change_detector import FALSE_ALARM, KNOWN_TASK, NEW_TASK, AlarmDecision
 from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig, dynamics_options
-from dpa_detector.detection_session import (
-    DetectionSession,
-    DetectorCheckpointError,
-    load_checkpoint,
-    save_checkpoint,
-)
+from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
 from dpa_detector.dynamics_detector import DynamicsResidualDetector
+from dpa_runtime.state_file import StateFileError
 from dpa_sim.morphology import resolve_morphologies
 from dpa_sim.robot_batch import RobotBatch
 
@@ -315,21 +311,21 @@ def test_a_session_checkpoint_goes_on_where_it_was_and_a_bad_file_is_refused(swi
     changes = dynamics_changes(first, batches[:150])  # before the switch (batch 200 here)
     path = tmp_path / "detector_checkpoint.pt"
     save_checkpoint(first, path)
-    resumed = load_checkpoint(config, path)
+    resumed = load_checkpoint(config, path).value
     assert resumed.counters.batches == 150 and resumed.tasks()["dynamics"] == first.tasks()["dynamics"]
     assert not changes and dynamics_changes(resumed, batches[150:]) == expected  # found after the restore
     assert resumed.counters.batches == whole.counters.batches
     assert load_checkpoint(config, tmp_path / "none.pt") is None
 
     other = dataclasses.replace(config, methods=["dynamics"])
-    with pytest.raises(DetectorCheckpointError, match="it holds the methods"):
+    with pytest.raises(StateFileError, match="does not fit this run .it holds the methods"):
         load_checkpoint(other, path)
     path.write_bytes(path.read_bytes()[:1000])  # cut short, as by a full disk
-    with pytest.raises(DetectorCheckpointError, match="is not a detector checkpoint"):
+    with pytest.raises(StateFileError, match="is not a detector checkpoint: a torch file cut short"):
         load_checkpoint(config, path)
     marker = tmp_path / "ran"
     torch.save(RunsCode(marker), path)
-    with pytest.raises(DetectorCheckpointError, match="is not a detector checkpoint"):
+    with pytest.raises(StateFileError, match="is not a detector checkpoint: it holds more than tensors"):
         load_checkpoint(config, path)
     assert not marker.exists()
 

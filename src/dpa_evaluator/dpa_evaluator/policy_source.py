@@ -6,8 +6,8 @@ SOURCE is one of:
 * a learner checkpoint (`checkpoint.pt` of learner_node, `run_checkpoint.pt` of `dpa train`);
 * `RUN/anchors/<id>`: one anchor of a run's anchor store.
 
-Everything is loaded as tensors only (`weights_only=True`, safetensors): loading never runs
-code. What cannot be used raises PolicySourceError, one line that names the file.
+Everything is loaded as tensors only (`dpa_runtime.state_file`, safetensors): loading never
+runs code. What cannot be used raises PolicySourceError, one line that names the file.
 """
 
 from __future__ import annotations
@@ -16,8 +16,6 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-import torch
-
 from dpa_evaluator.evaluation import snapshot_of
 from dpa_learner.anchor_store import AnchorStore, AnchorStoreError
 from dpa_learner.snapshot import PolicySnapshot
@@ -25,6 +23,7 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.params import from_flat, params_of, read_params_doc, section_params
 from dpa_msgs_py.policy_codec import policy_from_bytes
 from dpa_msgs_py.records import MalformedRecord
+from dpa_runtime.state_file import StateFileError, read_torch
 from dpa_sim.config import SimConfig
 
 
@@ -71,10 +70,10 @@ def _from_safetensors(path: Path) -> PolicySnapshot:
 def _from_checkpoint(path: Path) -> PolicySnapshot:
     """The policy of a learner checkpoint (learner_node's) or a run checkpoint (`dpa train`'s)."""
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # a damaged or foreign file fails in many ways: all mean "not one"
-        raise PolicySourceError(f"{path}: not a checkpoint ({type(err).__name__})") from None
-    learner = state.get("learner", state) if isinstance(state, dict) else None
+        state = read_torch(path, "a checkpoint")
+    except StateFileError as err:
+        raise PolicySourceError(str(err)) from None
+    learner = state.get("learner", state)
     policy = learner.get("policy") if isinstance(learner, dict) else None
     if not isinstance(policy, dict):
         raise PolicySourceError(f"{path}: a checkpoint without a policy")

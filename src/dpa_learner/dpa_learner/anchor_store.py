@@ -7,13 +7,14 @@ The store is a folder:
     vanilla-00003.pt  one snapshot: torch.save of a dict of plain tensors
 
 Every file is written atomically (a temporary file in the same folder, fsync, os.replace),
-so a crash leaves either the old or the new version, never half a file. Weight files are
-read with `torch.load(..., weights_only=True)`, which refuses anything but tensors and plain
-containers: a weight file cannot run code.
+so a crash leaves either the old or the new version, never half a file; the index before the
+last change is kept as index.prev.json. Files are read through `dpa_runtime.state_file`:
+weight files as tensors only (`weights_only=True`), so a weight file cannot run code.
 
-A weight file that is missing or unreadable raises `AnchorStoreError` naming it, and the
-other anchors are still served. An unreadable index is moved aside to
-`index.json.corrupt-<time>` and the store starts empty, with a logged warning.
+A weight file that is missing or unusable raises `AnchorStoreError` naming it, and the other
+anchors are still served. An unusable index falls back to index.prev.json (said in one logged
+line; the unusable one kept as index.json.unreadable); when that cannot be used either,
+opening the store raises AnchorStoreError, and nothing in the folder is touched.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -31,6 +31,7 @@ import torch
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.contract import check_task_name
 from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import StateFileError, read_json, read_torch, restore, save_json
 
 log = logging.getLogger(__name__)
 
@@ -38,13 +39,12 @@ INDEX_FILE = "index.json"
 INDEX_VERSION = 1
 
 
-class AnchorStoreError(RuntimeError):
+class AnchorStoreError(StateFileError):
     """A file of the anchor store cannot be used; `file` says which and `reason` why."""
 
     def __init__(self, file: str | Path, reason: str) -> None:
-        super().__init__(f"anchor store file {file}: {reason}")
+        super().__init__(file, reason)
         self.file = str(file)
-        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -88,22 +88,26 @@ class AnchorStore:
         """Load one anchor; AnchorStoreError if its weight file is missing or unusable."""
         entry = self._entry(anchor_id)
         path = self.folder / entry.file
-        if not path.is_file():
-            raise AnchorStoreError(path, "weight file is missing")
         try:
-            state = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as err:  # a damaged or foreign file can fail in many ways; all mean "unusable"
-            raise AnchorStoreError(path, f"not a loadable weight file ({type(err).__name__}: {err})") from err
-        if not isinstance(state, dict) or not all(
-            isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
-        ):
-            raise AnchorStoreError(path, "does not hold a dict of tensors")
+            state = read_torch(path, "an anchor weight file")
+        except StateFileError as err:
+            raise AnchorStoreError(path, err.reason) from None
+        if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+            raise AnchorStoreError(path, "is not an anchor weight file: it holds more than named tensors")
         if not all(torch.isfinite(v).all() for v in state.values() if v.is_floating_point()):
-            raise AnchorStoreError(path, "weights contain NaN or Inf")
+            raise AnchorStoreError(path, "holds weights that are NaN or Inf")
         try:
             return PolicySnapshot.from_state_dict(state)
-        except (ValueError, RuntimeError, KeyError, IndexError) as err:
-            raise AnchorStoreError(path, f"tensors do not make a policy ({err})") from err
+        except (ValueError, RuntimeError, KeyError, IndexError):
+            raise AnchorStoreError(
+                path, "holds tensors that do not make a policy (another file's?)"
+            ) from None
+
+    def check(self) -> None:
+        """AnchorStoreError for the first anchor whose weight file cannot be used (a resume
+        finds a damaged anchor now, not at the task switch that would choose it)."""
+        for entry in self.list():
+            self.get(entry.id)
 
     def snapshots(self, task: str | None = None) -> dict[str, PolicySnapshot]:
         """Every anchor that loads (or those of `task`); each one that does not is logged and skipped."""
@@ -169,14 +173,21 @@ class AnchorStore:
         return {"index": json.dumps(self._index_doc()), "weights": weights}
 
     def restore(self, exported: dict) -> None:
-        """Make the folder hold exactly an `export()`: its anchors are written back, the ones
-        added since are removed. ValueError (nothing changed) on an export that is not one."""
+        """Make the folder hold exactly an `export()`: its anchors are written back (a damaged
+        weight file is said and replaced by the export's copy), the ones added since are
+        removed. ValueError (nothing changed) on an export that is not one."""
         entries, pinned, next_number = _parse_index(exported["index"].encode("utf-8"))
         weights = exported["weights"]
         for entry in entries.values():
             if entry.id in weights:
                 state = PolicySnapshot.from_state_dict(weights[entry.id]).state_dict()
-                write_atomic(self.folder / entry.file, lambda f, state=state: torch.save(state, f))
+                path = self.folder / entry.file
+                if path.exists() and entry.id in self._entries:
+                    try:
+                        self.get(entry.id)
+                    except AnchorStoreError as err:
+                        log.warning("%s; written again from the run checkpoint's copy", err)
+                write_atomic(path, lambda f, state=state: torch.save(state, f))
         gone = [e for e in self._entries.values() if e.id not in entries]
         self._entries, self._pinned, self._next_number = entries, pinned, next_number
         self._write_index()
@@ -203,22 +214,25 @@ class AnchorStore:
                 return anchor_id
 
     def _open_index(self) -> None:
-        path = self.folder / INDEX_FILE
-        if not path.exists():
-            return
+        """The index, or the one before it when it cannot be used (said in one line); an
+        anchor whose weight file went with the last change is left out of the one before."""
         try:
-            self._entries, self._pinned, self._next_number = _parse_index(path.read_bytes())
-        except ValueError as err:
-            aside = _unused_path(self.folder / f"{INDEX_FILE}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
-            os.replace(path, aside)
-            log.warning(
-                "anchor index %s is unreadable (%s); moved it to %s and started an empty store",
-                path,
-                err,
-                aside.name,
-            )
-            self._entries, self._pinned, self._next_number = {}, None, 0
-            self._write_index()
+            restored = restore(self.folder / INDEX_FILE, _read_index, lambda parsed: parsed)
+        except StateFileError as err:
+            raise AnchorStoreError(err.path, err.reason) from None
+        if restored is None:
+            return
+        self._entries, self._pinned, self._next_number = restored.value
+        if restored.newest_problem is None:
+            return
+        gone = [e.id for e in self._entries.values() if not (self.folder / e.file).is_file()]
+        for anchor_id in gone:
+            del self._entries[anchor_id]
+        if self._pinned in gone:
+            self._pinned = None
+        left_out = f"; left out {gone}, whose weight files are gone" if gone else ""
+        log.warning(restored.fallback_line(f"anchors {list(self._entries)}{left_out}"))
+        self._write_index()  # whole again: the next open reads it as usual
 
     def _index_doc(self) -> dict:
         return {
@@ -229,13 +243,23 @@ class AnchorStore:
         }
 
     def _write_index(self) -> None:
-        text = json.dumps(self._index_doc(), indent=2).encode("utf-8")
-        write_atomic(self.folder / INDEX_FILE, lambda f: f.write(text))
+        save_json(self.folder / INDEX_FILE, self._index_doc())  # the one before: index.prev.json
+
+
+def _read_index(path: Path) -> tuple[dict[str, AnchorEntry], str | None, int]:
+    doc = read_json(path, "an anchor index", ("version", "anchors", "next_number"))
+    try:
+        return _parse_doc(doc)
+    except ValueError as err:
+        raise StateFileError(path, f"is not an anchor index ({err})") from None
 
 
 def _parse_index(raw: bytes) -> tuple[dict[str, AnchorEntry], str | None, int]:
     """The index's entries, pinned id and next number; ValueError on anything unexpected."""
-    doc = json.loads(raw.decode("utf-8"))  # both errors are ValueErrors
+    return _parse_doc(json.loads(raw.decode("utf-8")))  # both errors are ValueErrors
+
+
+def _parse_doc(doc: object) -> tuple[dict[str, AnchorEntry], str | None, int]:
     if not isinstance(doc, dict) or doc.get("version") != INDEX_VERSION:
         raise ValueError(f"not a version {INDEX_VERSION} anchor index")
     anchors, pinned, next_number = doc.get("anchors"), doc.get("pinned"), doc.get("next_number")
@@ -273,10 +297,3 @@ def _parse_entry(raw: object) -> AnchorEntry:
 
 def _is_int(value: object) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _unused_path(path: Path) -> Path:
-    candidate, n = path, 1
-    while candidate.exists():
-        candidate, n = path.with_name(f"{path.name}-{n}"), n + 1
-    return candidate

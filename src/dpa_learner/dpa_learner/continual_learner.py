@@ -47,9 +47,11 @@ from dpa_learner.reward_scaler import RewardScaler
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.policy_codec import policy_to_bytes
+from dpa_msgs_py.record_log import last_rows
 from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
 from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import read_torch, save_torch
 
 log = logging.getLogger(__name__)
 
@@ -285,14 +287,20 @@ class ContinualLearner:
             entries = [pinned]
         self._load_anchors([e.id for e in entries if e is not None])
 
-    def _load_anchors(self, ids: list[str]) -> None:
-        """Load the anchors to penalise against; a broken weight file is skipped, with a warning."""
+    def _load_anchors(self, ids: list[str], strict: bool = False) -> None:
+        """Load the anchors to penalise against; a broken weight file is skipped, with a
+        warning. `strict` (a resume, which must go on as the run was): AnchorStoreError for a
+        broken weight file, ValueError for an anchor the store does not have."""
         self.anchors, self.anchor_ids, self.anchor_tasks = [], [], []
         tasks = {e.id: e.task for e in self.store.list()}
         for anchor_id in ids:
+            if strict and anchor_id not in tasks:
+                raise ValueError(f"its anchor {anchor_id} is not in the anchor store")
             try:
                 snapshot, task = self.store.get(anchor_id), tasks[anchor_id]
             except (AnchorStoreError, KeyError) as err:
+                if strict:
+                    raise
                 log.warning("anchor %s cannot be used, going on without it: %s", anchor_id, err)
                 continue
             self.anchors.append(snapshot)
@@ -488,7 +496,7 @@ class ContinualLearner:
         self.generator.set_state(state["act_rng"])
         self.reward_scaler.load_state_dict(state["reward_scaler"])
         self.task = state["task"]
-        self._load_anchors(list(state["anchor_ids"]))
+        self._load_anchors(list(state["anchor_ids"]), strict=True)
         self.env_steps, self.steps_since_switch, self.updates = (int(v) for v in state["counters"])
         self.eval_index, self._next_eval_at, self._published_update = (int(v) for v in state["eval_counters"])
         self._anchors_due = state["anchors_due"] or None  # candidates still in evaluation are lost
@@ -516,15 +524,31 @@ class ContinualLearner:
         self._steps_at_update = self.env_steps
 
     def checkpoint(self, path: str | Path) -> None:
-        """`state_dict()` to a file, atomically (a crash leaves the old or the new one)."""
-        state = self.state_dict()
-        write_atomic(Path(path), lambda f: torch.save(state, f))
+        """`state_dict()` to a file, atomically, the one before kept beside it (checkpoint.prev.pt)."""
+        save_torch(Path(path), self.state_dict())
 
     def resume(self, path: str | Path) -> None:
-        """Go on from a checkpoint file after a restart of the learner alone (loaded as tensors
-        and plain data only, never code): the actions in flight are lost."""
-        state = torch.load(path, map_location="cpu", weights_only=True)
-        try:
-            self.load_state_dict(state, in_flight=False)
-        except ValueError as err:
-            raise ValueError(f"checkpoint {path}: {err}") from err
+        """Go on from a checkpoint file after a restart of the learner alone (the actions in
+        flight are lost). StateFileError for a file that is not a learner checkpoint,
+        ValueError for one of another run."""
+        self.load_state_dict(read_checkpoint(Path(path)), in_flight=False)
+
+
+CHECKPOINT_KEYS = ("num_envs", "policy", "optimizer", "counters", "anchor_ids", "in_flight")
+
+
+def read_checkpoint(path: Path) -> dict:
+    """A learner checkpoint's contents, as tensors and plain data; StateFileError when the file
+    is not one."""
+    return read_torch(path, "a learner checkpoint", CHECKPOINT_KEYS)
+
+
+def how_far_back(learner: ContinualLearner, metrics: Path) -> str:
+    """Where a learner restored from an older checkpoint stands, against the last update
+    logged in `metrics` (what a fallback costs: those updates are done again)."""
+    logged = last_rows(metrics)
+    here = f"env-step {learner.env_steps}, update {learner.updates}"
+    if not logged or logged[-1].update <= learner.updates:
+        return here
+    updates, steps = logged[-1].update - learner.updates, logged[-1].env_steps - learner.env_steps
+    return f"{here}: {updates} updates ({steps} env-steps) before the last one logged, done again"

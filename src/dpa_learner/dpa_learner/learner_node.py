@@ -9,8 +9,10 @@ OUT_DIR/metrics.jsonl and to /dpa/learner/stats. The node exits when the run is 
 Task changes come from the sim's ground truth in each batch (task_source:=oracle, the
 paper's setting) or from the detector's /dpa/task_change events of `detector_method`
 (task_source:=detector, unsupervised: the learner is never told the task).
-After every update it checkpoints to OUT_DIR/checkpoint.pt; started again on the same
-OUT_DIR (after a crash or a SIGKILL) it goes on from there, with its anchor store.
+After every update it checkpoints to OUT_DIR/checkpoint.pt (the one before kept as
+checkpoint.prev.pt); started again on the same OUT_DIR (after a crash or a SIGKILL) it goes on
+from there, with its anchor store, or from the one before when the last cannot be used. When
+neither can, the node exits with state_file.EXIT_UNUSABLE_FILE and one line saying why.
 
 Every `eval_every` env-steps the policy goes out on /dpa/policy. When an evaluator listens,
 each published policy's evaluation on /dpa/eval scores it as an anchor candidate, and the
@@ -32,7 +34,7 @@ from rclpy.node import Node
 
 from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
-from dpa_learner.continual_learner import ContinualLearner
+from dpa_learner.continual_learner import ContinualLearner, how_far_back, read_checkpoint
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
@@ -59,6 +61,7 @@ from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import keep_rows
 from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
+from dpa_runtime.state_file import restore
 
 
 class LearnerNode(Node):
@@ -249,25 +252,40 @@ class LearnerNode(Node):
                     self._release_held()
 
     def _start_learner(self, shape: BatchShape) -> ContinualLearner:
-        """A new learner, or the one of the last checkpoint in out_dir (after a crash or a kill)."""
+        """A new learner, or the one of the last checkpoint in out_dir (after a crash or a kill),
+        or of the one before it when the last cannot be used. StateFileError (the node stops,
+        saying why in one line) when neither can, or when an anchor it needs cannot be used."""
         checkpoint = self.out_dir / contract.CHECKPOINT_FILE
-        learner = ContinualLearner(
-            self.config,
-            shape,
-            self.out_dir / self.config.anchor.store_dir,
-            on_metrics=self._on_metrics,
-            checkpoint_path=checkpoint,
-            on_policy=self._on_policy,
-        )
+
+        def fresh() -> ContinualLearner:
+            return ContinualLearner(
+                self.config,
+                shape,
+                self.out_dir / self.config.anchor.store_dir,
+                on_metrics=self._on_metrics,
+                checkpoint_path=checkpoint,
+                on_policy=self._on_policy,
+            )
+
+        def resumed(state: dict) -> ContinualLearner:
+            learner = fresh()  # fresh for each file: one that did not fit may have loaded half
+            learner.load_state_dict(state, in_flight=False)
+            learner.store.check()  # a damaged anchor is found now, not at the switch that needs it
+            return learner
+
+        restored = restore(checkpoint, read_checkpoint, resumed)
+        learner = fresh() if restored is None else restored.value
         self.get_logger().info(f"float kernels: {self.config.float_kernels} ({float_kernels.describe()})")
-        if checkpoint.exists():
-            learner.resume(checkpoint)
+        if restored is not None:
+            metrics = self.out_dir / contract.METRICS_FILE
+            if restored.newest_problem is not None:
+                self.get_logger().warning(restored.fallback_line(how_far_back(learner, metrics)))
             # An update logged after the checkpoint (killed between the two writes) is made again.
             self._metrics.close()
-            keep_rows(self.out_dir / contract.METRICS_FILE, lambda row: row["update"] <= learner.updates)
-            self._metrics = MetricsLog(self.out_dir / contract.METRICS_FILE)
+            keep_rows(metrics, lambda row: row["update"] <= learner.updates)
+            self._metrics = MetricsLog(metrics)
             self.get_logger().info(
-                f"resumed from {checkpoint}: update {learner.updates}, "
+                f"resumed from {restored.path}: update {learner.updates}, "
                 f"{learner.env_steps} env-steps, task {learner.task}, anchors {learner.anchor_ids}"
             )
             if self.detected is not None and learner.task and not self.detected.changes:

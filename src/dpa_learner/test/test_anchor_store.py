@@ -77,7 +77,9 @@ def test_corrupt_or_missing_weight_file_is_a_clear_error_and_others_still_load(t
 
     with pytest.raises(AnchorStoreError, match=corrupt.file) as err:
         store.get(corrupt.id)
-    assert err.value.file == str(tmp_path / corrupt.file) and "not a loadable weight file" in err.value.reason
+    assert (
+        err.value.file == str(tmp_path / corrupt.file) and "is not an anchor weight file" in err.value.reason
+    )
     with pytest.raises(AnchorStoreError, match="missing"):
         store.get(missing.id)
     assert same_policy(store.get(good.id), snapshot(0))
@@ -109,35 +111,39 @@ def test_a_pickle_payload_is_refused_and_never_runs(tmp_path):
     entry = store.add(snapshot(0), "vanilla", 0, 0.0)
     marker = tmp_path / "code-ran"
     torch.save({"actor_log_std": RunsCodeWhenUnpickled(str(marker))}, tmp_path / "anchors" / entry.file)
-    with pytest.raises(AnchorStoreError, match="not a loadable weight file"):
+    with pytest.raises(AnchorStoreError, match="is not an anchor weight file") as err:
         store.get(entry.id)
-    assert not marker.exists()
+    assert not marker.exists() and "weights_only" not in str(err.value)
 
 
-def test_corrupt_index_is_moved_aside_and_the_store_still_works(tmp_path, caplog):
+def test_a_corrupt_index_falls_back_to_the_one_before_and_says_what_it_lost(tmp_path, caplog):
     store = AnchorStore(tmp_path)
-    store.add(snapshot(0), "vanilla", 0, 1.0)
-    (tmp_path / "index.json").write_text('{"version": 1, "anchors": [{"id": ')  # cut short
+    first = store.add(snapshot(0), "vanilla", 0, 1.0)
+    second = store.add(snapshot(1), "vanilla", 10, 2.0)  # index.prev.json: the first alone
+    cut = (tmp_path / "index.json").read_bytes()[:40]
+    (tmp_path / "index.json").write_bytes(cut)
 
     with caplog.at_level(logging.WARNING):
         reopened = AnchorStore(tmp_path)
-    assert "index.json" in caplog.text and "unreadable" in caplog.text
-    (aside,) = tmp_path.glob("index.json.corrupt-*")
-    assert aside.read_text().startswith('{"version": 1')  # kept for a human to look at
-    assert reopened.list() == []
-    entry = reopened.add(snapshot(1), "vanilla", 10, 2.0)
-    assert AnchorStore(tmp_path).list() == [entry]
-    assert json.loads((tmp_path / "index.json").read_text())["anchors"][0]["id"] == entry.id
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert "index.json is not an anchor index: not JSON" in line and "went back to index.prev.json" in line
+    assert (tmp_path / "index.json.unreadable").read_bytes() == cut  # kept for a human to look at
+    assert reopened.list() == [first] and (tmp_path / second.file).exists()
+    third = reopened.add(snapshot(2), "vanilla", 20, 3.0)
+    assert third.id != second.id  # the number of the stray file is not given again
+    assert AnchorStore(tmp_path).list() == [first, third]
 
 
-def test_index_pointing_outside_the_folder_is_corrupt(tmp_path):
+def test_an_index_with_no_usable_one_before_is_refused_and_left_as_it_is(tmp_path):
     store = AnchorStore(tmp_path)
-    store.add(snapshot(0), "vanilla", 0, 1.0)
+    store.add(snapshot(0), "vanilla", 0, 1.0)  # one write: no index.prev.json yet
     index = json.loads((tmp_path / "index.json").read_text())
-    index["anchors"][0]["file"] = "../elsewhere.pt"
+    index["anchors"][0]["file"] = "../elsewhere.pt"  # an index cannot point outside its folder
     (tmp_path / "index.json").write_text(json.dumps(index))
-    assert AnchorStore(tmp_path).list() == []
-    assert len(list(tmp_path.glob("index.json.corrupt-*"))) == 1
+    before = sorted((p.name, p.read_bytes()) for p in tmp_path.iterdir())
+    with pytest.raises(AnchorStoreError, match="not a plain file name.*and index.prev.json is missing"):
+        AnchorStore(tmp_path)
+    assert sorted((p.name, p.read_bytes()) for p in tmp_path.iterdir()) == before
 
 
 def test_restoring_an_export_brings_back_dropped_anchors_and_removes_later_ones(tmp_path):

@@ -1,37 +1,42 @@
 """The sim's progress file: where a run is (SimSession.progress), for a sim that restarts.
 
-Written after every batch through a temporary file and a rename, so a killed sim leaves the
-old or the new version, never half of one. No fsync: it guards against a process that dies,
-not a machine that loses power, and it is written tens of times a second.
+Written before every batch goes out, through a temporary file and a rename, so a killed sim
+leaves the old or the new version, never half of one; the version before is kept beside it
+(sim_progress.prev.json), one batch behind, for a newest that cannot be read. No fsync: it
+guards against a process that dies, not a machine that loses power, and it is written tens
+of times a second.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-from dpa_runtime.atomic_file import write_atomic
+from dpa_runtime.state_file import StateFileError, read_json, save_json
 
-
-class ProgressFileError(ValueError):
-    """A progress file that cannot be used; the message says which and why."""
+# "block" is left out by files written before the sim kept its block (SimSession finds it).
+KEYS = ("env_steps", "step_id", "task", "next_switch")
+OPTIONAL = ("block",)
 
 
 def write_progress(path: Path, progress: dict) -> None:
-    text = json.dumps(progress).encode()
-    write_atomic(path, lambda f: f.write(text), durable=False)
+    save_json(path, progress, durable=False)
 
 
-def read_progress(path: Path) -> dict | None:
-    """The progress in `path`, None when there is none yet; ProgressFileError when broken."""
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        return None
-    except (OSError, ValueError) as err:
-        raise ProgressFileError(f"{path}: unreadable progress file ({err})") from err
-    keys = {"env_steps", "step_id", "task", "block", "next_switch"}
-    # one written before the sim kept its block lacks it (SimSession.resume_progress finds it)
-    if not isinstance(doc, dict) or set(doc) not in (keys, keys - {"block"}):
-        raise ProgressFileError(f"{path}: a progress file holds exactly {sorted(keys)}")
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def read_progress(path: Path) -> dict:
+    """The progress in `path`; StateFileError when it is not a progress file."""
+    doc = read_json(path, "a sim progress file", KEYS)
+    if set(doc) - {*KEYS, *OPTIONAL}:
+        raise StateFileError(path, f"is not a sim progress file: it holds {sorted(doc)}, not {list(KEYS)}")
+    fits = (
+        _is_int(doc["env_steps"])
+        and _is_int(doc["step_id"])
+        and isinstance(doc["task"], str)
+        and all(doc.get(k) is None or _is_int(doc[k]) for k in ("next_switch", "block"))
+    )
+    if not fits:
+        raise StateFileError(path, "is not a sim progress file: a value of the wrong type")
     return doc

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from dpa_msgs_py.records import ActionBatch, MalformedRecord
+from dpa_runtime.state_file import StateFileError
 from dpa_sim.config import SimConfig
-from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
+from dpa_sim.progress_file import read_progress, write_progress
 from dpa_sim.sim_session import SimSession, StaleAction
 
 MORPHOLOGIES = str(Path(__file__).resolve().parents[3] / "config" / "morphologies.yaml")
@@ -151,7 +152,9 @@ def test_the_progress_file_holds_the_block_and_takes_one_written_before_it(tmp_p
     resumed.resume_progress(read_progress(path))  # an older file: the block found by its env-steps
     assert (resumed.task, resumed.block, resumed.next_switch) == ("bigfoot", 2, 12)
     write_progress(path, {"env_steps": 8, "task": "bigfoot"})
-    with pytest.raises(ProgressFileError, match="a progress file holds exactly"):
+    with pytest.raises(
+        StateFileError, match="is not a sim progress file: JSON without .step_id., .next_switch."
+    ):
         read_progress(path)
 
 
