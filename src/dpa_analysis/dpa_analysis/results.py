@@ -49,9 +49,15 @@ from dpa_analysis.result_records import (
     SettingResult,
 )
 from dpa_analysis.results_markdown import experiment_markdown, readme_lines, summary_lines
-from dpa_analysis.run_archive import ArchiveError, read_training, run_status
+from dpa_analysis.run_archive import (
+    finished_evaluations,
+    finished_task_changes,
+    read_config,
+    read_training,
+    run_status,
+)
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import read_evaluations, read_rechecks, read_task_changes
+from dpa_msgs_py.record_log import read_rechecks
 from dpa_msgs_py.records import Recheck, task_label
 from dpa_msgs_py.task_schedule import TaskSchedule
 
@@ -110,17 +116,14 @@ def _protocol(config: dict) -> Protocol:
 
 def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | None = None) -> RunFolder | None:
     """A finished run's folder, evaluated (forward transfer against `references`, per task);
-    None when it has not finished (or is not a run). ArchiveError, or RecordLogError, for a
+    None when it has not finished (or is not a run). StateFileError, or RecordLogError, for a
     finished run with a file that cannot be read."""
     status = run_status(path)
     if status is None or not status.finished:
         return None
-    try:
-        config = json.loads((path / contract.CONFIG_FILE).read_text())
-    except (OSError, ValueError) as err:
-        raise ArchiveError(f"{path / contract.CONFIG_FILE}: not the run's configuration ({err})") from err
+    config = read_config(path)
     seed = int(path.name.removeprefix("seed-"))
-    evaluations = read_evaluations(path / contract.EVAL_FILE)
+    evaluations = finished_evaluations(path, config)
     blocks = blocks_of(config)
     evaluation = evaluate_run(path.name, evaluations, blocks, references)
     final = max((e.env_steps for e in evaluations), default=None)
@@ -128,7 +131,7 @@ def read_run_folder(path: Path, setting: str, references: dict[str, Curve] | Non
     training = read_training(path)
     labels = None
     if config[contract.LEARNER_NODE.name].get("task_source") == "detector":
-        changes = read_task_changes(path / contract.TASK_CHANGES_FILE)
+        changes = finished_task_changes(path)
         labels = score_labels(changes, blocks, task_label(0))
     return RunFolder(
         setting,

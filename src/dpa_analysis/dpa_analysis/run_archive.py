@@ -12,10 +12,15 @@ sweep, and runs made on several machines can be gathered into one.
 A run already in the archive is compared, never overwritten: the same (setting, seed) must
 give the same numbers (every evaluation, task change and training summary). A run that does
 not is reported and left out, the archived one kept.
+
+A finished run's files are whole: a log cut short, an empty eval.jsonl of a run that
+evaluated, or a JSON file that is not what it should be is a `StateFileError` (or, for a
+log's line, a `RecordLogError`) that names the file, never a number quietly left out.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 import tempfile
@@ -28,10 +33,12 @@ import yaml
 
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import RecordLogError, read_evaluations, read_metrics, read_task_changes
-from dpa_msgs_py.records import UpdateStats
+from dpa_msgs_py.records import EvalResult, TaskChange, UpdateStats
 from dpa_runtime.run_status import RunStatus, read_status
+from dpa_runtime.state_file import StateFileError, read_json
 
 TRAINING_FILE = "training.json"  # the archive's summary of metrics.jsonl
+RUN_SECTIONS = (contract.SIM_NODE.name, contract.LEARNER_NODE.name)  # of config.json
 # A run folder's files that the archive copies as they are (those it has: alarms.jsonl is a
 # detector-following run's, policy.safetensors, the final policy in tens of kB, that of a run
 # that finished after runs began to save it: `dpa watch ARCHIVE/<setting>/seed-<n>` plays it).
@@ -50,8 +57,7 @@ NUMBER_FILES = (contract.EVAL_FILE, contract.TASK_CHANGES_FILE, TRAINING_FILE)
 
 
 class ArchiveError(ValueError):
-    """An archive that cannot be written (a folder that is not a sweep's, an unwritable path),
-    or an archived run that cannot be read."""
+    """An archive that cannot be written (a folder that is not a sweep's, an unwritable path)."""
 
 
 @dataclass
@@ -78,20 +84,45 @@ def read_training(run: Path) -> TrainingSummary:
     """An archived run's TRAINING_FILE, or a run folder's metrics.jsonl summarised."""
     archived = run / TRAINING_FILE
     if archived.exists():
-        try:
-            return TrainingSummary(**json.loads(archived.read_text()))
-        except (OSError, ValueError, TypeError) as err:
-            raise ArchiveError(f"{archived}: not a training summary ({err})") from err
+        names = [f.name for f in dataclasses.fields(TrainingSummary)]
+        doc = read_json(archived, "a training summary", names)
+        return TrainingSummary(**{k: doc[k] for k in names})
     return summarise_training(read_metrics(run / contract.METRICS_FILE))
 
 
+def read_config(run: Path) -> dict:
+    """A run's config.json; StateFileError when it is not a run's configuration."""
+    return read_json(run / contract.CONFIG_FILE, "a run configuration", RUN_SECTIONS)
+
+
+def _whole(log: Path) -> Path:
+    """`log`, after checking that its last line ends: a finished run's logs are whole, and a
+    reader of a running one's would leave a line cut short out without a word."""
+    if log.exists() and not log.read_bytes().endswith(b"\n") and log.stat().st_size:
+        raise StateFileError(log, "is cut short: its last line has no end (truncated?)")
+    return log
+
+
+def finished_evaluations(run: Path, config: dict) -> list[EvalResult]:
+    """A finished run's eval.jsonl, whole; StateFileError for one cut short, or empty where
+    the run evaluated."""
+    path = _whole(run / contract.EVAL_FILE)
+    evaluations = read_evaluations(path)
+    every = config[contract.LEARNER_NODE.name].get("eval_every", 0)
+    if not evaluations and every:
+        raise StateFileError(path, f"holds no evaluation, but the run evaluated every {every} env-steps")
+    return evaluations
+
+
+def finished_task_changes(run: Path) -> list[TaskChange]:
+    """A finished run's task_changes.jsonl, whole (none when it has none)."""
+    return read_task_changes(_whole(run / contract.TASK_CHANGES_FILE))
+
+
 def run_status(run: Path) -> RunStatus | None:
-    """A run folder's run.json (None: it has none). ArchiveError for one that is not a run
-    status: it is written atomically, so only a corrupt or hand-edited file is that."""
-    status = read_status(run)
-    if status is None and (run / contract.RUN_FILE).exists():
-        raise ArchiveError(f"{run / contract.RUN_FILE} is not a run status")
-    return status
+    """A run folder's run.json (None: it has none); StateFileError for one that is not a run
+    status: it is written atomically, so only a damaged or hand-edited file is that."""
+    return read_status(run)
 
 
 def finished(run: Path) -> bool:
@@ -101,11 +132,11 @@ def finished(run: Path) -> bool:
 
 
 def archived_files(run: Path) -> dict[str, bytes]:
-    """The files of a finished run that its archive holds, by name. RecordLogError when one
-    of its logs has a line that is not a record: refused here, not found later by the report."""
+    """The files of a finished run that its archive holds, by name. StateFileError or
+    RecordLogError when one cannot be read: refused here, not found later by the report."""
     files = {name: (run / name).read_bytes() for name in COPIED_FILES if (run / name).exists()}
-    read_evaluations(run / contract.EVAL_FILE)
-    read_task_changes(run / contract.TASK_CHANGES_FILE)
+    finished_evaluations(run, read_config(run))
+    finished_task_changes(run)
     summary = read_training(run)
     files[TRAINING_FILE] = (json.dumps(asdict(summary), indent=2) + "\n").encode()
     return files
@@ -168,7 +199,10 @@ def _differing(files: dict[str, bytes], trial: bytes | None, archived: Path) -> 
 def _machines_note(run: Path, archived: Path) -> str:
     """The two runs' machines where they differ: a seed repeats its numbers only on its own
     kind, so other numbers from another machine are no sign of a change in the code."""
-    ours, theirs = run_status(run).machines, run_status(archived).machines
+    try:
+        ours, theirs = run_status(run).machines, run_status(archived).machines
+    except (StateFileError, AttributeError) as err:  # AttributeError: the archived one has none
+        return f"; the archived run's machines unknown ({err})"
     if ours == theirs:
         return ""
     return f"; ran on {ours or 'unrecorded machines'}, the archived run on {theirs or 'unrecorded machines'}"
@@ -209,7 +243,7 @@ def archive_sweep(sweep: Path, archive: Path) -> ArchiveOutcome:
                 outcome.unfinished.append(name)
                 continue
             files = archived_files(run)
-        except (ArchiveError, RecordLogError) as err:  # the other runs are still archived
+        except (StateFileError, RecordLogError) as err:  # the other runs are still archived
             outcome.unreadable.append(f"{name} ({err})")
             continue
         target, trial_file = archive / name, run.with_suffix(".yaml")

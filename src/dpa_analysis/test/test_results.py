@@ -23,6 +23,7 @@ from dpa_analysis.run_archive import TRAINING_FILE, ArchiveError, archive_sweep,
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import MetricsLog, RecordLogError, append_record
 from dpa_msgs_py.records import EvalResult, PPOStats, Recheck, TaskChange, UpdateStats
+from dpa_runtime.state_file import StateFileError
 
 CONFIG = {
     contract.SIM_NODE.name: {
@@ -575,7 +576,7 @@ def test_a_rerun_with_other_numbers_is_reported_and_the_archived_run_is_kept(tmp
     write_run(tmp_path / "check" / "lam-0" / "seed-4", 300.0)  # a cell rerun from the archived trial file
     assert archive_sweep(tmp_path / "check", archive).same == ["lam-0/seed-4"]
     (archive / "lam-0" / "seed-1" / TRAINING_FILE).write_text('{"updates": 2')  # cut short
-    with pytest.raises(ArchiveError, match="not a training summary"):
+    with pytest.raises(StateFileError, match="training.json is not a training summary: not JSON"):
         experiment_results(archive)
     with pytest.raises(ArchiveError, match="not a sweep"):
         archive_sweep(tmp_path / "archive" / "lam-0" / "seed-1", tmp_path / "elsewhere")
@@ -647,13 +648,14 @@ def test_a_finished_run_with_a_corrupt_file_is_left_out_of_the_archive_and_refus
     assert outcome.unreadable == [
         f"lam-0/seed-2 ({evals} line 13 is not a record "  # 12 evaluations, then the bad line
         "(EvalResult: 'list' object has no attribute 'items'))",
-        f"lam-0/seed-3 ({sweep / 'lam-0' / 'seed-3' / contract.RUN_FILE} is not a run status)",
+        f"lam-0/seed-3 ({sweep / 'lam-0' / 'seed-3' / contract.RUN_FILE} is not a run status: "
+        "not JSON (truncated or damaged?))",
     ]
-    with pytest.raises(ArchiveError, match="seed-3/run.json is not a run status"):
+    with pytest.raises(StateFileError, match="seed-3/run.json is not a run status"):
         experiment_results(sweep)
     (sweep / "lam-0" / "seed-3" / contract.RUN_FILE).unlink()  # no run.json: not a run, left out
     with pytest.raises(RecordLogError, match="seed-2/eval.jsonl line 13 is not a record"):
         experiment_results(sweep)
     (sweep / "lam-0" / "seed-2" / contract.CONFIG_FILE).write_text("{")
-    with pytest.raises(ArchiveError, match="seed-2/config.json: not the run's configuration"):
+    with pytest.raises(StateFileError, match="seed-2/config.json is not a run configuration: not JSON"):
         experiment_results(sweep)

@@ -13,16 +13,17 @@ rechecks.jsonl (a `Recheck`), which the report counts.
 from __future__ import annotations
 
 import dataclasses
-import json
 import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from dpa_analysis.run_archive import finished_evaluations, read_config
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import RecordLogError, append_record, read_evaluations
 from dpa_msgs_py.records import EvalResult, Recheck
 from dpa_runtime.run_status import read_status, source_commit
+from dpa_runtime.state_file import StateFileError
 
 
 class RecheckError(ValueError):
@@ -80,11 +81,16 @@ def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellChe
     if not trial.is_file() or not (archived_run / contract.EVAL_FILE).is_file():
         raise RecheckError(f"{archive}: no cell {cell} (its trial file {trial.name} and its evaluations)")
     try:
-        config = json.loads((archived_run / contract.CONFIG_FILE).read_text())
+        config = read_config(archived_run)
         steps = min(steps, config[contract.LEARNER_NODE.name]["total_env_steps"])  # at most all of it
-        every = read_evaluations(archived_run / contract.EVAL_FILE)
-    except (OSError, ValueError, KeyError, TypeError, RecordLogError) as err:
-        raise RecheckError(f"{archived_run}: {err}") from err
+        every = finished_evaluations(archived_run, config)
+        archived_on = status.machines if (status := read_status(archived_run)) else []
+    except (StateFileError, RecordLogError) as err:  # each names the file
+        raise RecheckError(str(err)) from None
+    except (KeyError, TypeError) as err:
+        raise RecheckError(
+            f"{archived_run / contract.CONFIG_FILE} is not a run configuration ({err})"
+        ) from None
     whole = steps == config[contract.LEARNER_NODE.name]["total_env_steps"]
 
     def compared(e: EvalResult) -> bool:  # a shortened rerun's last one the archive made later, or never
@@ -97,9 +103,7 @@ def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellChe
     if done.returncode != 0:
         raise RecheckError(f"{cell}: dpa train failed: {done.stderr.strip()[-800:]}")
     rerun = [e for e in read_evaluations(out / contract.EVAL_FILE) if compared(e)]
-    archived_on, rerun_on = (
-        status.machines if (status := read_status(run)) else [] for run in (archived_run, out)
-    )
+    rerun_on = status.machines if (status := read_status(out)) else []
     result = Recheck(steps, len(archived), _first_difference(archived, rerun), rerun_on, source_commit())
     append_record(archived_run / contract.RECHECKS_FILE, result)  # the evidence goes with the cell
     return CellCheck(cell, archived_on, result)

@@ -24,6 +24,7 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError, load_params
 from dpa_msgs_py.record_log import last_rows
 from dpa_runtime.run_status import read_status
+from dpa_runtime.state_file import StateFileError
 
 RUNNING = "running"  # beside the sweep's trial states: a process holds the folder's lock
 UNLOCKED = "running or interrupted"  # run.json says running, and the code that ran it had no lock
@@ -53,7 +54,11 @@ class RunProgress:
 
 def run_progress(run_dir: Path, name: str) -> RunProgress:
     """One run folder's progress (the folder may not exist yet: then it is a planned run)."""
-    status, pid = read_status(run_dir), lock_holder(run_dir)
+    try:
+        status = read_status(run_dir)
+    except StateFileError:  # a look must not fail: the run's resume says what is wrong
+        status = None
+    pid = lock_holder(run_dir)
     state = trial_state(run_dir)  # what the sweep makes of it: finished, interrupted or new
     if state != FINISHED and pid is not None:
         state = RUNNING

@@ -47,6 +47,7 @@ from dpa_bringup.sweep_config import Setting, SweepConfig, SweepRunner, load_swe
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError
 from dpa_runtime.run_status import FINISHED, read_status
+from dpa_runtime.state_file import StateFileError
 from dpa_sim.config import SimConfig
 
 TRIAL_LOG = "trial.log"  # a trial's own output, beside its run folder's files
@@ -96,8 +97,12 @@ TRIAL_FINISHED, TRIAL_INTERRUPTED, TRIAL_NEW = "finished", "interrupted", "new"
 
 
 def trial_state(run_dir: Path) -> str:
-    """TRIAL_FINISHED, TRIAL_INTERRUPTED (a run folder that did not finish) or TRIAL_NEW."""
-    status = read_status(run_dir)
+    """TRIAL_FINISHED, TRIAL_INTERRUPTED (a run folder that did not finish, or whose run.json
+    cannot be read: its resume refuses it, saying why) or TRIAL_NEW."""
+    try:
+        status = read_status(run_dir)
+    except StateFileError:
+        return TRIAL_INTERRUPTED
     if status is not None:
         return TRIAL_FINISHED if status.state == FINISHED else TRIAL_INTERRUPTED
     return TRIAL_INTERRUPTED if run_dir.exists() and any(run_dir.iterdir()) else TRIAL_NEW
@@ -113,7 +118,7 @@ def run_trial(trial: Trial) -> dict:
         if state == TRIAL_FINISHED:
             return {"run": trial.run_dir, "state": state, "attempts": attempts, "resumes": resumes}
         resume = state == TRIAL_INTERRUPTED
-        if resume and read_status(run_dir) is None:
+        if resume and not (run_dir / contract.RUN_FILE).exists():
             # Killed before it wrote its run.json: nothing to go on from; keep it aside, start again.
             # Under the folder's lock: a run that holds it (another sweep's trial, starting) stays.
             aside = run_dir.with_name(f"{run_dir.name}.interrupted-{time.strftime('%Y%m%dT%H%M%S')}")

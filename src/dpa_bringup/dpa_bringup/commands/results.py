@@ -14,12 +14,13 @@ def _report(args: argparse.Namespace) -> int:
     """0: written; 2: an EXPERIMENT is malformed, holds no finished run or a run whose files
     cannot be read (nothing written)."""
     from dpa_analysis.results import ExperimentSpec, NotAnExperiment, write_results
-    from dpa_analysis.run_archive import ArchiveError
     from dpa_bringup.policy_figures import policy_figures
     from dpa_bringup.sweep_config import SweepConfig, planned_runs
+    from dpa_evaluator.policy_source import PolicySourceError
     from dpa_msgs_py.contract import SWEEP_SECTION
     from dpa_msgs_py.params import ConfigError, load_params
     from dpa_msgs_py.record_log import RecordLogError
+    from dpa_runtime.state_file import StateFileError
 
     specs = []
     for item in args.experiments:
@@ -46,8 +47,8 @@ def _report(args: argparse.Namespace) -> int:
     try:
         figures = policy_figures(Path(args.out), lambda text: print(text, file=sys.stderr))
         readme = write_results(specs, Path(args.out), command, notes, figures)
-    except (NotAnExperiment, ArchiveError, RecordLogError) as err:  # each names the file
-        return error("report", err)
+    except (NotAnExperiment, StateFileError, RecordLogError, PolicySourceError) as err:  # each names the file
+        return error("report", f"{err}: restore the file from the archive's history, or leave its run out")
     print(f"dpa report: {readme} (and results.json, the figures)")
     return 0
 
