@@ -86,22 +86,7 @@ class AnchorStore:
 
     def get(self, anchor_id: str) -> PolicySnapshot:
         """Load one anchor; AnchorStoreError if its weight file is missing or unusable."""
-        entry = self._entry(anchor_id)
-        path = self.folder / entry.file
-        try:
-            state = read_torch(path, "an anchor weight file")
-        except StateFileError as err:
-            raise AnchorStoreError(path, err.reason) from None
-        if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
-            raise AnchorStoreError(path, "is not an anchor weight file: it holds more than named tensors")
-        if not all(torch.isfinite(v).all() for v in state.values() if v.is_floating_point()):
-            raise AnchorStoreError(path, "holds weights that are NaN or Inf")
-        try:
-            return PolicySnapshot.from_state_dict(state)
-        except (ValueError, RuntimeError, KeyError, IndexError):
-            raise AnchorStoreError(
-                path, "holds tensors that do not make a policy (another file's?)"
-            ) from None
+        return _read_weights(self.folder / self._entry(anchor_id).file)
 
     def check(self) -> None:
         """AnchorStoreError for the first anchor whose weight file cannot be used (a resume
@@ -182,9 +167,9 @@ class AnchorStore:
             if entry.id in weights:
                 state = PolicySnapshot.from_state_dict(weights[entry.id]).state_dict()
                 path = self.folder / entry.file
-                if path.exists() and entry.id in self._entries:
+                if path.exists():
                     try:
-                        self.get(entry.id)
+                        _read_weights(path)
                     except AnchorStoreError as err:
                         log.warning("%s; written again from the run checkpoint's copy", err)
                 write_atomic(path, lambda f, state=state: torch.save(state, f))
@@ -244,6 +229,21 @@ class AnchorStore:
 
     def _write_index(self) -> None:
         save_json(self.folder / INDEX_FILE, self._index_doc())  # the one before: index.prev.json
+
+
+def _read_weights(path: Path) -> PolicySnapshot:
+    try:
+        state = read_torch(path, "an anchor weight file")
+    except StateFileError as err:
+        raise AnchorStoreError(path, err.reason) from None
+    if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+        raise AnchorStoreError(path, "is not an anchor weight file: it holds more than named tensors")
+    if not all(torch.isfinite(v).all() for v in state.values() if v.is_floating_point()):
+        raise AnchorStoreError(path, "holds weights that are NaN or Inf")
+    try:
+        return PolicySnapshot.from_state_dict(state)
+    except (ValueError, RuntimeError, KeyError, IndexError):
+        raise AnchorStoreError(path, "holds tensors that do not make a policy (another file's?)") from None
 
 
 def _read_index(path: Path) -> tuple[dict[str, AnchorEntry], str | None, int]:

@@ -51,7 +51,7 @@ from dpa_msgs_py.record_log import last_rows
 from dpa_msgs_py.records import BatchShape, EvalResult, PolicyWeights, PPOStats, StepBatch, UpdateStats
 from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import write_atomic
-from dpa_runtime.state_file import read_torch, save_torch
+from dpa_runtime.state_file import Restored, read_torch, restore, save_torch
 
 log = logging.getLogger(__name__)
 
@@ -541,6 +541,23 @@ def read_checkpoint(path: Path) -> dict:
     """A learner checkpoint's contents, as tensors and plain data; StateFileError when the file
     is not one."""
     return read_torch(path, "a learner checkpoint", CHECKPOINT_KEYS)
+
+
+def restore_learner(
+    checkpoint: Path, fresh: Callable[[], ContinualLearner]
+) -> Restored[ContinualLearner] | None:
+    """A learner restarted alone (learner_node) put where `checkpoint` left it, or the one
+    before it when that cannot be used (`Restored` says which and why); None without either.
+    `fresh()` builds each try anew (one that did not fit may have loaded half of itself).
+    StateFileError when neither can be used, or when an anchor of the store cannot."""
+
+    def resumed(state: dict) -> ContinualLearner:
+        learner = fresh()
+        learner.load_state_dict(state, in_flight=False)
+        learner.store.check()  # a damaged anchor is found now, not at the switch that needs it
+        return learner
+
+    return restore(checkpoint, read_checkpoint, resumed)
 
 
 def how_far_back(learner: ContinualLearner, metrics: Path) -> str:

@@ -34,7 +34,7 @@ from rclpy.node import Node
 
 from dpa_learner.anchor_store import AnchorStoreError
 from dpa_learner.config import LearnerConfig
-from dpa_learner.continual_learner import ContinualLearner, how_far_back, read_checkpoint
+from dpa_learner.continual_learner import ContinualLearner, how_far_back, restore_learner
 from dpa_learner.detected_task import DetectedTask
 from dpa_learner.tensorboard_log import TensorBoardLog
 from dpa_msgs_py import contract
@@ -61,7 +61,6 @@ from dpa_runtime import float_kernels
 from dpa_runtime.atomic_file import keep_rows
 from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
-from dpa_runtime.state_file import restore
 
 
 class LearnerNode(Node):
@@ -267,13 +266,7 @@ class LearnerNode(Node):
                 on_policy=self._on_policy,
             )
 
-        def resumed(state: dict) -> ContinualLearner:
-            learner = fresh()  # fresh for each file: one that did not fit may have loaded half
-            learner.load_state_dict(state, in_flight=False)
-            learner.store.check()  # a damaged anchor is found now, not at the switch that needs it
-            return learner
-
-        restored = restore(checkpoint, read_checkpoint, resumed)
+        restored = restore_learner(checkpoint, fresh)
         learner = fresh() if restored is None else restored.value
         self.get_logger().info(f"float kernels: {self.config.float_kernels} ({float_kernels.describe()})")
         if restored is not None:

@@ -9,9 +9,11 @@ of times a second.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from dpa_runtime.state_file import StateFileError, read_json, save_json
+from dpa_runtime.state_file import Restored, StateFileError, read_json, restore, save_json
+from dpa_sim.sim_session import SimOutput, SimSession
 
 # "block" is left out by files written before the sim kept its block (SimSession finds it).
 KEYS = ("env_steps", "step_id", "task", "next_switch")
@@ -40,3 +42,24 @@ def read_progress(path: Path) -> dict:
     if not fits:
         raise StateFileError(path, "is not a sim progress file: a value of the wrong type")
     return doc
+
+
+def restore_progress(path: Path, session: SimSession) -> Restored[SimOutput] | None:
+    """`session` put where the progress file left the run, or the one before it (one batch
+    back) when that cannot be used, every env reset (`Restored` says which and why); None
+    without either. StateFileError when neither can be used."""
+
+    def fits(progress: dict) -> dict:
+        if progress["task"] not in session.morphologies:
+            raise ValueError(f"it is on task {progress['task']!r}; this sim has {session.config.tasks}")
+        return progress
+
+    restored = restore(path, read_progress, fits)
+    if restored is None:
+        return None
+    progress = restored.value
+    if restored.newest_problem is not None:
+        # The newest's batch may have reached the learner, which takes a step id it has seen
+        # for that latched batch: the one after it is skipped too.
+        progress = {**progress, "step_id": progress["step_id"] + 1}
+    return dataclasses.replace(restored, value=session.resume_progress(progress))

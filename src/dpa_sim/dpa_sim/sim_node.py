@@ -28,10 +28,9 @@ from dpa_msgs_py.params import declare_parameters
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
-from dpa_runtime.state_file import restore
 from dpa_sim.camera import Camera
 from dpa_sim.config import SimConfig
-from dpa_sim.progress_file import read_progress, write_progress
+from dpa_sim.progress_file import restore_progress, write_progress
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
 
 CAMERA_FRAME = "dpa_sim/env_0"  # the frame_id of the camera's images
@@ -104,29 +103,18 @@ class SimNode(Node):
         in one line) when neither can."""
         if self._progress_file is None:
             return None
-        restored = restore(self._progress_file, read_progress, self._fits)
+        restored = restore_progress(self._progress_file, self.session)
         if restored is None:
             return None
-        progress = restored.value
         if restored.newest_problem is not None:
-            # The newest's batch may have reached the learner, which takes a step id it has
-            # seen for that latched batch: the one after it is skipped too.
-            progress = {**progress, "step_id": progress["step_id"] + 1}
-            back = (
-                f"env-step {progress['env_steps']}, one batch ({self.session.config.num_envs} env-steps) back"
-            )
+            steps = self.session.config.num_envs
+            back = f"env-step {self.session.env_steps}, one batch ({steps} env-steps) back"
             self.get_logger().warning(restored.fallback_line(back))
-        out = self.session.resume_progress(progress)
         self.get_logger().info(
             f"resumed from {restored.path}: env-step {self.session.env_steps} on "
             f"{self.session.task}, every env reset"
         )
-        return out
-
-    def _fits(self, progress: dict) -> dict:
-        if progress["task"] not in self.session.morphologies:
-            raise ValueError(f"it is on task {progress['task']!r}; this sim has {self.session.config.tasks}")
-        return progress
+        return restored.value
 
     def _publish_first(self) -> None:
         with self._lock:
