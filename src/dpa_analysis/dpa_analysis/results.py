@@ -446,10 +446,10 @@ def write_results(
     chosen settings' final policies do."""
     from dpa_analysis.plots import plot_settings
 
-    out.mkdir(parents=True, exist_ok=True)
     results = {
         spec.name: experiment_results(spec.folder, spec.baseline.rpartition("/")[2]) for spec in experiments
     }
+    out.mkdir(parents=True, exist_ok=True)  # once every run has been read: a refused report writes nothing
     sections, summary = [], []
     for spec in experiments:
         result = results[spec.name]
