@@ -3,6 +3,7 @@
 node_main     a node's main(): init, spin, clean stop        sigint   stop signals, whatever was inherited
 lockstep      the step/action hot path on a lean node        float_kernels  which CPU kernels torch runs
 atomic_file   files wholly old or wholly new                 run_status     run.json: record, reader, writer
+state_file    the files a run goes on from: read or refused in one line, the one before kept
 
 Only node_main and lockstep import rclpy; the rest is plain Python.
 """
