@@ -113,8 +113,7 @@ class NodeGroup:
     ) -> None:
         """Until `main` exits with 0; restarts the nodes that die (with a Respawn policy),
         raises NodeDied for one that dies for good (NodeRefused for one whose files cannot be
-        used), TimeoutError after `timeout_s`. `poll`
-        runs every `period_s` (progress lines)."""
+        used), TimeoutError after `timeout_s`. `poll` runs every `period_s` (progress lines)."""
         t0 = time.monotonic()
         name = main.name
         while True:
