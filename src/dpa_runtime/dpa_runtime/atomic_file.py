@@ -12,11 +12,15 @@ from pathlib import Path
 from typing import BinaryIO
 
 
-def write_atomic(path: Path, write: Callable[[BinaryIO], object], durable: bool = True) -> None:
+def write_atomic(
+    path: Path, write: Callable[[BinaryIO], object], durable: bool = True, previous: Path | None = None
+) -> None:
     """Write `path` through a temporary file in its folder: readers see old or new, never half.
     `durable` also syncs the file and its folder to disk, so the new version survives a machine
     that loses power; without it, only a process that dies mid-write is guarded against (for
-    files written many times a second).
+    files written many times a second). With `previous`, the version `path` held is kept there
+    (the new one is whole on disk before the old one moves), so a reader always finds the
+    newest, the one before, or both.
 
     `write` writes into memory first: a file that cannot be written (no space left, a file-size
     limit) then fails here as an OSError naming `path` with its errno, not inside a library's
@@ -33,6 +37,8 @@ def write_atomic(path: Path, write: Callable[[BinaryIO], object], durable: bool 
                     os.fsync(f.fileno())
             except OSError as err:
                 raise OSError(err.errno, err.strerror, str(path)) from err
+        if previous is not None and path.exists():
+            os.replace(path, previous)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

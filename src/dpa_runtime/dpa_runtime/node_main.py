@@ -1,10 +1,11 @@
 """The `main()` of every DPA node: init, build, spin until Ctrl-C or shutdown, clean up.
 
-A bad configuration exits 1 with the reason and no traceback; a file the node cannot write
-for want of space (a full disk, a file-size limit, a quota) exits `exit_codes.CANNOT_WRITE` with one
-line that names the file, so that a supervisor stops the run instead of restarting a node that
-would fail the same way; any other error raised later (in a callback) is a bug and keeps its
-traceback. A node with a `lockstep` endpoint gets its hot
+A bad configuration exits 1 with the reason and no traceback. Two failures that a restart
+cannot help end with one line and an exit code of `exit_codes` that a supervisor does not
+restart: a file the node goes on from that it cannot use (`state_file.StateFileError`, at its
+start or at its first batch: `UNUSABLE_FILE`), and a file it cannot write for want of space (a
+full disk, a file-size limit, a quota: `CANNOT_WRITE`). Any other error raised later (in a
+callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
 
 Why no rclpy signal handlers (`SignalHandlerOptions.NO`): rclpy's SIGINT/SIGTERM handler
@@ -33,9 +34,10 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from dpa_msgs_py.params import ConfigError
-from dpa_runtime.exit_codes import CANNOT_WRITE, NO_SPACE_ERRNOS
+from dpa_runtime.exit_codes import CANNOT_WRITE, NO_SPACE_ERRNOS, UNUSABLE_FILE
 from dpa_runtime.lockstep import spin
 from dpa_runtime.sigint import POLL_S, stop_requested, take_sigint
+from dpa_runtime.state_file import RESTORE_OR_START_AFRESH, StateFileError
 
 
 def _spin_plain(node: Node, until: Callable[[], bool] | None) -> None:
@@ -63,6 +65,8 @@ def run_node(
     try:
         try:
             node = make_node()
+        except StateFileError:
+            raise
         except (ConfigError, ValueError) as err:
             print(f"{program}: configuration error: {err}", file=sys.stderr)
             return 1
@@ -71,6 +75,9 @@ def run_node(
             spin(node, node.lockstep, until=stop)
         else:
             _spin_plain(node, stop)
+    except StateFileError as err:
+        print(f"{program}: {err}: {RESTORE_OR_START_AFRESH}", file=sys.stderr, flush=True)
+        return UNUSABLE_FILE
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except OSError as err:

@@ -30,7 +30,7 @@ from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
 from dpa_sim.camera import Camera
 from dpa_sim.config import SimConfig
-from dpa_sim.progress_file import ProgressFileError, read_progress, write_progress
+from dpa_sim.progress_file import restore_progress, write_progress
 from dpa_sim.sim_session import SimOutput, SimSession, StaleAction
 
 CAMERA_FRAME = "dpa_sim/env_0"  # the frame_id of the camera's images
@@ -98,24 +98,23 @@ class SimNode(Node):
 
     def _resumed(self) -> SimOutput | None:
         """A sim started again (after a crash) goes on from its progress file: the same
-        env-steps, task and switch schedule, every env reset. A broken file is logged and set
-        aside, and the sim starts afresh."""
+        env-steps, task and switch schedule, every env reset; from the file before it (one
+        batch back) when the last cannot be used. StateFileError (the node stops, saying why
+        in one line) when neither can."""
         if self._progress_file is None:
             return None
-        try:
-            progress = read_progress(self._progress_file)
-            out = None if progress is None else self.session.resume_progress(progress)
-        except (ProgressFileError, ValueError) as err:
-            aside = self._progress_file.with_name(f"{self._progress_file.name}.broken")
-            self._progress_file.replace(aside)
-            self.get_logger().warning(f"{err}; moved it to {aside.name} and started afresh")
+        restored = restore_progress(self._progress_file, self.session)
+        if restored is None:
             return None
-        if out is not None:
-            self.get_logger().info(
-                f"resumed from {self._progress_file}: env-step {self.session.env_steps} on "
-                f"{self.session.task}, every env reset"
-            )
-        return out
+        if restored.newest_problem is not None:
+            steps = self.session.config.num_envs
+            back = f"env-step {self.session.env_steps}, one batch ({steps} env-steps) back"
+            self.get_logger().warning(restored.fallback_line(back))
+        self.get_logger().info(
+            f"resumed from {restored.path}: env-step {self.session.env_steps} on "
+            f"{self.session.task}, every env reset"
+        )
+        return restored.value
 
     def _publish_first(self) -> None:
         with self._lock:
