@@ -281,7 +281,9 @@ def test_a_run_that_cannot_write_its_files_stops_with_one_line_and_keeps_what_it
     )
     output = result.stdout + result.stderr
     assert result.returncode == 2, output  # stopped at once: no report of it either
-    said = f"stopping the nodes: learner_node: cannot write {out / 'learner' / 'checkpoint.pt'}: File too large"
+    said = (
+        f"stopping the nodes: learner_node: cannot write {out / 'learner' / 'checkpoint.pt'}: File too large"
+    )
     assert said in output and "Traceback" not in output
     assert "restarts: " not in output  # nothing was started again
     rows = metrics_rows(out)
