@@ -426,10 +426,10 @@ PolicyFigures = Callable[[str, Path, list[str]], list[str]]
 
 def pictured(spec: ExperimentSpec, result: ExperimentResult, found: Answers | None) -> list[str]:
     """The settings whose final policies the report draws: the baseline and the chosen ones; where
-    the rules choose none by design (a control experiment, another experiment's baseline), every
-    setting, since each difference is the question."""
-    no_choice = not spec.choose or "/" in spec.baseline
-    others = list(result.settings) if no_choice else (found.chosen if found else [])
+    the rules choose none (a control experiment, another experiment's baseline, too few seeds, no
+    setting better), every setting, since each difference is then the question."""
+    chosen = found.chosen if found is not None and spec.choose and "/" not in spec.baseline else []
+    others = chosen or list(result.settings)
     return [s for s in dict.fromkeys([spec.baseline, *others]) if s in result.settings]
 
 
