@@ -19,7 +19,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from dpa_msgs_py.contract import Topic
+from dpa_msgs_py.contract import Topic, service_qos
 
 
 class GraphClient:
@@ -75,7 +75,7 @@ class GraphClient:
     # --- services -------------------------------------------------------------------------
 
     def call_trigger(self, service: str, timeout: float = 10.0) -> Trigger.Response:
-        client = self.node.create_client(Trigger, service)
+        client = self.node.create_client(Trigger, service, qos_profile=service_qos())
         try:
             if not client.wait_for_service(timeout_sec=timeout):
                 raise TimeoutError(

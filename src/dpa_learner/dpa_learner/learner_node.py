@@ -104,9 +104,12 @@ class LearnerNode(Node):
             self._on_step,
             self.context,
         )
-        self.create_service(contract.service_type(), contract.ANCHORS_LIST_SERVICE, self._on_list)
-        self.create_service(contract.service_type(), contract.ANCHORS_SAVE_SERVICE, self._on_save)
-        self.create_service(contract.service_type(), contract.ANCHORS_UNPIN_SERVICE, self._on_unpin)
+        for name, callback in (
+            (contract.ANCHORS_LIST_SERVICE, self._on_list),
+            (contract.ANCHORS_SAVE_SERVICE, self._on_save),
+            (contract.ANCHORS_UNPIN_SERVICE, self._on_unpin),
+        ):
+            self.create_service(contract.service_type(), name, callback, qos_profile=contract.service_qos())
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.detected: DetectedTask | None = None
         if self.config.task_source == "detector":

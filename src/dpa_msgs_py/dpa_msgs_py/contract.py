@@ -167,6 +167,24 @@ def service_type() -> type:
     return Trigger
 
 
+# rclpy's default service QoS keeps the last 10 requests: a burst of calls beyond that
+# overwrites queued requests, and their callers wait for a reply that never comes (3 clients
+# x 50 calls got 32 answers). A deep queue keeps every request until the node takes it.
+SERVICE_QUEUE_DEPTH = 1000
+
+
+def service_qos() -> Any:
+    """The QoSProfile of every DPA service server: reliable, volatile, SERVICE_QUEUE_DEPTH deep."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=SERVICE_QUEUE_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
 # --- experiment files: the sections beside the nodes' ----------------------------------------
 UP_SECTION = "dpa_up"  # `dpa up`: which nodes run, restarts, the run's time limit
 SWEEP_SECTION = "dpa_sweep"  # `dpa sweep`: seeds, lambdas, variants, references, baseline

@@ -60,10 +60,8 @@ class SimNode(Node):
         if cfg.autostep_hz > 0:
             self.create_timer(1.0 / cfg.autostep_hz, self._on_autostep)
         for task in cfg.tasks:
-            self.create_service(
-                contract.service_type(), contract.set_task_service(task), self._set_task_handler(task)
-            )
-        self.create_service(contract.service_type(), contract.SIM_RESET_SERVICE, self._on_reset)
+            self._service(contract.set_task_service(task), self._set_task_handler(task))
+        self._service(contract.SIM_RESET_SERVICE, self._on_reset)
         self.create_timer(cfg.diagnostics_period_s, self._publish_diagnostics)
         self.camera = None
         if cfg.camera_hz > 0:
@@ -139,6 +137,9 @@ class SimNode(Node):
 
     def _publisher(self, topic: contract.Topic):
         return self.create_publisher(topic.msg_type, topic.name, topic.qos)
+
+    def _service(self, name: str, callback) -> None:
+        self.create_service(contract.service_type(), name, callback, qos_profile=contract.service_qos())
 
     # --- publishing -----------------------------------------------------------------------
 
