@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import from_assignments, load_params, option
+from dpa_msgs_py.params import check_period, from_assignments, load_params, option
 from dpa_runtime import float_kernels
 
 METHODS = ("dynamics", "reward", "state_gmm")
@@ -289,10 +289,10 @@ class DetectorConfig:
         unknown = [m for m in self.methods if m not in METHODS]
         if unknown or len(set(self.methods)) != len(self.methods):
             raise ValueError(f"methods must be distinct names from {METHODS}, got {self.methods}")
-        if self.step_queue_depth < 1 or self.diagnostics_period_s <= 0 or self.torch_threads < 1:
-            raise ValueError("step_queue_depth and torch_threads must be >= 1 and diagnostics_period_s > 0")
-        if self.checkpoint_every_s <= 0:
-            raise ValueError(f"checkpoint_every_s must be > 0, got {self.checkpoint_every_s}")
+        if self.step_queue_depth < 1 or self.torch_threads < 1:
+            raise ValueError("step_queue_depth and torch_threads must be >= 1")
+        check_period("diagnostics_period_s", self.diagnostics_period_s)
+        check_period("checkpoint_every_s", self.checkpoint_every_s)
         float_kernels.check_node_mode(self.float_kernels)
         for method in self.methods:
             getattr(self, method).validate()

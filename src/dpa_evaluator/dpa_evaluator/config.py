@@ -49,4 +49,5 @@ class EvaluatorConfig:
         if self.video_every < 0:
             raise ValueError(f"video_every must be >= 0, got {self.video_every}")
         float_kernels.check_node_mode(self.float_kernels)
+        self.flip.validate()
         resolve_morphologies(self.tasks, self.morphology_file, self.robot)  # an unknown task is refused here

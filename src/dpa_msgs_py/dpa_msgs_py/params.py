@@ -23,6 +23,15 @@ class ConfigError(ValueError):
     """A configuration file or parameter has an unknown name or a value of the wrong type."""
 
 
+MAX_PERIOD_S = 1e6  # rclpy's timers count nanoseconds in 64 bits: 1e308 s overflows there
+
+
+def check_period(name: str, seconds: float) -> None:
+    """A timer's period in seconds: > 0, finite, at most MAX_PERIOD_S (ValueError otherwise)."""
+    if not 0 < seconds <= MAX_PERIOD_S:  # also refuses NaN and inf
+        raise ValueError(f"{name} must be > 0 and at most {MAX_PERIOD_S:g} s, got {seconds}")
+
+
 def option(default: Any, help: str) -> Any:
     """A config field with its description (shown by `ros2 param describe`)."""
     if isinstance(default, list) or dataclasses.is_dataclass(default):  # mutable: copy per instance
@@ -74,8 +83,8 @@ def _coerce(name: str, kind: Any, value: Any) -> Any:
             raise bad()
         return value
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad()
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+            raise bad()  # NaN (value != value) is no setting: every comparison with it is False
         return float(value)
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -192,6 +201,7 @@ def load_params(cls: type[C], path: str | Path | None, node_name: str) -> C:
 def declare_parameters(node: Any, cls: type[C]) -> C:
     """Declare every field of `cls` on an rclpy node and return the resulting config."""
     from rcl_interfaces.msg import ParameterDescriptor  # ROS only here, so the rest stays ROS-free
+    from rclpy.exceptions import ParameterException
     from rclpy.parameter import Parameter
 
     array_types = {
@@ -203,14 +213,19 @@ def declare_parameters(node: Any, cls: type[C]) -> C:
     flat = {}
     for p in params_of(cls):
         descriptor = ParameterDescriptor(name=p.name, description=p.help, read_only=True)
-        if defaults[p.name] == []:
-            # rclpy takes an empty list for a byte array (and then refuses a list of strings),
-            # and `[]` in a parameter file arrives unset: declare the type; unset is empty.
-            kind = array_types[typing.get_args(p.kind)[0]]
-            value = node.declare_parameter(p.name, kind, descriptor).value
-            flat[p.name] = [] if value is None else value
-        else:
-            flat[p.name] = node.declare_parameter(p.name, defaults[p.name], descriptor).value
+        # rclpy checks an override's type against the default's: a mismatch is a bad setting,
+        # refused with its reason like any other (not rclpy's traceback)
+        try:
+            if defaults[p.name] == []:
+                # rclpy takes an empty list for a byte array (and then refuses a list of strings),
+                # and `[]` in a parameter file arrives unset: declare the type; unset is empty.
+                kind = array_types[typing.get_args(p.kind)[0]]
+                value = node.declare_parameter(p.name, kind, descriptor).value
+                flat[p.name] = [] if value is None else value
+            else:
+                flat[p.name] = node.declare_parameter(p.name, defaults[p.name], descriptor).value
+        except ParameterException as err:
+            raise ConfigError(str(err)) from None
     # rclpy hands arrays back as array.array; the dataclass wants lists.
     flat = {k: list(v) if hasattr(v, "tolist") or isinstance(v, tuple) else v for k, v in flat.items()}
     return from_flat(cls, flat)

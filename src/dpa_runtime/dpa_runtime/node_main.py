@@ -1,6 +1,7 @@
 """The `main()` of every DPA node: init, build, spin until Ctrl-C or shutdown, clean up.
 
-A bad configuration exits 1 with the reason and no traceback; an error raised later (in a
+A bad configuration (also a file or folder it names that cannot be read or made) exits 1
+with the reason and no traceback; an error raised later (in a
 callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
 
@@ -59,7 +60,7 @@ def run_node(
     try:
         try:
             node = make_node()
-        except (ConfigError, ValueError) as err:
+        except (ConfigError, ValueError, OSError) as err:  # OSError: a file or folder it names
             print(f"{program}: configuration error: {err}", file=sys.stderr)
             return 1
         stop = None if until is None else (lambda: until(node))

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from dpa_msgs_py.params import option
+from dpa_msgs_py.params import check_period, option
 from dpa_msgs_py.task_schedule import TaskSchedule
 
 
@@ -21,6 +22,11 @@ class FlipOptions:
         False, "end the episode (terminated) when the robot falls (HalfCheetah: head or torso on the floor)"
     )
     head_height_bonus: float = option(0.0, "reward added per step: this factor x head height (m)")
+
+    def validate(self) -> None:
+        # an infinite reward part makes every batch one with Inf: refused by its readers
+        if not (math.isfinite(self.head_contact_penalty) and math.isfinite(self.head_height_bonus)):
+            raise ValueError("head_contact_penalty and head_height_bonus must be finite numbers")
 
 
 @dataclass
@@ -82,6 +88,15 @@ class SimConfig:
             raise ValueError(f"physics_threads must be >= 1, got {self.physics_threads}")
         if self.switch_every < 0 or self.max_episode_steps < 0 or self.autostep_hz < 0:
             raise ValueError("switch_every, max_episode_steps and autostep_hz must be >= 0")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        check_period("diagnostics_period_s", self.diagnostics_period_s)
+        for rate in ("autostep_hz", "camera_hz"):  # 0: off; otherwise a timer's 1 / rate
+            if getattr(self, rate) != 0:
+                check_period(f"1 / {rate}", 1.0 / getattr(self, rate))
+        if not math.isfinite(self.wait_for_recorder_s):
+            raise ValueError(f"wait_for_recorder_s must be finite, got {self.wait_for_recorder_s}")
+        self.flip.validate()
         if self.wait_for_recorder_s < 0:
             raise ValueError(f"wait_for_recorder_s must be >= 0, got {self.wait_for_recorder_s}")
         if self.camera_hz < 0 or self.camera_width < 1 or self.camera_height < 1:
