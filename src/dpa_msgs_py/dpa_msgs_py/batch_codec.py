@@ -20,6 +20,7 @@ from functools import lru_cache
 import numpy as np
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from dpa_msgs_py.contract import check_task_name
 from dpa_msgs_py.records import REWARD_PARTS, ActionBatch, MalformedRecord, StepBatch
 
 ENV_DIM_LABEL = "env"
@@ -83,6 +84,10 @@ def decode_table(msg: Float64MultiArray) -> tuple[tuple[str, ...], np.ndarray, s
     if len(dims) == 3 and dims[2].label.startswith(TASK_LABEL_PREFIX) and dims[2].size == 1:
         task = dims[2].label[len(TASK_LABEL_PREFIX) :]
         dims = dims[:2]
+        try:  # a task names services, anchors and files: one that could not is no task
+            check_task_name(task)
+        except ValueError as err:
+            raise MalformedMessage(str(err)[:200]) from None
     if len(dims) != 2 or dims[0].label != ENV_DIM_LABEL:
         raise MalformedMessage(
             f"expected layout [{ENV_DIM_LABEL}, columns(, {TASK_LABEL_PREFIX}<name>)], got "

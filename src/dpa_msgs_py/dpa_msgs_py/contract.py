@@ -47,6 +47,9 @@ class Topic:
     latched: bool  # transient local: a late subscriber still gets the last message
     description: str
     best_effort: bool = False  # a stream where a late message is worth less than none (video)
+    # What a reader keeps (at least `depth`): room for messages of other publishers, so that a
+    # stray or malformed one never pushes out the one a node waits for (lockstep would stall).
+    read_depth: int = 0
 
     @property
     def msg_type(self) -> type:
@@ -66,6 +69,13 @@ class Topic:
             durability=DurabilityPolicy.TRANSIENT_LOCAL if self.latched else DurabilityPolicy.VOLATILE,
         )
 
+    @property
+    def reader_qos(self) -> Any:
+        """The QoS a DPA node subscribes with: `qos`, keeping `read_depth` messages."""
+        qos = self.qos
+        qos.depth = max(self.depth, self.read_depth)
+        return qos
+
 
 TABLE_TYPE = "std_msgs/msg/Float64MultiArray"
 BYTES_TYPE = "std_msgs/msg/UInt8MultiArray"
@@ -75,10 +85,20 @@ DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 # Lockstep keeps one batch in flight. The step topic is latched so that a learner that
 # starts after the sim still receives the batch the sim is waiting on.
 STEP = Topic(
-    "/dpa/step", TABLE_TYPE, 1, True, "per-step batch from the sim: one row per env (see batch_codec)"
+    "/dpa/step",
+    TABLE_TYPE,
+    1,
+    True,
+    "per-step batch from the sim: one row per env (see batch_codec)",
+    read_depth=100,
 )
 ACTION = Topic(
-    "/dpa/action", TABLE_TYPE, 1, False, "action batch from the learner, answering the step id it repeats"
+    "/dpa/action",
+    TABLE_TYPE,
+    1,
+    False,
+    "action batch from the learner, answering the step id it repeats",
+    read_depth=100,
 )
 TASK = Topic("/dpa/task", STRING_TYPE, 1, True, "the sim's current (ground-truth) task name")
 EPISODE = Topic(
@@ -102,7 +122,14 @@ LEARNER_STATS = Topic(
 )
 # The learner's policy every `eval_every` env-steps, as safetensors bytes (see policy_codec).
 # Latched with a few kept, so an evaluator that starts late, or is busy, misses none of them.
-POLICY = Topic("/dpa/policy", BYTES_TYPE, 4, True, "the learner's policy for evaluation (safetensors bytes)")
+POLICY = Topic(
+    "/dpa/policy",
+    BYTES_TYPE,
+    4,
+    True,
+    "the learner's policy for evaluation (safetensors bytes)",
+    read_depth=32,
+)
 EVAL = Topic(
     "/dpa/eval", DIAGNOSTICS_TYPE, 100, False, "one status per evaluated task of a policy (EvalResult)"
 )
@@ -151,6 +178,22 @@ LEARNER_NODE = NodeInfo("dpa_learner", "dpa_learner", "learner_node")
 DETECTOR_NODE = NodeInfo("dpa_detector", "dpa_detector", "detector_node")
 RECORDER_NODE = NodeInfo("dpa_recorder", "dpa_recorder", "recorder_node")
 EVALUATOR_NODE = NodeInfo("dpa_evaluator", "dpa_evaluator", "evaluator_node")
+
+# Who reads what: every topic each node subscribes to (its lockstep endpoint's too; the
+# learner reads TASK_CHANGE with task_source: detector). Each node checks what it reads,
+# refuses what breaks the contract and counts it (`malformed` on /diagnostics);
+# tests/test_fuzz_nodes.py sends malformed messages on every topic here to its readers and
+# checks each node's subscriptions in the graph against this list, so a subscription added
+# to a node and not here fails there. The recorder is not here: it decodes nothing, it
+# writes the bytes of whatever its `topics` parameter names.
+READERS: dict[str, tuple[Topic, ...]] = {
+    SIM_NODE.name: (ACTION,),
+    LEARNER_NODE.name: (STEP, EVAL, TASK_CHANGE),
+    EVALUATOR_NODE.name: (POLICY,),
+    DETECTOR_NODE.name: (STEP,),
+}
+EVENTS_COMMAND_READS = (TASK_CHANGE, FLIP)  # `dpa events` prints every status of these
+MALFORMED_KEY = "malformed"  # in every node's /diagnostics status: the messages it refused
 
 SIM_RESET_SERVICE = f"/{SIM_NODE.name}/reset"
 # The anchor store (std_srvs/Trigger; the reply's message is one line of JSON or a summary).
@@ -210,14 +253,16 @@ TENSORBOARD_DIR = "tensorboard"  # TensorBoard event files (`tensorboard --logdi
 SPLIT_PREFIX = "split_"  # the recorder: OUT/split_0000/, split_0001/, ... one bag each
 BAG_METADATA_FILE = "metadata.yaml"  # rosbag2's file in every complete bag folder
 
-_TASK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+_TASK_NAME = re.compile(r"[a-z][a-z0-9_]*")
+MAX_TASK_NAME = 64  # an anchor's file name is its task's and a number: far below 255 bytes
 
 
 def check_task_name(task: str) -> str:
     """Task names become service and file names, so they must be ROS name tokens."""
-    if not _TASK_NAME.match(task):
+    if not _TASK_NAME.fullmatch(task) or len(task) > MAX_TASK_NAME:
         raise ValueError(
-            f"task name {task!r} is not valid: use lower-case letters, digits and '_', starting with a letter"
+            f"task name {task[:80]!r} is not valid: use at most {MAX_TASK_NAME} lower-case letters, "
+            "digits and '_', starting with a letter"
         )
     return task
 

@@ -16,6 +16,7 @@ import math
 import types
 from typing import TYPE_CHECKING, Any, TypeVar, get_args, get_type_hints
 
+from dpa_msgs_py.contract import check_task_name
 from dpa_msgs_py.records import (
     FLIP,
     RECOVERY,
@@ -96,11 +97,21 @@ def record_values(record: Any) -> dict[str, str]:
     return {f.name: _format(getattr(record, f.name)) for f in dataclasses.fields(record)}
 
 
+# The fields that name a task: empty (not known) or a task name (they name anchors and files).
+TASK_FIELDS = ("task", "trained_task", "from_task", "to_task")
+
+
 def record_from_values(cls: type[R], values: dict[str, str]) -> R:
     hints = get_type_hints(cls)
     missing = [f.name for f in dataclasses.fields(cls) if f.name not in values]
     if missing:
         raise MalformedRecord(f"{cls.__name__} is missing values {missing}")
+    for name in TASK_FIELDS:
+        if values.get(name) and name in hints:
+            try:
+                check_task_name(values[name])
+            except ValueError as err:
+                raise MalformedRecord(f"'{name}': {str(err)[:200]}") from None
     return cls(**{f.name: _parse(values[f.name], hints[f.name], f.name) for f in dataclasses.fields(cls)})
 
 
@@ -134,6 +145,8 @@ def task_change_from_event(event: Event) -> TaskChange:
     change = record_from_values(TaskChange, event.values)
     if change.method != event.name:
         raise MalformedRecord(f"status '{event.name}' carries method {change.method!r}")
+    if not change.to_task:
+        raise MalformedRecord("a task change to no task (to_task is empty)")
     return change
 
 

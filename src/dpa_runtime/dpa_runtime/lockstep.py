@@ -34,7 +34,7 @@ class LockstepEndpoint:
     ) -> None:
         self.node = Node(name, context=context, start_parameter_services=False)
         self.publisher = self.node.create_publisher(outbound.msg_type, outbound.name, outbound.qos)
-        self.node.create_subscription(inbound.msg_type, inbound.name, on_message, inbound.qos)
+        self.node.create_subscription(inbound.msg_type, inbound.name, on_message, inbound.reader_qos)
         self.executor = SingleThreadedExecutor(context=self.node.context)
         self.executor.add_node(self.node)
 
