@@ -15,7 +15,12 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import decode_events
 from dpa_msgs_py.records import Event
 
-WATCHED = (contract.TASK_CHANGE, contract.FLIP)
+WATCHED = contract.EVENTS_COMMAND_READS
+
+
+def one_line(text: str) -> str:
+    """`text` with its control characters escaped (a newline as \\n): one event, one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def format_event(topic: str, event: Event, as_json: bool) -> str:
@@ -23,7 +28,7 @@ def format_event(topic: str, event: Event, as_json: bool) -> str:
         return json.dumps(
             {"topic": topic, "name": event.name, "message": event.message, "values": event.values}
         )
-    return f"{topic} {event.name}: {event.message}"
+    return f"{topic} {one_line(event.name)}: {one_line(event.message)}"
 
 
 def watch_events(domain_id: int | None, count: int = 0, timeout_s: float = 0.0, as_json: bool = False) -> int:
@@ -39,7 +44,7 @@ def watch_events(domain_id: int | None, count: int = 0, timeout_s: float = 0.0, 
                 topic.msg_type,
                 topic.name,
                 lambda msg, name=topic.name: [arrived.put((name, e)) for e in decode_events(msg)],
-                topic.qos,
+                topic.reader_qos,
             )
         while (count == 0 or printed < count) and (deadline is None or time.monotonic() < deadline):
             try:

@@ -23,7 +23,7 @@ from dpa_detector.dynamics_detector import DynamicsResidualDetector
 from dpa_detector.flip_detector import FlipDetector
 from dpa_detector.reward_detector import RewardDeclineDetector
 from dpa_detector.state_gmm_detector import StateGmmDetector
-from dpa_msgs_py.records import FlipEvent, StepBatch, TaskChange
+from dpa_msgs_py.records import BatchShape, FlipEvent, MalformedRecord, StepBatch, TaskChange
 from dpa_runtime.atomic_file import write_atomic
 
 DETECTOR_CLASSES: dict[str, type[ChangeDetector]] = {
@@ -62,8 +62,14 @@ class DetectionSession:
         self.detectors = [make_detector(m, config) for m in config.methods]
         self.flip_detector = FlipDetector(config.flip)
         self.counters = DetectionCounters()
+        self.shape: BatchShape | None = None  # the stream's, fixed by its first batch
 
     def observe(self, batch: StepBatch) -> tuple[list[TaskChange], list[FlipEvent]]:
+        """Every detector's events on `batch`; MalformedRecord (nothing changed) for a batch
+        of another shape than the stream's first: the detectors' models are built for that."""
+        if self.shape is not None and batch.shape != self.shape:
+            raise MalformedRecord(f"batch of shape {batch.shape}, the stream's is {self.shape}")
+        self.shape = batch.shape
         t0 = time.perf_counter()
         changes = [c for d in self.detectors for c in d.observe(batch)]
         flips = self.flip_detector.observe(batch)

@@ -100,14 +100,14 @@ class DetectorNode(Node):
         super().destroy_node()
 
     def _on_step(self, msg) -> None:
+        missed = self.session.counters.missed
         try:
             batch = decode_step(msg)
+            changes, flips = self.session.observe(batch)
         except MalformedRecord as err:
             self.session.counters.malformed += 1
             self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
             return
-        missed = self.session.counters.missed
-        changes, flips = self.session.observe(batch)
         if self.session.counters.missed > missed:  # lost on the way: the detectors lag the sim
             self.get_logger().warning(
                 f"{self.session.counters.missed} step batches missed so far (before step {batch.step_id})",
@@ -133,7 +133,7 @@ class DetectorNode(Node):
             "batches": str(c.batches),
             "env_steps": str(c.env_steps),
             "missed": str(c.missed),
-            "malformed": str(c.malformed),
+            contract.MALFORMED_KEY: str(c.malformed),
             "flips": str(c.flips),
             "recoveries": str(c.recoveries),
             "ms_per_batch": f"{1000 * c.busy_s / max(c.batches, 1):.3f}",

@@ -45,6 +45,8 @@ def policy_actions(
         actions = policy.distribution(torch.as_tensor(obs, dtype=torch.float32)).mean.numpy()
     else:
         actions = policy.policy.sample(obs, generator).actions.numpy()  # no values needed
+    if not np.all(np.isfinite(actions)):  # weights that overflow, a normaliser with no variance
+        raise ValueError("the policy's actions are NaN or Inf")
     return np.clip(actions, -1.0, 1.0).astype(np.float64)
 
 
@@ -77,6 +79,11 @@ def evaluate_policy(weights: PolicyWeights, config: EvaluatorConfig) -> list[Eva
                 flip=config.flip,
                 max_episode_steps=config.max_episode_steps,
             )
+            if (policy.policy.obs_dim, policy.policy.act_dim) != (sim.obs_dim, sim.act_dim):
+                raise ValueError(
+                    f"a policy for {policy.policy.obs_dim} observations and {policy.policy.act_dim} "
+                    f"actions, the body of {task} has {sim.obs_dim} and {sim.act_dim}"
+                )
             generator = None if deterministic else torch.Generator().manual_seed(seed)
             episodes = run_episodes(policy, sim, generator, task)
             returns = np.array([e.episode_return for e in episodes])

@@ -5,13 +5,15 @@
 
 It never touches the training sim: it steps bodies of its own (see the package docstring).
 A policy message that cannot be decoded, or whose tensors are no actor-critic's, is logged,
-counted (`skipped` on /diagnostics) and skipped. A policy seen twice (the topic is latched)
-is evaluated once. With `out_dir`, the results also go to OUT_DIR/eval.jsonl and
+counted (`skipped` and `malformed` on /diagnostics) and skipped. A policy seen twice (the topic
+is latched) is evaluated once; another policy under the same seed, index and env-steps is
+evaluated too. With `out_dir`, the results also go to OUT_DIR/eval.jsonl and
 OUT_DIR/tensorboard/evaluator.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sys
 import time
@@ -25,7 +27,7 @@ from dpa_evaluator.policy_evaluator import PolicyEvaluator
 from dpa_msgs_py import contract
 from dpa_msgs_py.event_codec import encode_events, eval_result_event
 from dpa_msgs_py.params import declare_parameters
-from dpa_msgs_py.policy_codec import decode_policy
+from dpa_msgs_py.policy_codec import decode_policy, policy_to_bytes
 from dpa_msgs_py.records import Event, MalformedRecord
 from dpa_runtime import float_kernels
 from dpa_runtime.node_main import run_node
@@ -43,7 +45,7 @@ class EvaluatorNode(Node):
         os.nice(self.config.nice)  # training first: an evaluation may come back a little later
         self.evaluated = self.skipped = 0
         self.busy_s = 0.0
-        self._seen: set[tuple[int, int, int]] = set()
+        self._seen: dict[tuple[int, int, int], bytes] = {}  # (seed, eval index, env-steps): digest
         # eval.jsonl, TensorBoard and videos, as `dpa train` writes them
         out = Path(self.config.out_dir) if self.config.out_dir else None
         self.evaluator = PolicyEvaluator(self.config, out, self.get_logger().warning)
@@ -52,7 +54,7 @@ class EvaluatorNode(Node):
             contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
         )
         self.create_subscription(
-            contract.POLICY.msg_type, contract.POLICY.name, self._on_policy, contract.POLICY.qos
+            contract.POLICY.msg_type, contract.POLICY.name, self._on_policy, contract.POLICY.reader_qos
         )
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
@@ -65,14 +67,17 @@ class EvaluatorNode(Node):
         try:
             weights = decode_policy(msg)
             key = (weights.seed, weights.eval_index, weights.env_steps)
-            if key in self._seen:
+            digest = hashlib.blake2b(policy_to_bytes(weights), digest_size=16).digest()
+            # the same policy again (the topic is latched) was evaluated already; another one
+            # under the same key (a learner resumed from before it) is evaluated afresh
+            if self._seen.get(key) == digest:
                 return
             results = self.evaluator.evaluate(weights)
         except (MalformedRecord, ValueError) as err:
             self.skipped += 1
             self.get_logger().error(f"skipped a policy that cannot be evaluated: {err}")
             return
-        self._seen.add(key)
+        self._seen[key] = digest
         self.evaluated += 1
         self.busy_s += time.perf_counter() - t0
         self._pub_eval.publish(
@@ -84,6 +89,7 @@ class EvaluatorNode(Node):
         values = {
             "evaluated": str(self.evaluated),
             "skipped": str(self.skipped),
+            contract.MALFORMED_KEY: str(self.skipped),  # every node's name for what it refused
             "s_per_policy": f"{self.busy_s / max(self.evaluated, 1):.3f}",
         }
         message = f"{self.evaluated} policies evaluated, {self.skipped} skipped"

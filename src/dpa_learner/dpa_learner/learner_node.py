@@ -50,6 +50,7 @@ from dpa_msgs_py.record_log import MetricsLog
 from dpa_msgs_py.records import (
     ActionBatch,
     BatchShape,
+    Event,
     MalformedRecord,
     PolicyWeights,
     StepBatch,
@@ -60,11 +61,15 @@ from dpa_runtime.atomic_file import keep_rows
 from dpa_runtime.lockstep import LockstepEndpoint
 from dpa_runtime.node_main import run_node
 
+NAME = contract.LEARNER_NODE.name
+DIAGNOSTICS_PERIOD_S = 1.0
+
 
 class LearnerNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(contract.LEARNER_NODE.name, **node_kwargs)
         self.config = declare_parameters(self, LearnerConfig)
+        self.config.validate()  # refused at start, not at the first batch
         self.out_dir = Path(self.config.out_dir)
         self.wait_for_evaluator = self.config.wait_for_evaluator
         self.declare_parameter(
@@ -87,7 +92,15 @@ class LearnerNode(Node):
         self._pub_policy = self.create_publisher(
             contract.POLICY.msg_type, contract.POLICY.name, contract.POLICY.qos
         )
-        self.create_subscription(contract.EVAL.msg_type, contract.EVAL.name, self._on_eval, contract.EVAL.qos)
+        self.create_subscription(
+            contract.EVAL.msg_type, contract.EVAL.name, self._on_eval, contract.EVAL.reader_qos
+        )
+        # the messages refused on each topic it reads (they broke the contract)
+        self.malformed = dict.fromkeys((t.name for t in contract.READERS[NAME]), 0)
+        self._pub_diag = self.create_publisher(
+            contract.DIAGNOSTICS.msg_type, contract.DIAGNOSTICS.name, contract.DIAGNOSTICS.qos
+        )
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         self._first: StepBatch | None = None  # the first batch, waiting for the evaluator
         self._first_since = 0.0
         self._held: StepBatch | None = None  # a batch waiting for evaluations (see must_wait)
@@ -118,7 +131,7 @@ class LearnerNode(Node):
                 contract.TASK_CHANGE.msg_type,
                 contract.TASK_CHANGE.name,
                 self._on_task_change,
-                contract.TASK_CHANGE.qos,
+                contract.TASK_CHANGE.reader_qos,
             )
         source = (
             f"{contract.TASK_CHANGE.name} ({self.config.detector_method})"
@@ -131,13 +144,25 @@ class LearnerNode(Node):
 
     # --- lockstep -------------------------------------------------------------------------
 
+    def _refuse(self, topic: contract.Topic, what: str, err: Exception) -> None:
+        self.malformed[topic.name] += 1
+        self.get_logger().error(
+            f"ignored a malformed {what} ({self.malformed[topic.name]} on {topic.name} so far): {err}",
+            throttle_duration_sec=1.0,
+        )
+
     def _on_step(self, msg) -> None:
         try:
             batch = decode_step(msg)
         except MalformedRecord as err:
-            self.get_logger().error(f"ignored a malformed step batch: {err}", throttle_duration_sec=1.0)
+            self._refuse(contract.STEP, "step batch", err)
             return
         with self._lock:
+            if self.learner is not None and batch.shape != self.learner.shape:
+                self._refuse(
+                    contract.STEP, "step batch", f"{batch.shape}, the sim's are {self.learner.shape}"
+                )
+                return
             if self.finished or batch.step_id == self._last_step_id:
                 return  # done, or the same latched batch seen twice
             self._last_step_id = batch.step_id
@@ -231,13 +256,21 @@ class LearnerNode(Node):
         self._awaited = weights.eval_index
         return True
 
-    def _on_eval(self, msg) -> None:
+    def _events(self, msg, topic: contract.Topic, decode):
+        """The records of an event message; a message with a status that does not decode, or
+        with none, is counted once as malformed (the statuses that decode are still used)."""
+        records, bad = [], None if msg.status else "a message without a status"
         for event in decode_events(msg):
             try:
-                result = eval_result_from_event(event)
+                records.append(decode(event))
             except MalformedRecord as err:
-                self.get_logger().warning(f"ignored a malformed evaluation: {err}")
-                continue
+                bad = err
+        if bad is not None:
+            self._refuse(topic, "event", bad)
+        return records
+
+    def _on_eval(self, msg) -> None:
+        for result in self._events(msg, contract.EVAL, eval_result_from_event):
             with self._lock:
                 if self.learner is None:
                     continue
@@ -278,12 +311,7 @@ class LearnerNode(Node):
         return learner
 
     def _on_task_change(self, msg) -> None:
-        for event in decode_events(msg):
-            try:
-                change = task_change_from_event(event)
-            except MalformedRecord as err:
-                self.get_logger().warning(f"ignored a malformed task-change event: {err}")
-                continue
+        for change in self._events(msg, contract.TASK_CHANGE, task_change_from_event):
             with self._lock:
                 if self.detected.on_change(change):
                     self.get_logger().info(
@@ -298,6 +326,21 @@ class LearnerNode(Node):
             encode_events(
                 [update_stats_event(stats)], contract.LEARNER_NODE.name, self.get_clock().now().to_msg()
             )
+        )
+
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            learner = self.learner
+            values = {
+                "updates": str(learner.updates if learner else 0),
+                "env_steps": str(learner.env_steps if learner else 0),
+                "task": learner.task if learner else "",
+                contract.MALFORMED_KEY: str(sum(self.malformed.values())),
+                **{f"{contract.MALFORMED_KEY}.{t}": str(n) for t, n in self.malformed.items()},
+            }
+        message = f"{values['updates']} updates, {values[contract.MALFORMED_KEY]} malformed messages refused"
+        self._pub_diag.publish(
+            encode_events([Event(NAME, message, values)], NAME, self.get_clock().now().to_msg())
         )
 
     # --- the anchor store -------------------------------------------------------------------

@@ -175,6 +175,7 @@ class SimNode(Node):
             "episodes": str(c.episodes),
             "task_switches": str(c.task_switches),
             "rejected_actions": str(c.rejected_actions),
+            contract.MALFORMED_KEY: str(c.rejected_actions),  # every node's name for what it refused
             "stale_actions": str(c.stale_actions),
             "last_rejection": c.last_rejection,
             "camera_frames": str(self.camera.frames if self.camera is not None else 0),
