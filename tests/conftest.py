@@ -67,7 +67,8 @@ def client(domain_id):
 
 @pytest.fixture
 def refuses_configuration(domain_id):
-    """refuses_configuration(module, ros_args, reason): the node exits 1 at start, saying why."""
+    """refuses_configuration(module, ros_args, reason): the node exits 1 at start, saying why in
+    one line."""
 
     def check(module: str, args: list[str], reason: str) -> None:
         proc = subprocess.run(
@@ -81,5 +82,6 @@ def refuses_configuration(domain_id):
         assert (
             "configuration error" in proc.stderr and reason in proc.stderr and "Traceback" not in proc.stderr
         )
+        assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
 
     return check

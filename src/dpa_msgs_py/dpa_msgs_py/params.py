@@ -83,8 +83,10 @@ def _coerce(name: str, kind: Any, value: Any) -> Any:
             raise bad()
         return value
     if kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
-            raise bad()  # NaN (value != value) is no setting: every comparison with it is False
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad()
+        if value != value:  # NaN is no setting: every comparison with it is False
+            raise ConfigError(f"parameter '{name}' is NaN: give a number")
         return float(value)
     if kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
