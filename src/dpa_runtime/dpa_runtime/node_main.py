@@ -1,10 +1,11 @@
 """The `main()` of every DPA node: init, build, spin until Ctrl-C or shutdown, clean up.
 
-A bad configuration exits 1 with the reason and no traceback. Two failures that a restart
-cannot help end with one line and an exit code of `exit_codes` that a supervisor does not
-restart: a file the node goes on from that it cannot use (`state_file.StateFileError`, at its
-start or at its first batch: `UNUSABLE_FILE`), and a file it cannot write for want of space (a
-full disk, a file-size limit, a quota: `CANNOT_WRITE`). Any other error raised later (in a
+A bad configuration (also a file or folder it names that cannot be read or made) exits 1
+with the reason and no traceback. Two failures that a restart cannot help end with one line
+and an exit code of `exit_codes` that a supervisor does not restart: a file the node goes on
+from that it cannot use (`state_file.StateFileError`, at its start or at its first batch:
+`UNUSABLE_FILE`), and a file it cannot write for want of space (a full disk, a file-size
+limit, a quota: `CANNOT_WRITE`). Any other error raised later (in a
 callback) is a bug and keeps its traceback. A node with a `lockstep` endpoint gets its hot
 path spun in this thread and everything else in a side thread (see `lockstep`).
 
@@ -67,7 +68,9 @@ def run_node(
             node = make_node()
         except StateFileError:
             raise
-        except (ConfigError, ValueError) as err:
+        except (ConfigError, ValueError, OSError) as err:  # OSError: a file or folder it names
+            if isinstance(err, OSError) and err.errno in NO_SPACE_ERRNOS:
+                raise  # no room: not the configuration's fault
             print(f"{program}: configuration error: {err}", file=sys.stderr)
             return 1
         stop = None if until is None else (lambda: until(node))
