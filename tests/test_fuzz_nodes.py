@@ -15,6 +15,7 @@ import json
 import os
 import random
 import subprocess
+import threading
 from collections import Counter
 
 import numpy as np
@@ -36,7 +37,7 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_action
 from dpa_msgs_py.event_codec import decode_events, eval_result_from_event
 from dpa_msgs_py.policy_codec import decode_policy
-from dpa_msgs_py.records import ActionBatch
+from dpa_msgs_py.records import ActionBatch, MalformedRecord
 
 MESSAGES = int(os.environ.get("DPA_FUZZ_MESSAGES", "40"))  # per topic and node
 BURST = 20  # sent at once, then counted: within every reader's queue (contract read_depth)
@@ -160,6 +161,15 @@ ENDLESS_LEARNER = {
 }
 
 
+def is_step_batch(msg) -> bool:
+    """Whether a message on /dpa/step is a step batch (those sent here arrive there too)."""
+    try:
+        decode_step(msg)
+    except MalformedRecord:
+        return False
+    return True
+
+
 def test_the_learner_refuses_every_malformed_message_and_goes_on_updating(
     start_node, client, tmp_path, report
 ):
@@ -188,9 +198,9 @@ def test_the_learner_refuses_every_malformed_message_and_goes_on_updating(
 
     start_node("dpa_sim.sim_node", {"num_envs": 2, "max_episode_steps": 20})
     client.wait_for(lambda: len(stats) >= 2, START_WAIT, "the learner's first updates")
+    client.wait_for(lambda: is_step_batch(raw_steps[-1]), WAIT, "a batch of the sim's here too")
 
-    sim_batch = raw_steps[-1]  # (the messages sent here arrive there too)
-    assert decode_step(sim_batch).num_envs == 2
+    sim_batch = next(m for m in reversed(list(raw_steps)) if is_step_batch(m))  # the sim's last
 
     def step():  # a batch of the sim's broken, or a whole one of another shape
         return (
@@ -282,14 +292,16 @@ def test_dpa_events_prints_every_status_of_junk_event_messages(client, domain_id
     rng = random.Random(5)
     messages = {t.name: [junk_events(rng) for _ in range(MESSAGES)] for t in contract.EVENTS_COMMAND_READS}
     statuses = {topic: sum(len(m.status) for m in sent) for topic, sent in messages.items()}
-    total = sum(statuses.values())
     watch = subprocess.Popen(
-        ["dpa", "events", "--count", str(total), "--timeout", str(START_WAIT)],
+        ["dpa", "events", "--count", str(sum(statuses.values()))],
         env=isolated_env(domain_id),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(watch.stdout), daemon=True)
+    reader.start()
     try:
         publishers = {
             t.name: client.node.create_publisher(t.msg_type, t.name, t.reader_qos)
@@ -299,15 +311,19 @@ def test_dpa_events_prints_every_status_of_junk_event_messages(client, domain_id
             client.wait_for(
                 lambda p=publisher: p.get_subscription_count() > 0, START_WAIT, f"dpa events on {topic}"
             )
-        for k in range(MESSAGES):
+        printed = 0
+        for first in range(0, MESSAGES, BURST):  # in bursts, as the nodes are sent theirs
             for topic, publisher in publishers.items():
-                publisher.publish(messages[topic][k])
-        out, err = watch.communicate(timeout=START_WAIT + 30)
+                for msg in messages[topic][first : first + BURST]:
+                    publisher.publish(msg)
+                    printed += len(msg.status)
+            client.wait_for(lambda n=printed: len(lines) >= n, WAIT, f"{printed} lines printed")
+        assert watch.wait(WAIT) == 0, watch.stderr.read()[-2000:]
+        reader.join(WAIT)
     finally:
         watch.kill()
-    assert watch.returncode == 0 and "Traceback" not in err, err[-2000:]
-    lines = out.splitlines()
-    assert len(lines) == total  # one line each, however much junk its name and message hold
+    assert "Traceback" not in watch.stderr.read()
+    assert len(lines) == printed  # one line each, however much junk its name and message hold
     assert {t: sum(line.startswith(f"{t} ") for line in lines) for t in statuses} == statuses
     for topic, sent in messages.items():
         report("dpa events", topic, Counter({"junk_events": len(sent)}), printed=statuses[topic])

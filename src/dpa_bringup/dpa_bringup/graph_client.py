@@ -59,7 +59,7 @@ class GraphClient:
             with self._lock:
                 received.append(convert(msg) if convert else msg)
 
-        self.node.create_subscription(topic.msg_type, topic.name, on_msg, topic.qos)
+        self.node.create_subscription(topic.msg_type, topic.name, on_msg, topic.reader_qos)
         return received
 
     def publisher(self, topic: Topic):
