@@ -8,13 +8,14 @@ import sys
 
 import numpy as np
 
+from dpa_bringup.malformed_messages import still_batch
 from dpa_bringup.node_process import isolated_env
 from dpa_detector.config import DetectorConfig, DynamicsDetectorConfig
 from dpa_detector.detection_session import DetectionSession, load_checkpoint, save_checkpoint
 from dpa_msgs_py import contract
 from dpa_msgs_py.batch_codec import decode_step, encode_step, encode_table
 from dpa_msgs_py.event_codec import decode_events, flip_from_event, task_change_from_event
-from dpa_msgs_py.records import REWARD_PARTS, StepBatch
+from dpa_msgs_py.records import StepBatch
 from dpa_runtime.exit_codes import UNUSABLE_FILE
 
 DETECTOR = "dpa_detector.detector_node"
@@ -37,22 +38,7 @@ def synthetic_batch(step_id: int, n: int, flipped_env: int | None, pitch: float)
     pitches = np.zeros(n)
     if flipped_env is not None:
         flipped[flipped_env], pitches[flipped_env] = True, pitch
-    zeros = np.zeros((n, 17))
-    return StepBatch(
-        step_id=step_id,
-        obs=zeros,
-        final_obs=zeros,
-        action=np.zeros((n, 6)),
-        reward=np.zeros(n),
-        reward_parts=np.zeros((n, len(REWARD_PARTS))),
-        terminated=np.zeros(n, bool),
-        truncated=np.zeros(n, bool),
-        flipped=flipped,
-        pitch=pitches,
-        task="vanilla",
-        env_steps=n * step_id,
-        obs_names=tuple(f"o{i}" for i in range(17)),
-    )
+    return still_batch(step_id, n, flipped=flipped, pitch=pitches, action_names=())
 
 
 def test_flips_are_reported_and_malformed_batches_are_skipped(start_node, client):

@@ -365,10 +365,10 @@ def _resized_policy(
 # --- well-formed examples, to break -------------------------------------------------------------
 
 
-def example_step(step_id: int, envs: int = 2) -> Float64MultiArray:
-    """A step batch of `envs` cheetahs at rest on vanilla (what a reader takes)."""
+def still_batch(step_id: int, envs: int = 2, **fields) -> StepBatch:
+    """A step batch of `envs` cheetahs at rest on vanilla; `fields` replace any of its fields."""
     zeros = np.zeros((envs, 17))
-    batch = StepBatch(
+    values = dict(
         step_id=step_id,
         obs=zeros,
         final_obs=zeros,
@@ -384,7 +384,12 @@ def example_step(step_id: int, envs: int = 2) -> Float64MultiArray:
         obs_names=tuple(f"o{i}" for i in range(17)),
         action_names=tuple(f"a{i}" for i in range(6)),
     )
-    return encode_step(batch)
+    return StepBatch(**(values | fields))
+
+
+def example_step(step_id: int, envs: int = 2) -> Float64MultiArray:
+    """A step batch of `envs` cheetahs at rest on vanilla (what a reader takes), as its message."""
+    return encode_step(still_batch(step_id, envs))
 
 
 def example_eval() -> DiagnosticArray:
