@@ -90,25 +90,38 @@ def test_one_sigint_at_any_moment_of_the_start_up_stops_the_node(start_node):
         assert "Traceback" not in sim.log_tail(100)
 
 
+def _catches_sigint(pid: int) -> bool:
+    """Whether the process has a SIGINT handler of its own (SigCgt in /proc/PID/status)."""
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+    return False
+
+
+def _maps(pid: int, library: str) -> bool:
+    return library in open(f"/proc/{pid}/maps").read()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("package", "node", "params"),
-    [("dpa_sim", "sim_node", FREE_RUNNING), ("dpa_learner", "learner_node", {})],
+    ("package", "node", "library"),
+    [("dpa_sim", "sim_node", "mujoco"), ("dpa_learner", "learner_node", "libtorch")],
 )
-def test_a_console_script_started_with_sigint_ignored_stops_on_one_sigint_at_any_moment(
-    repo_root, domain_id, tmp_path, package, node, params
+def test_a_console_script_started_with_sigint_ignored_takes_sigint_before_its_imports(
+    repo_root, domain_id, tmp_path, package, node, library
 ):
     """What `ros2 run dpa_sim sim_node &` from a script starts: no NodeProcess, SIGINT inherited
-    as ignored. The console script takes the stop signals before the node's imports
-    (dpa_runtime.node_start), so one SIGINT at any moment from then on stops it, exit 0: in
-    its imports (the seconds before 1.0), its start-up, or while it runs."""
+    as ignored. The console script takes the stop signals before the node's heavy imports
+    (dpa_runtime.node_start): its handler is there before MuJoCo or torch is loaded, and one
+    SIGINT at a moment from then on (in the imports, the start-up, while it runs) stops it,
+    exit 0. Before the handler only Python's start-up and the console script's own look-up of
+    its entry point run, which no code of a package can reach."""
     from dpa_bringup.node_process import isolated_env, ros_args
 
     script = repo_root / "install" / package / "lib" / package / node
     assert script.exists(), "build the workspace first (make build)"
-    if node == "learner_node":
-        params = {"out_dir": str(tmp_path / "learner")}
-    for k, moment in enumerate([0.15, 0.3, 0.5, 0.8, 1.2, 2.0]):
+    params = FREE_RUNNING if node == "sim_node" else {"out_dir": str(tmp_path / "learner")}
+    for k, after in enumerate([0.0, 0.2, 0.5, 1.0, 2.0]):  # s after the handler is in place
         with sigint_ignored():
             proc = subprocess.Popen(
                 [str(script), *ros_args(params)],
@@ -117,7 +130,16 @@ def test_a_console_script_started_with_sigint_ignored_stops_on_one_sigint_at_any
                 stderr=subprocess.PIPE,
                 text=True,
             )
-        time.sleep(moment)
+        deadline = time.monotonic() + 60
+        while True:
+            # the library first: once it is loaded, the handler must be in place already
+            loaded = _maps(proc.pid, library)
+            if _catches_sigint(proc.pid):
+                break
+            assert not loaded, f"{library} was loaded before the SIGINT handler"
+            assert proc.poll() is None and time.monotonic() < deadline, "no SIGINT handler came"
+            time.sleep(0.002)
+        time.sleep(after)
         proc.send_signal(signal.SIGINT)
         try:
             code = proc.wait(STOP_S)
@@ -125,7 +147,7 @@ def test_a_console_script_started_with_sigint_ignored_stops_on_one_sigint_at_any
             proc.kill()
             code = "none: it ran on"
         err = proc.stderr.read()
-        assert code == 0, f"start {k}: SIGINT {moment:.2f} s in, exit {code}:\n{err[-2000:]}"
+        assert code == 0, f"start {k}: SIGINT {after:.2f} s after its handler, exit {code}:\n{err[-2000:]}"
         assert "Traceback" not in err, err
 
 
