@@ -184,8 +184,11 @@ def test_console_script_runs_another_robot_and_switches_its_bodies(repo_root, do
         stderr=subprocess.STDOUT,
     )
     try:
-        client.wait_for(lambda: steps, WAIT, "a step batch of hoppers")
-        first = steps[-1]
+        # its batches; in one CI run a cheetah's batch of another test's sim came too (a domain
+        # shared by two test workers, not yet found)
+        hoppers = lambda: [b for b in steps if b.num_envs == 3]  # noqa: E731
+        client.wait_for(hoppers, WAIT, "a step batch of hoppers")
+        first = hoppers()[-1]
         assert first.obs.shape == (3, 11) and first.action_names == ("thigh_joint", "leg_joint", "foot_joint")
         reply = client.call_trigger(contract.set_task_service("bigthigh"))
         assert reply.success and "vanilla -> bigthigh" in reply.message
