@@ -18,12 +18,19 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 from dpa_analysis.run_archive import finished_evaluations, read_config
+from dpa_bringup.run_overrides import RunOverrides
+from dpa_bringup.run_plan import override
+from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
+from dpa_msgs_py.params import as_before, to_nested
 from dpa_msgs_py.record_log import RecordLogError, append_record, read_evaluations
 from dpa_msgs_py.records import EvalResult, Recheck
 from dpa_runtime.run_status import read_status, source_commit
 from dpa_runtime.state_file import StateFileError
+from dpa_sim.config import SimConfig
 
 
 class RecheckError(ValueError):
@@ -74,6 +81,22 @@ def _first_difference(archived: list[EvalResult], rerun: list[EvalResult]) -> st
     return ""
 
 
+def _as_it_ran(trial: Path, config: dict, scratch: Path) -> Path:
+    """The trial file to rerun: `trial` itself, or a copy in `scratch` that sets each option
+    the archived run's code did not have yet (absent from its config.json) to what that code did,
+    not to today's default (`params.option`'s `before`)."""
+    missing = {
+        node.name: to_nested({k: v for k, v in as_before(cls).items() if k not in config.get(node.name, {})})
+        for node, cls in ((contract.SIM_NODE, SimConfig), (contract.LEARNER_NODE, LearnerConfig))
+    }
+    if not any(missing.values()):
+        return trial
+    doc = override(yaml.safe_load(trial.read_text()), RunOverrides(setting=missing))
+    copy = scratch / f"{trial.parent.name}-{trial.name}"
+    copy.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return copy
+
+
 def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellCheck:
     """Run `cell`'s trial file for `steps` env-steps in `scratch` and compare its evaluations
     made before then with the archived ones."""
@@ -98,7 +121,8 @@ def recheck_cell(archive: Path, cell: str, steps: int, scratch: Path) -> CellChe
 
     archived = [e for e in every if compared(e)]
     out = scratch / cell.replace("/", "-")
-    command = ["dpa", "train", "--config", str(trial), "--total-steps", str(steps), "--out", str(out)]
+    rerun_file = _as_it_ran(trial, config, scratch)
+    command = ["dpa", "train", "--config", str(rerun_file), "--total-steps", str(steps), "--out", str(out)]
     done = subprocess.run([*command, "--quiet"], capture_output=True, text=True)
     if done.returncode != 0:
         raise RecheckError(f"{cell}: dpa train failed: {done.stderr.strip()[-800:]}")

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import to_flat
+from dpa_msgs_py.params import as_before, to_flat
 from dpa_runtime.run_status import FINISHED, RunStatus, read_status
 from dpa_runtime.state_file import RESTORE_OR_START_AFRESH, StateFileError, read_json
 from dpa_sim.config import SimConfig
@@ -30,16 +30,30 @@ def config_doc(sim_cfg: SimConfig, learner_cfg: LearnerConfig) -> dict:
     return json.loads(json.dumps(doc))
 
 
+def behaved_as(stored: dict) -> dict:
+    """A run's config.json with every option its code did not have yet at what that code did:
+    an option's `before` value where it has one (`params.option`), else its default."""
+    filled = config_doc(SimConfig(), LearnerConfig())
+    before = {
+        contract.SIM_NODE.name: as_before(SimConfig),
+        contract.LEARNER_NODE.name: as_before(LearnerConfig),
+    }
+    for section, values in filled.items():
+        values.update(before[section])
+        values.update(stored.get(section, {}))
+    return filled
+
+
 def differences(stored: dict, current: dict) -> list[str]:
     """The settings in which a run's config.json and this run's configs differ. An option the
-    stored run did not have yet (newer code) counts only if it is not at its default: the old
-    code behaved as the default does."""
-    defaults = config_doc(SimConfig(), LearnerConfig())
+    stored run did not have yet (newer code) counts only if it is not at what the old code did
+    (`behaved_as`)."""
+    old_run = behaved_as(stored)
     out = []
     for section, values in current.items():
-        old = stored.get(section, {})
+        old = old_run.get(section, {})
         for key, value in values.items():
-            expected = old.get(key, defaults[section].get(key))
+            expected = old.get(key)
             if value != expected:
                 out.append(f"{section}.{key}: {expected!r} there, {value!r} here")
     return out

@@ -45,6 +45,7 @@ from dpa_bringup.run_lock import RunInUse, hold_run_folder
 from dpa_bringup.run_overrides import RunOverrides
 from dpa_bringup.run_plan import override, plan_from_doc, read_experiment
 from dpa_bringup.sweep_config import Setting, SweepConfig, SweepRunner, load_sweep, settings_of
+from dpa_learner.config import PPOConfig
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError
 from dpa_runtime.run_status import FINISHED, read_status
@@ -61,6 +62,11 @@ def derive_experiment(
     """The experiment file of one trial: the sweep's file with this trial's setting and seed."""
     overrides = RunOverrides(seed, total_steps, switch_every, setting=setting.params)
     doc = override({k: v for k, v in doc.items() if k != contract.SWEEP_SECTION}, overrides)
+    # A trial file names its update backend: what it runs must not change with the default.
+    ppo = (
+        doc.setdefault(contract.LEARNER_NODE.name, {}).setdefault("ros__parameters", {}).setdefault("ppo", {})
+    )
+    ppo.setdefault("update_backend", PPOConfig().update_backend)
     sim = doc[contract.SIM_NODE.name]["ros__parameters"]
     if sim.get("morphology_file"):  # trials run wherever Ray puts them: no path relative to here
         sim["morphology_file"] = str(Path(sim["morphology_file"]).resolve())

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dpa_learner import update_backend
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import option
 from dpa_runtime import float_kernels
@@ -40,6 +41,13 @@ class PPOConfig:
     obs_clip: float = option(10.0, "normalised observations are clipped to +- this")
     reward_scaling: bool = option(True, "divide rewards by the running std of the discounted return")
     reward_clip: float = option(10.0, "scaled rewards are clipped to +- this")
+    update_backend: str = option(
+        update_backend.COMPILED,
+        "how each minibatch's loss runs: 'compiled' (one torch.compile graph, needs a C++ compiler: "
+        "eager without one) or 'eager' (op by op, what runs before this option ran); each gives "
+        "its own last bits",
+        before=update_backend.BEFORE_THE_OPTION,
+    )
 
     def validate(self) -> None:
         if self.num_steps < 1 or self.update_epochs < 1 or self.num_minibatches < 1:
@@ -48,6 +56,7 @@ class PPOConfig:
             raise ValueError("hidden_size and hidden_layers must be >= 1")
         if not 0.0 <= self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
             raise ValueError("gamma and gae_lambda must be in [0, 1]")
+        update_backend.check(self.update_backend)
         if self.learning_rate <= 0 or self.clip_coef <= 0 or self.max_grad_norm <= 0 or self.obs_clip <= 0:
             raise ValueError("learning_rate, clip_coef, max_grad_norm and obs_clip must be > 0")
 

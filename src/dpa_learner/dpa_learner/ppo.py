@@ -22,12 +22,15 @@ from typing import Any
 import torch
 from torch import nn
 
+from dpa_learner import update_backend
+from dpa_learner.compiled_step import CompiledStep
 from dpa_learner.config import PPOConfig
 from dpa_learner.loss_terms import (
     METHODS,
     AnchorKL,
     Consolidation,
     LossTerm,
+    Minibatch,
     PolicyCascade,
     PolicyOutput,
     PPOObjective,
@@ -75,11 +78,26 @@ class PPO:
             for name, section in (methods or {}).items()
             if section.enabled
         ]
-        objective = PPOObjective(config, clip_surrogate=not any(m.replaces_clipping for m in self.methods))
+        self.objective = PPOObjective(
+            config, clip_surrogate=not any(m.replaces_clipping for m in self.methods)
+        )
         # Each minibatch's graph is built in this order, and the backward pass sums the
         # gradients that terms share (the policy's mean and std) in the order of their parts:
         # another order gives other last bits (test_update_regression).
-        self.terms: list[LossTerm] = [objective, *self.methods, AnchorKL(self.policy)]
+        self.terms: list[LossTerm] = [self.objective, *self.methods, AnchorKL(self.policy)]
+        # Eager: the minibatch's loss, its backward pass and the optimiser steps op by op below;
+        # compiled: all of that as one graph (`CompiledStep`).
+        self.update_backend = update_backend.runs(config.update_backend)
+        self.compiled_step = CompiledStep(self) if self.update_backend == update_backend.COMPILED else None
+
+    def minibatch_loss(
+        self, batch: Minibatch, terms: list[LossTerm]
+    ) -> tuple[torch.Tensor, list[dict[str, torch.Tensor]]]:
+        """The minibatch's loss, the sum of `terms`' losses, and what each of them logged of it."""
+        new = PolicyOutput(*self.policy.evaluate_normalised(batch.obs, batch.actions))
+        parts = [term.loss(batch, new) for term in terms]
+        losses = [loss for loss, _ in parts]
+        return sum(losses[1:], start=losses[0]), [logged for _, logged in parts]
 
     @property
     def cascade(self) -> PolicyCascade | None:
@@ -119,23 +137,34 @@ class PPO:
         for term in self.terms:
             term.prepare(rollout)
 
+        # A term at weight 0 (`LossTerm.applied`) is kept out of the loss that is differentiated,
+        # so that the others' numbers are exactly theirs without it (a compiled graph would
+        # fuse its arithmetic with theirs); it is still asked what it logs.
+        applied = [term for term in self.terms if term.applied]
+        measured = [term for term in self.terms if not term.applied]
         for _epoch in range(cfg.update_epochs):
             order = torch.randperm(len(data), generator=self.shuffle_generator)
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.
             for idx in order.tensor_split(cfg.num_minibatches):
                 batch = rollout.minibatch(idx)
-                new = PolicyOutput(*self.policy.evaluate_normalised(batch.obs, batch.actions))
-                losses = [term.loss(batch, new) for term in self.terms]
-                loss = sum(losses[1:], start=losses[0])
-
-                self.optimizer.zero_grad()
-                for term in self.terms:
-                    term.zero_grad()
-                loss.backward()
-                nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
-                self.optimizer.step()
-                for term in self.terms:
-                    term.step(cfg.max_grad_norm)
+                if measured:  # what the terms at weight 0 log, apart from the gradient's arithmetic
+                    with torch.no_grad():
+                        for term, values in zip(measured, self.minibatch_loss(batch, measured)[1]):
+                            term.record(values)
+                if self.compiled_step is not None:
+                    logged = self.compiled_step(batch, applied)
+                else:
+                    loss, logged = self.minibatch_loss(batch, applied)
+                    self.optimizer.zero_grad()
+                    for term in self.terms:
+                        term.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
+                    self.optimizer.step()
+                    for term in self.terms:
+                        term.step(cfg.max_grad_norm)
+                for term, values in zip(applied, logged):
+                    term.record(values)
 
         # Each term's stats (a loss's: its mean over all minibatches of all epochs).
         stats = {name: value for term in self.terms for name, value in term.stats(rollout).items()}

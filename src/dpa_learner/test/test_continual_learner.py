@@ -23,7 +23,9 @@ def config(
         total_env_steps=total,
         eval_every=eval_every,
         task_input=task_input,
-        ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2),
+        # eager: these scenarios (which candidate is saved when) are laid out on eager's numbers;
+        # the compiled update has its tests in test_update_backend.py
+        ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2, update_backend="eager"),
         anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2, **anchor),
         consolidation=ConsolidationConfig(enabled=consolidation, depth=3),
     )

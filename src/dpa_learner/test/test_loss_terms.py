@@ -23,7 +23,7 @@ class Probe(LossTerm):
         self.calls.append("loss")
         self.seen = getattr(self, "seen", []) + batch.columns["probe"][0].long().tolist()
         assert new.mean.requires_grad and new.mean.shape == batch.actions.shape
-        return torch.zeros(())
+        return torch.zeros(()), {}
 
     def stats(self, rollout: Rollout) -> dict:
         self.calls.append(("stats", float(self.ppo.policy.obs_normalizer.count)))

@@ -11,7 +11,11 @@ OBS_DIM, ACT_DIM, NUM_STEPS, NUM_ENVS = 5, 2, 32, 4
 
 
 def small_config(**overrides) -> PPOConfig:
-    small = dict(num_steps=NUM_STEPS, update_epochs=2, num_minibatches=4, hidden_size=16)
+    """eager unless a test asks for a backend: the algorithm's behaviour is the same in both
+    (test_update_backend.py), and each compiled graph costs seconds to build."""
+    small = dict(
+        num_steps=NUM_STEPS, update_epochs=2, num_minibatches=4, hidden_size=16, update_backend="eager"
+    )
     return PPOConfig(**{**small, **overrides})
 
 
@@ -88,8 +92,10 @@ def test_same_seed_gives_identical_update_stats_and_parameters():
     assert stats_a.policy_loss != stats_c.policy_loss  # the seed does matter
 
 
-def test_lambda_zero_is_plain_ppo_whether_or_not_anchors_are_passed():
-    plain, with_anchor, penalised = (PPO(OBS_DIM, ACT_DIM, small_config()) for _ in range(3))
+@pytest.mark.parametrize("backend", ["eager", "compiled"])
+def test_lambda_zero_is_plain_ppo_whether_or_not_anchors_are_passed(backend):
+    config = small_config(update_backend=backend)
+    plain, with_anchor, penalised = (PPO(OBS_DIM, ACT_DIM, config) for _ in range(3))
     buffer = rollout(plain)  # all three start from the same weights, so one rollout fits all
     stats_plain = plain.update(buffer, [], lam=0.0)
     stats_anchor = with_anchor.update(buffer, [an_anchor()], lam=0.0)

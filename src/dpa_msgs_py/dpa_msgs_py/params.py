@@ -32,11 +32,30 @@ def check_period(name: str, seconds: float) -> None:
         raise ValueError(f"{name} must be > 0 and at most {MAX_PERIOD_S:g} s, got {seconds}")
 
 
-def option(default: Any, help: str) -> Any:
-    """A config field with its description (shown by `ros2 param describe`)."""
+_NO_BEFORE = object()
+
+
+def option(default: Any, help: str, before: Any = _NO_BEFORE) -> Any:
+    """A config field with its description (shown by `ros2 param describe`). `before`: for an
+    option added with a default that changes what a run computes, the value that every run made
+    before the option existed behaved as (their saved configs lack it: `as_before`)."""
+    metadata = {"help": help} if before is _NO_BEFORE else {"help": help, "before": before}
     if isinstance(default, list) or dataclasses.is_dataclass(default):  # mutable: copy per instance
-        return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata={"help": help})
-    return dataclasses.field(default=default, metadata={"help": help})
+        return dataclasses.field(default_factory=lambda: copy.deepcopy(default), metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+def as_before(cls: type) -> dict[str, Any]:
+    """The dotted options of `cls` that have a `before` value, and those values: what a saved
+    config that lacks them ran (not the default)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        kind = typing.get_type_hints(cls)[f.name]
+        if dataclasses.is_dataclass(kind):
+            out.update({f"{f.name}.{k}": v for k, v in as_before(kind).items()})
+        elif "before" in f.metadata:
+            out[f.name] = f.metadata["before"]
+    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +86,18 @@ def to_flat(config: Any) -> dict[str, Any]:
         else:
             flat[f.name] = value
     return flat
+
+
+def to_nested(flat: dict[str, Any]) -> dict[str, Any]:
+    """Dotted names as a parameter file nests them: {"ppo.seed": 1} -> {"ppo": {"seed": 1}}."""
+    nested: dict[str, Any] = {}
+    for name, value in flat.items():
+        *sections, key = name.split(".")
+        node = nested
+        for section in sections:
+            node = node.setdefault(section, {})
+        node[key] = value
+    return nested
 
 
 def _coerce(name: str, kind: Any, value: Any) -> Any:

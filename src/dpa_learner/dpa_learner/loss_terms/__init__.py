@@ -22,7 +22,7 @@ from dpa_learner.loss_terms.anchor_kl import AnchorKL
 from dpa_learner.loss_terms.consolidation import Consolidation, PolicyCascade
 from dpa_learner.loss_terms.ppo_objective import PPOObjective
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
-from dpa_learner.loss_terms.term import LossTerm, Stats
+from dpa_learner.loss_terms.term import LossTerm, Stats, TermLoss
 from dpa_learner.policy import ActorCritic
 
 # The anchoring methods a run may enable beside DPA's anchor (which every update has), by
@@ -49,5 +49,6 @@ __all__ = [
     "PolicyOutput",
     "Rollout",
     "Stats",
+    "TermLoss",
     "method_sections",
 ]

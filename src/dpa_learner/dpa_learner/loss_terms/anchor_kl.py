@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
-from dpa_learner.loss_terms.term import LossTerm, MinibatchMeans, Stats
+from dpa_learner.loss_terms.term import LossTerm, MinibatchMeans, Stats, TermLoss
 from dpa_learner.policy import ActorCritic
 from dpa_learner.snapshot import gaussian_kl
 
@@ -26,7 +26,10 @@ class AnchorKL(LossTerm):
         sees_task = bool(self.policy.task_names) and bool(anchors)
         if sees_task and (tasks is None or len(tasks) != len(anchors)):
             raise ValueError("a policy that sees the task needs each anchor's task (anchor_tasks)")
-        self.lam, self.num_anchors = rollout.lam, len(anchors)
+        # lambda as a tensor: a compiled loss takes it as an input, not a constant of its graph
+        # (lambda changes from update to update under most schedules).
+        self.lam, self.num_anchors = torch.tensor(rollout.lam, dtype=torch.float32), len(anchors)
+        self.applied = rollout.lam > 0 and bool(anchors)
         self.tasks = tasks if sees_task else None
         # Where each anchor is asked: the rollout's states, on the anchor's own task.
         obs = rollout.data.obs
@@ -39,7 +42,7 @@ class AnchorKL(LossTerm):
         self.kl_before = self._kl_to_anchors()
         self.means = MinibatchMeans("kl_anchor")
 
-    def loss(self, batch: Minibatch, new: PolicyOutput) -> torch.Tensor:
+    def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
         means, stds = batch.columns["anchor_means"], batch.columns["anchor_stds"]
         if self.tasks is not None:  # the policy at these states on each anchor's task, with gradients
             asked = [
@@ -52,8 +55,8 @@ class AnchorKL(LossTerm):
             (gaussian_kl(m, s, *policy_at) for m, s, policy_at in zip(means, stds, theta)),
             start=torch.zeros(()),
         )
-        self.means.add(kl_anchor=kl_anchor)  # the (anchor-summed) penalty the optimiser saw
-        return self.lam * kl_anchor
+        # logged: the (anchor-summed) penalty the optimiser saw
+        return self.lam * kl_anchor, {"kl_anchor": kl_anchor.detach()}
 
     def stats(self, rollout: Rollout) -> Stats:
         return {

@@ -34,7 +34,7 @@ from torch import nn
 
 from dpa_learner.config import ConsolidationConfig, PPOConfig
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
-from dpa_learner.loss_terms.term import LossTerm, Stats
+from dpa_learner.loss_terms.term import LossTerm, Stats, TermLoss
 from dpa_learner.policy import ActorCritic
 from dpa_learner.snapshot import gaussian_kl
 
@@ -134,18 +134,20 @@ class Consolidation(LossTerm):
     def __init__(self, policy: ActorCritic, ppo: PPOConfig, config: ConsolidationConfig) -> None:
         self.policy = policy
         self.cascade = PolicyCascade(policy, config, ppo.learning_rate)
+        # each hidden policy is a param group of its own, clipped on its own (`PolicyCascade.step`)
+        self.own_parameters, self.own_optimizer = self.cascade, self.cascade.optimizer
 
     def prepare(self, rollout: Rollout) -> None:
         old = self._distributions(rollout)  # every policy before the first step, pi_1 first
         rollout.add_columns("cascade_old_means", [m for m, _ in old])
         rollout.add_columns("cascade_old_stds", [s for _, s in old])
 
-    def loss(self, batch: Minibatch, new: PolicyOutput) -> torch.Tensor:
+    def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
         old = (
             torch.stack(batch.columns["cascade_old_means"]),
             torch.stack(batch.columns["cascade_old_stds"]),
         )
-        return self.cascade.loss((new.mean, new.std), self.cascade.distributions(batch.obs), old)
+        return self.cascade.loss((new.mean, new.std), self.cascade.distributions(batch.obs), old), {}
 
     def stats(self, rollout: Rollout) -> Stats:
         """kl_hidden: KL(pi_1 || pi_2) on the rollout, how far the acting policy is from its memory."""

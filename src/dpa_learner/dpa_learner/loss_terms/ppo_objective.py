@@ -7,7 +7,7 @@ import torch
 
 from dpa_learner.config import PPOConfig
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
-from dpa_learner.loss_terms.term import LossTerm, MinibatchMeans, Stats
+from dpa_learner.loss_terms.term import LossTerm, MinibatchMeans, Stats, TermLoss
 
 
 class PPOObjective(LossTerm):
@@ -20,7 +20,7 @@ class PPOObjective(LossTerm):
     def prepare(self, rollout: Rollout) -> None:
         self.means = MinibatchMeans("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction")
 
-    def loss(self, batch: Minibatch, new: PolicyOutput) -> torch.Tensor:
+    def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
         cfg = self.config
         log_ratio = new.log_prob - batch.old_log_probs
         ratio = log_ratio.exp()
@@ -52,14 +52,14 @@ class PPOObjective(LossTerm):
             value_loss = 0.5 * (value - returns).square().mean()
 
         entropy = new.entropy.mean()
-        self.means.add(
-            policy_loss=policy_loss,
-            value_loss=value_loss,
-            entropy=entropy,
-            approx_kl=approx_kl,
-            clip_fraction=clip_fraction,
-        )
-        return policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy
+        logged = {
+            "policy_loss": policy_loss.detach(),
+            "value_loss": value_loss.detach(),
+            "entropy": entropy.detach(),
+            "approx_kl": approx_kl,
+            "clip_fraction": clip_fraction,
+        }
+        return policy_loss + cfg.vf_coef * value_loss - cfg.ent_coef * entropy, logged
 
     def stats(self, rollout: Rollout) -> Stats:
         return self.means.means()

@@ -3,33 +3,57 @@
 from __future__ import annotations
 
 import torch
+from torch import nn
 
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
 
 Stats = dict[str, float | int | None]  # PPOStats fields, by name
+# A term's share of a minibatch's loss (with gradients), and the values it logs of that
+# minibatch (detached, by stat name): what a compiled loss hands back to be recorded.
+TermLoss = tuple[torch.Tensor, dict[str, torch.Tensor]]
 
 
 class LossTerm:
     """A part of the update's loss. Per update, `prepare` once (what the term needs from the
-    rollout, computed before the first gradient step), then `loss` per minibatch, then
-    `stats` (after the last step, before the normaliser takes in the rollout)."""
+    rollout, computed before the first gradient step), then `loss` per minibatch and `record`
+    of what it logged, then `stats` (after the last step, before the normaliser takes in the
+    rollout). `loss` changes nothing (a compiled update traces it into a graph): what it logs
+    it returns, and `record` keeps it."""
 
     # True: PPO's clipped surrogate gives way to the plain one, -mean(A * ratio) (the term
     # holds the policy near its old self in its own way).
     replaces_clipping = False
+    # False for a term at weight 0 in this update (set in `prepare`): its loss is still asked for
+    # what it logs, but kept out of the gradient (`PPO.update`).
+    applied = True
 
     def prepare(self, rollout: Rollout) -> None:
         """Once per update, before the first gradient step."""
 
-    def loss(self, batch: Minibatch, new: PolicyOutput) -> torch.Tensor:
-        """This term's share of the minibatch's loss, with gradients (`new`: the policy at it)."""
+    # Each minibatch's logged values, their means are the term's stats (None: it logs none).
+    means: MinibatchMeans | None = None
+
+    def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
+        """This term's share of the minibatch's loss, with gradients (`new`: the policy at it),
+        and the values it logs of the minibatch."""
         raise NotImplementedError
+
+    def record(self, logged: dict[str, torch.Tensor]) -> None:
+        """Keep what `loss` logged of a minibatch."""
+        if self.means is not None:
+            self.means.add(**logged)
 
     def stats(self, rollout: Rollout) -> Stats:
         """The PPOStats fields this term owns, after the update's last step."""
         return {}
 
-    # A term with parameters of its own (beside the policy's) steps them itself.
+    # A term with parameters of its own (beside the policy's): the module that holds them and
+    # the optimiser that steps them, each of whose param groups is clipped on its own. The
+    # eager update calls `zero_grad` and `step` below; the compiled one (`CompiledStep`) steps
+    # them in its graph.
+    own_parameters: nn.Module | None = None
+    own_optimizer: torch.optim.Optimizer | None = None
+
     def zero_grad(self) -> None:
         """Before each minibatch's backward pass."""
 

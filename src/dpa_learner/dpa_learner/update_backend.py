@@ -1,0 +1,97 @@
+"""How a PPO update runs its minibatch loss: op by op (`eager`), or as one compiled graph.
+
+An update's arithmetic is tiny (a 2x64 actor-critic on minibatches of a few hundred
+states); what costs is the few hundred small torch operations of each minibatch's forward
+and backward pass, each paying torch's dispatch. `compiled` hands the minibatch's whole
+loss (the policy's forward pass and every loss term) to `torch.compile`, whose Inductor
+backend fuses the elementwise work into a few C++ kernels, forward and backward, and leaves
+the matrix products to MKL as eager does. The optimiser steps stay torch's own (fused Adam).
+
+The two give other last bits (the fused kernels add in another order), so a run's
+`ppo.update_backend` is part of its numbers: runs made before the option existed ran
+`eager` (their trial files say nothing, and read as eager), new runs default to `compiled`.
+
+Each compiled graph is one shape and one structure of the loss (number of anchors, which
+terms): `dynamic=False` and no fallback to eager after many recompilations, so a given update
+runs the same kernels whatever the process ran before it, and a resumed run repeats an
+unbroken one. With `portable` float kernels (`dpa_runtime.float_kernels`) Inductor emits
+unvectorised code for the baseline x86-64 (no `-march=native`), as torch's own kernels are
+then unvectorised too.
+
+Inductor needs a C++ compiler. Without one, `compiled` runs eager, and says so in one line.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+from collections.abc import Callable
+from typing import TypeVar
+
+EAGER, COMPILED = "eager", "compiled"
+BACKENDS = (EAGER, COMPILED)
+BEFORE_THE_OPTION = EAGER  # what runs made before `ppo.update_backend` existed ran
+
+log = logging.getLogger(__name__)
+Fn = TypeVar("Fn", bound=Callable)
+
+
+class UpdateBackendError(ValueError):
+    """An update backend that does not exist."""
+
+
+def check(name: str) -> None:
+    if name not in BACKENDS:
+        raise UpdateBackendError(f"ppo.update_backend must be one of {', '.join(BACKENDS)}, got {name!r}")
+
+
+def compiler() -> str | None:
+    """The C++ compiler Inductor would call (`CXX`, else g++), or None where it finds none."""
+    from torch._inductor import cpp_builder, exc
+
+    try:
+        return cpp_builder.get_cpp_compiler()
+    except exc.InvalidCxxCompiler:
+        return None
+
+
+def runs(name: str) -> str:
+    """The backend that `name` runs as on this machine: `compiled` falls back to eager
+    (one warning line) where there is no C++ compiler."""
+    check(name)
+    if name == COMPILED and compiler() is None:
+        _warn_no_compiler()
+        return EAGER
+    return name
+
+
+@functools.cache
+def _warn_no_compiler() -> None:
+    log.warning(
+        "ppo.update_backend 'compiled' needs a C++ compiler (none found: set CXX or install g++); "
+        "the update runs eager, with eager's numbers"
+    )
+
+
+def prepare(name: str, fn: Fn) -> Fn:
+    """`fn` (a minibatch's loss) as backend `name` runs it: itself for eager, compiled otherwise."""
+    if runs(name) == EAGER:
+        return fn
+    import torch
+    from torch._dynamo import config as dynamo_config
+    from torch._inductor import config as inductor_config
+
+    # A graph per shape and loss structure, never eager after too many (see the docstring).
+    dynamo_config.automatic_dynamic_shapes = False
+    dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, 64)
+    dynamo_config.fail_on_recompile_limit_hit = True
+    if _portable():
+        inductor_config.cpp.march = "x86-64"
+    return torch.compile(fn, dynamic=False, fullgraph=True)
+
+
+def _portable() -> bool:
+    from dpa_runtime import float_kernels
+
+    return os.environ.get("ATEN_CPU_CAPABILITY") == float_kernels.SETTINGS["ATEN_CPU_CAPABILITY"]
