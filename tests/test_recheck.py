@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from dpa_msgs_py import contract
-from dpa_msgs_py.record_log import append_record, read_rechecks
+from dpa_msgs_py.record_log import append_record, read_evaluations, read_rechecks
 from dpa_msgs_py.records import Recheck
 
 # 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps.
@@ -110,3 +110,40 @@ def test_a_corrupt_archived_evaluation_log_is_refused_by_name_and_nothing_is_rec
 def test_an_unknown_cell_is_refused_and_nothing_runs(archive):
     done = dpa("recheck", str(archive), "lam-1/seed-5")
     assert done.returncode == 2 and "no cell lam-1/seed-5" in done.stderr
+
+
+def test_a_cell_archived_before_the_update_backend_existed_reruns_eager(tmp_path, slow):
+    """Its trial file and config.json say nothing of `ppo.update_backend`: it ran eager, and is
+    rerun eager, not on today's default (which gives other numbers, checked here too)."""
+    cell = tmp_path / "archive" / "lam-0" / "seed-5"
+    cell.parent.mkdir(parents=True)
+    eager = yaml.safe_load(yaml.safe_dump(TRIAL))
+    eager[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = "eager"
+    (cell.parent / "eager.yaml").write_text(yaml.safe_dump(eager))
+    done = dpa("train", "--config", str(cell.parent / "eager.yaml"), "--out", str(cell), "--quiet")
+    assert done.returncode == 0, done.stderr
+    (cell.parent / "eager.yaml").unlink()
+    (cell.parent / "seed-5.yaml").write_text(yaml.safe_dump(TRIAL))  # as the old sweep wrote it
+    config = json.loads((cell / contract.CONFIG_FILE).read_text())
+    del config[contract.LEARNER_NODE.name]["ppo.update_backend"]
+    (cell / contract.CONFIG_FILE).write_text(json.dumps(config))
+
+    done = dpa("recheck", str(tmp_path / "archive"), "--steps", "600")
+    assert done.returncode == 0, done.stderr
+    assert "lam-0/seed-5: the same numbers (4 evaluations)" in done.stdout
+    today = dpa(
+        "train",
+        "--config",
+        str(cell.parent / "seed-5.yaml"),
+        "--total-steps",
+        "600",
+        "--out",
+        str(tmp_path / "today"),
+        "--quiet",
+    )
+    assert today.returncode == 0, today.stderr
+    returns = [
+        [e.return_mean for e in read_evaluations(run / contract.EVAL_FILE)][:4]
+        for run in (cell, tmp_path / "today")
+    ]
+    assert len(returns[0]) == 4 and returns[0] != returns[1]

@@ -155,6 +155,41 @@ class ConsolidationConfig:
 
 
 @dataclass
+class EWCConfig:
+    """Online Elastic Weight Consolidation (Kirkpatrick et al. 2017; Schwarz et al. 2018), a
+    baseline of the continual-learning field: at each task change, the diagonal Fisher
+    information of the policy at the task's last rollout is added to a decayed running sum, the
+    weights become the new centre, and every later update pays lam/2 * sum F (theta - theta*)^2."""
+
+    enabled: bool = option(False, "add the online-EWC penalty (setting name ewc)")
+    lam: float = option(1000.0, "the penalty's weight lambda_EWC")
+    decay: float = option(1.0, "gamma: the running Fisher's decay at each task change (1: plain sum)")
+    value: bool = option(False, "penalise the critic's weights too (its Fisher: of a unit-variance Gaussian)")
+
+    def validate(self) -> None:
+        if self.lam < 0 or not 0.0 <= self.decay <= 1.0:
+            raise ValueError(f"ewc: lam must be >= 0 and decay in [0, 1], got {self.lam}, {self.decay}")
+
+
+@dataclass
+class BCReplayConfig:
+    """Behaviour-cloning replay (after CLEAR, Rolnick et al. 2019, for an on-policy learner): a
+    reservoir of states from the run's rollouts, each labelled with its task, and at every update
+    lam * KL(pi_anchor(.|s) || pi_theta(.|s)) at stored states s of each anchor's own task,
+    where DPA's anchor penalty takes the KL at the current task's states."""
+
+    enabled: bool = option(False, "add the replayed-states KL to the anchors (setting name bc-replay)")
+    lam: float = option(1.0, "the replay penalty's weight")
+    buffer_size: int = option(50_000, "states kept (reservoir sampling over every state trained on)")
+
+    def validate(self) -> None:
+        if self.lam < 0 or self.buffer_size < 1:
+            raise ValueError(
+                f"bc_replay: lam must be >= 0, buffer_size >= 1, got {self.lam}, {self.buffer_size}"
+            )
+
+
+@dataclass
 class LearnerConfig:
     total_env_steps: int = option(
         20_000_000, "length of the run (with ppo.anneal_lr the learning rate anneals over it)"
@@ -202,6 +237,8 @@ class LearnerConfig:
     consolidation: ConsolidationConfig = option(
         ConsolidationConfig(), "Policy Consolidation, the baseline that anchors without task changes"
     )
+    ewc: EWCConfig = option(EWCConfig(), "online EWC, the field's weight-space baseline")
+    bc_replay: BCReplayConfig = option(BCReplayConfig(), "behaviour-cloning replay of stored states")
 
     @property
     def policy_tasks(self) -> tuple[str, ...]:
@@ -232,3 +269,5 @@ class LearnerConfig:
         self.anchor.validate()
         self.warm_start.validate()
         self.consolidation.validate()
+        self.ewc.validate()
+        self.bc_replay.validate()

@@ -380,7 +380,7 @@ class ContinualLearner:
                 self._restore_learning_state(self._pre_flip)
                 warm_started = True
         stats = (
-            self.ppo.update(self.buffer, self.anchors, lam, self.anchor_tasks)
+            self.ppo.update(self.buffer, self.anchors, lam, self.anchor_tasks, self.task)
             if not warm_started
             else PPOStats.skipped()
         )
@@ -466,6 +466,12 @@ class ContinualLearner:
             "last_scores": dict(self._last_scores),
             "pre_flip": self._pre_flip,
             "cascade": None if self.ppo.cascade is None else self.ppo.cascade.checkpoint_state(),
+            # the anchoring methods' own state across updates (EWC's Fisher, replay's reservoir)
+            "methods": {
+                name: state
+                for name, term in self.ppo.methods_by_name.items()
+                if (state := term.checkpoint_state()) is not None
+            },
             "in_flight": {
                 "pending": pending,
                 "returns": torch.as_tensor(self._returns),
@@ -492,6 +498,12 @@ class ContinualLearner:
         self.ppo.optimizer.load_state_dict(state["optimizer"])
         if cascade is not None:
             self.ppo.cascade.load_checkpoint_state(cascade)
+        methods = state.get("methods", {})  # absent in checkpoints from before EWC and replay
+        for name, term in self.ppo.methods_by_name.items():
+            if term.checkpoint_state() is not None:
+                if name not in methods:
+                    raise ValueError(f"checkpoint has no {name} state, the config enables {name}")
+                term.load_checkpoint_state(methods[name])
         self.ppo.shuffle_generator.set_state(state["shuffle_rng"])
         self.generator.set_state(state["act_rng"])
         self.reward_scaler.load_state_dict(state["reward_scaler"])

@@ -73,11 +73,12 @@ class PPO:
         )
         # Its own generator: the shuffles depend on the seed only.
         self.shuffle_generator = torch.Generator().manual_seed(config.seed)
-        self.methods: list[LossTerm] = [
-            METHODS[name](self.policy, config, section)
+        self.methods_by_name: dict[str, LossTerm] = {
+            name: METHODS[name](self.policy, config, section)
             for name, section in (methods or {}).items()
             if section.enabled
-        ]
+        }
+        self.methods: list[LossTerm] = list(self.methods_by_name.values())
         self.objective = PPOObjective(
             config, clip_surrogate=not any(m.replaces_clipping for m in self.methods)
         )
@@ -121,11 +122,13 @@ class PPO:
         anchors: list[PolicySnapshot],
         lam: float,
         anchor_tasks: list[str] | None = None,
+        task: str = "",
     ) -> PPOStats:
         """`update_epochs` passes of minibatch gradient steps over a full rollout with advantages.
 
         `anchor_tasks` (one per anchor) are the tasks the anchors were good at; a policy that
-        sees the task needs them."""
+        sees the task needs them. `task`: the learner's label of the rollout's task (a term that
+        keeps per-task state reads it)."""
         if lam < 0:
             raise ValueError(f"lam must be >= 0, got {lam}")
         cfg = self.config
@@ -133,7 +136,7 @@ class PPO:
         if len(data) < 2 * cfg.num_minibatches:  # a minibatch of one has no advantage std
             raise ValueError(f"{len(data)} transitions are too few for {cfg.num_minibatches} minibatches")
         # The normaliser is fixed until the end of the update: normalise the rollout once.
-        rollout = Rollout(data, self.policy.normalise(data.obs), anchors, lam, anchor_tasks)
+        rollout = Rollout(data, self.policy.normalise(data.obs), anchors, lam, anchor_tasks, task)
         for term in self.terms:
             term.prepare(rollout)
 

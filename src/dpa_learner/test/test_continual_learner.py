@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from dpa_learner.config import AnchorConfig, ConsolidationConfig, LearnerConfig, PPOConfig
+from dpa_learner.config import (
+    AnchorConfig,
+    BCReplayConfig,
+    ConsolidationConfig,
+    EWCConfig,
+    LearnerConfig,
+    PPOConfig,
+)
 from dpa_learner.continual_learner import ContinualLearner
 from dpa_msgs_py.records import TIMING_FIELDS, BatchShape
 from dpa_sim.config import SimConfig
@@ -14,11 +21,19 @@ from dpa_sim.sim_session import SimSession
 
 
 def config(
-    total=1536, lam=1.0, tau=-1e9, eval_every=0, consolidation=False, task_input=False, **anchor
+    total=1536,
+    lam=1.0,
+    tau=-1e9,
+    eval_every=0,
+    consolidation=False,
+    task_input=False,
+    ewc=False,
+    bc_replay=False,
+    **anchor,
 ) -> LearnerConfig:
     """eval_every 0: candidates scored by their training returns (the evaluated path is below).
     consolidation: a Policy Consolidation cascade of 3 policies. task_input: the policy sees
-    the task (vanilla or bigleg) beside the state."""
+    the task (vanilla or bigleg) beside the state. ewc, bc_replay: those baselines on."""
     return LearnerConfig(
         total_env_steps=total,
         eval_every=eval_every,
@@ -28,6 +43,8 @@ def config(
         ppo=PPOConfig(num_steps=64, num_minibatches=4, update_epochs=2, update_backend="eager"),
         anchor=AnchorConfig(lam=lam, tau=[tau, tau], good_window=2, **anchor),
         consolidation=ConsolidationConfig(enabled=consolidation, depth=3),
+        ewc=EWCConfig(enabled=ewc, lam=100.0),
+        bc_replay=BCReplayConfig(enabled=bc_replay, buffer_size=500),
     )
 
 
@@ -139,20 +156,21 @@ def test_wrong_batch_size_is_refused(tmp_path):
 
 @pytest.mark.parametrize(
     "options",
-    [{}, {"consolidation": True}, {"task_input": True}],
-    ids=["ppo", "policy-consolidation", "task-input"],
+    [{}, {"consolidation": True}, {"task_input": True}, {"ewc": True}, {"bc_replay": True}],
+    ids=["ppo", "policy-consolidation", "task-input", "ewc", "bc-replay"],
 )
 def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, options):
     """A learner rebuilt from the checkpoint of update 3 acts and learns as the original goes on
     (with Policy Consolidation, its hidden policies and their optimiser too; with the task in
-    the policy's input, through the switch to bigleg and its anchor)."""
+    the policy's input, through the switch to bigleg and its anchor; with EWC, the vanilla
+    rollout its Fisher is taken on at the switch; with replay, its reservoir of vanilla states)."""
     losses = {"orig": [], "resumed": []}
     original = ContinualLearner(
         config(**options),
         shape(4),
         tmp_path / "store",
         checkpoint_path=tmp_path / "ckpt.pt",
-        on_metrics=lambda r: losses["orig"].append((r.update, r.policy_loss)),
+        on_metrics=lambda r: losses["orig"].append((r.update, r.policy_loss, r.ewc_penalty, r.kl_replay)),
     )
     sim = SimSession(SimConfig(num_envs=4, seed=0, max_episode_steps=50, switch_every=768))
     batch = sim.current.batch
@@ -167,7 +185,7 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, options):
         config(**options),
         shape(4),
         tmp_path / "store_at_kill",
-        on_metrics=lambda r: losses["resumed"].append((r.update, r.policy_loss)),
+        on_metrics=lambda r: losses["resumed"].append((r.update, r.policy_loss, r.ewc_penalty, r.kl_replay)),
     )
     resumed.resume(tmp_path / "ckpt.pt")
     assert (resumed.updates, resumed.env_steps, resumed.task) == (3, 768, "vanilla")
@@ -177,6 +195,9 @@ def test_resuming_a_checkpoint_continues_the_same_learning(tmp_path, options):
         actions = original.on_batch(batch)
         np.testing.assert_array_equal(resumed.on_batch(batch), actions)
     assert losses["resumed"] == losses["orig"][3:] and len(losses["resumed"]) == 2
+    # EWC's penalty and replay's KL come in after the switch (the resumed run's updates are bigleg's)
+    engaged = [(ewc is not None, replay is not None) for _, _, ewc, replay in losses["resumed"]]
+    assert engaged == [(options.get("ewc", False), options.get("bc_replay", False))] * 2
 
 
 def test_a_policy_that_sees_the_task_is_told_the_batch_task_and_anchored_on_the_old_one(tmp_path):

@@ -58,8 +58,11 @@ def test_a_few_updates_on_the_cheetah(tmp_path):
     third = ppo.update(buffer, anchors, lam=1.0)
 
     for stats in (first, second, third):
-        measured = {k: v for k, v in vars(stats).items() if k != "kl_hidden"}  # no cascade: None
-        assert all(np.isfinite(v) for v in measured.values()) and stats.kl_hidden is None, stats
+        # no cascade, no EWC, no replay: their stats are None
+        unmeasured = ("kl_hidden", "ewc_penalty", "kl_replay")
+        measured = {k: v for k, v in vars(stats).items() if k not in unmeasured}
+        assert all(np.isfinite(v) for v in measured.values()), stats
+        assert all(getattr(stats, k) is None for k in unmeasured), stats
     assert second.kl_anchor > 0 and third.kl_anchor_before > 0
     changed = [k for k, v in ppo.policy.state_dict().items() if not torch.equal(v, start[k])]
     assert "actor_log_std" in changed and "critic.4.weight" in changed and "obs_normalizer.mean" in changed

@@ -232,8 +232,13 @@ def _setting_runs() -> dict[str, dict]:
     }
 
 
+# Stats fields added after the recording, None in every setting here (no EWC, no replay).
+LATER_FIELDS = ("ewc_penalty", "kl_replay")
+
+
 def _hexed(stats: dict) -> dict:
-    return {k: v.hex() if isinstance(v, float) else v for k, v in stats.items()}
+    assert all(stats[k] is None for k in LATER_FIELDS), stats
+    return {k: v.hex() if isinstance(v, float) else v for k, v in stats.items() if k not in LATER_FIELDS}
 
 
 def _parameters_hash(ppo) -> str:

@@ -197,6 +197,10 @@ class PPOStats:
     # Policy Consolidation: KL(acting || first hidden policy) on the whole rollout after the
     # last step, how far the acting policy is from its memory (None without a cascade)
     kl_hidden: float | None = None
+    # online EWC: sum F (theta - theta*)^2, the minibatch mean (None: no Fisher yet, or no EWC)
+    ewc_penalty: float | None = None
+    # behaviour-cloning replay: KL(anchor || policy) at replayed states, the minibatch mean
+    kl_replay: float | None = None
 
     @classmethod
     def skipped(cls) -> PPOStats:

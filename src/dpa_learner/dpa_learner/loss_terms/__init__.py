@@ -6,6 +6,8 @@ per update, gives its share of each minibatch's loss, and reports the stats it o
 * ppo_objective  PPO's clipped surrogate, value loss and entropy bonus
 * anchor_kl      DPA's anchor penalty, lambda * KL(pi_anchor || pi_theta)
 * consolidation  Policy Consolidation's cascade of hidden policies (a baseline)
+* ewc            online EWC's Fisher-weighted pull to the weights at the last task change (a baseline)
+* bc_replay      the KL to the anchors at replayed states of their own tasks (a baseline)
 
 A new anchoring method is a module here with its `LossTerm` and an entry in METHODS; its
 parameters are the LearnerConfig section of the same name (with an `enabled` switch), which
@@ -19,7 +21,9 @@ from typing import Any
 
 from dpa_learner.config import PPOConfig
 from dpa_learner.loss_terms.anchor_kl import AnchorKL
+from dpa_learner.loss_terms.bc_replay import BCReplay
 from dpa_learner.loss_terms.consolidation import Consolidation, PolicyCascade
+from dpa_learner.loss_terms.ewc import EWC
 from dpa_learner.loss_terms.ppo_objective import PPOObjective
 from dpa_learner.loss_terms.rollout import Minibatch, PolicyOutput, Rollout
 from dpa_learner.loss_terms.term import LossTerm, Stats, TermLoss
@@ -30,6 +34,8 @@ from dpa_learner.policy import ActorCritic
 # the section is `enabled`.
 METHODS: dict[str, Callable[[ActorCritic, PPOConfig, Any], LossTerm]] = {
     "consolidation": Consolidation,
+    "ewc": EWC,
+    "bc_replay": BCReplay,
 }
 
 
@@ -41,7 +47,9 @@ def method_sections(learner_config: Any) -> dict[str, Any]:
 __all__ = [
     "METHODS",
     "AnchorKL",
+    "BCReplay",
     "Consolidation",
+    "EWC",
     "LossTerm",
     "Minibatch",
     "PPOObjective",

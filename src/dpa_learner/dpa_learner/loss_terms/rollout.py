@@ -51,9 +51,11 @@ class Rollout:
         anchors: list[PolicySnapshot],
         lam: float,
         anchor_tasks: list[str] | None,
+        task: str = "",
     ) -> None:
         self.data, self.normalised_obs = data, normalised_obs
         self.anchors, self.lam, self.anchor_tasks = anchors, lam, anchor_tasks
+        self.task = task  # the learner's label of the task the rollout was gathered on
         own = [normalised_obs, data.actions, data.log_probs, data.advantages, data.returns, data.values]
         self._fields: dict[str, list[torch.Tensor]] = {"": own}
         self._table: tuple[torch.Tensor, dict[str, list[slice | int]]] | None = None

@@ -63,6 +63,14 @@ class LossTerm:
     def set_learning_rate(self, learning_rate: float) -> None:
         """The policy's learning rate changed (annealing)."""
 
+    # A term with state of its own across updates (beyond parameters) hands it to the checkpoint.
+    def checkpoint_state(self) -> dict | None:
+        """What a resume needs of this term (tensors and plain data), None: nothing."""
+        return None
+
+    def load_checkpoint_state(self, state: dict) -> None:
+        """Take back what `checkpoint_state` gave."""
+
 
 class MinibatchMeans:
     """Per-minibatch values of some stats, and each one's mean over the whole update."""
