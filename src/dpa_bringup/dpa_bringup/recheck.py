@@ -25,7 +25,7 @@ from dpa_bringup.run_overrides import RunOverrides
 from dpa_bringup.run_plan import override
 from dpa_learner.config import LearnerConfig
 from dpa_msgs_py import contract
-from dpa_msgs_py.params import as_before, to_nested
+from dpa_msgs_py.params import as_before, nest
 from dpa_msgs_py.record_log import RecordLogError, append_record, read_evaluations
 from dpa_msgs_py.records import EvalResult, Recheck
 from dpa_runtime.run_status import read_status, source_commit
@@ -86,7 +86,7 @@ def _as_it_ran(trial: Path, config: dict, scratch: Path) -> Path:
     the archived run's code did not have yet (absent from its config.json) to what that code did,
     not to today's default (`params.option`'s `before`)."""
     missing = {
-        node.name: to_nested({k: v for k, v in as_before(cls).items() if k not in config.get(node.name, {})})
+        node.name: nest({k: v for k, v in as_before(cls).items() if k not in config.get(node.name, {})})
         for node, cls in ((contract.SIM_NODE, SimConfig), (contract.LEARNER_NODE, LearnerConfig))
     }
     if not any(missing.values()):

@@ -17,7 +17,8 @@ The learning rates go in as tensors, so annealing them compiles nothing anew.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import torch
 from torch import nn
@@ -25,35 +26,43 @@ from torch.optim.adam import adam
 
 from dpa_learner import update_backend
 from dpa_learner.loss_terms import LossTerm, Minibatch
-
-if TYPE_CHECKING:
-    from dpa_learner.ppo import PPO
+from dpa_learner.policy import ActorCritic
 
 Logged = list[dict[str, torch.Tensor]]
+
+
+MinibatchLoss = Callable[[Minibatch, list[LossTerm]], tuple[torch.Tensor, Logged]]
 
 
 class _Loss(nn.Module):
     """The parameters a minibatch's loss depends on (the policy's, then each term's own), as one
     module whose forward is that loss: what `functional_call` swaps the parameters of."""
 
-    def __init__(self, ppo: PPO) -> None:
+    def __init__(self, policy: ActorCritic, terms: list[LossTerm], minibatch_loss: MinibatchLoss) -> None:
         super().__init__()
-        self.policy = ppo.policy
-        self.own = nn.ModuleList(t.own_parameters for t in ppo.terms if t.own_parameters is not None)
-        self._ppo = [ppo]  # in a list: not a submodule (its policy is one already)
+        self.policy = policy
+        self.own = nn.ModuleList(t.own_parameters for t in terms if t.own_parameters is not None)
+        self._minibatch_loss = minibatch_loss
 
     def forward(self, batch: Minibatch, terms: list[LossTerm]) -> tuple[torch.Tensor, Logged]:
-        return self._ppo[0].minibatch_loss(batch, terms)
+        return self._minibatch_loss(batch, terms)
 
 
 class CompiledStep:
-    def __init__(self, ppo: PPO) -> None:
-        self.max_grad_norm = ppo.config.max_grad_norm
-        self.loss = _Loss(ppo)
-        self.optimizers = [
-            ppo.optimizer,
-            *(t.own_optimizer for t in ppo.terms if t.own_optimizer is not None),
-        ]
+    """`minibatch_loss` (PPO's, of the policy and `terms`) with its gradient, clipping and the
+    Adam steps of `optimizer` (the policy's) and of each term's own optimiser, as one graph."""
+
+    def __init__(
+        self,
+        policy: ActorCritic,
+        terms: list[LossTerm],
+        optimizer: torch.optim.Optimizer,
+        max_grad_norm: float,
+        minibatch_loss: MinibatchLoss,
+    ) -> None:
+        self.max_grad_norm = max_grad_norm
+        self.loss = _Loss(policy, terms, minibatch_loss)
+        self.optimizers = [optimizer, *(t.own_optimizer for t in terms if t.own_optimizer is not None)]
         name_of = {id(p): name for name, p in self.loss.named_parameters()}
         # Every param group's parameters by their names in `self.loss`, optimiser by optimiser.
         self.groups = [[(name_of[id(p)], p) for p in group["params"]] for _, group in self._param_groups()]

@@ -16,6 +16,7 @@ time are exactly what the update recomputes before its first gradient step.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from typing import Any
 
@@ -40,6 +41,8 @@ from dpa_learner.policy import ActorCritic
 from dpa_learner.rollout_buffer import RolloutBuffer
 from dpa_learner.snapshot import PolicySnapshot
 from dpa_msgs_py.records import PPOStats
+
+log = logging.getLogger(__name__)
 
 
 class PPO:
@@ -89,7 +92,11 @@ class PPO:
         # Eager: the minibatch's loss, its backward pass and the optimiser steps op by op below;
         # compiled: all of that as one graph (`CompiledStep`).
         self.update_backend = update_backend.runs(config.update_backend)
-        self.compiled_step = CompiledStep(self) if self.update_backend == update_backend.COMPILED else None
+        self.compiled_step = (
+            CompiledStep(self.policy, self.terms, self.optimizer, config.max_grad_norm, self.minibatch_loss)
+            if self.update_backend == update_backend.COMPILED
+            else None
+        )
 
     def minibatch_loss(
         self, batch: Minibatch, terms: list[LossTerm]
@@ -99,6 +106,25 @@ class PPO:
         parts = [term.loss(batch, new) for term in terms]
         losses = [loss for loss, _ in parts]
         return sum(losses[1:], start=losses[0]), [logged for _, logged in parts]
+
+    def _gradient_step(self, batch: Minibatch, terms: list[LossTerm]) -> list[dict[str, torch.Tensor]]:
+        """One optimiser step on the minibatch's loss of `terms`; what each of them logged."""
+        if self.compiled_step is not None:
+            try:
+                return self.compiled_step(batch, terms)
+            except update_backend.CompileFailed as err:  # before any weight moved: go on eager
+                log.warning("%s; the update runs eager from here, with eager's numbers", err)
+                self.compiled_step, self.update_backend = None, update_backend.EAGER
+        loss, logged = self.minibatch_loss(batch, terms)
+        self.optimizer.zero_grad()
+        for term in self.terms:
+            term.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(self.policy.parameters(), self.config.max_grad_norm)
+        self.optimizer.step()
+        for term in self.terms:
+            term.step(self.config.max_grad_norm)
+        return logged
 
     @property
     def cascade(self) -> PolicyCascade | None:
@@ -154,18 +180,7 @@ class PPO:
                     with torch.no_grad():
                         for term, values in zip(measured, self.minibatch_loss(batch, measured)[1]):
                             term.record(values)
-                if self.compiled_step is not None:
-                    logged = self.compiled_step(batch, applied)
-                else:
-                    loss, logged = self.minibatch_loss(batch, applied)
-                    self.optimizer.zero_grad()
-                    for term in self.terms:
-                        term.zero_grad()
-                    loss.backward()
-                    nn.utils.clip_grad_norm_(self.policy.parameters(), cfg.max_grad_norm)
-                    self.optimizer.step()
-                    for term in self.terms:
-                        term.step(cfg.max_grad_norm)
+                logged = self._gradient_step(batch, applied)
                 for term, values in zip(applied, logged):
                     term.record(values)
 

@@ -41,6 +41,11 @@ class UpdateBackendError(ValueError):
     """An update backend that does not exist."""
 
 
+class CompileFailed(RuntimeError):
+    """The compiled step could not be built (its C++ compiler failed, or could not write its
+    files): raised at the first call, before the step changed anything."""
+
+
 def check(name: str) -> None:
     if name not in BACKENDS:
         raise UpdateBackendError(f"ppo.update_backend must be one of {', '.join(BACKENDS)}, got {name!r}")
@@ -86,9 +91,26 @@ def prepare(name: str, fn: Fn) -> Fn:
     dynamo_config.automatic_dynamic_shapes = False
     dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, 64)
     dynamo_config.fail_on_recompile_limit_hit = True
-    if _portable():
-        inductor_config.cpp.march = "x86-64"
-    return torch.compile(fn, dynamic=False, fullgraph=True)
+    # Process-wide settings, set for every graph: one process may build graphs of both kinds.
+    # tanh as 2 / (1 + exp(-2x)) - 1: Inductor's vectorised exp costs a fraction of its tanh.
+    inductor_config.cpp.use_decompose_tanh = True
+    inductor_config.cpp.march = "x86-64" if _portable() else None
+    compiled = torch.compile(fn, dynamic=False, fullgraph=True)
+
+    def call(*args, **kwargs):
+        try:
+            return compiled(*args, **kwargs)
+        except torch._dynamo.exc.BackendCompilerFailed as err:
+            raise CompileFailed(f"the compiled update could not be built ({_reason(err)})") from err
+
+    return call  # type: ignore[return-value]
+
+
+def _reason(err: BaseException) -> str:
+    """The innermost error's type and message, on one line."""
+    while (err.__cause__ or err.__context__) is not None:
+        err = err.__cause__ or err.__context__
+    return f"{type(err).__name__}: {' '.join(str(err).split())}"
 
 
 def _portable() -> bool:

@@ -107,13 +107,14 @@ def test_a_resumed_compiled_update_repeats_the_unbroken_one():
     assert _digest(unbroken, stats[1:]) == _digest(resumed, resumed_stats)
 
 
-def _fresh_process(kernels: str, backend: str, env: dict | None = None) -> dict:
+def _fresh_process(kernels: str, backend: str, env: dict | None = None, preexec_fn=None) -> dict:
     done = subprocess.run(
         [sys.executable, str(Path(__file__)), kernels, backend],
         capture_output=True,
         text=True,
         timeout=280,
         env={**os.environ, **(env or {})},
+        preexec_fn=preexec_fn,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     return {**json.loads(done.stdout.splitlines()[-1]), "stderr": done.stderr}
@@ -132,6 +133,21 @@ def test_without_a_compiler_compiled_runs_eager_with_eager_numbers_and_says_so()
     fallen_back = _fresh_process("portable", "compiled", env={"CXX": "/nonexistent/g++"})
     assert fallen_back["ran"] == "eager" and fallen_back["digests"] == eager["digests"]
     assert fallen_back["stderr"].count("needs a C++ compiler") == 1
+
+
+def test_a_compiled_step_that_cannot_be_built_runs_eager_with_eager_numbers_and_says_why(tmp_path):
+    """Inductor writes its C++ and objects to its cache: where it cannot (a full disk, here a
+    file-size limit), the update goes on eager from its first step."""
+    import resource
+
+    def small_files() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (48 * 1024, 48 * 1024))
+
+    eager = _fresh_process("portable", "eager")
+    cold_cache = {"TORCHINDUCTOR_CACHE_DIR": str(tmp_path / "inductor")}
+    failed = _fresh_process("portable", "compiled", env=cold_cache, preexec_fn=small_files)
+    assert failed["ran"] == "eager" and failed["digests"] == eager["digests"]
+    assert "the compiled update could not be built (OSError: [Errno 27] File too large)" in failed["stderr"]
 
 
 if __name__ == "__main__":  # a fresh process: argv kernels, backend; prints what it gave

@@ -88,18 +88,6 @@ def to_flat(config: Any) -> dict[str, Any]:
     return flat
 
 
-def to_nested(flat: dict[str, Any]) -> dict[str, Any]:
-    """Dotted names as a parameter file nests them: {"ppo.seed": 1} -> {"ppo": {"seed": 1}}."""
-    nested: dict[str, Any] = {}
-    for name, value in flat.items():
-        *sections, key = name.split(".")
-        node = nested
-        for section in sections:
-            node = node.setdefault(section, {})
-        node[key] = value
-    return nested
-
-
 def _coerce(name: str, kind: Any, value: Any) -> Any:
     def bad() -> ConfigError:
         return ConfigError(f"parameter '{name}' must be {getattr(kind, '__name__', kind)}, got {value!r}")
