@@ -170,7 +170,7 @@ class PPO:
         # so that the others' numbers are exactly theirs without it (a compiled graph would
         # fuse its arithmetic with theirs); it is still asked what it logs.
         applied = [term for term in self.terms if term.applied]
-        measured = [term for term in self.terms if not term.applied]
+        measured = [term for term in self.terms if not term.applied and term.measures]
         for _epoch in range(cfg.update_epochs):
             order = torch.randperm(len(data), generator=self.shuffle_generator)
             # num_minibatches near-equal parts (sizes differ by at most one): every sample is used.

@@ -29,7 +29,7 @@ class AnchorKL(LossTerm):
         # lambda as a tensor: a compiled loss takes it as an input, not a constant of its graph
         # (lambda changes from update to update under most schedules).
         self.lam, self.num_anchors = torch.tensor(rollout.lam, dtype=torch.float32), len(anchors)
-        self.applied = rollout.lam > 0 and bool(anchors)
+        self.applied, self.measures = rollout.lam > 0 and bool(anchors), bool(anchors)
         self.tasks = tasks if sees_task else None
         # Where each anchor is asked: the rollout's states, on the anchor's own task.
         obs = rollout.data.obs
@@ -60,7 +60,7 @@ class AnchorKL(LossTerm):
 
     def stats(self, rollout: Rollout) -> Stats:
         return {
-            **self.means.means(),
+            **(self.means.means() if self.num_anchors else {"kl_anchor": 0.0}),
             "kl_anchor_before": self.kl_before,
             "kl_anchor_after": self._kl_to_anchors(),
             "num_anchors": self.num_anchors,

@@ -99,7 +99,7 @@ class BCReplay(LossTerm):
         # This rollout's states join the reservoir after they have been replayed against.
         self.reservoir.add(rollout.data.obs, rollout.task)
         self.lam = torch.tensor(self.config.lam, dtype=torch.float32)
-        self.applied = self.config.lam > 0 and bool(self.replayed)
+        self.applied, self.measures = self.config.lam > 0 and bool(self.replayed), bool(self.replayed)
         self.means = MinibatchMeans("kl_replay")
 
     def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:

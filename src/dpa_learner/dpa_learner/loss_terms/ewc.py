@@ -62,7 +62,7 @@ class EWC(LossTerm):
             self._consolidate(self.last_inputs)
         self.last_inputs, self.last_task = rollout.data.obs.clone(), rollout.task
         self.lam = torch.tensor(self.config.lam, dtype=torch.float32)
-        self.applied = self.config.lam > 0 and bool(self.fisher)
+        self.applied, self.measures = self.config.lam > 0 and bool(self.fisher), bool(self.fisher)
         self.means = MinibatchMeans("ewc_penalty")
 
     def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:

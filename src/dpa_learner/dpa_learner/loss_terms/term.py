@@ -23,9 +23,11 @@ class LossTerm:
     # True: PPO's clipped surrogate gives way to the plain one, -mean(A * ratio) (the term
     # holds the policy near its old self in its own way).
     replaces_clipping = False
-    # False for a term at weight 0 in this update (set in `prepare`): its loss is still asked for
-    # what it logs, but kept out of the gradient (`PPO.update`).
+    # Set in `prepare`, for this update. applied False: the term is at weight 0, kept out of the
+    # gradient (`PPO.update`); measures False as well: it has nothing to log either (no anchor,
+    # no Fisher yet), and is not asked at all.
     applied = True
+    measures = True
 
     def prepare(self, rollout: Rollout) -> None:
         """Once per update, before the first gradient step."""
