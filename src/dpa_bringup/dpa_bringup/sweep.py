@@ -41,6 +41,7 @@ from pathlib import Path
 
 import yaml
 
+from dpa_bringup.node_process import DOMAIN_IDS_ENV
 from dpa_bringup.run_lock import RunInUse, hold_run_folder
 from dpa_bringup.run_overrides import RunOverrides
 from dpa_bringup.run_plan import override, plan_from_doc, read_experiment
@@ -214,12 +215,16 @@ def execute(trials: list[Trial], max_parallel: int, cpus: int, ray_address: str 
     """The trials as Ray tasks of `cpus` CPUs each; the results in the trials' order."""
     import ray
 
+    # The trials pick their ROS domains from the sweep's $DPA_DOMAIN_IDS, whatever environment
+    # the Ray workers were started with (a cluster started elsewhere has its own).
+    domains = os.environ.get(DOMAIN_IDS_ENV)
     ray.init(
         address=ray_address,
         num_cpus=None if ray_address else max_parallel * cpus,
         include_dashboard=False,
         log_to_driver=False,
         configure_logging=False,
+        runtime_env={"env_vars": {DOMAIN_IDS_ENV: domains}} if domains else None,
     )
     try:
         task = ray.remote(num_cpus=cpus, max_retries=0)(run_trial)
