@@ -114,36 +114,35 @@ def test_an_unknown_cell_is_refused_and_nothing_runs(archive):
 
 def test_a_cell_archived_before_the_update_backend_existed_reruns_eager(tmp_path, slow):
     """Its trial file and config.json say nothing of `ppo.update_backend`: it ran eager, and is
-    rerun eager, not on today's default (which gives other numbers, checked here too)."""
+    rerun eager (the compiled update, checked here too, gives other numbers)."""
     cell = tmp_path / "archive" / "lam-0" / "seed-5"
     cell.parent.mkdir(parents=True)
-    eager = yaml.safe_load(yaml.safe_dump(TRIAL))
-    eager[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = "eager"
-    (cell.parent / "eager.yaml").write_text(yaml.safe_dump(eager))
-    done = dpa("train", "--config", str(cell.parent / "eager.yaml"), "--out", str(cell), "--quiet")
-    assert done.returncode == 0, done.stderr
-    (cell.parent / "eager.yaml").unlink()
     (cell.parent / "seed-5.yaml").write_text(yaml.safe_dump(TRIAL))  # as the old sweep wrote it
+    done = dpa("train", "--config", str(cell.parent / "seed-5.yaml"), "--out", str(cell), "--quiet")
+    assert done.returncode == 0, done.stderr
     config = json.loads((cell / contract.CONFIG_FILE).read_text())
-    del config[contract.LEARNER_NODE.name]["ppo.update_backend"]
-    (cell / contract.CONFIG_FILE).write_text(json.dumps(config))
+    assert config[contract.LEARNER_NODE.name].pop("ppo.update_backend") == "eager"
+    (cell / contract.CONFIG_FILE).write_text(json.dumps(config))  # as the old code wrote it
 
     done = dpa("recheck", str(tmp_path / "archive"), "--steps", "600")
     assert done.returncode == 0, done.stderr
     assert "lam-0/seed-5: the same numbers (4 evaluations)" in done.stdout
-    today = dpa(
+    compiled = yaml.safe_load(yaml.safe_dump(TRIAL))
+    compiled[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = "compiled"
+    (tmp_path / "compiled.yaml").write_text(yaml.safe_dump(compiled))
+    other = dpa(
         "train",
         "--config",
-        str(cell.parent / "seed-5.yaml"),
+        str(tmp_path / "compiled.yaml"),
         "--total-steps",
         "600",
         "--out",
-        str(tmp_path / "today"),
+        str(tmp_path / "compiled"),
         "--quiet",
     )
-    assert today.returncode == 0, today.stderr
+    assert other.returncode == 0, other.stderr
     returns = [
         [e.return_mean for e in read_evaluations(run / contract.EVAL_FILE)][:4]
-        for run in (cell, tmp_path / "today")
+        for run in (cell, tmp_path / "compiled")
     ]
     assert len(returns[0]) == 4 and returns[0] != returns[1]

@@ -14,23 +14,24 @@ def _without(doc: dict, key: str) -> dict:
     return {section: {k: v for k, v in values.items() if k != key} for section, values in doc.items()}
 
 
-def test_a_run_made_before_the_update_backend_existed_ran_eager_not_todays_default():
-    today = config_doc(SimConfig(), LearnerConfig())
-    assert today[LEARNER]["ppo.update_backend"] == "compiled"
-    old_run = _without(today, "ppo.update_backend")
+def test_a_run_made_before_the_update_backend_existed_ran_eager_whatever_the_default():
+    compiled = config_doc(SimConfig(), LearnerConfig(ppo=PPOConfig(update_backend="compiled")))
+    old_run = _without(compiled, "ppo.update_backend")
     assert behaved_as(old_run)[LEARNER]["ppo.update_backend"] == "eager"
-    assert differences(old_run, today) == ["dpa_learner.ppo.update_backend: 'eager' there, 'compiled' here"]
+    assert differences(old_run, compiled) == [
+        "dpa_learner.ppo.update_backend: 'eager' there, 'compiled' here"
+    ]
     eager = config_doc(SimConfig(), LearnerConfig(ppo=PPOConfig(update_backend="eager")))
     assert differences(old_run, eager) == []
-    # an option without a `before` still reads as its default
-    assert differences(_without(today, "ppo.clip_coef"), today) == []
+    # an option without a `before` reads as its default
+    assert differences(_without(compiled, "ppo.clip_coef"), compiled) == []
 
 
 def test_a_sweeps_trial_file_names_its_update_backend():
     named = derive_experiment({}, Setting("lam-0", {}), seed=3)
-    assert named[LEARNER]["ros__parameters"]["ppo"]["update_backend"] == "compiled"
-    eager = {LEARNER: {"ros__parameters": {"ppo": {"update_backend": "eager"}}}}
-    assert derive_experiment(eager, Setting("lam-0", {}), seed=3)[LEARNER]["ros__parameters"]["ppo"] == {
-        "update_backend": "eager",
+    assert named[LEARNER]["ros__parameters"]["ppo"]["update_backend"] == PPOConfig().update_backend
+    compiled = {LEARNER: {"ros__parameters": {"ppo": {"update_backend": "compiled"}}}}
+    assert derive_experiment(compiled, Setting("lam-0", {}), seed=3)[LEARNER]["ros__parameters"]["ppo"] == {
+        "update_backend": "compiled",
         "seed": 3,
     }

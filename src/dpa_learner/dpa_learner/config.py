@@ -42,10 +42,10 @@ class PPOConfig:
     reward_scaling: bool = option(True, "divide rewards by the running std of the discounted return")
     reward_clip: float = option(10.0, "scaled rewards are clipped to +- this")
     update_backend: str = option(
-        update_backend.COMPILED,
-        "how each minibatch's loss runs: 'compiled' (one torch.compile graph, needs a C++ compiler: "
-        "eager without one) or 'eager' (op by op, what runs before this option ran); each gives "
-        "its own last bits",
+        update_backend.DEFAULT,
+        "how each minibatch's gradient step runs: 'eager' (op by op, what every run before this "
+        "option ran) or 'compiled' (one torch.compile graph, ~3x faster, needs a C++ compiler: "
+        "eager without one); each gives its own last bits",
         before=update_backend.BEFORE_THE_OPTION,
     )
 

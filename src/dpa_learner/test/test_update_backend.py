@@ -15,7 +15,6 @@ import pytest
 import torch
 from test_ppo import ACT_DIM, OBS_DIM, an_anchor, parameters, rollout, small_config
 
-from dpa_learner import update_backend
 from dpa_learner.config import ConsolidationConfig, PPOConfig
 from dpa_learner.ppo import PPO
 
@@ -61,8 +60,7 @@ def _digest(ppo: PPO, stats: list) -> str:
     return digest.hexdigest()
 
 
-def test_the_default_for_new_runs_is_compiled_and_an_unknown_backend_is_refused():
-    assert PPOConfig().update_backend == update_backend.COMPILED
+def test_an_unknown_backend_is_refused():
     with pytest.raises(ValueError, match="update_backend must be one of eager, compiled"):
         PPOConfig(update_backend="jit").validate()
 
