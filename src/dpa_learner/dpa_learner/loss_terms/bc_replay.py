@@ -121,10 +121,6 @@ class BCReplay(LossTerm):
     def stats(self, rollout: Rollout) -> Stats:
         return self.means.means() if self.replayed else {"kl_replay": None}
 
-    def record(self, logged: dict[str, torch.Tensor]) -> None:
-        if logged:
-            self.means.add(**logged)
-
     def checkpoint_state(self) -> dict:
         return {"reservoir": self.reservoir.state_dict(), "draws": self.draws.get_state()}
 
