@@ -1,0 +1,36 @@
+dpa_sim:
+  ros__parameters:
+    num_envs: 64
+    physics_threads: 1
+    tasks:
+    - vanilla
+    initial_task: vanilla
+    switch_every: 0
+    seed: 5
+dpa_learner:
+  ros__parameters:
+    total_env_steps: 1000000
+    float_kernels: portable
+    task_source: oracle
+    eval_every: 100000
+    ppo:
+      num_steps: 32
+      num_minibatches: 4
+      init_log_std: -1.0
+      update_backend: compiled
+      seed: 5
+    anchor:
+      lam: 0.0
+      tasks:
+      - vanilla
+      tau:
+      - 1000.0
+dpa_evaluator:
+  ros__parameters:
+    eval_episodes: 5
+dpa_up:
+  ros__parameters:
+    detector: false
+    record: true
+    analyse: true
+    timeout_s: 0.0
