@@ -103,8 +103,6 @@ class BCReplay(LossTerm):
         self.means = MinibatchMeans("kl_replay")
 
     def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
-        if not self.replayed:
-            return torch.zeros(()), {}
         kl = sum(
             (
                 gaussian_kl(m, s, *_mean_std(self.policy.normalised_distribution(x)))

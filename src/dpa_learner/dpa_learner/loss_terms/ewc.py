@@ -66,8 +66,6 @@ class EWC(LossTerm):
         self.means = MinibatchMeans("ewc_penalty")
 
     def loss(self, batch: Minibatch, new: PolicyOutput) -> TermLoss:
-        if not self.fisher:
-            return torch.zeros(()), {"ewc_penalty": torch.zeros(())}
         params = dict(self.policy.named_parameters())
         penalty = sum(
             ((self.fisher[n] * (params[n] - self.centre[n]).square()).sum() for n in self.names),
