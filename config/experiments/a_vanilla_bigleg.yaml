@@ -18,6 +18,9 @@ dpa_sweep:
     #   dpa sweep --config ... --lambdas --kl-targets --references --variants pc
     variants:
       - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
+      # the field's baselines (issue 44), their weights chosen in experiment T on seed 101:
+      # online EWC and behaviour-cloning replay, each alone (no DPA anchor penalty)
+      - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:

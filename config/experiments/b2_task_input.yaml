@@ -17,6 +17,9 @@ dpa_sweep:
     references: [backward]
     variants:
       - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
+      # the field's baselines (issue 44), their weights chosen in experiment T on seed 101:
+      # online EWC and behaviour-cloning replay, each alone (no DPA anchor penalty)
+      - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
     in_process: true
 dpa_sim:
   ros__parameters:
