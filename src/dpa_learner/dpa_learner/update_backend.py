@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import logging
 import os
+import threading
 from collections.abc import Callable
 from typing import TypeVar
 
@@ -87,6 +88,29 @@ def prepare(name: str, fn: Fn) -> Fn:
     if runs(name) == EAGER:
         return fn
     import torch
+
+    compiled = torch.compile(fn, dynamic=False, fullgraph=True)
+
+    def call(*args, **kwargs):
+        _use_compiler_settings()
+        try:
+            return compiled(*args, **kwargs)
+        except torch._dynamo.exc.BackendCompilerFailed as err:
+            raise CompileFailed(f"the compiled update could not be built ({_reason(err)})") from err
+
+    return call  # type: ignore[return-value]
+
+
+_threads_set = threading.local()
+
+
+def _use_compiler_settings() -> None:
+    """Set torch's compiler settings in the calling thread, once. They are per thread (a
+    setting made in one thread is the default in another), and a node may build a graph in
+    another thread than the one that prepared the step: learner_node updates in its lockstep
+    thread, and in its executor's thread a batch it held at a task switch."""
+    if getattr(_threads_set, "done", False):
+        return
     from torch._dynamo import config as dynamo_config
     from torch._inductor import config as inductor_config
 
@@ -94,19 +118,10 @@ def prepare(name: str, fn: Fn) -> Fn:
     dynamo_config.automatic_dynamic_shapes = False
     dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, 64)
     dynamo_config.fail_on_recompile_limit_hit = True
-    # Process-wide settings, set for every graph: one process may build graphs of both kinds.
     # tanh as 2 / (1 + exp(-2x)) - 1: Inductor's vectorised exp costs a fraction of its tanh.
     inductor_config.cpp.use_decompose_tanh = True
     inductor_config.cpp.march = "x86-64" if _portable() else None
-    compiled = torch.compile(fn, dynamic=False, fullgraph=True)
-
-    def call(*args, **kwargs):
-        try:
-            return compiled(*args, **kwargs)
-        except torch._dynamo.exc.BackendCompilerFailed as err:
-            raise CompileFailed(f"the compiled update could not be built ({_reason(err)})") from err
-
-    return call  # type: ignore[return-value]
+    _threads_set.done = True
 
 
 def _reason(err: BaseException) -> str:

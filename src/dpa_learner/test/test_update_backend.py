@@ -105,9 +105,11 @@ def test_a_resumed_compiled_update_repeats_the_unbroken_one():
     assert _digest(unbroken, stats[1:]) == _digest(resumed, resumed_stats)
 
 
-def _fresh_process(kernels: str, backend: str, env: dict | None = None, preexec_fn=None) -> dict:
+def _fresh_process(
+    kernels: str, backend: str, env: dict | None = None, preexec_fn=None, thread: str = "main"
+) -> dict:
     done = subprocess.run(
-        [sys.executable, str(Path(__file__)), kernels, backend],
+        [sys.executable, str(Path(__file__)), kernels, backend, thread],
         capture_output=True,
         text=True,
         timeout=280,
@@ -120,7 +122,9 @@ def _fresh_process(kernels: str, backend: str, env: dict | None = None, preexec_
 
 @pytest.mark.parametrize("kernels", ["native", "portable"])
 def test_a_fresh_process_repeats_the_numbers(kernels):
-    first, second = _fresh_process(kernels, "compiled"), _fresh_process(kernels, "compiled")
+    """The second trains in another thread than the one that built its PPOs: torch's compiler
+    settings are per thread, and learner_node updates in two threads."""
+    first, second = _fresh_process(kernels, "compiled"), _fresh_process(kernels, "compiled", thread="side")
     assert first["ran"] == "compiled" and first["digests"] == second["digests"]
     eager = _fresh_process(kernels, "eager")
     assert all(eager["digests"][m] != first["digests"][m] for m in MODES)  # its own last bits
@@ -148,11 +152,23 @@ def test_a_compiled_step_that_cannot_be_built_runs_eager_with_eager_numbers_and_
     assert "the compiled update could not be built (OSError: [Errno 27] File too large)" in failed["stderr"]
 
 
-if __name__ == "__main__":  # a fresh process: argv kernels, backend; prints what it gave
+if __name__ == "__main__":  # a fresh process: argv kernels, backend, thread; prints what it gave
+    import threading
+
     from dpa_runtime import float_kernels
 
     float_kernels.use(sys.argv[1])
     torch.set_num_threads(1)
     ppos = {mode: _ppo(mode, sys.argv[2]) for mode in MODES}
-    digests = {mode: _digest(ppo, _train(ppo, mode)) for mode, ppo in ppos.items()}
+    digests = {}
+
+    def train_all() -> None:
+        digests.update({mode: _digest(ppo, _train(ppo, mode)) for mode, ppo in ppos.items()})
+
+    if sys.argv[3] == "side":
+        side = threading.Thread(target=train_all)
+        side.start()
+        side.join()
+    else:
+        train_all()
     print(json.dumps({"ran": ppos["ppo"].update_backend, "digests": digests}))
