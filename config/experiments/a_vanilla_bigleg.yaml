@@ -21,6 +21,7 @@ dpa_sweep:
       # the field's baselines (issue 44), their weights chosen in experiment T on seed 101:
       # online EWC and behaviour-cloning replay, each alone (no DPA anchor penalty)
       - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
+      - "bc-replay: {dpa_learner: {bc_replay: {enabled: true, lam: 1.0}, anchor: {lam: 0.0}}}"
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:
@@ -35,6 +36,7 @@ dpa_learner:
     task_source: oracle
     eval_every: 100000
     ppo:
+      update_backend: eager   # the update its archived runs ran (ppo.update_backend)
       num_steps: 32           # x 64 envs = 2048 per update
       num_minibatches: 4      # of 512
       init_log_std: -1.0

@@ -20,6 +20,7 @@ dpa_sweep:
       # the field's baselines (issue 44), their weights chosen in experiment T on seed 101:
       # online EWC and behaviour-cloning replay, each alone (no DPA anchor penalty)
       - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
+      - "bc-replay: {dpa_learner: {bc_replay: {enabled: true, lam: 1.0}, anchor: {lam: 0.0}}}"
     in_process: true
 dpa_sim:
   ros__parameters:
@@ -36,6 +37,7 @@ dpa_learner:
     task_input: true
     eval_every: 100000
     ppo:
+      update_backend: eager   # the update its archived runs ran (ppo.update_backend)
       num_steps: 32
       num_minibatches: 4
       init_log_std: -1.0

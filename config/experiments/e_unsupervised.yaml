@@ -25,6 +25,7 @@ dpa_learner:
     detector_method: dynamics
     eval_every: 100000
     ppo:
+      update_backend: eager   # the update its archived runs ran (ppo.update_backend)
       num_steps: 32
       num_minibatches: 4
       init_log_std: -1.0

@@ -30,6 +30,7 @@ dpa_learner:
     task_source: oracle
     eval_every: 50000
     ppo:
+      update_backend: eager   # the update its archived runs ran (ppo.update_backend)
       num_steps: 32           # x 64 envs = 2048 per update, as in A
       num_minibatches: 4      # of 512
       init_log_std: -1.0
