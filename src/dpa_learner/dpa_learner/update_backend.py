@@ -9,7 +9,8 @@ the matrix products to MKL as eager does. The optimiser steps stay torch's own (
 
 The two give other last bits (the fused kernels add in another order), so a run's
 `ppo.update_backend` is part of its numbers: runs made before the option existed ran
-`eager` (their trial files say nothing, and read as eager); `compiled` is asked for by name.
+`eager` (their trial files say nothing, and read as eager); a new run runs `compiled` unless
+it asks for `eager`.
 
 Each compiled graph is one shape and one structure of the loss (number of anchors, which
 terms): `dynamic=False` and no fallback to eager after many recompilations, so a given update
@@ -33,9 +34,7 @@ from typing import TypeVar
 EAGER, COMPILED = "eager", "compiled"
 BACKENDS = (EAGER, COMPILED)
 BEFORE_THE_OPTION = EAGER  # what runs made before `ppo.update_backend` existed ran
-# The default stays eager until a compiled learner_node repeats the in-process numbers once an
-# anchor is in the loss (it does before; test_learner_node finds the first anchored update apart).
-DEFAULT = EAGER
+DEFAULT = COMPILED  # for new runs: about 3x faster an update (`dpa bench update`)
 
 log = logging.getLogger(__name__)
 Fn = TypeVar("Fn", bound=Callable)
