@@ -25,6 +25,8 @@ at every return, with any number of tasks):
 * **flip share while trained** of task i: the mean flipped share of i's evaluations during
   the blocks that train i (does the policy learn i upside down?); `flipped_share` is the
   mean over all of i's evaluations.
+* **task means** of a run: its forgetting and its forward transfer averaged over the tasks
+  that have one (Continual World's table of methods gives them so).
 * **across runs**: the mean and a 95 % bootstrap CI over runs (`over_runs.estimate`).
 """
 
@@ -274,10 +276,20 @@ class BlockEndAcrossRuns:
     returns: dict[str, Estimate]
 
 
+# The per-task metrics that also have a task mean (see the module docstring).
+TASK_MEANS = ("forgetting_per_task", "forward_transfer")
+
+
+def task_mean(run: RunEvaluation, metric: str) -> float | None:
+    """The mean of `metric` over the run's tasks that have a value; None when none has."""
+    return mean(getattr(run, metric).values())
+
+
 @dataclass
 class EvaluationAcrossRuns:
     runs: list[str]
     per_task: dict[str, dict[str, Estimate]]  # metric -> task -> estimate
+    task_means: dict[str, Estimate | None]  # TASK_MEANS metric -> the runs' task means
     average_performance: Estimate | None
     curves: dict[str, list[tuple[int, Estimate]]]  # task -> per env-step the runs have in common
     block_ends: list[BlockEndAcrossRuns]  # the blocks every run has, trained on the same task
@@ -312,6 +324,7 @@ def across_runs(runs: Sequence[RunEvaluation]) -> EvaluationAcrossRuns:
     return EvaluationAcrossRuns(
         [r.name for r in runs],
         per_task,
+        {m: estimate([task_mean(r, m) for r in runs]) for m in TASK_MEANS},
         estimate([r.average_performance for r in runs]),
         bands,
         block_ends_across_runs(runs),

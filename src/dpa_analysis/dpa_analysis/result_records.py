@@ -79,6 +79,7 @@ class SettingResult:
     warm_starts: list[int]  # per run, in the order of the seeds
     per_task: dict[str, dict[str, Metric]]  # PER_TASK key -> task -> metric
     overall: dict[str, Metric]  # OVERALL key -> metric
+    task_means: dict[str, Estimate | None]  # continual_metrics.TASK_MEANS metric -> over the seeds
     curves: dict[str, list[tuple[int, Estimate]]]  # task -> (env-step, p_i over the seeds)
     labels: LabelSummary | None = None  # runs that followed a detector's labels
     # per block, in order, every task's return at its end over the seeds

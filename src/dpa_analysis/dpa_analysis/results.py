@@ -48,7 +48,7 @@ from dpa_analysis.result_records import (
     RecheckCells,
     SettingResult,
 )
-from dpa_analysis.results_markdown import experiment_markdown, readme_lines, summary_lines
+from dpa_analysis.results_markdown import experiment_markdown, methods_lines, readme_lines, summary_lines
 from dpa_analysis.run_archive import (
     finished_evaluations,
     finished_task_changes,
@@ -242,6 +242,7 @@ def setting_result(runs: Sequence[RunFolder]) -> SettingResult:
             for kind in PER_TASK
         },
         overall={kind.key: Metric(overall[kind.key]) for kind in OVERALL},
+        task_means=together.task_means,
         curves=together.curves,
         labels=_labels(scores) if scores else None,
         block_ends=together.block_ends,
@@ -376,6 +377,7 @@ def _setting_json(s: SettingResult, protocol: Protocol) -> dict:
         "warm_starts": s.warm_starts,
         "final_flip_share": _estimate_json(s.overall["final_flip_share"].estimate),
         "metrics": {key: {t: _metric_json(m) for t, m in tasks.items()} for key, tasks in s.per_task.items()},
+        "task_means": {key: _estimate_json(e) for key, e in s.task_means.items()},
         "curves": {
             task: [
                 {"env_steps": t, "mean": e.mean, "ci_low": e.ci_low, "ci_high": e.ci_high} for t, e in points
@@ -473,5 +475,5 @@ def write_results(
     }
     (out / "results.json").write_text(json.dumps(doc, indent=1) + "\n")
     readme = out / "README.md"
-    readme.write_text("\n".join(readme_lines(command, summary, sections, notes)))
+    readme.write_text("\n".join(readme_lines(command, summary, methods_lines(results), sections, notes)))
     return readme

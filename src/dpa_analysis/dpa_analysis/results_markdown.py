@@ -3,10 +3,20 @@ answers), its lines in "In short", and the page around them; read from the recor
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import dpa_analysis.formatting as fmt
 from dpa_analysis.answers import Answers
 from dpa_analysis.formatting import count, plural
-from dpa_analysis.result_records import OVERALL, PER_TASK, ExperimentResult, ExperimentSpec, Protocol
+from dpa_analysis.over_runs import Estimate
+from dpa_analysis.result_records import (
+    OVERALL,
+    PER_TASK,
+    ExperimentResult,
+    ExperimentSpec,
+    Protocol,
+    SettingResult,
+)
 from dpa_msgs_py import contract
 
 INTRODUCTION = (
@@ -26,6 +36,21 @@ IN_SHORT = (
     "Each experiment's choice by the rules of `dpa_analysis.answers`, with the chosen "
     "setting's whole answer (mean difference from the baseline [95 % CI, Welch's t]); its section "
     "below has the evidence, and the seeds not run yet."
+)
+
+METHODS = (
+    "Every setting of the experiments that switch tasks against a baseline of their own, "
+    "experiment by experiment, as Continual World's table of methods gives them: average "
+    "performance (higher is better), forgetting as the mean over the tasks (lower is better) "
+    "and forward transfer as the mean over the tasks with reference runs (higher is better); "
+    "mean over seeds [95 % bootstrap CI] (n=seeds). Each setting's differences from the "
+    "baseline, with Welch's intervals, are in its experiment's section."
+)
+# The table of methods: a metric's title, its digits, and its estimate of a setting.
+METHOD_METRICS: tuple[tuple[str, int, Callable[[SettingResult], Estimate | None]], ...] = (
+    ("average performance", 0, lambda s: s.overall["average_performance"].estimate),
+    ("forgetting", 0, lambda s: s.task_means["forgetting_per_task"]),
+    ("forward transfer", 2, lambda s: s.task_means["forward_transfer"]),
 )
 
 
@@ -262,8 +287,36 @@ def summary_lines(name: str, result: ExperimentResult, found: Answers) -> list[s
     return [f"* **{name}** ({_sequence(result.protocol)}), {head}", *(f"  {line}" for line in shown)]
 
 
-def readme_lines(command: str, summary: list[str], sections: list[str], notes: str = "") -> list[str]:
-    """The whole README: what made it, "In short" (when an experiment answered), the sections."""
+def methods_lines(results: dict[str, ExperimentResult]) -> list[str]:
+    """The table of methods (see METHODS): a table per metric, a row per setting, a column per
+    experiment that switches tasks against a baseline of its own; [] when none does."""
+    shown = [(name, r) for name, r in results.items() if r.protocol.switches and "/" not in r.baseline]
+    if not shown:
+        return []
+    settings = list(dict.fromkeys(s for _, r in shown for s in r.settings))
+    lines = ["## Methods across experiments", "", METHODS, ""]
+    for title, digits, of in METHOD_METRICS:
+        lines += [
+            f"**{title[0].upper()}{title[1:]}**:",
+            "",
+            "| setting | " + " | ".join(name for name, _ in shown) + " |",
+            "|" + "---|" * (len(shown) + 1),
+        ]
+        for setting in settings:
+            cells = [
+                fmt.estimate(of(r.settings[setting]), digits, runs=True) if setting in r.settings else ""
+                for _, r in shown
+            ]
+            lines.append(f"| {setting} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
+def readme_lines(
+    command: str, summary: list[str], methods: list[str], sections: list[str], notes: str = ""
+) -> list[str]:
+    """The whole README: what made it, "In short" (when an experiment answered), the table of
+    methods (`methods_lines`), the sections."""
     lines = [
         "# Results: does anchoring keep what was learned?",
         "",
@@ -272,6 +325,7 @@ def readme_lines(command: str, summary: list[str], sections: list[str], notes: s
     ]
     if summary:
         lines += ["## In short", "", IN_SHORT, "", *summary, ""]
+    lines += methods
     lines += sections
     if notes:
         lines += [notes.rstrip(), ""]

@@ -29,6 +29,7 @@ def setting(seeds, forgetting=None, final=None, average=None, flips=None, labels
             "train_flip_share": Metric(None),
             "final_flip_share": flips or Metric(None),
         },
+        task_means={},
         curves={},
         labels=labels,
     )

@@ -500,6 +500,38 @@ def test_forward_transfer_is_against_the_mean_curve_of_the_reference_runs(tmp_pa
     assert "| ref-bigleg |" not in text  # references are not a setting of the table
 
 
+def test_the_table_of_methods_gives_each_setting_s_task_means_per_experiment_with_a_baseline_of_its_own(
+    tmp_path,
+):
+    """Forgetting averaged over the tasks, forward transfer over the tasks with reference runs;
+    an experiment against another one's baseline (E) has no column of its own."""
+    for seed, (plain, anchored) in enumerate([(300.0, 10.0), (320.0, 0.0), (280.0, 20.0)], 1):
+        write_run(tmp_path / "A" / "lam-0" / f"seed-{seed}", plain)
+        write_run(tmp_path / "A" / "ewc" / f"seed-{seed}", anchored)
+        write_run(tmp_path / "E" / "kl-0.2" / f"seed-{seed}", anchored)
+    write_reference(tmp_path / "A" / "ref-bigleg" / "seed-1", 100.0)
+    write_reference(tmp_path / "A" / "ref-bigleg" / "seed-2", 300.0)
+    specs = [ExperimentSpec("A", tmp_path / "A"), ExperimentSpec("E", tmp_path / "E", baseline="A/lam-0")]
+    text = write_results(specs, tmp_path / "report", "x").read_text()
+    methods = text.split("## Methods across experiments")[1].split("## Experiment A")[0]
+    forgetting = methods.split("**Forgetting**:")[1].split("**Forward transfer**:")[0]
+    # bigleg forgets 50 in every run (500 at its block's end, 450 at the run's): the task mean is
+    # (vanilla's drop + 50) / 2
+    assert "| setting | A |" in forgetting and "| E |" not in forgetting
+    assert "| lam-0 | 175 [" in forgetting and "| ewc | 30 [" in forgetting
+    assert "(n=3) |" in forgetting and "kl-0.2" not in forgetting
+    # forward transfer: bigleg's alone (vanilla has no reference), the same for both settings
+    transfer = methods.split("**Forward transfer**:")[1]
+    assert (
+        "| lam-0 | 0.67 [0.67, 0.67] (n=3) |" in transfer and "| ewc | 0.67 [0.67, 0.67] (n=3) |" in transfer
+    )
+    saved = json.loads((tmp_path / "report" / "results.json").read_text())["experiments"]["A"]["settings"]
+    assert saved["ewc"]["task_means"]["forgetting_per_task"]["mean"] == pytest.approx(30.0)
+    assert saved["lam-0"]["task_means"]["forward_transfer"]["mean"] == pytest.approx(2 / 3)
+    alone = write_results(specs[1:], tmp_path / "alone", "x").read_text()
+    assert "## Methods across experiments" not in alone  # no experiment with a baseline of its own
+
+
 def _without_folder(result: ExperimentResult) -> ExperimentResult:
     return dataclasses.replace(result, folder="")
 
