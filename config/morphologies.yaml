@@ -1,6 +1,6 @@
-# More bodies, beside those every install has (src/dpa_sim/dpa_sim/bodies.yaml: vanilla and
-# bigleg for halfcheetah; vanilla, bigthigh and bigtorso for hopper and walker2d; vanilla,
-# biglegs and heavytorso for ant). dpa_sim.morphology says what each edit does; the names
+# More bodies, beside those every install has (src/dpa_sim/dpa_sim/bodies.yaml: vanilla,
+# bigleg and backward for halfcheetah; vanilla, bigthigh and bigtorso for hopper and
+# walker2d; vanilla, biglegs and heavytorso for ant). dpa_sim.morphology says what each edit does; the names
 # are the parts of the robot's Gymnasium model (an unknown one is refused with the list).
 # A geom's length/radius multiplies its capsule's half-length/radius.
 # move_children: a thigh/shin/foot/torso also moves its centre and child bodies outward,
@@ -24,9 +24,6 @@ bodies:
       geoms:
         bfoot: {length: 1.5, radius: 1.25}
         ffoot: {length: 1.5, radius: 1.25}
-    backward:
-      description: the vanilla body, rewarded for running backward (the objective is the task)
-      run_direction: -1.0
   hopper:
     backward:
       description: the vanilla hopper, rewarded for hopping backward

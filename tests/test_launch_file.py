@@ -23,14 +23,16 @@ def test_every_node_of_the_default_plan_is_an_installed_executable(tmp_path):
     plan = up_plan(share() / "config" / "experiments" / "default.yaml", RunFolders(tmp_path))
     nodes = plan.start_order()
     assert nodes[0] == contract.RECORDER_NODE and nodes[-1] == contract.SIM_NODE
+    # the default's two tasks share their dynamics: no detector (the paper's experiment has one)
     assert set(nodes) == {
         contract.SIM_NODE,
         contract.LEARNER_NODE,
-        contract.DETECTOR_NODE,
         contract.EVALUATOR_NODE,
         contract.RECORDER_NODE,
     }
-    for n in nodes:
+    paper = up_plan(share() / "config" / "experiments" / "paper_halfcheetah.yaml", RunFolders(tmp_path))
+    assert contract.DETECTOR_NODE in paper.start_order()
+    for n in {*nodes, *paper.start_order()}:
         exe = Path(get_package_prefix(n.package)) / "lib" / n.package / n.executable
         assert exe.exists() and os.access(exe, os.X_OK), f"{exe} (what `ros2 run` would start) is missing"
 

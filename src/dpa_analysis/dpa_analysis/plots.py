@@ -26,6 +26,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
 from dpa_analysis.bag_reading import RunData
+from dpa_analysis.continual_metrics import RunEvaluation
 from dpa_analysis.metrics import Analysis, Block, RunSummary, complete_episode, group_blocks
 from dpa_analysis.over_runs import Estimate
 from dpa_analysis.result_records import ExperimentResult
@@ -302,27 +303,51 @@ def plot_evaluation(analysis: Analysis, path: Path) -> Path:
     return path
 
 
+def _task_panels(tasks: Sequence[str], blocks: Sequence[tuple[str, int]], total: int) -> tuple[Figure, list]:
+    """A figure with a panel per task, the blocks that train the panel's task shaded."""
+    ends = [start for _, start in blocks[1:]] + [total]
+    fig = Figure(figsize=(12, 3.2 * len(tasks) + 0.8), layout="constrained")
+    axes = list(fig.subplots(len(tasks), 1, sharex=True, squeeze=False)[:, 0])
+    for k, (ax, task) in enumerate(zip(axes, tasks)):
+        for (trained, start), end in zip(blocks, ends):
+            if trained == task:
+                ax.axvspan(start, end, color=TASK_COLOURS[k % len(TASK_COLOURS)], alpha=0.35, lw=0)
+        ax.set_ylabel(f"return on {task}")
+        ax.set_title(f"evaluated on {task} (shaded: blocks that train {task})", fontsize="medium")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("training env-steps")
+    return fig, axes
+
+
 def plot_settings(result: ExperimentResult, title: str, path: Path) -> Path:
     """An experiment's evaluated returns: a panel per task, a line per setting (mean over
     seeds, 95 % bootstrap CI band), the blocks that train the panel's task shaded."""
     tasks, total = result.protocol.tasks, result.protocol.total_env_steps
     blocks = result.protocol.schedule.blocks_until(total) if result.protocol.switches else []
-    ends = [start for _, start in blocks[1:]] + [total]
-    fig = Figure(figsize=(12, 3.2 * len(tasks) + 0.8), layout="constrained")
-    axes = fig.subplots(len(tasks), 1, sharex=True, squeeze=False)[:, 0]
-    for k, (ax, task) in enumerate(zip(axes, tasks)):
-        for (trained, start), end in zip(blocks, ends):
-            if trained == task:
-                ax.axvspan(start, end, color=TASK_COLOURS[k % len(TASK_COLOURS)], alpha=0.35, lw=0)
+    fig, axes = _task_panels(tasks, blocks, total)
+    for ax, task in zip(axes, tasks):
         for i, (name, setting) in enumerate(result.settings.items()):
             if points := setting.curves.get(task, []):
                 label = f"{name} (n={len(setting.seeds)})"
                 _mean_with_band(ax, points, run_colour(i), 0.18, lw=1.5, label=label)
-        ax.set_ylabel(f"return on {task}")
-        ax.set_title(f"evaluated on {task} (shaded: blocks that train {task})", fontsize="medium")
-        ax.grid(alpha=0.3)
     axes[0].legend(loc="lower right", fontsize="small")
-    axes[-1].set_xlabel("training env-steps")
     fig.suptitle(f"{title}: evaluated return per task, mean over seeds and 95 % bootstrap CI")
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def plot_runs(
+    runs: dict[str, RunEvaluation], blocks: Sequence[tuple[str, int]], total: int, title: str, path: Path
+) -> Path:
+    """One run per setting side by side: a panel per task, a line per run, the blocks that
+    train the panel's task shaded."""
+    tasks = list(dict.fromkeys(task for run in runs.values() for task in run.curves))
+    fig, axes = _task_panels(tasks, blocks, total)
+    for ax, task in zip(axes, tasks):
+        for i, (name, run) in enumerate(runs.items()):
+            if curve := run.curves.get(task):
+                ax.plot(*zip(*curve), color=run_colour(i), lw=1.5, marker=".", label=name)
+    axes[0].legend(loc="lower right", fontsize="small")
+    fig.suptitle(f"{title}: evaluated return per task")
     fig.savefig(path, dpi=DPI)
     return path

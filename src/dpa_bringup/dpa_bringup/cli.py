@@ -1,6 +1,6 @@
 """The `dpa` command: DPA-ROS for machines with or without the ros2 command-line tools.
 
-    dpa run                  the main job: the default experiment (config/experiments/default.yaml)
+    dpa run                  the main job: DPA (config/experiments/default.yaml) and plain PPO side by side
     dpa up --config FILE     an experiment: every node as a process, a bag and a report at the end
     dpa demo                 the sim alone, free-running, with one task switch by service
     dpa sim [--ros-args ..]  sim_node (same as `ros2 run dpa_sim sim_node`)

@@ -11,6 +11,9 @@ bodies:
       geoms:
         bshin: {length: 1.25, radius: 1.25}
         fshin: {length: 1.25, radius: 1.25}
+    backward:
+      description: the vanilla body, rewarded for running backward (a task is a body and an objective)
+      run_direction: -1.0
   hopper:
     vanilla:
       description: Gymnasium Hopper-v5, unchanged

@@ -35,8 +35,9 @@ def test_every_robot_ships_a_vanilla_body_that_is_its_gymnasium_model_and_two_mo
         np.testing.assert_array_equal(ours.geom_size, ref.geom_size)
         for name, body in bodies.items():
             assert body.robot == robot
-            if name != "vanilla":
-                assert not np.array_equal(build_model(body).body_mass, ours.body_mass), (robot, name)
+            if name != "vanilla":  # another body, or the same one with another objective
+                other_body = not np.array_equal(build_model(body).body_mass, ours.body_mass)
+                assert other_body or body.run_direction != 1.0, (robot, name)
 
 
 def test_bigleg_scales_only_the_shins_and_moves_nothing():
@@ -166,10 +167,10 @@ def test_unknown_names_robots_and_files_are_clear_errors(tmp_path):
         load_morphologies(tmp_path / "missing.yaml")
 
 
-def test_backward_is_the_vanilla_body_rewarded_for_running_the_other_way(repo_root):
+def test_backward_is_the_vanilla_body_rewarded_for_running_the_other_way():
     from dpa_sim.robot_batch import RobotBatch
 
-    backward = load_morphologies(repo_root / "config" / "morphologies.yaml")["halfcheetah"]["backward"]
+    backward = shipped("backward")
     np.testing.assert_array_equal(build_model(backward).geom_size, build_model(shipped("vanilla")).geom_size)
     actions = np.random.default_rng(1).uniform(-1, 1, size=(20, 3, 6))
     forward, back = RobotBatch(shipped("vanilla"), 3, seed=4), RobotBatch(backward, 3, seed=4)

@@ -1,4 +1,5 @@
-"""`dpa run` (the main job) and `dpa up` (an experiment file): every node as a process."""
+"""`dpa run` (the main job: DPA through the nodes, plain PPO beside it) and `dpa up` (an
+experiment file): every node as a process."""
 
 from __future__ import annotations
 
@@ -8,10 +9,10 @@ from dpa_bringup.commands import Subparsers, default_out, error
 
 
 def _run(args: argparse.Namespace) -> int:
+    from dpa_bringup.main_job import run_main_job
     from dpa_bringup.shipped_config import DEFAULT_EXPERIMENT, shipped_config
-    from dpa_bringup.up import run_up
 
-    return run_up(shipped_config(DEFAULT_EXPERIMENT), args.out or default_out("default"))
+    return run_main_job(args.config or shipped_config(DEFAULT_EXPERIMENT), args.out or default_out("default"))
 
 
 def _up(args: argparse.Namespace) -> int:
@@ -27,7 +28,14 @@ def _up(args: argparse.Namespace) -> int:
 
 
 def register(sub: Subparsers) -> None:
-    p = sub.add_parser("run", help="the main job: the default experiment, then its bag, plots and table")
+    p = sub.add_parser(
+        "run", help="the main job: DPA (the default experiment, as nodes) and plain PPO side by side"
+    )
+    p.add_argument(
+        "--config",
+        default=None,
+        help="another experiment file, run the same way (default: the default experiment)",
+    )
     p.add_argument("--out", default=None, help="output folder (default runs/default-<date>-<time>)")
     p.set_defaults(func=_run)
 
