@@ -70,3 +70,15 @@ def test_dpa_run_trains_dpa_and_plain_ppo_side_by_side_and_says_what_each_kept(t
     # a second run into the same folder is refused before anything starts
     again = dpa("run", "--config", str(config), "--out", str(out))
     assert again.returncode == 2 and "is not empty" in again.stderr
+
+
+def test_dpa_run_refuses_a_bad_experiment_file_before_starting_anything(tmp_path):
+    config = tmp_path / "bad.yaml"
+    config.write_text(yaml.safe_dump({"dpa_learner": {"ros__parameters": {"total_env_steps": "many"}}}))
+    result = dpa("run", "--config", str(config), "--out", str(tmp_path / "run"))
+    assert (
+        result.returncode == 2
+        and result.stderr.startswith("dpa run: ")
+        and "total_env_steps" in result.stderr
+    )
+    assert not (tmp_path / "run").exists()

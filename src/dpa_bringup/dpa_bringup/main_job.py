@@ -21,9 +21,10 @@ import yaml
 
 from dpa_analysis.continual_metrics import RunEvaluation, evaluate_run
 from dpa_analysis.plots import plot_runs
-from dpa_bringup.run_plan import RunFolders, load_plan, read_experiment
+from dpa_bringup.run_plan import RunFolders, RunPlan, load_plan, read_experiment
 from dpa_bringup.up import run_up
 from dpa_msgs_py import contract
+from dpa_msgs_py.params import ConfigError
 from dpa_msgs_py.record_log import read_evaluations
 
 DPA, PPO = "DPA", "plain PPO"
@@ -47,8 +48,11 @@ def run_main_job(experiment: str | Path, out: str | Path) -> int:
     two side by side; the first failure's exit code."""
     out = Path(out)
     if out.exists() and any(out.iterdir()):
-        print(f"dpa run: {out} is not empty; choose another --out", file=sys.stderr)
-        return 2
+        return _refuse(f"{out} is not empty; choose another --out")
+    try:
+        plan = load_plan(experiment)  # a bad file is refused before anything starts
+    except (ConfigError, ValueError) as err:
+        return _refuse(err)
     out.mkdir(parents=True, exist_ok=True)
     ppo_file = out / "ppo.yaml"
     ppo_file.write_text(yaml.safe_dump(plain_ppo(read_experiment(experiment)), sort_keys=False))
@@ -71,11 +75,16 @@ def run_main_job(experiment: str | Path, out: str | Path) -> int:
                 ppo.wait()
     if ppo_code:
         _say(f"{PPO} failed (exit code {ppo_code}); its log: {ppo_log}")
-    side_by_side(experiment, out)
+    side_by_side(plan, out)
     return code or ppo_code
 
 
-def side_by_side(experiment: str | Path, out: Path) -> None:
+def _refuse(reason: object) -> int:
+    print(f"dpa run: {reason}", file=sys.stderr)
+    return 2
+
+
+def side_by_side(plan: RunPlan, out: Path) -> None:
     """The two runs' evaluations in one figure, and a line each on what the first task kept
     (nothing where a run left no evaluation)."""
     evaluations = {
@@ -84,7 +93,6 @@ def side_by_side(experiment: str | Path, out: Path) -> None:
     }
     if not all(path.exists() for path in evaluations.values()):
         return
-    plan = load_plan(experiment)
     total = plan.learner.total_env_steps
     blocks = plan.sim.schedule().blocks_until(total)
     runs = {name: evaluate_run(name, read_evaluations(path), blocks) for name, path in evaluations.items()}
