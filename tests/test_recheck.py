@@ -117,9 +117,14 @@ def test_a_cell_archived_before_the_update_backend_existed_reruns_eager(tmp_path
     rerun eager (the compiled update, checked here too, gives other numbers)."""
     cell = tmp_path / "archive" / "lam-0" / "seed-5"
     cell.parent.mkdir(parents=True)
-    (cell.parent / "seed-5.yaml").write_text(yaml.safe_dump(TRIAL))  # as the old sweep wrote it
-    done = dpa("train", "--config", str(cell.parent / "seed-5.yaml"), "--out", str(cell), "--quiet")
+    eager = yaml.safe_load(yaml.safe_dump(TRIAL))
+    eager[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = (
+        "eager"  # as the old code ran
+    )
+    (tmp_path / "eager.yaml").write_text(yaml.safe_dump(eager))
+    done = dpa("train", "--config", str(tmp_path / "eager.yaml"), "--out", str(cell), "--quiet")
     assert done.returncode == 0, done.stderr
+    (cell.parent / "seed-5.yaml").write_text(yaml.safe_dump(TRIAL))  # as the old sweep wrote it
     config = json.loads((cell / contract.CONFIG_FILE).read_text())
     assert config[contract.LEARNER_NODE.name].pop("ppo.update_backend") == "eager"
     (cell / contract.CONFIG_FILE).write_text(json.dumps(config))  # as the old code wrote it
