@@ -28,7 +28,10 @@ TINY = {
             "total_env_steps": 1024,
             "eval_every": 256,
             "checkpoint_every_s": 0.0,
-            "ppo": {"num_steps": 32, "num_minibatches": 4, "update_epochs": 2},
+            # eager: what is tested here is the sweep; each trial process would otherwise build
+            # its compiled graphs first (the compiled update's numbers: test_update_backend,
+            # test_learner_node, test_main_job)
+            "ppo": {"num_steps": 32, "num_minibatches": 4, "update_epochs": 2, "update_backend": "eager"},
             "anchor": {"tau": [-1.0e9, -1.0e9], "good_window": 2},
         }
     },
