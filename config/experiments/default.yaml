@@ -1,7 +1,7 @@
 # The default experiment of `make run` / `dpa run`: DPA's run, through every node, while plain
 # PPO (this file with lambda 0) trains in-process beside it (dpa_bringup.main_job). A pair
 # that conflicts, as in experiment B2: one body, rewarded for running forward (vanilla), then
-# backward, the task in the policy's input; 2 blocks of 300,000 env-steps. Plain PPO forgets
+# backward, the task in the policy's input; 2 blocks of 256,000 env-steps. Plain PPO forgets
 # vanilla while it learns backward; DPA's anchor (an adaptive weight, KL budget 0.2, as B2's
 # kl-0.2) holds it. The tuned PPO of config/learner_tuned.yaml (initial action std 0.37, 64
 # envs x 32 steps, 4 minibatches). Every 50,000 env-steps the evaluator runs the policy on
@@ -21,11 +21,11 @@ dpa_sim:
     tasks: [vanilla, backward]
     initial_task: vanilla
     seed: 0
-    switch_every: 300000
+    switch_every: 256000      # 4,000 steps of the 64 envs: the switch falls on a step
     camera_hz: 1.0            # env 0 in the bag, once a second: Foxglove shows it beside the events
 dpa_learner:
   ros__parameters:
-    total_env_steps: 600000
+    total_env_steps: 512000
     task_source: oracle
     task_input: true
     eval_every: 50000

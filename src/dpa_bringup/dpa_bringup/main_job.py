@@ -109,10 +109,10 @@ def first_task_line(name: str, run: RunEvaluation, task: str) -> str:
     final = run.final.get(task)
     if learned is None or final is None:
         return f"{name}: no evaluation of {task} at the end of its block and of the run"
-    kept = f", {final / learned:.0%} of it" if learned > 0 else ""
+    kept = f" ({final / learned:.0%} of it)" if learned > 0 else ""
+    change = f"fell by {learned - final:.0f}" if final < learned else f"rose by {final - learned:.0f}"
     others = ", ".join(f"{t} {r:.0f}" for t, r in run.final.items() if t != task)
     return (
-        f"{name}: {task}'s evaluated return {learned:.0f} when it was learned, {final:.0f} at the end"
-        f"{kept} ({'fell by ' + format(learned - final, '.0f') if final < learned else 'held'}); "
-        f"at the end {others}"
+        f"{name}: {task}'s evaluated return {learned:.0f} at the end of its block, {final:.0f} at the "
+        f"end of the run{kept}: {change}; the others at the end: {others}"
     )
