@@ -34,7 +34,7 @@ from typing import TypeVar
 EAGER, COMPILED = "eager", "compiled"
 BACKENDS = (EAGER, COMPILED)
 BEFORE_THE_OPTION = EAGER  # what runs made before `ppo.update_backend` existed ran
-DEFAULT = COMPILED  # for new runs: about 3x faster an update (`dpa bench update`)
+DEFAULT = COMPILED  # for new runs (what it saves: docs/speed.md, `dpa bench update`)
 
 log = logging.getLogger(__name__)
 Fn = TypeVar("Fn", bound=Callable)
