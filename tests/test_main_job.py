@@ -9,6 +9,7 @@ import yaml
 from test_up import TINY, dpa
 
 from dpa_bringup.main_job import plain_ppo
+from dpa_bringup.run_plan import plan_from_doc
 from dpa_bringup.up import RunFolders
 from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import read_evaluations
@@ -18,17 +19,16 @@ pytestmark = pytest.mark.nodes  # a `dpa up` and a `dpa train`
 TASKS = ["vanilla", "backward"]
 
 
-def test_plain_ppo_is_the_experiment_with_the_anchor_penalty_off():
-    doc = {
-        contract.LEARNER_NODE.name: {
-            "ros__parameters": {"anchor": {"schedule": "kl_target", "kl_target": 0.2}}
-        }
-    }
-    assert plain_ppo(doc)[contract.LEARNER_NODE.name]["ros__parameters"]["anchor"] == {
-        "lam": 0.0,
-        "schedule": "constant",
-    }
-    assert doc[contract.LEARNER_NODE.name]["ros__parameters"]["anchor"]["kl_target"] == 0.2  # a copy
+def test_plain_ppo_is_the_experiment_with_every_anchoring_method_off():
+    learner = {"anchor": {"schedule": "kl_target", "kl_target": 0.2}, "ewc": {"enabled": True, "lam": 5.0}}
+    doc = {contract.LEARNER_NODE.name: {"ros__parameters": learner}}
+    plain = plan_from_doc(plain_ppo(doc)).learner  # a file the learner reads
+    assert (plain.anchor.lam, plain.anchor.schedule) == (0.0, "constant")
+    assert not (plain.ewc.enabled or plain.bc_replay.enabled or plain.consolidation.enabled)
+    assert plain.ewc.lam == 5.0  # the rest of the file as it was
+    assert learner["anchor"]["kl_target"] == 0.2 and learner["ewc"]["enabled"]  # a copy
+    # an experiment that leaves the learner to its defaults
+    assert plan_from_doc(plain_ppo({})).learner.anchor.lam == 0.0
 
 
 def test_dpa_run_trains_dpa_and_plain_ppo_side_by_side_and_says_what_each_kept(tmp_path):

@@ -118,9 +118,8 @@ def test_a_cell_archived_before_the_update_backend_existed_reruns_eager(tmp_path
     cell = tmp_path / "archive" / "lam-0" / "seed-5"
     cell.parent.mkdir(parents=True)
     eager = yaml.safe_load(yaml.safe_dump(TRIAL))
-    eager[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = (
-        "eager"  # as the old code ran
-    )
+    # as the old code ran
+    eager[contract.LEARNER_NODE.name]["ros__parameters"]["ppo"]["update_backend"] = "eager"
     (tmp_path / "eager.yaml").write_text(yaml.safe_dump(eager))
     done = dpa("train", "--config", str(tmp_path / "eager.yaml"), "--out", str(cell), "--quiet")
     assert done.returncode == 0, done.stderr

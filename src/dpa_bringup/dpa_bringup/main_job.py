@@ -23,6 +23,7 @@ from dpa_analysis.continual_metrics import RunEvaluation, evaluate_run
 from dpa_analysis.plots import plot_runs
 from dpa_bringup.run_plan import RunFolders, RunPlan, load_plan, read_experiment
 from dpa_bringup.up import run_up
+from dpa_learner.loss_terms import METHODS
 from dpa_msgs_py import contract
 from dpa_msgs_py.params import ConfigError
 from dpa_msgs_py.record_log import read_evaluations
@@ -35,11 +36,15 @@ def _say(text: str) -> None:
 
 
 def plain_ppo(doc: dict) -> dict:
-    """The experiment `doc` with the anchor penalty off: a constant lambda of 0."""
+    """The experiment `doc` as plain PPO: the anchor penalty off (a constant lambda of 0) and
+    every other anchoring method too (Policy Consolidation, EWC, replay)."""
     doc = copy.deepcopy(doc)
-    anchor = doc[contract.LEARNER_NODE.name]["ros__parameters"].setdefault("anchor", {})
+    learner = doc.setdefault(contract.LEARNER_NODE.name, {}).setdefault("ros__parameters", {})
+    anchor = learner.setdefault("anchor", {})
     anchor.pop("kl_target", None)
     anchor.update(lam=0.0, schedule="constant")
+    for method in METHODS:
+        learner.setdefault(method, {})["enabled"] = False
     return doc
 
 

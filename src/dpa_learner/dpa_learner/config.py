@@ -44,8 +44,8 @@ class PPOConfig:
     update_backend: str = option(
         update_backend.DEFAULT,
         "how each minibatch's gradient step runs: 'eager' (op by op, what every run before this "
-        "option ran) or 'compiled' (one torch.compile graph, ~3x faster, needs a C++ compiler: "
-        "eager without one); each gives its own last bits",
+        "option ran) or 'compiled' (one torch.compile graph, faster: `dpa bench update`; needs a "
+        "C++ compiler: eager without one); each gives its own last bits",
         before=update_backend.BEFORE_THE_OPTION,
     )
 
