@@ -274,6 +274,8 @@ def test_with_the_one_before_damaged_too_the_resume_is_refused_naming_both(tmp_p
 
 # --- `dpa train --resume` on a run folder ----------------------------------------------------
 
+# The runs below ask for the eager update: what they test is the files, and a compiled graph
+# costs seconds a process (a compiled run's resume: test_update_backend.py, test_train_resume.py).
 TINY = {  # 4 envs, an update every 128 env-steps, a checkpoint after each, every policy an anchor
     "dpa_sim": {"ros__parameters": {"num_envs": 4, "max_episode_steps": 50, "switch_every": 256}},
     "dpa_learner": {
@@ -281,7 +283,7 @@ TINY = {  # 4 envs, an update every 128 env-steps, a checkpoint after each, ever
             "total_env_steps": 1024,
             "eval_every": 0,
             "checkpoint_every_s": 0.0,
-            "ppo": {"num_steps": 32, "num_minibatches": 2, "update_epochs": 1},
+            "ppo": {"num_steps": 32, "num_minibatches": 2, "update_epochs": 1, "update_backend": "eager"},
             "anchor": {"tau": [-1.0e9, -1.0e9], "good_window": 1, "max_per_task": 2},
         }
     },
@@ -435,7 +437,7 @@ UP = {
         "ros__parameters": {
             "total_env_steps": 1024,
             "eval_every": 0,
-            "ppo": {"num_steps": 32, "num_minibatches": 2, "update_epochs": 1},
+            "ppo": {"num_steps": 32, "num_minibatches": 2, "update_epochs": 1, "update_backend": "eager"},
         }
     },
 }
@@ -487,7 +489,7 @@ TRIAL = {  # a finished run with evaluations, as a sweep's cell
         "ros__parameters": {
             "total_env_steps": 512,
             "eval_every": 256,
-            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 1},
+            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 1, "update_backend": "eager"},
         }
     },
     "dpa_evaluator": {"ros__parameters": {"eval_episodes": 1}},

@@ -13,14 +13,15 @@ from dpa_msgs_py import contract
 from dpa_msgs_py.record_log import append_record, read_evaluations, read_rechecks
 from dpa_msgs_py.records import Recheck
 
-# 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps.
+# 4 cheetahs, an update every 64 env-steps, both bodies evaluated every 256 env-steps; eager,
+# as every archived cell ran.
 TRIAL = {
     contract.SIM_NODE.name: {"ros__parameters": {"num_envs": 4, "max_episode_steps": 40, "seed": 5}},
     contract.LEARNER_NODE.name: {
         "ros__parameters": {
             "total_env_steps": 1024,
             "eval_every": 256,
-            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 5},
+            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 5, "update_backend": "eager"},
         }
     },
     contract.EVALUATOR_NODE.name: {"ros__parameters": {"eval_episodes": 2}},

@@ -144,7 +144,8 @@ FOLLOWING = {
             "eval_every": 0,  # no evaluation: what is tested is the detector's state
             "task_source": "detector",
             "checkpoint_every_s": 0.0,
-            "ppo": {"num_steps": 64, "num_minibatches": 2, "update_epochs": 1},
+            # eager: the detector's state is tested here, the compiled resume by the test above
+            "ppo": {"num_steps": 64, "num_minibatches": 2, "update_epochs": 1, "update_backend": "eager"},
         }
     },
     "dpa_detector": {

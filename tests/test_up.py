@@ -33,7 +33,9 @@ TINY = {
     "dpa_learner": {
         "ros__parameters": {
             "total_env_steps": 12288,
-            "ppo": {"num_steps": 64, "update_epochs": 1, "num_minibatches": 4},
+            # eager: what these runs test is dpa up; the compiled update through the nodes has its
+            # tests in test_learner_node.py and test_main_job.py, and a graph costs seconds a process
+            "ppo": {"num_steps": 64, "update_epochs": 1, "num_minibatches": 4, "update_backend": "eager"},
             "anchor": {"tau": [-1e9, -1e9]},
         }
     },
