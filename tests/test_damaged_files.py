@@ -489,7 +489,13 @@ TRIAL = {  # a finished run with evaluations, as a sweep's cell
         "ros__parameters": {
             "total_env_steps": 512,
             "eval_every": 256,
-            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 1, "update_backend": "eager"},
+            "ppo": {
+                "num_steps": 16,
+                "num_minibatches": 2,
+                "update_epochs": 1,
+                "seed": 1,
+                "update_backend": "eager",
+            },
         }
     },
     "dpa_evaluator": {"ros__parameters": {"eval_episodes": 1}},

@@ -21,7 +21,13 @@ TRIAL = {
         "ros__parameters": {
             "total_env_steps": 1024,
             "eval_every": 256,
-            "ppo": {"num_steps": 16, "num_minibatches": 2, "update_epochs": 1, "seed": 5, "update_backend": "eager"},
+            "ppo": {
+                "num_steps": 16,
+                "num_minibatches": 2,
+                "update_epochs": 1,
+                "seed": 5,
+                "update_backend": "eager",
+            },
         }
     },
     contract.EVALUATOR_NODE.name: {"ros__parameters": {"eval_episodes": 2}},
