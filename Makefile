@@ -59,13 +59,13 @@ lint: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 
-# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time. Three,
-# on 2 cores, because node start-ups and DDS discovery leave cores idle. Each worker keeps to
-# its own slice of the ROS domain ids (conftest.py).
+# The tests in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time, the
+# heaviest files first (conftest.py). Three, on 2 cores, because node start-ups and DDS
+# discovery leave cores idle. Each worker keeps to its own slice of the ROS domain ids.
 TEST_WORKERS ?= 3
 
 test: lint build
-	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(IN_WORKSPACE) && python -m pytest -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder
 
 # The tests that start no node and train nothing (the markers: conftest.py), in one process.
 test-fast: build

@@ -61,6 +61,33 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
         for fixture, marker in TIER_FIXTURES.items():
             if fixture in getattr(item, "fixturenames", ()):
                 item.add_marker(marker)
+    _long_files_first(items)
+
+
+# The files whose tests take minutes (nodes, trainings, compiled graphs), in `make test`'s
+# order of hand-out: longest first (`--durations`). A scheduling hint only, the results do not
+# depend on it.
+LONG_FILES = (
+    "tests/test_sweep.py",
+    "tests/test_up.py",
+    "tests/test_learner_node.py",
+    "src/dpa_learner/test/test_update_backend.py",
+    "tests/test_train_resume.py",
+    "tests/test_damaged_files.py",
+    "tests/test_recheck.py",
+)
+
+
+def _long_files_first(items: list[pytest.Item]) -> None:
+    """LONG_FILES first, each file's tests kept together and in order. `make test` hands out
+    a file at a time in this order (`--dist loadfile --no-loadscope-reorder`): a long file
+    handed out last would leave the other workers idle at the end, while the many short files
+    fill the gaps."""
+    rank = {REPO_ROOT / name: k for k, name in enumerate(LONG_FILES)}
+    missing = [name for name, path in zip(LONG_FILES, rank) if not path.exists()]
+    if missing:
+        raise pytest.UsageError(f"conftest.LONG_FILES names files that are not there: {missing}")
+    items.sort(key=lambda item: rank.get(item.path, len(rank)))  # stable: the rest in collection order
 
 
 def _starts_nodes_or_trains(args: Any) -> bool:

@@ -106,10 +106,15 @@ def test_a_resumed_compiled_update_repeats_the_unbroken_one():
 
 
 def _fresh_process(
-    kernels: str, backend: str, env: dict | None = None, preexec_fn=None, thread: str = "main"
+    kernels: str,
+    backend: str,
+    env: dict | None = None,
+    preexec_fn=None,
+    thread: str = "main",
+    modes: tuple[str, ...] = MODES,
 ) -> dict:
     done = subprocess.run(
-        [sys.executable, str(Path(__file__)), kernels, backend, thread],
+        [sys.executable, str(Path(__file__)), kernels, backend, thread, ",".join(modes)],
         capture_output=True,
         text=True,
         timeout=280,
@@ -130,9 +135,10 @@ def test_a_fresh_process_repeats_the_numbers(kernels):
     assert all(eager["digests"][m] != first["digests"][m] for m in MODES)  # its own last bits
 
 
+# The fallbacks are one code path for every mode: plain PPO's update stands for them.
 def test_without_a_compiler_compiled_runs_eager_with_eager_numbers_and_says_so():
-    eager = _fresh_process("portable", "eager")
-    fallen_back = _fresh_process("portable", "compiled", env={"CXX": "/nonexistent/g++"})
+    eager = _fresh_process("portable", "eager", modes=("ppo",))
+    fallen_back = _fresh_process("portable", "compiled", env={"CXX": "/nonexistent/g++"}, modes=("ppo",))
     assert fallen_back["ran"] == "eager" and fallen_back["digests"] == eager["digests"]
     assert fallen_back["stderr"].count("needs a C++ compiler") == 1
 
@@ -145,21 +151,21 @@ def test_a_compiled_step_that_cannot_be_built_runs_eager_with_eager_numbers_and_
     def small_files() -> None:
         resource.setrlimit(resource.RLIMIT_FSIZE, (48 * 1024, 48 * 1024))
 
-    eager = _fresh_process("portable", "eager")
+    eager = _fresh_process("portable", "eager", modes=("ppo",))
     cold_cache = {"TORCHINDUCTOR_CACHE_DIR": str(tmp_path / "inductor")}
-    failed = _fresh_process("portable", "compiled", env=cold_cache, preexec_fn=small_files)
+    failed = _fresh_process("portable", "compiled", env=cold_cache, preexec_fn=small_files, modes=("ppo",))
     assert failed["ran"] == "eager" and failed["digests"] == eager["digests"]
     assert "the compiled update could not be built (OSError: [Errno 27] File too large)" in failed["stderr"]
 
 
-if __name__ == "__main__":  # a fresh process: argv kernels, backend, thread; prints what it gave
+if __name__ == "__main__":  # a fresh process: argv kernels, backend, thread, modes; prints what it gave
     import threading
 
     from dpa_runtime import float_kernels
 
     float_kernels.use(sys.argv[1])
     torch.set_num_threads(1)
-    ppos = {mode: _ppo(mode, sys.argv[2]) for mode in MODES}
+    ppos = {mode: _ppo(mode, sys.argv[2]) for mode in sys.argv[4].split(",")}
     digests = {}
 
     def train_all() -> None:
@@ -171,4 +177,4 @@ if __name__ == "__main__":  # a fresh process: argv kernels, backend, thread; pr
         side.join()
     else:
         train_all()
-    print(json.dumps({"ran": ppos["ppo"].update_backend, "digests": digests}))
+    print(json.dumps({"ran": next(iter(ppos.values())).update_backend, "digests": digests}))
