@@ -6,6 +6,11 @@ that bookkeeping cost more than the physics of a 16-env batch. So the sim and th
 each put the step/action traffic on a LockstepEndpoint, spun alone in the main thread, and
 everything else (services, parameters, timers) on their main node, spun in a side thread.
 Callbacks of the two threads that touch shared state must hold the owner's lock.
+
+The endpoint's executor is rclpy's events executor (its wait and dispatch in C++): a
+message's round trip between two processes costs about a third of what it costs through the
+SingleThreadedExecutor (`dpa bench sim`'s lockstep rate). It runs the same callback, once
+per message, in this thread.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from typing import Any
 
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -35,7 +41,7 @@ class LockstepEndpoint:
         self.node = Node(name, context=context, start_parameter_services=False)
         self.publisher = self.node.create_publisher(outbound.msg_type, outbound.name, outbound.qos)
         self.node.create_subscription(inbound.msg_type, inbound.name, on_message, inbound.reader_qos)
-        self.executor = SingleThreadedExecutor(context=self.node.context)
+        self.executor = EventsExecutor(context=self.node.context)
         self.executor.add_node(self.node)
 
     def destroy(self) -> None:
