@@ -7,10 +7,9 @@ each put the step/action traffic on a LockstepEndpoint, spun alone in the main t
 everything else (services, parameters, timers) on their main node, spun in a side thread.
 Callbacks of the two threads that touch shared state must hold the owner's lock.
 
-The endpoint's executor is rclpy's events executor (its wait and dispatch in C++): a
-message's round trip between two processes costs about a third of what it costs through the
-SingleThreadedExecutor (`dpa bench sim`'s lockstep rate). It runs the same callback, once
-per message, in this thread.
+The endpoint's executor is rclpy's events executor (its wait and dispatch in C++): less of
+each round trip is rclpy's own Python than with the SingleThreadedExecutor (measured:
+docs/notes/measurements.md). It runs the same callback, once per message, in this thread.
 """
 
 from __future__ import annotations
