@@ -7,7 +7,8 @@ advises loading with weights_only=False, which would run whatever the file holds
 are loaded with `weights_only=True` only: tensors and plain data, never code.
 
 A writer that a run can fall back on keeps the version before beside the newest
-(`previous_of`: checkpoint.pt and checkpoint.prev.pt), both replaced atomically. `restore`
+(`previous_of`: checkpoint.pt and checkpoint.prev.pt), both replaced atomically (or, for a
+file written before every batch, overwritten in place: `save_json_in_place`). `restore`
 is how a run goes on: from the newest file, or from the previous one when the newest cannot
 be used; the newest is then kept aside byte for byte (<name>.unreadable), so that the next
 save does not push the good previous one out.
@@ -15,6 +16,7 @@ save does not push the good previous one out.
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
@@ -68,6 +70,41 @@ def save_json(path: Path, doc: Any, keep_previous: bool = True, durable: bool = 
     text = json.dumps(doc, indent=2).encode()
     previous = previous_of(path) if keep_previous else None
     write_atomic(path, lambda f: f.write(text), durable=durable, previous=previous)
+
+
+def save_json_in_place(path: Path, doc: Any) -> None:
+    """`doc` as JSON over `path`'s bytes, after those bytes went over `previous_of(path)`: for
+    a small file written many times a second, which a killed process must leave readable
+    (the newest or the one before) but a machine that loses power need not.
+
+    No temporary file and no rename, unlike save_json: on ext4 (auto_da_alloc, its default) a
+    rename over a file starts the new data's write-back, milliseconds a write where a write in
+    place takes microseconds (docs/notes/measurements.md). Each file takes one pwrite at
+    offset 0, of under a page, padded with spaces (JSON's whitespace) to the file's length so
+    that no tail of a longer text is left: a process killed mid-way leaves it done or not begun.
+    On one line: json's C encoder does not indent.
+    """
+    text = json.dumps(doc).encode()
+    try:
+        newest = path.read_bytes()
+    except FileNotFoundError:
+        newest = b""
+    if newest:
+        _write_padded(previous_of(path), newest)
+    _write_padded(path, text)
+
+
+def _write_padded(path: Path, data: bytes) -> None:
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
+        try:
+            padded = data.ljust(os.fstat(fd).st_size, b" ")
+            if os.pwrite(fd, padded, 0) != len(padded):
+                raise OSError(errno.EIO, "short write")
+        finally:
+            os.close(fd)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror, str(path)) from err
 
 
 # --- reading ------------------------------------------------------------------------------

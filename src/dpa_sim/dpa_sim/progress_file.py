@@ -1,10 +1,10 @@
 """The sim's progress file: where a run is (SimSession.progress), for a sim that restarts.
 
-Written before every batch goes out, through a temporary file and a rename, so a killed sim
-leaves the old or the new version, never half of one; the version before is kept beside it
-(sim_progress.prev.json), one batch behind, for a newest that cannot be read. No fsync: it
-guards against a process that dies, not a machine that loses power, and it is written tens
-of times a second.
+Written before every batch goes out, hundreds of times a second, so in place
+(state_file.save_json_in_place: a rename a batch cost more than the physics of 64 envs), and
+a killed sim leaves the old or the new version, never half of one; the version before is kept
+beside it (sim_progress.prev.json), one batch behind, for a newest that cannot be read. No
+fsync: it guards against a process that dies, not a machine that loses power.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from dpa_runtime.state_file import Restored, StateFileError, read_json, restore, save_json
+from dpa_runtime.state_file import Restored, StateFileError, read_json, restore, save_json_in_place
 from dpa_sim.sim_session import SimOutput, SimSession
 
 # "block" is left out by files written before the sim kept its block (SimSession finds it).
@@ -21,7 +21,7 @@ OPTIONAL = ("block",)
 
 
 def write_progress(path: Path, progress: dict) -> None:
-    save_json(path, progress, durable=False)
+    save_json_in_place(path, progress)
 
 
 def _is_int(value: object) -> bool:

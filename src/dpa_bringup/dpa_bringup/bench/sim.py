@@ -17,6 +17,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium
 import mujoco
@@ -25,6 +26,7 @@ import numpy as np
 import dpa_sim  # noqa: F401  (registers the Gymnasium envs)
 from dpa_bringup.node_process import NodeProcess, pick_domain_id, ros_args
 from dpa_msgs_py.contract import SIM_NODE
+from dpa_runtime.state_file import previous_of
 from dpa_sim.morphology import build_model, shipped
 from dpa_sim.robot_batch import RobotBatch
 from dpa_sim.robots import ROBOTS
@@ -92,13 +94,25 @@ def core_rate(num_envs: int, seconds: float, physics_threads: int = 1) -> float:
 
 
 def ros_rate(
-    num_envs: int, batches: int, log_dir: str, physics_threads: int = 1, camera_hz: float = 0.0
+    num_envs: int,
+    batches: int,
+    log_dir: str,
+    physics_threads: int = 1,
+    camera_hz: float = 0.0,
+    progress_file: bool = False,
 ) -> float:
     """sim_node (lockstep) + lockstep_driver, each its own process, on a fresh domain; with
-    `camera_hz`, the sim's camera renders and publishes beside the stepping."""
-    domain = pick_domain_id(salt=num_envs + 100 * physics_threads + int(camera_hz))
+    `camera_hz`, the sim's camera renders and publishes beside the stepping; with
+    `progress_file`, the sim writes its progress file before every batch, as under `dpa up`."""
+    domain = pick_domain_id(salt=num_envs + 100 * physics_threads + int(camera_hz) + 7 * progress_file)
     params = {"num_envs": num_envs, "physics_threads": physics_threads, "camera_hz": camera_hz}
     name = f"sim_n{num_envs}_t{physics_threads}" + (f"_camera{camera_hz:g}" if camera_hz else "")
+    if progress_file:
+        name += "_progress"
+        progress = Path(log_dir) / f"{name}.json"
+        for stale in (progress, previous_of(progress)):  # a fresh run, not one that resumes
+            stale.unlink(missing_ok=True)
+        params["progress_file"] = str(progress)
     sim = NodeProcess(SIM_NODE.module, domain, ros_args(params), log_dir, name)
     driver = NodeProcess(
         "dpa_bringup.lockstep_driver",
@@ -118,15 +132,15 @@ def ros_rate(
         sim.stop()
 
 
-def camera_cost(log_dir: str, cores: int, batches: int, pairs: int = 4) -> float:
-    """The paper config's lockstep rate with the camera at CAMERA_HZ over without: the median
-    of `pairs` runs side by side, in alternating order (the rate drifts by a quarter within
-    minutes on a shared machine; a pair's two runs see the same drift)."""
+def paired_ratio(log_dir: str, cores: int, batches: int, pairs: int = 4, **setting) -> float:
+    """The paper config's lockstep rate with `setting` (ros_rate's keywords) over without: the
+    median of `pairs` runs side by side, in alternating order (the rate drifts by a quarter
+    within minutes on a shared machine; a pair's two runs see the same drift)."""
     ratios = []
     for k in range(pairs):
-        order = (0.0, CAMERA_HZ) if k % 2 == 0 else (CAMERA_HZ, 0.0)
-        rates = {hz: ros_rate(64, batches, log_dir, cores, hz) for hz in order}
-        ratios.append(rates[CAMERA_HZ] / rates[0.0])
+        order = (True, False) if k % 2 else (False, True)
+        rates = {on: ros_rate(64, batches, log_dir, cores, **(setting if on else {})) for on in order}
+        ratios.append(rates[True] / rates[False])
     return statistics.median(ratios)
 
 
@@ -157,7 +171,8 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
     result.update({f"core_n{n}_vs_gymnasium": best[f"core_n{n}"] / best["gymnasium"] for n in SIZES})
     result["core_n64_all_cores_vs_bare"] = best["core_n64_all_cores"] / best["bare"]
     result["ros_vs_core_n64_all_cores"] = best["ros_n64_all_cores"] / best["core_n64_all_cores"]
-    result["camera_vs_off"] = camera_cost(log_dir, cores, ros_batches)
+    result["camera_vs_off"] = paired_ratio(log_dir, cores, ros_batches, camera_hz=CAMERA_HZ)
+    result["progress_file_vs_off"] = paired_ratio(log_dir, cores, ros_batches, progress_file=True)
     result["camera_hz"] = CAMERA_HZ
     result["cores"] = cores
     result["env_steps_per_s"] = {k: round(v, 1) for k, v in best.items()}
@@ -167,5 +182,6 @@ def run(seconds: float = 2.0, rounds: int = 2, ros_batches: int = 1500) -> dict:
         "core_n64_all_cores_vs_bare": 1.7,
         "ros_vs_core_n64_all_cores": 0.85,
         "camera_vs_off": 0.95,
+        "progress_file_vs_off": 0.95,
     }
     return result
