@@ -101,6 +101,25 @@ def test_an_archived_evaluation_that_differs_is_named(copied):
     assert not check.same and check.first_difference.startswith("evaluation 1 of")
 
 
+def test_a_cell_reruns_with_its_archived_copy_of_the_morphology_file_its_run_read(copied, tmp_path):
+    """The trial file names the morphology file where the machine that ran it had one: gone here.
+    The rerun reads the cell's copy instead, and nothing else: a copy that makes bigleg another
+    body changes bigleg's evaluations."""
+    archive, cell = copied
+    trial = archive / "lam-0" / "seed-5.yaml"
+    doc = yaml.safe_load(trial.read_text())
+    doc[contract.SIM_NODE.name]["ros__parameters"]["morphology_file"] = str(tmp_path / "gone.yaml")
+    trial.write_text(yaml.safe_dump(doc))
+    (cell / contract.MORPHOLOGY_COPY_FILE).write_text("bodies: {}\n")  # no more bodies than every install's
+    done = dpa("recheck", str(archive), "lam-0/seed-5", "--steps", "600")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "lam-0/seed-5: the same numbers (4 evaluations)" in done.stdout
+    other = "bodies: {halfcheetah: {bigleg: {geoms: {bshin: {length: 2.0}}}}}\n"
+    (cell / contract.MORPHOLOGY_COPY_FILE).write_text(other)
+    done = dpa("recheck", str(archive), "lam-0/seed-5", "--steps", "600")
+    assert done.returncode == 1 and "DIFFERENT numbers: evaluation 0 of bigleg" in done.stdout, done.stdout
+
+
 def test_a_stop_before_the_first_evaluation_compares_nothing_and_is_no_pass(archive):
     done = dpa("recheck", str(archive), "--steps", "100")
     assert done.returncode == 1 and "no evaluation before the stop to compare" in done.stdout

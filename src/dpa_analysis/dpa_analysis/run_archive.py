@@ -131,11 +131,29 @@ def finished(run: Path) -> bool:
     return status is not None and status.finished
 
 
+def morphology_copy(run: Path, config: dict) -> dict[str, bytes]:
+    """The morphology file the run's sim read its bodies from, by the name the archive keeps
+    it under (none when it read none). Its path in config.json names the machine that ran the
+    run, where the file may change or go; the copy makes the cell's bodies the archive's own
+    (`dpa watch`, the report's figures and `dpa recheck` read it). StateFileError when the
+    file is gone already."""
+    named = config[contract.SIM_NODE.name].get("morphology_file", "")
+    if not named:
+        return {}
+    path = Path(named)
+    if not path.is_file():
+        why = f"is gone: {run}'s sim read its bodies from it (archive the run where it ran)"
+        raise StateFileError(path, why)
+    return {contract.MORPHOLOGY_COPY_FILE: path.read_bytes()}
+
+
 def archived_files(run: Path) -> dict[str, bytes]:
     """The files of a finished run that its archive holds, by name. StateFileError or
     RecordLogError when one cannot be read: refused here, not found later by the report."""
     files = {name: (run / name).read_bytes() for name in COPIED_FILES if (run / name).exists()}
-    finished_evaluations(run, read_config(run))
+    config = read_config(run)
+    files.update(morphology_copy(run, config))
+    finished_evaluations(run, config)
     finished_task_changes(run)
     summary = read_training(run)
     files[TRAINING_FILE] = (json.dumps(asdict(summary), indent=2) + "\n").encode()

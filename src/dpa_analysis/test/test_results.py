@@ -644,6 +644,25 @@ def test_the_archived_trial_file_names_the_checkout_s_morphology_file_not_the_ma
     assert archive_sweep(sweep, archive).differ == ["lam-0/seed-1 (seed-1.yaml)"]
 
 
+def test_the_archive_keeps_a_copy_of_the_morphology_file_a_run_read_and_leaves_out_one_whose_file_is_gone(
+    tmp_path,
+):
+    machine, sweep, archive = tmp_path / "machine", tmp_path / "sweep", tmp_path / "archive"
+    machine.mkdir()
+    bodies = machine / "morphologies.yaml"
+    bodies.write_text("bodies: {halfcheetah: {backward: {run_direction: -1.0}}}\n")
+    for seed, named in ((1, bodies), (2, machine / "gone.yaml"), (3, "")):
+        config = json.loads(json.dumps(CONFIG))
+        config[contract.SIM_NODE.name]["morphology_file"] = str(named)
+        write_run(sweep / "lam-0" / f"seed-{seed}", 300.0, config=config)
+    outcome = archive_sweep(sweep, archive)
+    assert outcome.added == ["lam-0/seed-1", "lam-0/seed-3"]
+    assert len(outcome.unreadable) == 1 and "gone.yaml is gone: " in outcome.unreadable[0]
+    kept = archive / "lam-0" / "seed-1" / contract.MORPHOLOGY_COPY_FILE
+    assert kept.read_bytes() == bodies.read_bytes()
+    assert not (archive / "lam-0" / "seed-3" / contract.MORPHOLOGY_COPY_FILE).exists()  # it read none
+
+
 @pytest.mark.parametrize(
     "text",
     [

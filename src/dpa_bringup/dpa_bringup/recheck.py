@@ -84,11 +84,15 @@ def _first_difference(archived: list[EvalResult], rerun: list[EvalResult]) -> st
 def _as_it_ran(trial: Path, config: dict, scratch: Path) -> Path:
     """The trial file to rerun: `trial` itself, or a copy in `scratch` that sets each option
     the archived run's code did not have yet (absent from its config.json) to what that code did,
-    not to today's default (`params.option`'s `before`)."""
+    not to today's default (`params.option`'s `before`), and reads the bodies from the cell's
+    copy of its morphology file (the path the trial names is the machine's that ran it)."""
     missing = {
         node.name: nest({k: v for k, v in as_before(cls).items() if k not in config.get(node.name, {})})
         for node, cls in ((contract.SIM_NODE, SimConfig), (contract.LEARNER_NODE, LearnerConfig))
     }
+    kept = trial.with_suffix("") / contract.MORPHOLOGY_COPY_FILE
+    if kept.is_file():
+        missing[contract.SIM_NODE.name]["morphology_file"] = str(kept.resolve())
     if not any(missing.values()):
         return trial
     doc = override(yaml.safe_load(trial.read_text()), RunOverrides(setting=missing))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from dpa_bringup.policy_figures import COLUMNS, policy_figures
@@ -18,9 +19,9 @@ from dpa_msgs_py.records import PolicyWeights
 from dpa_sim.config import SimConfig
 
 
-def archived_cell(folder, with_policy: bool) -> None:
+def archived_cell(folder, with_policy: bool, **sim_settings) -> None:
     folder.mkdir(parents=True)
-    sim = SimConfig(max_episode_steps=30)
+    sim = SimConfig(max_episode_steps=30, **sim_settings)
     (folder / contract.CONFIG_FILE).write_text(json.dumps(config_doc(sim, LearnerConfig())))
     if with_policy:
         tensors = {k: v.detach().numpy() for k, v in ActorCritic(17, 6, seed=2).state_dict().items()}
@@ -59,3 +60,20 @@ def test_without_any_archived_policy_no_figure_is_written_and_the_report_says_so
 def test_with_no_setting_to_picture_there_is_no_line_and_no_file(tmp_path):
     assert policy_figures(tmp_path)("E", tmp_path, []) == []
     assert not list(tmp_path.iterdir())
+
+
+BIGFOOT = "bodies:\n  halfcheetah:\n    bigfoot:\n      geoms:\n        bfoot: {length: 1.5}\n"
+
+
+def test_a_cell_draws_its_bodies_from_the_archive_s_copy_where_the_run_s_file_is_gone(tmp_path):
+    archive, out = tmp_path / "archive", tmp_path / "report"
+    out.mkdir()
+    cell = archive / "lam-0" / "seed-1"
+    gone = tmp_path / "machine-that-ran-it" / "config" / "morphologies.yaml"  # never here
+    archived_cell(cell, with_policy=True, tasks=["vanilla", "bigfoot"], morphology_file=str(gone))
+    (cell / contract.MORPHOLOGY_COPY_FILE).write_text(BIGFOOT)
+    text = "\n".join(policy_figures(out)("F", archive, ["lam-0"]))
+    assert "lam-0 on vanilla (return " in text and "lam-0 on bigfoot (return " in text
+    (cell / contract.MORPHOLOGY_COPY_FILE).unlink()  # without the copy: the run's path, gone
+    with pytest.raises(ValueError, match="morphologies.yaml: cannot be read as YAML"):
+        policy_figures(out)("F", archive, ["lam-0"])

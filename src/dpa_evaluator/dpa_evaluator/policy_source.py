@@ -12,6 +12,7 @@ runs code. What cannot be used raises PolicySourceError, one line that names the
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,6 +96,10 @@ def run_sim_config(folder: Path) -> SimConfig:
         else:
             return SimConfig()
         known = {p.name for p in params_of(SimConfig)}  # an older run's may have had others
-        return from_flat(SimConfig, {k: v for k, v in flat.items() if k in known})
+        sim = from_flat(SimConfig, {k: v for k, v in flat.items() if k in known})
     except (OSError, ValueError, KeyError, TypeError) as err:  # ConfigError too
         raise PolicySourceError(f"{folder}: the run's sim settings do not read ({err})") from None
+    kept = folder / contract.MORPHOLOGY_COPY_FILE
+    if kept.is_file():  # an archived run's: the bodies its sim read, wherever their file was
+        sim = dataclasses.replace(sim, morphology_file=str(kept))
+    return sim

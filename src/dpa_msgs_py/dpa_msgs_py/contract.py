@@ -244,6 +244,8 @@ CONFIG_FILE = "config.json"  # `dpa train`: the run's flat sim and learner confi
 POLICY_FILE = "policy.safetensors"  # a finished run's final policy (weights only): `dpa watch`, the archive
 RUN_FILE = "run.json"  # `dpa train`: the run's state (running / finished), its commit and env-steps
 RECHECKS_FILE = "rechecks.jsonl"  # an archived cell's: one Recheck a line, appended by `dpa recheck`
+# an archived cell's: the morphology file its sim read (config.json names where it was then)
+MORPHOLOGY_COPY_FILE = "morphologies.yaml"
 RECHECK_STEPS = 204_800  # `dpa recheck`'s default rerun: 2 evaluations of every task in A-E2, a minute
 RUN_RUNNING, RUN_FINISHED = "running", "finished"  # the states RUN_FILE names
 # The learner's float_kernels (dpa_runtime.float_kernels); the report reads them from config.json.
