@@ -129,3 +129,19 @@ def test_a_policy_that_sees_the_task_needs_oracle_labels_and_a_slot_for_every_bo
     )
     with pytest.raises(ValueError, match=message):
         load_plan(path)
+
+
+def test_every_archived_cell_resolves_its_bodies_from_the_checkout_alone(repo_root):
+    """What the report's figures, `dpa watch` and `dpa recheck` need of a published cell: its
+    run's bodies, from the archive's copy where the run read a morphology file (the path its
+    config.json names was the machine's that ran it)."""
+    from dpa_evaluator.policy_source import run_sim_config
+    from dpa_sim.morphology import resolve_morphologies
+
+    cells = sorted((repo_root / "docs" / "results" / "archive").glob("*/*/seed-*/config.json"))
+    assert len(cells) > 100
+    for config in cells:
+        sim = run_sim_config(config.parent)
+        if sim.morphology_file:
+            assert Path(sim.morphology_file).parent == config.parent, config  # the copy, not the path
+        assert set(resolve_morphologies(list(sim.tasks), sim.morphology_file, sim.robot)) == set(sim.tasks)

@@ -129,6 +129,8 @@ def parse_bodies(doc: object, source: str) -> dict[str, dict[str, Morphology]]:
     `source` and what is wrong."""
     if doc is None:
         return {}
+    if isinstance(doc, dict) and set(doc) == {"morphologies"}:
+        doc = _bodies_of_cheetah_format(doc["morphologies"], source)
     if not isinstance(doc, dict) or not isinstance(doc.get("bodies", {}), dict):
         raise ValueError(f"{source}: expected a mapping 'bodies: {{ROBOT: {{NAME: {{...}}}}}}'")
     if unknown := sorted(set(doc) - {"bodies"}):
@@ -143,6 +145,19 @@ def parse_bodies(doc: object, source: str) -> dict[str, dict[str, Morphology]]:
         except ValueError as err:
             raise ValueError(f"{source}: {err}") from err
     return out
+
+
+def _bodies_of_cheetah_format(bodies: object, source: str) -> dict:
+    """A file of the format before robots (`morphologies: {NAME: {segments: ...}}`, cheetah
+    bodies only, what runs archived before then read) as today's: its segments were the
+    cheetah's geoms, scaled the same way."""
+    if not isinstance(bodies, dict) or not all(isinstance(spec, dict) for spec in bodies.values()):
+        raise ValueError(f"{source}: expected a mapping 'morphologies: {{NAME: {{...}}}}'")
+    renamed = {
+        name: {("geoms" if key == "segments" else key): value for key, value in spec.items()}
+        for name, spec in bodies.items()
+    }
+    return {"bodies": {DEFAULT_ROBOT: renamed}}
 
 
 def load_morphologies(path: str | Path) -> dict[str, dict[str, Morphology]]:

@@ -1,6 +1,7 @@
 """Bodies as data: every shipped body builds, each kind of edit changes the compiled model as
 asked and nothing else, and a bad body file is refused with the task, the part and the parts."""
 
+import dataclasses
 import math
 
 import mujoco
@@ -154,7 +155,9 @@ def test_unknown_names_robots_and_files_are_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="no geom 'tail'"):
         build_model(Morphology("odd", {"tail": GeomScale()}))
     for text, refusal in (
-        ("morphologies:\n  x: {}\n", r"unknown top-level keys \['morphologies'\]"),
+        ("morphologies:\n  x: {}\nbodies: {}\n", r"unknown top-level keys \['morphologies'\]"),
+        ("morphologies: [1, 2]\n", "expected a mapping 'morphologies"),
+        ("morphologies:\n  x: {segments: {tail: {length: 2}}}\n", "tail"),
         ("bodies:\n  spider:\n    x: {}\n", r"unknown robot 'spider'"),
         ("bodies: [1, 2]\n", "expected a mapping"),
         ("bodies: {hopper: {x: {geoms: }}", "cannot be read as YAML"),
@@ -165,6 +168,40 @@ def test_unknown_names_robots_and_files_are_clear_errors(tmp_path):
             load_morphologies(bad)
     with pytest.raises(ValueError, match="cannot be read"):
         load_morphologies(tmp_path / "missing.yaml")
+
+
+# config/morphologies.yaml before robots were data (commit 3d0a41f), as archived runs read it
+CHEETAH_FORMAT = """
+morphologies:
+  longlegs:
+    description: all leg segments 20% longer, limbs kept attached
+    move_children: true
+    segments:
+      bthigh: {length: 1.2}
+      bshin: {length: 1.2}
+      bfoot: {length: 1.2}
+      fthigh: {length: 1.2}
+      fshin: {length: 1.2}
+      ffoot: {length: 1.2}
+  bigfoot:
+    segments:
+      bfoot: {length: 1.5, radius: 1.25}
+      ffoot: {length: 1.5, radius: 1.25}
+  backward:
+    run_direction: -1.0
+"""
+
+
+def test_a_file_of_the_format_before_robots_reads_as_the_same_cheetah_bodies(tmp_path, repo_root):
+    old = tmp_path / "morphologies.yaml"
+    old.write_text(CHEETAH_FORMAT)
+    bodies = load_morphologies(old)
+    assert set(bodies) == {"halfcheetah"}
+    today = load_morphologies(repo_root / "config" / "morphologies.yaml")["halfcheetah"]
+    expected = {"longlegs": today["longlegs"], "bigfoot": today["bigfoot"], "backward": shipped("backward")}
+    for name, body in bodies["halfcheetah"].items():
+        undescribed = dataclasses.replace(expected[name], description="")
+        assert dataclasses.replace(body, description="") == undescribed, name
 
 
 def test_backward_is_the_vanilla_body_rewarded_for_running_the_other_way():
