@@ -57,16 +57,20 @@ def policy_figures(
 def write_strip(cells: dict[str, Path], path: Path) -> str:
     """The rows of frames of each cell's policy on each of its run's tasks, as a PNG; its caption."""
     from dpa_evaluator.episode_video import record_episode
-    from dpa_evaluator.policy_source import load_policy
+    from dpa_evaluator.policy_source import PolicySourceError, load_policy
     from dpa_sim.morphology import resolve_morphologies
 
     rows, labels = [], []
     for setting, cell in cells.items():
         source = load_policy(cell)
         flip = dataclasses.replace(source.sim.flip, terminate_on_flip=False)
-        for task, body in resolve_morphologies(
-            list(source.sim.tasks), source.sim.morphology_file, source.sim.robot
-        ).items():
+        try:
+            bodies = resolve_morphologies(
+                list(source.sim.tasks), source.sim.morphology_file, source.sim.robot
+            )
+        except ValueError as err:  # its morphology file (the archive's copy) damaged or gone
+            raise PolicySourceError(f"{cell}: the run's bodies do not read ({err})") from None
+        for task, body in bodies.items():
             shown = record_episode(
                 source.policy, body, 0, flip, source.sim.max_episode_steps, size=(160, 120)
             )

@@ -11,6 +11,7 @@ from PIL import Image
 
 from dpa_bringup.policy_figures import COLUMNS, policy_figures
 from dpa_bringup.run_folder import config_doc
+from dpa_evaluator.policy_source import PolicySourceError
 from dpa_learner.config import LearnerConfig
 from dpa_learner.policy import ActorCritic
 from dpa_msgs_py import contract
@@ -75,5 +76,6 @@ def test_a_cell_draws_its_bodies_from_the_archive_s_copy_where_the_run_s_file_is
     text = "\n".join(policy_figures(out)("F", archive, ["lam-0"]))
     assert "lam-0 on vanilla (return " in text and "lam-0 on bigfoot (return " in text
     (cell / contract.MORPHOLOGY_COPY_FILE).unlink()  # without the copy: the run's path, gone
-    with pytest.raises(ValueError, match="morphologies.yaml: cannot be read as YAML"):
+    unreadable = "bodies do not read .*morphologies.yaml: cannot be read as YAML"
+    with pytest.raises(PolicySourceError, match=unreadable):  # one line: `dpa report` exits 2 with it
         policy_figures(out)("F", archive, ["lam-0"])
