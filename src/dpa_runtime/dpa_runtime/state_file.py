@@ -65,11 +65,11 @@ def save_torch(path: Path, state: dict, keep_previous: bool = True) -> None:
     write_atomic(path, lambda f: torch.save(state, f), previous=previous)
 
 
-def save_json(path: Path, doc: Any, keep_previous: bool = True, durable: bool = True) -> None:
-    """`doc` as JSON, atomically; the version it replaces kept as `previous_of(path)`."""
+def save_json(path: Path, doc: Any, keep_previous: bool = True) -> None:
+    """`doc` as JSON, atomically and durably; the version it replaces kept as `previous_of(path)`."""
     text = json.dumps(doc, indent=2).encode()
     previous = previous_of(path) if keep_previous else None
-    write_atomic(path, lambda f: f.write(text), durable=durable, previous=previous)
+    write_atomic(path, lambda f: f.write(text), previous=previous)
 
 
 def save_json_in_place(path: Path, doc: Any) -> None:
