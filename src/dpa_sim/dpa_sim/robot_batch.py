@@ -10,7 +10,8 @@ observation kept in `final_obs`.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -85,12 +86,11 @@ class RobotBatch:
         self.env_steps = 0
         self.step_id = -1
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(num_envs)]
-        # mj_step releases the GIL, so threads step disjoint chunks of envs in parallel. Each
-        # env's physics depends on its own MjData only: the result is the same in any order.
-        threads = min(physics_threads, num_envs)
-        bounds = [num_envs * k // threads for k in range(threads + 1)]
-        self._chunks = list(zip(bounds[:-1], bounds[1:]))
-        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="physics") if threads > 1 else None
+        # mj_step releases the GIL, so threads step envs in parallel: the calling thread and
+        # physics_threads - 1 helpers. Each env's physics depends on its own MjData only: the
+        # result is the same whichever thread steps it, in whatever order.
+        self._helpers = min(physics_threads, num_envs) - 1
+        self._pool = ThreadPoolExecutor(self._helpers, thread_name_prefix="physics") if self._helpers else None
         self._load(morphology)
 
     # --- model ----------------------------------------------------------------------------
@@ -290,15 +290,23 @@ class RobotBatch:
         touched = np.zeros(n, dtype=bool)
         work = (actions, head_contact, touched)
         if self._pool is None:
-            self._advance(0, n, *work)
+            self._advance(iter(range(n)), *work)
             if during is not None:
                 during()
-        else:
-            chunks = [self._pool.submit(self._advance, lo, hi, *work) for lo, hi in self._chunks]
+            return head_contact, touched
+        # The envs go to whichever thread is free: the helpers start at once, and this thread
+        # joins them when `during` is done, so a core is never left idle beside it (with a
+        # fixed share each, the two would queue for the cores: on two cores, the helpers' and
+        # this thread's shares took as long as all the physics on one).
+        envs = _EnvQueue(n)
+        helpers = [self._pool.submit(self._advance, envs, *work) for _ in range(self._helpers)]
+        try:
             if during is not None:
-                during()  # mj_step releases the GIL: this runs beside the physics
-            for done in chunks:
-                done.result()  # re-raises a worker's error here
+                during()  # mj_step releases the GIL: this runs beside the helpers' physics
+            self._advance(envs, *work)
+        finally:
+            for helper in helpers:  # every env stepped (or the error raised) before returning
+                helper.result()
         return head_contact, touched
 
     def _reward_parts(
@@ -337,15 +345,15 @@ class RobotBatch:
         return fallen
 
     def _advance(
-        self, lo: int, hi: int, actions: np.ndarray, head_contact: np.ndarray, touched: np.ndarray
+        self, envs: Iterator[int], actions: np.ndarray, head_contact: np.ndarray, touched: np.ndarray
     ) -> None:
-        """The hot loop, for envs lo..hi-1: the action in, one mj_step (of frame_skip substeps),
-        the state and the fall geoms' contacts out. In a worker thread the Python around each
-        mj_step overlaps the other workers' physics (mj_step releases the GIL)."""
+        """The hot loop, for the envs `envs` hands out: the action in, one mj_step (of
+        frame_skip substeps), the state and the fall geoms' contacts out. The Python around
+        each mj_step overlaps the other threads' physics (mj_step releases the GIL)."""
         m, skip, head, fall_geoms = self.model, self.robot.frame_skip, self._head, self._fall_geoms
         qpos_all, qvel_all = self._qpos_all, self._qvel_all
         forces = self._cfrc_all is not None or self._forward_body >= 0
-        for i in range(lo, hi):
+        for i in envs:
             d, ctrl, qpos, qvel = self._envs[i]
             ctrl[:] = actions[i]
             mujoco.mj_step(m, d, nstep=skip)
@@ -469,3 +477,18 @@ class RobotBatch:
             terminated=terminated,
             env_steps=self.env_steps,
         )
+
+
+class _EnvQueue:
+    """The env indices 0 .. n-1, each handed out once, to whichever thread asks next."""
+
+    def __init__(self, n: int) -> None:
+        self._indices = iter(range(n))
+        self._lock = threading.Lock()
+
+    def __iter__(self) -> _EnvQueue:
+        return self
+
+    def __next__(self) -> int:
+        with self._lock:
+            return next(self._indices)
