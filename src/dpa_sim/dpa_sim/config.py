@@ -53,8 +53,8 @@ class SimConfig:
     max_episode_steps: int = option(1000, "episode time limit (truncation), as in HalfCheetah-v5")
     physics_threads: int = option(
         1,
-        "threads stepping the envs' physics (MuJoCo releases the GIL); 2 puts both "
-        "cores to work while the learner waits; the results are the same",
+        "threads stepping the envs' physics, the calling one among them (MuJoCo releases the "
+        "GIL); 2 puts both cores to work while the learner waits; the results are the same",
     )
     autostep_hz: float = option(
         0.0, "0: wait for the learner's actions; > 0: free-run at this many batches/s"
