@@ -1,3 +1,5 @@
+import time
+
 import numpy as np
 import pytest
 
@@ -68,6 +70,27 @@ def test_work_done_during_a_step_runs_once_and_changes_nothing(threads):
         np.testing.assert_array_equal(got.obs, expected.obs)
         np.testing.assert_array_equal(got.reward, expected.reward)
     assert len(calls) == len(actions)
+
+
+def test_a_slow_or_failing_during_leaves_every_env_stepped_once():
+    # With two threads the helper takes the envs while `during` runs; when it is slow the
+    # helper steps them all, and when it raises, the step waits for the helper first.
+    actions = np.random.default_rng(6).uniform(-1, 1, size=(6, 4, 6))
+    plain = RobotBatch(shipped("vanilla"), num_envs=4, seed=1, physics_threads=1)
+    slow = RobotBatch(shipped("vanilla"), num_envs=4, seed=1, physics_threads=2)
+    plain.reset(), slow.reset()
+    for a in actions:
+        np.testing.assert_array_equal(slow.step(a, during=lambda: time.sleep(0.02))[0].obs, plain.step(a)[0].obs)
+
+    def fail():
+        raise RuntimeError("bookkeeping failed")
+
+    times = [d.time for d, *_ in slow._envs]
+    with pytest.raises(RuntimeError, match="bookkeeping failed"):
+        slow.step(actions[0], during=fail)
+    stepped = [d.time for d, *_ in slow._envs]
+    assert all(after > before for after, before in zip(stepped, times))
+    assert len(set(stepped)) == 1  # each env stepped once, none twice
 
 
 def test_flip_ground_truth_on_its_back_not_when_standing():
