@@ -90,7 +90,9 @@ class RobotBatch:
         # physics_threads - 1 helpers. Each env's physics depends on its own MjData only: the
         # result is the same whichever thread steps it, in whatever order.
         self._helpers = min(physics_threads, num_envs) - 1
-        self._pool = ThreadPoolExecutor(self._helpers, thread_name_prefix="physics") if self._helpers else None
+        self._pool = (
+            ThreadPoolExecutor(self._helpers, thread_name_prefix="physics") if self._helpers else None
+        )
         self._load(morphology)
 
     # --- model ----------------------------------------------------------------------------

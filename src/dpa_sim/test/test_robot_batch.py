@@ -80,7 +80,8 @@ def test_a_slow_or_failing_during_leaves_every_env_stepped_once():
     slow = RobotBatch(shipped("vanilla"), num_envs=4, seed=1, physics_threads=2)
     plain.reset(), slow.reset()
     for a in actions:
-        np.testing.assert_array_equal(slow.step(a, during=lambda: time.sleep(0.02))[0].obs, plain.step(a)[0].obs)
+        expected = plain.step(a)[0].obs
+        np.testing.assert_array_equal(slow.step(a, during=lambda: time.sleep(0.02))[0].obs, expected)
 
     def fail():
         raise RuntimeError("bookkeeping failed")
