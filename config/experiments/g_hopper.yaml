@@ -14,6 +14,12 @@ dpa_sweep:
     lambdas: [0.0]
     kl_targets: [0.2]
     references: [bigthigh]    # vanilla's is every setting's first block
+    # the field's baselines (issue 44), as in A: their weights are A's, chosen on HalfCheetah
+    # (experiment T, seed 101), not tuned on Hopper
+    #   dpa sweep --config ... --lambdas --kl-targets --references --variants ewc bc-replay
+    variants:
+      - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
+      - "bc-replay: {dpa_learner: {bc_replay: {enabled: true, lam: 1.0}, anchor: {lam: 0.0}}}"
     in_process: true
 dpa_sim:
   ros__parameters:
