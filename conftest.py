@@ -69,6 +69,7 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 # depend on it.
 LONG_FILES = (
     "tests/test_sweep.py",
+    "tests/test_sweep_ray.py",
     "tests/test_up.py",
     "tests/test_learner_node.py",
     "src/dpa_learner/test/test_update_backend.py",
