@@ -212,8 +212,8 @@ class RobotBatch:
 
         With `switch_to`, the body is swapped right after this step: every episode ends
         (truncated unless it terminated) and `obs` are the new body's first observations.
-        `during` is called while the physics threads step (after them with one thread): work
-        of the caller's that does not depend on this step, done in the meantime.
+        `during` is called while the helper physics threads step (before the physics with one
+        thread): work of the caller's that does not depend on this step, done in the meantime.
         """
         actions = self._checked(actions)
         n = self.num_envs
@@ -291,15 +291,8 @@ class RobotBatch:
         head_contact = np.zeros(n, dtype=bool)
         touched = np.zeros(n, dtype=bool)
         work = (actions, head_contact, touched)
-        if self._pool is None:
-            self._advance(iter(range(n)), *work)
-            if during is not None:
-                during()
-            return head_contact, touched
-        # The envs go to whichever thread is free: the helpers start at once, and this thread
-        # joins them when `during` is done, so a core is never left idle beside it (with a
-        # fixed share each, the two would queue for the cores: on two cores, the helpers' and
-        # this thread's shares took as long as all the physics on one).
+        # Each env goes to whichever thread asks next: the helpers start at once and this
+        # thread joins them once `during` is done, so no core idles beside it.
         envs = _EnvQueue(n)
         helpers = [self._pool.submit(self._advance, envs, *work) for _ in range(self._helpers)]
         try:
