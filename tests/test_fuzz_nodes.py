@@ -158,6 +158,7 @@ ENDLESS_LEARNER = {
     "eval_every": 0,
     "task_source": "detector",  # so it reads /dpa/task_change too
     "detector_method": "dynamics",
+    "ppo.update_backend": "eager",  # what is fuzzed is its input, not the update: no graphs to build
 }
 
 

@@ -34,13 +34,16 @@ SHORT_RUN = {
     "anchor.good_window": 2,
     "eval_every": 256,  # 4 policies evaluated on both bodies, and they choose the anchor
 }
+# For the tests whose subject is not the compiled update (SHORT_RUN's default, which the first
+# test below runs through ROS): each process would build its graphs, seconds of CPU each.
+EAGER = {"ppo.update_backend": "eager"}
 # A learner that runs until the test stops it, updating every 16 env-steps of each env.
 ENDLESS_RUN = {
     "total_env_steps": 10_000_000,
     "ppo.num_steps": 16,
     "ppo.num_minibatches": 2,
     "ppo.update_epochs": 1,
-}
+} | EAGER
 # Every policy a candidate, scored by its training returns: no evaluator in these tests.
 EVERY_POLICY_GOOD = {"anchor.tau": [-1e9, -1e9], "anchor.good_window": 1, "eval_every": 0}
 
@@ -61,9 +64,10 @@ def rows(path):
 
 @pytest.mark.parametrize("consolidation", [False, True], ids=["dpa", "with-policy-consolidation"])
 def test_ros_run_gives_the_in_process_numbers(repo_root, tmp_path, consolidation):
-    # Policy Consolidation's parameters reach the node through the parameter file too.
+    # Policy Consolidation's parameters reach the node through the parameter file too (eager:
+    # the compiled path through ROS is the case without; compiled consolidation, test_update_backend).
     plan = short_plan(
-        repo_root, {"consolidation.enabled": True, "consolidation.depth": 3} if consolidation else {}
+        repo_root, {"consolidation.enabled": True, "consolidation.depth": 3} | EAGER if consolidation else {}
     )
     assert train_in_process(plan, tmp_path / "inproc", progress=False) == 0
     assert train_with_ros(plan, tmp_path / "ros", progress=False, timeout_s=240) == 0
@@ -85,7 +89,7 @@ def test_portable_kernels_give_one_runs_numbers_in_process_and_through_ros_and_o
 ):
     """float_kernels reaches every process of a run, the nodes `dpa train --ros` starts too
     (torch in this test process runs the native kernels already, so each run is a `dpa train`)."""
-    plan = short_plan(repo_root)
+    plan = short_plan(repo_root, EAGER)
     runs = {}
     for mode, ros in (("portable", False), ("portable", True), ("native", False)):
         config = tmp_path / f"{mode}.yaml"
@@ -128,7 +132,7 @@ def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(
     """With an evaluator expected (dpa up, dpa train --ros), the learner's first batch waits
     for it: otherwise the first policies, published before DDS matched it, are scored by their
     training return and the run differs from in-process (seen at update 2)."""
-    plan = short_plan(repo_root)
+    plan = short_plan(repo_root, EAGER)
     assert train_in_process(plan, tmp_path / "inproc", progress=False) == 0
     params = tmp_path / "params.yaml"
     plan_for_training(plan).placed(tmp_path / "ros").write_params(params)
@@ -148,7 +152,7 @@ def test_an_evaluator_that_comes_late_still_scores_every_policy_as_in_process(
 
 def test_a_learner_told_to_wait_for_an_evaluator_that_never_comes_goes_on(start_node, tmp_path):
     params = {"out_dir": str(tmp_path / "learner"), "wait_for_evaluator": True, "eval_wait_s": 1.0}
-    params |= {"total_env_steps": 256, "eval_every": 128, "ppo.num_steps": 32, "ppo.update_epochs": 1}
+    params |= {"total_env_steps": 256, "eval_every": 128, "ppo.num_steps": 32, "ppo.update_epochs": 1} | EAGER
     start_node("dpa_sim.sim_node", {"num_envs": 4, "max_episode_steps": 20})
     node = start_node("dpa_learner.learner_node", params)
     assert node.proc.wait(120) == 0, node.log_tail()

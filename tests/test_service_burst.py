@@ -115,6 +115,7 @@ def test_a_burst_of_calls_at_the_anchor_store_is_answered_in_full(start_node, cl
         "ppo.num_minibatches": 2,
         "ppo.update_epochs": 1,
         "eval_every": 0,
+        "ppo.update_backend": "eager",  # what is tested is its services: no graphs to build
     }
     start_node("dpa_learner.learner_node", learner)
     graphs = graph_clients(client, domain_id)

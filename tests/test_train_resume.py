@@ -40,6 +40,10 @@ TINY = {
     },
     "dpa_evaluator": {"ros__parameters": {"eval_episodes": 2}},
 }
+# TINY run eager, for the tests whose subject is not the compiled update (the first one's):
+# each process would build its graphs, seconds of CPU each.
+TINY_EAGER = yaml.safe_load(yaml.safe_dump(TINY))
+TINY_EAGER["dpa_learner"]["ros__parameters"]["ppo"]["update_backend"] = "eager"
 
 
 def dpa(*args):
@@ -95,7 +99,7 @@ def test_a_run_killed_at_a_random_update_resumes_to_the_same_numbers(tmp_path):
 
 def test_ctrl_c_stops_a_run_without_a_traceback_and_says_how_to_go_on(tmp_path):
     config = tmp_path / "tiny.yaml"
-    config.write_text(yaml.safe_dump(TINY))
+    config.write_text(yaml.safe_dump(TINY_EAGER))
     run = tmp_path / "run"
     proc = subprocess.Popen(
         ["dpa", "train", "--config", str(config), "--out", str(run), "--quiet"],
@@ -114,7 +118,7 @@ def test_ctrl_c_stops_a_run_without_a_traceback_and_says_how_to_go_on(tmp_path):
 
 def test_an_out_of_another_experiment_or_no_run_is_refused_and_kept(tmp_path):
     config = tmp_path / "tiny.yaml"
-    short = yaml.safe_load(yaml.safe_dump(TINY))
+    short = yaml.safe_load(yaml.safe_dump(TINY_EAGER))
     short["dpa_learner"]["ros__parameters"]["total_env_steps"] = 512
     config.write_text(yaml.safe_dump(short))
     run = tmp_path / "run"
@@ -226,7 +230,7 @@ def test_a_run_that_follows_a_detector_without_a_checkpoint_is_not_resumed(tmp_p
 
 
 def test_a_second_dpa_train_on_a_folder_in_use_is_refused_and_the_first_run_goes_on(tmp_path):
-    doc = yaml.safe_load(yaml.safe_dump(TINY))
+    doc = yaml.safe_load(yaml.safe_dump(TINY_EAGER))
     doc["dpa_learner"]["ros__parameters"]["total_env_steps"] = 10_000_000  # still running when asked
     config = tmp_path / "long.yaml"
     config.write_text(yaml.safe_dump(doc))
