@@ -6,11 +6,12 @@
 # CPU; so its first 6 blocks are not A's runs, which ran native kernels.
 # pc was planned first; kl-0.2 was added when pc's runs proved longer than a session could
 # hold, after lam-0 seed 1 alone had finished (run times: docs/notes/measurements.md).
+# Seeds 4-5 were added later (the baselines issue asks 5 seeds a setting of the paper's protocol).
 #   dpa sweep --config config/experiments/a20_paper_length.yaml --out /work/runs/A20 --serial
 #   dpa report A20=/work/runs/A20=config/experiments/a20_paper_length.yaml --out /tmp/a20
 dpa_sweep:
   ros__parameters:
-    seeds: [1, 2, 3]
+    seeds: [1, 2, 3, 4, 5]
     lambdas: [0.0]
     kl_targets: [0.2]         # A's: chosen before any result of A
     variants:
