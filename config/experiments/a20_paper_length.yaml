@@ -16,6 +16,9 @@ dpa_sweep:
     kl_targets: [0.2]         # A's: chosen before any result of A
     variants:
       - "pc: {dpa_learner: {consolidation: {enabled: true}, anchor: {lam: 0.0}}}"
+      # the baselines issue's "ewc if time allows": A's online EWC, its weight chosen in
+      # experiment T on seed 101; added after pc's seeds 1-4 and every lam-0 and kl-0.2 run
+      - "ewc: {dpa_learner: {ewc: {enabled: true, lam: 1000.0}, anchor: {lam: 0.0}}}"
     in_process: true          # one core a trial, resumable: two side by side on two cores
 dpa_sim:
   ros__parameters:
